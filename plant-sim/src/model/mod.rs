@@ -1,0 +1,419 @@
+//! The robot model: a serial chain of revolute joint modules.
+//!
+//! A [`RobotModel`] is what both loaders produce: [`urdf`] reads a URDF description,
+//! [`assembly`] builds a model from a catalogue of module types and an ordered list of module
+//! instances. Everything downstream (dynamics, plant, `mrm dynamics`) sees only this type.
+//!
+//! Conventions (the same as URDF and Pinocchio):
+//! - every moving link frame coincides with its joint frame; at `q = 0` the joint frame's pose
+//!   in the parent joint frame is [`Joint::placement`], then the joint rotates by `q` about
+//!   [`Joint::axis`] (a unit vector in the joint frame);
+//! - the centre of mass and the inertia (about the COM, link-frame axes) are expressed in the
+//!   link frame;
+//! - SI units throughout: m, kg, kg m^2, rad.
+
+
+pub mod urdf;
+
+use nalgebra::{Matrix3, Rotation3, SymmetricEigen, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// 3-vector of f64.
+pub type Vec3 = Vector3<f64>;
+/// 3x3 matrix of f64.
+pub type Mat3 = Matrix3<f64>;
+
+/// A rigid transform: `p_parent = rotation * p_child + translation`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Orientation of the child frame in the parent frame (columns are the child axes).
+    pub rotation: Mat3,
+    /// Origin of the child frame in parent coordinates, m.
+    pub translation: Vec3,
+}
+
+impl Default for Pose {
+    fn default() -> Self {
+        Self::IDENTITY
+    }
+}
+
+impl Pose {
+    /// The identity transform.
+    pub const IDENTITY: Pose = Pose {
+        rotation: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        translation: Vector3::new(0.0, 0.0, 0.0),
+    };
+
+    /// The URDF `<origin xyz rpy>` convention: `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+    pub fn from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Pose {
+        Pose { rotation: rpy_to_matrix(rpy), translation: Vec3::from(xyz) }
+    }
+
+    /// `self * other`: the pose of `other`'s child in `self`'s parent frame.
+    pub fn compose(&self, other: &Pose) -> Pose {
+        Pose {
+            rotation: self.rotation * other.rotation,
+            translation: self.rotation * other.translation + self.translation,
+        }
+    }
+
+    /// The inverse transform.
+    pub fn inverse(&self) -> Pose {
+        let rt = self.rotation.transpose();
+        Pose { rotation: rt, translation: -(rt * self.translation) }
+    }
+
+    /// Maps a point from child to parent coordinates.
+    pub fn transform_point(&self, p: &Vec3) -> Vec3 {
+        self.rotation * p + self.translation
+    }
+}
+
+/// `R = Rz(yaw) Ry(pitch) Rx(roll)` (URDF, ROS).
+pub fn rpy_to_matrix([roll, pitch, yaw]: [f64; 3]) -> Mat3 {
+    let (sr, cr) = roll.sin_cos();
+    let (sp, cp) = pitch.sin_cos();
+    let (sy, cy) = yaw.sin_cos();
+    Mat3::new(
+        cy * cp,
+        cy * sp * sr - sy * cr,
+        cy * sp * cr + sy * sr,
+        sy * cp,
+        sy * sp * sr + cy * cr,
+        sy * sp * cr - cy * sr,
+        -sp,
+        cp * sr,
+        cp * cr,
+    )
+}
+
+/// Rotation by `angle` about the unit vector `axis` (Rodrigues' formula).
+#[inline]
+pub fn axis_angle(axis: &Vec3, angle: f64) -> Mat3 {
+    let (s, c) = angle.sin_cos();
+    let t = 1.0 - c;
+    let (x, y, z) = (axis.x, axis.y, axis.z);
+    Mat3::new(
+        t * x * x + c,
+        t * x * y - s * z,
+        t * x * z + s * y,
+        t * x * y + s * z,
+        t * y * y + c,
+        t * y * z - s * x,
+        t * x * z - s * y,
+        t * y * z + s * x,
+        t * z * z + c,
+    )
+}
+
+/// Mass properties of a rigid body, expressed in its link frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BodyInertia {
+    /// Mass, kg.
+    pub mass: f64,
+    /// Centre of mass in the link frame, m.
+    pub com: Vec3,
+    /// Inertia tensor about the centre of mass, link-frame axes, kg m^2.
+    pub inertia_com: Mat3,
+}
+
+/// Why a set of mass properties is not physical.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum InertiaProblem {
+    /// A value is NaN or infinite.
+    #[error("{what} is not finite")]
+    NotFinite {
+        /// Which quantity.
+        what: &'static str,
+    },
+    /// Mass is zero or negative.
+    #[error("mass {mass} kg is not positive")]
+    NonPositiveMass {
+        /// The offending mass.
+        mass: f64,
+    },
+    /// The inertia tensor is not symmetric positive definite.
+    #[error("inertia tensor is not positive definite (principal moments {moments:?} kg m^2)")]
+    NotPositiveDefinite {
+        /// Principal moments, ascending.
+        moments: [f64; 3],
+    },
+    /// Principal moments violate `I_a + I_b >= I_c`.
+    #[error(
+        "inertia tensor violates the triangle inequality: principal moments {moments:?} kg m^2 \
+         (no rigid body has I1 + I2 < I3)"
+    )]
+    TriangleInequality {
+        /// Principal moments, ascending.
+        moments: [f64; 3],
+    },
+}
+
+impl BodyInertia {
+    /// A body with no mass (used while merging fixed links).
+    pub const ZERO: BodyInertia =
+        BodyInertia { mass: 0.0, com: Vector3::new(0.0, 0.0, 0.0), inertia_com: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+
+    /// Checks that the mass is positive and the inertia tensor is that of a real rigid body:
+    /// symmetric positive definite with principal moments obeying the triangle inequality.
+    pub fn validate(&self) -> Result<(), InertiaProblem> {
+        if !self.mass.is_finite() {
+            return Err(InertiaProblem::NotFinite { what: "mass" });
+        }
+        if self.com.iter().any(|v| !v.is_finite()) {
+            return Err(InertiaProblem::NotFinite { what: "centre of mass" });
+        }
+        if self.inertia_com.iter().any(|v| !v.is_finite()) {
+            return Err(InertiaProblem::NotFinite { what: "inertia tensor" });
+        }
+        if self.mass <= 0.0 {
+            return Err(InertiaProblem::NonPositiveMass { mass: self.mass });
+        }
+        let sym = 0.5 * (self.inertia_com + self.inertia_com.transpose());
+        let mut moments: Vec<f64> = SymmetricEigen::new(sym).eigenvalues.iter().copied().collect();
+        moments.sort_by(f64::total_cmp);
+        let moments = [moments[0], moments[1], moments[2]];
+        let scale = moments[2].abs().max(f64::MIN_POSITIVE);
+        if moments[0] <= 1e-12 * scale || moments[0] <= 0.0 {
+            return Err(InertiaProblem::NotPositiveDefinite { moments });
+        }
+        // Smallest two must add up to at least the largest (within round-off).
+        if moments[0] + moments[1] < moments[2] * (1.0 - 1e-9) {
+            return Err(InertiaProblem::TriangleInequality { moments });
+        }
+        Ok(())
+    }
+
+    /// The same body seen from a parent frame, with `pose` the body frame in that parent.
+    pub fn transformed(&self, pose: &Pose) -> BodyInertia {
+        BodyInertia {
+            mass: self.mass,
+            com: pose.transform_point(&self.com),
+            inertia_com: pose.rotation * self.inertia_com * pose.rotation.transpose(),
+        }
+    }
+
+    /// Combines two bodies expressed in the same frame into one rigid body.
+    pub fn merged(&self, other: &BodyInertia) -> BodyInertia {
+        let mass = self.mass + other.mass;
+        if mass <= 0.0 {
+            return BodyInertia::ZERO;
+        }
+        let com = (self.com * self.mass + other.com * other.mass) / mass;
+        let shift = |b: &BodyInertia| {
+            let d = b.com - com;
+            b.inertia_com + b.mass * (Mat3::identity() * d.dot(&d) - d * d.transpose())
+        };
+        BodyInertia { mass, com, inertia_com: shift(self) + shift(other) }
+    }
+}
+
+/// The rotor (motor) of a joint module: what the gearbox reflects into the joint.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Rotor {
+    /// Rotor moment of inertia about its spin axis, I_m (kg m^2).
+    pub inertia_kgm2: f64,
+    /// Gear ratio gamma (motor turns per joint turn), dimensionless, > 0.
+    pub gear_ratio: f64,
+}
+
+impl Rotor {
+    /// No rotor: zero inertia, gear ratio 1.
+    pub const NONE: Rotor = Rotor { inertia_kgm2: 0.0, gear_ratio: 1.0 };
+
+    /// The reflected inertia (armature) `I_m gamma^2`, kg m^2.
+    pub fn armature(&self) -> f64 {
+        self.inertia_kgm2 * self.gear_ratio * self.gear_ratio
+    }
+}
+
+/// How the rotors enter the rigid-body dynamics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RotorModel {
+    /// Rotors ignored: the bare link dynamics.
+    None,
+    /// The simple model (Pinocchio's `armature`): `I_m gamma^2` added to the diagonal of M,
+    /// no gyroscopic rotor/link coupling.
+    #[default]
+    Armature,
+    /// The physically consistent model of NOTES §1: rotor i is a body on link i-1 spinning at
+    /// (angular velocity of link i-1) + gamma_i qd_i about the joint axis; its kinetic energy
+    /// gives the armature plus the coupling terms z_i of the paper's eq. (4). Conserves energy.
+    Exact,
+}
+
+/// Position, velocity and effort limits of a joint (URDF `<limit>`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointLimits {
+    /// Lower position limit, rad (`-inf` if none).
+    pub lower_rad: f64,
+    /// Upper position limit, rad (`+inf` if none).
+    pub upper_rad: f64,
+    /// Velocity limit, rad/s (`+inf` if none).
+    pub velocity_rad_s: f64,
+    /// Link-side effort limit, N m (`+inf` if none).
+    pub effort_nm: f64,
+}
+
+impl Default for JointLimits {
+    fn default() -> Self {
+        JointLimits {
+            lower_rad: f64::NEG_INFINITY,
+            upper_rad: f64::INFINITY,
+            velocity_rad_s: f64::INFINITY,
+            effort_nm: f64::INFINITY,
+        }
+    }
+}
+
+/// One revolute joint and the rigid body (link) it moves.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Joint {
+    /// Joint name (URDF joint name or module instance name).
+    pub name: String,
+    /// Name of the link this joint moves (its child link).
+    pub link_name: String,
+    /// Pose of the joint frame in the parent joint frame (base frame for the first joint) at q = 0.
+    pub placement: Pose,
+    /// Unit rotation axis in the joint frame.
+    pub axis: Vec3,
+    /// Mass properties of the moved link (fixed links below it merged in), link frame.
+    pub body: BodyInertia,
+    /// The joint module's rotor.
+    pub rotor: Rotor,
+    /// Limits.
+    pub limits: JointLimits,
+}
+
+/// A named frame rigidly attached to a link (or the base), e.g. a tool flange or `ee_link`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// Frame (link) name.
+    pub name: String,
+    /// Index of the joint whose link carries the frame; `None` for the base.
+    pub joint: Option<usize>,
+    /// Pose of the frame in that link's frame.
+    pub placement: Pose,
+}
+
+/// A fixed-base serial chain of revolute joints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotModel {
+    /// Robot name.
+    pub name: String,
+    /// Name of the base (root) link.
+    pub base_link: String,
+    /// Moving joints in chain order, base to tip.
+    pub joints: Vec<Joint>,
+    /// Fixed frames (links merged into their parents), e.g. `ee_link`.
+    pub frames: Vec<Frame>,
+    /// Gravity in the base frame, m/s^2.
+    pub gravity: Vec3,
+    /// How rotors enter the dynamics.
+    pub rotor_model: RotorModel,
+}
+
+impl RobotModel {
+    /// Number of moving joints (degrees of freedom).
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Index of the joint with this name.
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+
+    /// A named fixed frame.
+    pub fn frame(&self, name: &str) -> Option<&Frame> {
+        self.frames.iter().find(|f| f.name == name)
+    }
+
+    /// Sets every joint's rotor (the `--rotor-inertia/--gear-ratio` of `mrm dynamics`).
+    pub fn with_uniform_rotor(mut self, rotor: Rotor) -> Self {
+        for j in &mut self.joints {
+            j.rotor = rotor;
+        }
+        self
+    }
+
+    /// The same model with another rotor model.
+    pub fn with_rotor_model(mut self, rotor_model: RotorModel) -> Self {
+        self.rotor_model = rotor_model;
+        self
+    }
+
+    /// Rotor axis of joint `i` in the frame of link `i - 1` (the base for `i = 0`): the rotor's
+    /// stator is fixed in the previous link and spins about the joint axis.
+    pub fn rotor_axis_in_parent(&self, i: usize) -> Vec3 {
+        let j = &self.joints[i];
+        j.placement.rotation * j.axis
+    }
+}
+
+/// Rotation matrix from a unit quaternion (x, y, z, w); used by tests and reports.
+pub fn quaternion_to_matrix([x, y, z, w]: [f64; 4]) -> Mat3 {
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+    *Rotation3::from(q).matrix()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rpy_matches_composition_of_elementary_rotations() {
+        let rpy = [0.3, -0.7, 1.1];
+        let r = rpy_to_matrix(rpy);
+        let rx = axis_angle(&Vec3::x(), rpy[0]);
+        let ry = axis_angle(&Vec3::y(), rpy[1]);
+        let rz = axis_angle(&Vec3::z(), rpy[2]);
+        assert!((r - rz * ry * rx).norm() < 1e-14);
+    }
+
+    #[test]
+    fn axis_angle_is_a_rotation_about_the_axis() {
+        let axis = Vec3::new(0.6, 0.0, 0.8);
+        let r = axis_angle(&axis, 0.9);
+        assert!((r * axis - axis).norm() < 1e-15);
+        assert!((r.transpose() * r - Mat3::identity()).norm() < 1e-14);
+        assert!((r.determinant() - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn pose_inverse_composes_to_identity() {
+        let p = Pose::from_xyz_rpy([0.1, -0.2, 0.3], [0.4, 0.5, -0.6]);
+        let i = p.compose(&p.inverse());
+        assert!((i.rotation - Mat3::identity()).norm() < 1e-14);
+        assert!(i.translation.norm() < 1e-15);
+    }
+
+    #[test]
+    fn thin_rod_is_refused_as_not_positive_definite() {
+        let rod = BodyInertia { mass: 1.0, com: Vec3::zeros(), inertia_com: Mat3::from_diagonal(&Vec3::new(0.0, 1.0, 1.0)) };
+        assert!(matches!(rod.validate(), Err(InertiaProblem::NotPositiveDefinite { .. })));
+    }
+
+    #[test]
+    fn triangle_inequality_violation_is_refused() {
+        let b = BodyInertia { mass: 1.0, com: Vec3::zeros(), inertia_com: Mat3::from_diagonal(&Vec3::new(0.1, 0.1, 0.3)) };
+        assert!(matches!(b.validate(), Err(InertiaProblem::TriangleInequality { .. })));
+        let flat_plate = BodyInertia { mass: 1.0, com: Vec3::zeros(), inertia_com: Mat3::from_diagonal(&Vec3::new(0.1, 0.2, 0.3)) };
+        assert!(flat_plate.validate().is_ok());
+    }
+
+    #[test]
+    fn merging_two_point_like_bodies_gives_the_parallel_axis_inertia() {
+        let small = Mat3::identity() * 1e-6;
+        let a = BodyInertia { mass: 1.0, com: Vec3::new(-1.0, 0.0, 0.0), inertia_com: small };
+        let b = BodyInertia { mass: 1.0, com: Vec3::new(1.0, 0.0, 0.0), inertia_com: small };
+        let m = a.merged(&b);
+        assert_eq!(m.mass, 2.0);
+        assert!(m.com.norm() < 1e-15);
+        // Two unit masses at +-1 m on x: I_yy = I_zz = 2, I_xx = 0 (plus the small parts).
+        assert!((m.inertia_com[(1, 1)] - (2.0 + 2e-6)).abs() < 1e-12);
+        assert!((m.inertia_com[(0, 0)] - 2e-6).abs() < 1e-12);
+    }
+}

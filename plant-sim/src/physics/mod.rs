@@ -1,0 +1,3 @@
+//! Plant physics beyond the rigid bodies: integrator, friction, sensors, contact.
+
+pub mod integrator;
