@@ -8,3 +8,6 @@
 pub mod dynamics;
 pub mod model;
 pub mod physics;
+pub mod plant;
+
+pub use plant::{JointPhysics, JointTruth, Plant, PlantError, PlantSpec, SensorReading};

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::DMatrix;
 use plant_sim::dynamics::Dynamics;
 use plant_sim::model::urdf::load_urdf;
-use plant_sim::model::{Mat3, Pose, Rotor, RotorModel, RobotModel, Vec3};
+use plant_sim::model::{Mat3, Pose, RobotModel, Rotor, RotorModel, Vec3};
 use plant_sim::physics::integrator::Rk4;
 use serde_json::Value;
 
@@ -107,7 +107,11 @@ fn check_states(robot: &str, urdf: &str) {
         errors.vec("rnea_tau", arm.rnea(&q, &qd, &qdd, true, None).0, &vector(&st["rnea_tau"]));
         errors.vec("rnea_tau_no_armature", bare.rnea(&q, &qd, &qdd, true, None).0, &vector(&st["rnea_tau_no_armature"]));
         // The torque-sensor output of the armature model is the link-side torque.
-        errors.vec("rnea_tau_link (sensor) vs no_armature", arm.rnea(&q, &qd, &qdd, true, None).1, &vector(&st["rnea_tau_no_armature"]));
+        errors.vec(
+            "rnea_tau_link (sensor) vs no_armature",
+            arm.rnea(&q, &qd, &qdd, true, None).1,
+            &vector(&st["rnea_tau_no_armature"]),
+        );
         errors.vec("aba_qdd", arm.aba(&q, &qd, &tau, None), &vector(&st["aba_qdd"]));
         errors.vec("aba_qdd (cholesky)", arm.forward_dynamics_cholesky(&q, &qd, &tau, None), &vector(&st["aba_qdd"]));
         errors.vec("aba_qdd_no_armature", bare.aba(&q, &qd, &tau, None), &vector(&st["aba_qdd_no_armature"]));

@@ -59,7 +59,8 @@ impl Dynamics {
     /// Prepares the scratch data for `model`.
     pub fn new(model: RobotModel) -> Dynamics {
         let n = model.dof();
-        let inertia = model.joints.iter().map(|j| RigidInertia::from_com(j.body.mass, &j.body.com, &j.body.inertia_com)).collect();
+        let inertia =
+            model.joints.iter().map(|j| RigidInertia::from_com(j.body.mass, &j.body.com, &j.body.inertia_com)).collect();
         let rotor_axis: Vec<Vec3> = (0..n).map(|i| model.rotor_axis_in_parent(i)).collect();
         let rotor_inertia = (0..n)
             .map(|i| {
@@ -296,6 +297,10 @@ impl Dynamics {
         for i in 0..n {
             self.qdd[i] = self.rhs[i];
         }
+        // Transmitted (sensor) torques for this acceleration: RNEA with the transforms of q.
+        let qdd = std::mem::take(&mut self.qdd);
+        self.rnea_with_transforms(qd, &qdd, true, f_ext);
+        self.qdd = qdd;
         &self.qdd
     }
 
@@ -358,9 +363,19 @@ impl Dynamics {
             let qdd = (self.uu[i] - self.u[i].dot(&a_prime)) * self.d_inv[i];
             self.qdd[i] = qdd;
             let axis = self.model.joints[i].axis;
-            self.a[i] = a_prime + Motion { ang: axis * qdd, lin: Vec3::zeros() };
+            let a = a_prime + Motion { ang: axis * qdd, lin: Vec3::zeros() };
+            self.a[i] = a;
+            // The force transmitted across joint i is IA_i a_i + pA_i (the full articulated
+            // quantities of the subtree): its axial part is the torque-sensor torque.
+            self.tau_link[i] = axis.dot(&(self.art[i].mul(&a) + self.bias[i]).ang);
         }
         &self.qdd
+    }
+
+    /// The link-side (torque-sensor) joint torques of the last [`Dynamics::forward_dynamics`]
+    /// call, N m: the torque each gearbox output transmits to its link.
+    pub fn transmitted_torques(&self) -> &[f64] {
+        &self.tau_link
     }
 
     /// World poses of every joint (= moving link) frame.
@@ -372,6 +387,11 @@ impl Dynamics {
             parent = parent.compose(&local);
             self.poses[i] = parent;
         }
+        &self.poses
+    }
+
+    /// The world poses of the last [`Dynamics::joint_poses`] (or Jacobian) call.
+    pub fn poses(&self) -> &[Pose] {
         &self.poses
     }
 
@@ -452,20 +472,25 @@ impl Dynamics {
             v.push(vel);
         }
         let mut c = DMatrix::zeros(n, n);
-        let add_body = |c: &mut DMatrix<f64>, inertia: Matrix6<f64>, vb: &Vector6<f64>, cols: &[(usize, Vector6<f64>, Vector6<f64>)]| {
-            // cols: (joint index, Jacobian column, its time derivative)
-            let b = 0.5 * (-cross_m(vb).transpose() * inertia - inertia * cross_m(vb) + bar(&(inertia * vb)));
-            for &(r, jr, _) in cols {
-                for &(k, jk, jdk) in cols {
-                    c[(r, k)] += jr.dot(&(inertia * jdk + b * jk));
+        let add_body =
+            |c: &mut DMatrix<f64>, inertia: Matrix6<f64>, vb: &Vector6<f64>, cols: &[(usize, Vector6<f64>, Vector6<f64>)]| {
+                // cols: (joint index, Jacobian column, its time derivative)
+                let b = 0.5 * (-cross_m(vb).transpose() * inertia - inertia * cross_m(vb) + bar(&(inertia * vb)));
+                for &(r, jr, _) in cols {
+                    for &(k, jk, jdk) in cols {
+                        c[(r, k)] += jr.dot(&(inertia * jdk + b * jk));
+                    }
                 }
-            }
-        };
+            };
         let mut cols = Vec::with_capacity(n + 1);
         for i in 0..n {
             let pose = self.poses[i];
             let body = self.model.joints[i].body;
-            let world = RigidInertia::from_com(body.mass, &pose.transform_point(&body.com), &(pose.rotation * body.inertia_com * pose.rotation.transpose()));
+            let world = RigidInertia::from_com(
+                body.mass,
+                &pose.transform_point(&body.com),
+                &(pose.rotation * body.inertia_com * pose.rotation.transpose()),
+            );
             cols.clear();
             for j in 0..=i {
                 cols.push((j, s[j], cross_m(&v[j]) * s[j]));
@@ -507,12 +532,7 @@ impl Dynamics {
     pub fn potential_energy(&mut self, q: &[f64]) -> f64 {
         self.joint_poses(q);
         let g = self.model.gravity;
-        self.model
-            .joints
-            .iter()
-            .zip(&self.poses)
-            .map(|(j, pose)| -j.body.mass * g.dot(&pose.transform_point(&j.body.com)))
-            .sum()
+        self.model.joints.iter().zip(&self.poses).map(|(j, pose)| -j.body.mass * g.dot(&pose.transform_point(&j.body.com))).sum()
     }
 }
 

@@ -12,7 +12,6 @@
 //!   link frame;
 //! - SI units throughout: m, kg, kg m^2, rad.
 
-
 pub mod urdf;
 
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, Vector3};
@@ -40,10 +39,8 @@ impl Default for Pose {
 
 impl Pose {
     /// The identity transform.
-    pub const IDENTITY: Pose = Pose {
-        rotation: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-        translation: Vector3::new(0.0, 0.0, 0.0),
-    };
+    pub const IDENTITY: Pose =
+        Pose { rotation: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), translation: Vector3::new(0.0, 0.0, 0.0) };
 
     /// The URDF `<origin xyz rpy>` convention: `R = Rz(yaw) Ry(pitch) Rx(roll)`.
     pub fn from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Pose {
@@ -52,10 +49,7 @@ impl Pose {
 
     /// `self * other`: the pose of `other`'s child in `self`'s parent frame.
     pub fn compose(&self, other: &Pose) -> Pose {
-        Pose {
-            rotation: self.rotation * other.rotation,
-            translation: self.rotation * other.translation + self.translation,
-        }
+        Pose { rotation: self.rotation * other.rotation, translation: self.rotation * other.translation + self.translation }
     }
 
     /// The inverse transform.
@@ -152,8 +146,11 @@ pub enum InertiaProblem {
 
 impl BodyInertia {
     /// A body with no mass (used while merging fixed links).
-    pub const ZERO: BodyInertia =
-        BodyInertia { mass: 0.0, com: Vector3::new(0.0, 0.0, 0.0), inertia_com: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) };
+    pub const ZERO: BodyInertia = BodyInertia {
+        mass: 0.0,
+        com: Vector3::new(0.0, 0.0, 0.0),
+        inertia_com: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
 
     /// Checks that the mass is positive and the inertia tensor is that of a real rigid body:
     /// symmetric positive definite with principal moments obeying the triangle inequality.
@@ -400,7 +397,8 @@ mod tests {
     fn triangle_inequality_violation_is_refused() {
         let b = BodyInertia { mass: 1.0, com: Vec3::zeros(), inertia_com: Mat3::from_diagonal(&Vec3::new(0.1, 0.1, 0.3)) };
         assert!(matches!(b.validate(), Err(InertiaProblem::TriangleInequality { .. })));
-        let flat_plate = BodyInertia { mass: 1.0, com: Vec3::zeros(), inertia_com: Mat3::from_diagonal(&Vec3::new(0.1, 0.2, 0.3)) };
+        let flat_plate =
+            BodyInertia { mass: 1.0, com: Vec3::zeros(), inertia_com: Mat3::from_diagonal(&Vec3::new(0.1, 0.2, 0.3)) };
         assert!(flat_plate.validate().is_ok());
     }
 

@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 
 use roxmltree::{Document, Node};
 
-use super::{BodyInertia, Frame, InertiaProblem, Joint, JointLimits, Mat3, Pose, Rotor, RotorModel, RobotModel, Vec3};
+use super::{BodyInertia, Frame, InertiaProblem, Joint, JointLimits, Mat3, Pose, RobotModel, Rotor, RotorModel, Vec3};
 
 /// Where in a file something is.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -217,7 +217,9 @@ impl<'a, 'input> Reader<'a, 'input> {
     }
 
     fn vec_attr<const N: usize>(&self, node: Node<'_, '_>, context: &str, attr: &str) -> Result<Option<[f64; N]>, UrdfError> {
-        let Some(text) = node.attribute(attr) else { return Ok(None) };
+        let Some(text) = node.attribute(attr) else {
+            return Ok(None);
+        };
         let tokens: Vec<&str> = text.split_whitespace().collect();
         if tokens.len() != N {
             return Err(self.bad_attr(node, context, attr, format!("`{text}` has {} components, expected {N}", tokens.len())));
@@ -227,7 +229,12 @@ impl<'a, 'input> Reader<'a, 'input> {
             *o = match t.parse::<f64>() {
                 Ok(v) if v.is_finite() => v,
                 _ => {
-                    return Err(self.bad_attr(node, context, attr, format!("component `{t}` of `{text}` is not a finite number")));
+                    return Err(self.bad_attr(
+                        node,
+                        context,
+                        attr,
+                        format!("component `{t}` of `{text}` is not a finite number"),
+                    ));
                 }
             };
         }
@@ -244,12 +251,16 @@ impl<'a, 'input> Reader<'a, 'input> {
     }
 
     fn origin(&self, parent: Node<'a, 'input>, context: &str) -> Result<Pose, UrdfError> {
-        let Some(o) = self.single_child(parent, context, "origin")? else { return Ok(Pose::IDENTITY) };
+        let Some(o) = self.single_child(parent, context, "origin")? else {
+            return Ok(Pose::IDENTITY);
+        };
         let xyz = self.vec_attr::<3>(o, context, "xyz")?.unwrap_or([0.0; 3]);
         let rpy = self.vec_attr::<3>(o, context, "rpy")?;
         let quat = self.vec_attr::<4>(o, context, "quat_xyzw")?;
         let rotation = match (rpy, quat) {
-            (Some(_), Some(_)) => return Err(self.bad_attr(o, context, "quat_xyzw", "both `rpy` and `quat_xyzw` given")),
+            (Some(_), Some(_)) => {
+                return Err(self.bad_attr(o, context, "quat_xyzw", "both `rpy` and `quat_xyzw` given"));
+            }
             (Some(rpy), None) => super::rpy_to_matrix(rpy),
             (None, Some(q)) => {
                 let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
@@ -265,7 +276,9 @@ impl<'a, 'input> Reader<'a, 'input> {
 
     fn inertial(&self, link: Node<'a, 'input>, name: &str) -> Result<Option<(BodyInertia, Node<'a, 'input>)>, UrdfError> {
         let context = format!("link '{name}' / inertial");
-        let Some(inertial) = self.single_child(link, &format!("link '{name}'"), "inertial")? else { return Ok(None) };
+        let Some(inertial) = self.single_child(link, &format!("link '{name}'"), "inertial")? else {
+            return Ok(None);
+        };
         let origin = self.origin(inertial, &context)?;
         let mass_node = self
             .single_child(inertial, &context, "mass")?
@@ -282,7 +295,8 @@ impl<'a, 'input> Reader<'a, 'input> {
         }
         let [ixx, ixy, ixz, iyy, iyz, izz] = v;
         let inertia = Mat3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
-        let body = BodyInertia { mass, com: origin.translation, inertia_com: origin.rotation * inertia * origin.rotation.transpose() };
+        let body =
+            BodyInertia { mass, com: origin.translation, inertia_com: origin.rotation * inertia * origin.rotation.transpose() };
         Ok(Some((body, inertial)))
     }
 
@@ -359,7 +373,9 @@ impl<'a, 'input> Reader<'a, 'input> {
         }
         let roots: Vec<&String> = link_order.iter().filter(|l| !parent_joint.contains_key(l.as_str())).collect();
         let root = match roots.as_slice() {
-            [] => return Err(self.structure(robot, "no root link: every link has a parent joint, so the joints form a loop")),
+            [] => {
+                return Err(self.structure(robot, "no root link: every link has a parent joint, so the joints form a loop"));
+            }
             [root] => root.as_str(),
             [first, second, ..] => {
                 return Err(self.structure(
@@ -377,9 +393,11 @@ impl<'a, 'input> Reader<'a, 'input> {
         let mut stack: Vec<(&str, bool)> = vec![(root, false)];
         while let Some((link, expanded)) = stack.pop() {
             if expanded {
-                let moving = children.get(link).into_iter().flatten().any(|&ji| {
-                    joints[ji].is_moving() || has_moving.get(joints[ji].child.as_str()).copied().unwrap_or(false)
-                });
+                let moving = children
+                    .get(link)
+                    .into_iter()
+                    .flatten()
+                    .any(|&ji| joints[ji].is_moving() || has_moving.get(joints[ji].child.as_str()).copied().unwrap_or(false));
                 has_moving.insert(link, moving);
                 continue;
             }
@@ -429,11 +447,8 @@ impl<'a, 'input> Reader<'a, 'input> {
             }
 
             let kids = children.get(link).map(Vec::as_slice).unwrap_or(&[]);
-            let moving: Vec<usize> = kids
-                .iter()
-                .copied()
-                .filter(|&ji| joints[ji].is_moving() || has_moving[joints[ji].child.as_str()])
-                .collect();
+            let moving: Vec<usize> =
+                kids.iter().copied().filter(|&ji| joints[ji].is_moving() || has_moving[joints[ji].child.as_str()]).collect();
             if moving.len() > 1 {
                 let names: Vec<&str> = moving.iter().map(|&ji| joints[ji].name.as_str()).collect();
                 return Err(self.structure(
@@ -499,10 +514,14 @@ impl<'a, 'input> Reader<'a, 'input> {
                     node,
                     &context,
                     "type",
-                    format!("`{type_text}` joints are not supported: joint modules are revolute (use revolute, continuous or fixed)"),
+                    format!(
+                        "`{type_text}` joints are not supported: joint modules are revolute (use revolute, continuous or fixed)"
+                    ),
                 ));
             }
-            other => return Err(self.bad_attr(node, &context, "type", format!("unknown joint type `{other}`"))),
+            other => {
+                return Err(self.bad_attr(node, &context, "type", format!("unknown joint type `{other}`")));
+            }
         };
         let link_of = |tag: &str| -> Result<String, UrdfError> {
             let el = self
@@ -530,7 +549,11 @@ impl<'a, 'input> Reader<'a, 'input> {
         }
         if kind != JointKind::Fixed && self.single_child(node, &context, "mimic")?.is_some() {
             let m = self.single_child(node, &context, "mimic")?.unwrap_or(node);
-            return Err(self.bad_element(m, &context, "mimic joints are not supported: every moving joint must be an independent module"));
+            return Err(self.bad_element(
+                m,
+                &context,
+                "mimic joints are not supported: every moving joint must be an independent module",
+            ));
         }
         let mut limits = JointLimits::default();
         if let Some(l) = self.single_child(node, &context, "limit")? {
@@ -542,7 +565,12 @@ impl<'a, 'input> Reader<'a, 'input> {
                     limits.upper_rad = v;
                 }
                 if limits.lower_rad > limits.upper_rad {
-                    return Err(self.bad_attr(l, &context, "upper", format!("upper {} < lower {}", limits.upper_rad, limits.lower_rad)));
+                    return Err(self.bad_attr(
+                        l,
+                        &context,
+                        "upper",
+                        format!("upper {} < lower {}", limits.upper_rad, limits.lower_rad),
+                    ));
                 }
             }
             for (attr, slot) in [("effort", &mut limits.effort_nm), ("velocity", &mut limits.velocity_rad_s)] {
@@ -614,13 +642,19 @@ mod tests {
 
     #[test]
     fn a_malformed_number_is_an_error_not_a_zero() {
-        let e = expect_err(&TWO_LINK.replace(r#"<mass value="1"/><inertia ixx="0.01""#, r#"<mass value="1.0kg"/><inertia ixx="0.01""#), &["mass", "value", "1.0kg", "link 'l1'"]);
+        let e = expect_err(
+            &TWO_LINK.replace(r#"<mass value="1"/><inertia ixx="0.01""#, r#"<mass value="1.0kg"/><inertia ixx="0.01""#),
+            &["mass", "value", "1.0kg", "link 'l1'"],
+        );
         assert!(e.location().unwrap().line >= 8);
     }
 
     #[test]
     fn a_vector_with_a_trailing_garbage_token_is_an_error() {
-        expect_err(&TWO_LINK.replace(r#"<origin xyz="0.2 0 0"/>"#, r#"<origin xyz="0.2 0 0 x"/>"#), &["origin", "xyz", "4 components"]);
+        expect_err(
+            &TWO_LINK.replace(r#"<origin xyz="0.2 0 0"/>"#, r#"<origin xyz="0.2 0 0 x"/>"#),
+            &["origin", "xyz", "4 components"],
+        );
         expect_err(&TWO_LINK.replace(r#"<origin xyz="0.2 0 0"/>"#, r#"<origin xyz="0.2 zero 0"/>"#), &["xyz", "zero"]);
         expect_err(&TWO_LINK.replace(r#"<origin xyz="0.2 0 0"/>"#, r#"<origin xyz="0.2 nan 0"/>"#), &["xyz", "nan"]);
     }
@@ -636,7 +670,12 @@ mod tests {
 
     #[test]
     fn non_physical_inertias_are_refused() {
-        expect_err(&TWO_LINK.replace(r#"<mass value="3"/>"#, r#"<mass value="3"/>"#).replace(r#"<origin xyz="0.1 0 0"/><mass value="1"/>"#, r#"<origin xyz="0.1 0 0"/><mass value="-1"/>"#), &["mass", "value", "not positive"]);
+        expect_err(
+            &TWO_LINK
+                .replace(r#"<mass value="3"/>"#, r#"<mass value="3"/>"#)
+                .replace(r#"<origin xyz="0.1 0 0"/><mass value="1"/>"#, r#"<origin xyz="0.1 0 0"/><mass value="-1"/>"#),
+            &["mass", "value", "not positive"],
+        );
         let bad = TWO_LINK.replace(
             r#"<origin xyz="0.1 0 0"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01""#,
             r#"<origin xyz="0.1 0 0"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.05""#,

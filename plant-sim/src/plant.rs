@@ -1,0 +1,573 @@
+//! The simulated manipulator: the truth that joint agents only see through their sensors.
+//!
+//! Per control period `T` the plant holds the motor torque commands (zero-order hold) and
+//! integrates, with `substeps` RK4 steps of `h = T / substeps`,
+//!
+//! `M(q) qdd + C(q, qd) qd + G(q) = gamma (sat(tau) - f(q, qd, t)) + (1 - kappa) J^T F + kappa J^T F`
+//!
+//! where `tau` is the motor-side command (N m, the paper's eq. 1), `f` the true motor-side
+//! friction ([`crate::physics::friction`]), and `F` contact forces ([`crate::physics::contact`]);
+//! the measured part `kappa F` acts on the links, the rest on the motor side. The torque-sensor
+//! filters are integrated as extra states of the same RK4. At each tick the plant samples
+//! every joint's encoder and torque sensor ([`crate::physics::sensors`]).
+//!
+//! [`Plant::step`] does not allocate.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::dynamics::{Dynamics, Force};
+use crate::model::{RobotModel, Vec3};
+use crate::physics::contact::{CollisionPulse, ContactLaw, DirectionFrame, Obstacle};
+use crate::physics::friction::FrictionParams;
+use crate::physics::integrator::Rk4;
+use crate::physics::sensors::{EncoderParams, TorqueSensor, TorqueSensorParams};
+
+/// The physics of one joint module beyond its rigid body.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct JointPhysics {
+    /// True friction (motor side).
+    pub friction: FrictionParams,
+    /// Joint torque sensor.
+    pub torque_sensor: TorqueSensorParams,
+    /// Position encoder.
+    pub encoder: EncoderParams,
+    /// Motor torque limit |tau| <= limit, N m (motor side).
+    pub motor_torque_limit_nm: f64,
+}
+
+/// Everything the plant needs: the assembled model and the physics of every module.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlantSpec {
+    /// The robot.
+    pub model: RobotModel,
+    /// Per joint, in chain order.
+    pub joints: Vec<JointPhysics>,
+    /// Prescribed collision pulses.
+    pub collisions: Vec<CollisionPulse>,
+    /// Obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Control period T, s.
+    pub control_period_s: f64,
+    /// RK4 steps per control period.
+    pub substeps: u32,
+    /// Initial joint positions, rad.
+    pub initial_q_rad: Vec<f64>,
+    /// Initial joint velocities, rad/s.
+    pub initial_qd_rad_s: Vec<f64>,
+    /// Seed of every random stream (sensor noise).
+    pub seed: u64,
+}
+
+/// Why a [`PlantSpec`] cannot be simulated. `key` is the path of the offending setting.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{key}: {message}")]
+pub struct PlantError {
+    /// Key path, e.g. `joint[1].friction.coulomb_nm` or `collision[0].link`.
+    pub key: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+fn err(key: impl Into<String>, message: impl Into<String>) -> PlantError {
+    PlantError { key: key.into(), message: message.into() }
+}
+
+/// What joint i's module reports at a tick: all its agent may know.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SensorReading {
+    /// Encoder position, rad (quantised).
+    pub encoder_position_rad: f64,
+    /// Joint velocity, rad/s, or NaN if the module does not provide it.
+    pub velocity_rad_s: f64,
+    /// Torque-sensor reading, N m (link side).
+    pub torque_sensor_nm: f64,
+}
+
+/// The true state of joint i at a tick (for the run log, never sent to agents).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct JointTruth {
+    /// Position, rad.
+    pub q_rad: f64,
+    /// Velocity, rad/s.
+    pub qd_rad_s: f64,
+    /// Acceleration just before the tick (with the previous command), rad/s^2.
+    pub qdd_rad_s2: f64,
+    /// True transmitted torque (what an ideal sensor reads), N m link side.
+    pub torque_transmitted_nm: f64,
+    /// Motor torque applied during the previous period (after saturation), N m.
+    pub motor_torque_applied_nm: f64,
+    /// Whether that command was saturated.
+    pub saturated: bool,
+    /// True friction torque, N m motor side.
+    pub friction_nm: f64,
+    /// Joint torque of all contact forces `J^T F`, N m link side.
+    pub contact_torque_nm: f64,
+}
+
+#[derive(Clone, Debug)]
+struct ResolvedPulse {
+    pulse: CollisionPulse,
+    joint: usize,
+    point: Vec3,
+    direction: Vec3,
+}
+
+#[derive(Clone, Debug)]
+struct ResolvedObstacle {
+    obstacle: Obstacle,
+    law: ContactLaw,
+    probes: Vec<(usize, Vec3)>,
+}
+
+/// Everything that evaluates the state derivative (separate from the integrator state so that
+/// the RK4 closure can borrow it).
+#[derive(Clone, Debug)]
+struct Physics {
+    dynamics: Dynamics,
+    friction: Vec<FrictionParams>,
+    gear: Vec<f64>,
+    filter_rate: Vec<f64>,
+    pulses: Vec<ResolvedPulse>,
+    obstacles: Vec<ResolvedObstacle>,
+    f_ext: Vec<Force>,
+    generalized: Vec<f64>,
+    contact_motor: Vec<f64>,
+    contact_total: Vec<f64>,
+    friction_now: Vec<f64>,
+    has_contact_now: bool,
+}
+
+impl Physics {
+    /// Contact forces at `(t, q, qd)` into `f_ext` (measured part, link frames), and the
+    /// unmeasured generalized torques into `contact_motor`. Returns whether any force acts.
+    fn contact(&mut self, t: f64, q: &[f64], qd: &[f64]) -> bool {
+        let n = q.len();
+        let active_pulse = self.pulses.iter().any(|p| p.pulse.magnitude_n(t) != 0.0);
+        if !active_pulse && self.obstacles.is_empty() {
+            return false;
+        }
+        for i in 0..n {
+            self.f_ext[i] = Force::ZERO;
+            self.contact_motor[i] = 0.0;
+            self.contact_total[i] = 0.0;
+        }
+        self.dynamics.joint_poses(q);
+        let mut any = false;
+        let model = self.dynamics.model();
+        let poses = self.dynamics.poses();
+        for rp in &self.pulses {
+            let mag = rp.pulse.magnitude_n(t);
+            if mag == 0.0 {
+                continue;
+            }
+            let pose = &poses[rp.joint];
+            let f_world = match rp.pulse.direction_frame {
+                DirectionFrame::Link => pose.rotation * rp.direction * mag,
+                DirectionFrame::World => rp.direction * mag,
+            };
+            any = true;
+            apply_force(
+                model,
+                poses,
+                rp.joint,
+                &rp.point,
+                f_world,
+                rp.pulse.measured_fraction,
+                &mut self.f_ext,
+                &mut self.contact_motor,
+                &mut self.contact_total,
+            );
+        }
+        for ob in &self.obstacles {
+            for &(k, ref p_link) in &ob.probes {
+                let pose = &poses[k];
+                let p_world = pose.transform_point(p_link);
+                let (depth, normal) = ob.obstacle.penetration(&p_world);
+                if depth <= 0.0 {
+                    continue;
+                }
+                let mut v = Vec3::zeros();
+                for j in 0..=k {
+                    let axis = poses[j].rotation * model.joints[j].axis;
+                    v += axis.cross(&(p_world - poses[j].translation)) * qd[j];
+                }
+                let mag = ob.law.force_n(depth, -normal.dot(&v));
+                if mag == 0.0 {
+                    continue;
+                }
+                any = true;
+                apply_force(
+                    model,
+                    poses,
+                    k,
+                    p_link,
+                    normal * mag,
+                    ob.law.measured_fraction,
+                    &mut self.f_ext,
+                    &mut self.contact_motor,
+                    &mut self.contact_total,
+                );
+            }
+        }
+        any
+    }
+
+    /// `qdd` and the sensor-filter derivatives at `(t, q, qd, z)` under motor commands `cmd`.
+    fn derivatives(&mut self, t: f64, q: &[f64], qd: &[f64], z: &[f64], cmd: &[f64], qdd: &mut [f64], zdot: &mut [f64]) {
+        let n = q.len();
+        let contact = self.contact(t, q, qd);
+        self.has_contact_now = contact;
+        for i in 0..n {
+            let f = self.friction[i].torque_nm(q[i], qd[i], t);
+            self.friction_now[i] = f;
+            self.generalized[i] = self.gear[i] * (cmd[i] - f) + if contact { self.contact_motor[i] } else { 0.0 };
+        }
+        let ext = if contact { Some(self.f_ext.as_slice()) } else { None };
+        let acc = self.dynamics.forward_dynamics(q, qd, &self.generalized, ext);
+        qdd.copy_from_slice(acc);
+        let link = self.dynamics.transmitted_torques();
+        for i in 0..n {
+            zdot[i] = self.filter_rate[i] * (link[i] - z[i]);
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn apply_force(
+    model: &RobotModel,
+    poses: &[crate::model::Pose],
+    k: usize,
+    p_link: &Vec3,
+    f_world: Vec3,
+    kappa: f64,
+    f_ext: &mut [Force],
+    motor: &mut [f64],
+    total: &mut [f64],
+) {
+    let pose = &poses[k];
+    let p_world = pose.transform_point(p_link);
+    f_ext[k] += Force::at_point(pose.rotation.tr_mul(&(f_world * kappa)), *p_link);
+    for j in 0..=k {
+        let axis = poses[j].rotation * model.joints[j].axis;
+        let t = axis.dot(&(p_world - poses[j].translation).cross(&f_world));
+        motor[j] += (1.0 - kappa) * t;
+        total[j] += t;
+    }
+}
+
+/// The simulated plant. See the module documentation.
+#[derive(Clone, Debug)]
+pub struct Plant {
+    physics: Physics,
+    rk4: Rk4,
+    encoders: Vec<EncoderParams>,
+    sensors: Vec<TorqueSensor>,
+    limits: Vec<f64>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    filtered: Vec<f64>,
+    cmd: Vec<f64>,
+    qdd_scratch: Vec<f64>,
+    zdot_scratch: Vec<f64>,
+    period: f64,
+    substeps: u32,
+    tick: u64,
+    readings: Vec<SensorReading>,
+    truth: Vec<JointTruth>,
+    saturations: Vec<u64>,
+    rejected: Vec<u64>,
+}
+
+fn stream_rng(seed: u64, joint: usize, purpose: u64) -> ChaCha8Rng {
+    // SplitMix64 of (seed, joint, purpose): independent, stable streams per joint sensor.
+    let mut x = seed ^ (joint as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ purpose.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ChaCha8Rng::seed_from_u64(x ^ (x >> 31))
+}
+
+impl Plant {
+    /// Builds the plant, checking every setting. Errors name the offending key.
+    pub fn new(spec: &PlantSpec) -> Result<Plant, PlantError> {
+        let model = &spec.model;
+        let n = model.dof();
+        if spec.joints.len() != n {
+            return Err(err("joint", format!("{} joint modules configured for a {n}-DOF robot", spec.joints.len())));
+        }
+        if !(spec.control_period_s.is_finite() && spec.control_period_s > 0.0) {
+            return Err(err("run.control_rate_hz", format!("control period {} s is not positive", spec.control_period_s)));
+        }
+        if spec.substeps == 0 {
+            return Err(err("plant.substeps", "must be at least 1"));
+        }
+        for (key, v) in [("plant.initial_q_rad", &spec.initial_q_rad), ("plant.initial_qd_rad_s", &spec.initial_qd_rad_s)] {
+            if v.len() != n {
+                return Err(err(key, format!("has {} entries for a {n}-DOF robot", v.len())));
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(err(key, "entries must be finite"));
+            }
+        }
+        for (i, j) in spec.joints.iter().enumerate() {
+            j.friction.validate().map_err(|(k, m)| err(format!("joint[{i}].friction.{k}"), m))?;
+            j.torque_sensor.validate().map_err(|(k, m)| err(format!("joint[{i}].torque_sensor.{k}"), m))?;
+            if !(j.motor_torque_limit_nm.is_finite() && j.motor_torque_limit_nm > 0.0) {
+                return Err(err(
+                    format!("joint[{i}].motor_torque_limit_nm"),
+                    format!("must be > 0, got {}", j.motor_torque_limit_nm),
+                ));
+            }
+            let r = &model.joints[i].rotor;
+            if !(r.gear_ratio.is_finite() && r.gear_ratio > 0.0) {
+                return Err(err(format!("joint[{i}].gear_ratio"), format!("must be > 0, got {}", r.gear_ratio)));
+            }
+        }
+        let find = |name: &str, key: String| {
+            model.joint_index(name).ok_or_else(|| err(key, format!("no joint named '{name}' (joints: {})", joint_names(model))))
+        };
+        let mut pulses = Vec::new();
+        for (c, p) in spec.collisions.iter().enumerate() {
+            p.validate().map_err(|(k, m)| err(format!("collision[{c}].{k}"), m))?;
+            let joint = find(&p.link, format!("collision[{c}].link"))?;
+            pulses.push(ResolvedPulse {
+                pulse: p.clone(),
+                joint,
+                point: Vec3::from(p.point_m),
+                direction: Vec3::from(p.direction).normalize(),
+            });
+        }
+        let mut obstacles = Vec::new();
+        for (o, ob) in spec.obstacles.iter().enumerate() {
+            ob.validate().map_err(|(k, m)| err(format!("obstacle[{o}].{k}"), m))?;
+            let probes = if ob.probes().is_empty() {
+                let mut v: Vec<(usize, Vec3)> = (0..n).map(|k| (k, Vec3::zeros())).collect();
+                v.extend(model.frames.iter().filter_map(|f| f.joint.map(|k| (k, f.placement.translation))));
+                v
+            } else {
+                ob.probes()
+                    .iter()
+                    .enumerate()
+                    .map(|(pi, p)| Ok((find(&p.link, format!("obstacle[{o}].probes[{pi}].link"))?, Vec3::from(p.point_m))))
+                    .collect::<Result<_, PlantError>>()?
+            };
+            obstacles.push(ResolvedObstacle { obstacle: ob.clone(), law: ob.law(), probes });
+        }
+
+        let mut dynamics = Dynamics::new(model.clone());
+        // Stability of the regularised friction at the RK4 step (see physics::friction).
+        let h = spec.control_period_s / spec.substeps as f64;
+        let m0 = dynamics.mass_matrix(&spec.initial_q_rad).clone();
+        let min_inertia = nalgebra::SymmetricEigen::new(m0).eigenvalues.min();
+        for (i, j) in spec.joints.iter().enumerate() {
+            let rate = j.friction.stiffness_rate(model.joints[i].rotor.gear_ratio, min_inertia);
+            if rate * h > 2.0 {
+                return Err(err(
+                    format!("joint[{i}].friction.regularization_velocity_rad_s"),
+                    format!(
+                        "friction regularisation too stiff for the integrator: rate {rate:.0} 1/s x step {h:.2e} s = {:.2} > 2; \
+                         increase plant.substeps to at least {} or the regularisation velocity",
+                        rate * h,
+                        (rate * spec.control_period_s / 2.0).ceil()
+                    ),
+                ));
+            }
+        }
+        // Gravity load at the start must be within the motor limits.
+        let (_, static_link) = dynamics.rnea(&spec.initial_q_rad, &vec![0.0; n], &vec![0.0; n], true, None);
+        let static_link = static_link.to_vec();
+        for (i, j) in spec.joints.iter().enumerate() {
+            let needed = static_link[i].abs() / model.joints[i].rotor.gear_ratio;
+            if needed > j.motor_torque_limit_nm {
+                return Err(err(
+                    format!("joint[{i}].motor_torque_limit_nm"),
+                    format!(
+                        "{} N m is below the gravity load at the initial pose ({needed:.4} N m at the motor, {:.3} N m at the link)",
+                        j.motor_torque_limit_nm, static_link[i]
+                    ),
+                ));
+            }
+        }
+        let (_, start_link) = dynamics.rnea(&spec.initial_q_rad, &spec.initial_qd_rad_s, &vec![0.0; n], true, None);
+        let start_link = start_link.to_vec();
+
+        let physics = Physics {
+            friction: spec.joints.iter().map(|j| j.friction).collect(),
+            gear: model.joints.iter().map(|j| j.rotor.gear_ratio).collect(),
+            filter_rate: spec.joints.iter().map(|j| j.torque_sensor.filter_rate().unwrap_or(0.0)).collect(),
+            pulses,
+            obstacles,
+            f_ext: vec![Force::ZERO; n],
+            generalized: vec![0.0; n],
+            contact_motor: vec![0.0; n],
+            contact_total: vec![0.0; n],
+            friction_now: vec![0.0; n],
+            has_contact_now: false,
+            dynamics,
+        };
+        let sensors = spec
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| TorqueSensor::new(j.torque_sensor, start_link[i], stream_rng(spec.seed, i, 1)))
+            .collect();
+        let mut plant = Plant {
+            physics,
+            rk4: Rk4::with_aux(n, n),
+            encoders: spec.joints.iter().map(|j| j.encoder).collect(),
+            sensors,
+            limits: spec.joints.iter().map(|j| j.motor_torque_limit_nm).collect(),
+            q: spec.initial_q_rad.clone(),
+            qd: spec.initial_qd_rad_s.clone(),
+            filtered: start_link.clone(),
+            cmd: vec![0.0; n],
+            qdd_scratch: vec![0.0; n],
+            zdot_scratch: vec![0.0; n],
+            period: spec.control_period_s,
+            substeps: spec.substeps,
+            tick: 0,
+            readings: vec![SensorReading::default(); n],
+            truth: vec![JointTruth::default(); n],
+            saturations: vec![0; n],
+            rejected: vec![0; n],
+        };
+        for i in 0..n {
+            plant.truth[i].torque_transmitted_nm = start_link[i];
+        }
+        plant.sample();
+        Ok(plant)
+    }
+
+    /// Degrees of freedom.
+    pub fn dof(&self) -> usize {
+        self.q.len()
+    }
+
+    /// The current tick (0 at start; +1 per [`Plant::step`]).
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulated time of the current tick, s.
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 * self.period
+    }
+
+    /// Control period, s.
+    pub fn period_s(&self) -> f64 {
+        self.period
+    }
+
+    /// Joint i's sensor readings at the current tick.
+    pub fn readings(&self) -> &[SensorReading] {
+        &self.readings
+    }
+
+    /// True joint states at the current tick.
+    pub fn truth(&self) -> &[JointTruth] {
+        &self.truth
+    }
+
+    /// True positions, rad.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// True velocities, rad/s.
+    pub fn qd(&self) -> &[f64] {
+        &self.qd
+    }
+
+    /// Number of saturated commands per joint so far.
+    pub fn saturation_counts(&self) -> &[u64] {
+        &self.saturations
+    }
+
+    /// Number of non-finite commands replaced by zero per joint so far.
+    pub fn rejected_counts(&self) -> &[u64] {
+        &self.rejected
+    }
+
+    /// Motor torque limits, N m.
+    pub fn motor_torque_limits(&self) -> &[f64] {
+        &self.limits
+    }
+
+    /// The model's dynamics (for energies and kinematics of the current state).
+    pub fn dynamics_mut(&mut self) -> &mut Dynamics {
+        &mut self.physics.dynamics
+    }
+
+    /// Mechanical energy (kinetic with rotors + gravity potential) of the current state, J.
+    pub fn mechanical_energy(&mut self) -> f64 {
+        let (q, qd) = (&self.q, &self.qd);
+        self.physics.dynamics.kinetic_energy(q, qd) + self.physics.dynamics.potential_energy(q)
+    }
+
+    /// Applies the motor torque commands (N m, motor side) for one control period and samples
+    /// the sensors at the next tick. Non-finite commands are replaced by zero (and counted);
+    /// commands beyond the limit are saturated (and counted).
+    pub fn step(&mut self, motor_torque_nm: &[f64]) {
+        let n = self.dof();
+        assert_eq!(motor_torque_nm.len(), n, "one command per joint");
+        for i in 0..n {
+            let mut c = motor_torque_nm[i];
+            if !c.is_finite() {
+                self.rejected[i] += 1;
+                c = 0.0;
+            }
+            let lim = self.limits[i];
+            let saturated = c.abs() > lim;
+            if saturated {
+                self.saturations[i] += 1;
+                c = c.clamp(-lim, lim);
+            }
+            self.cmd[i] = c;
+            self.truth[i].motor_torque_applied_nm = c;
+            self.truth[i].saturated = saturated;
+        }
+        let h = self.period / self.substeps as f64;
+        let t0 = self.time_s();
+        for s in 0..self.substeps {
+            let t = t0 + s as f64 * h;
+            let (physics, cmd) = (&mut self.physics, &self.cmd);
+            self.rk4.step_with_aux(t, &mut self.q, &mut self.qd, &mut self.filtered, h, |t, q, qd, z, qdd, zdot| {
+                physics.derivatives(t, q, qd, z, cmd, qdd, zdot);
+            });
+        }
+        self.tick += 1;
+        // Truth at the new tick (left limit: still under the held command).
+        let t1 = self.time_s();
+        let (physics, cmd) = (&mut self.physics, &self.cmd);
+        physics.derivatives(t1, &self.q, &self.qd, &self.filtered, cmd, &mut self.qdd_scratch, &mut self.zdot_scratch);
+        let link = self.physics.dynamics.transmitted_torques();
+        for i in 0..n {
+            let tr = &mut self.truth[i];
+            tr.q_rad = self.q[i];
+            tr.qd_rad_s = self.qd[i];
+            tr.qdd_rad_s2 = self.qdd_scratch[i];
+            tr.torque_transmitted_nm = link[i];
+            tr.friction_nm = self.physics.friction_now[i];
+            tr.contact_torque_nm = if self.physics.has_contact_now { self.physics.contact_total[i] } else { 0.0 };
+        }
+        self.sample();
+    }
+
+    fn sample(&mut self) {
+        for i in 0..self.dof() {
+            let filtered = if self.physics.filter_rate[i] > 0.0 { self.filtered[i] } else { self.truth[i].torque_transmitted_nm };
+            self.readings[i] = SensorReading {
+                encoder_position_rad: self.encoders[i].position_rad(self.q[i]),
+                velocity_rad_s: self.encoders[i].velocity_rad_s(self.qd[i]),
+                torque_sensor_nm: self.sensors[i].sample(filtered),
+            };
+        }
+    }
+}
+
+fn joint_names(model: &RobotModel) -> String {
+    model.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
+}
