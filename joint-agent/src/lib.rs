@@ -1,0 +1,19 @@
+//! `joint-agent`: the controller of one joint module of a modular robot manipulator.
+//!
+//! The library holds the paper's decentralized robust zero-sum neuro-optimal controller
+//! ([`controller::JointController`]) and its baselines, the parameter profiles
+//! ([`params`]), the joint's own reference trajectory ([`reference`]) and the encoder velocity
+//! estimator ([`estimator`]). Everything here is local to one joint: no type in this crate can
+//! carry another joint's state.
+//!
+//! `docs/controller.md` maps each equation of the paper to the function that implements it
+//! and the test that checks it.
+
+pub mod controller;
+pub mod estimator;
+pub mod params;
+pub mod reference;
+
+pub use controller::{ControlOutput, ControllerState, JointController, LocalInput};
+pub use params::{ControllerConfig, ControllerParams, Profile, Variant};
+pub use reference::{Reference, ReferenceSample};
