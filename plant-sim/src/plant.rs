@@ -358,23 +358,31 @@ impl Plant {
         }
 
         let mut dynamics = Dynamics::new(model.clone());
-        // Stability of the regularised friction at the RK4 step (see physics::friction).
+        // Stability of the regularised friction at the RK4 step (see physics::friction): the
+        // in-layer linearisation is qdd = -M^-1 D qd with D = diag(gamma_i f_i'(0)); its rate is
+        // lambda_max(D^1/2 M^-1 D^1/2), evaluated at the initial pose.
         let h = spec.control_period_s / spec.substeps as f64;
         let m0 = dynamics.mass_matrix(&spec.initial_q_rad).clone();
-        let min_inertia = nalgebra::SymmetricEigen::new(m0).eigenvalues.min();
-        for (i, j) in spec.joints.iter().enumerate() {
-            let rate = j.friction.stiffness_rate(model.joints[i].rotor.gear_ratio, min_inertia);
-            if rate * h > 2.0 {
-                return Err(err(
-                    format!("joint[{i}].friction.regularization_velocity_rad_s"),
-                    format!(
-                        "friction regularisation too stiff for the integrator: rate {rate:.0} 1/s x step {h:.2e} s = {:.2} > 2; \
-                         increase plant.substeps to at least {} or the regularisation velocity",
-                        rate * h,
-                        (rate * spec.control_period_s / 2.0).ceil()
-                    ),
-                ));
-            }
+        let m_inv = m0
+            .clone()
+            .cholesky()
+            .map(|c| c.inverse())
+            .ok_or_else(|| err("robot", "mass matrix is not positive definite at the initial pose"))?;
+        let d_sqrt: Vec<f64> =
+            (0..n).map(|i| (spec.joints[i].friction.stiffness_rate(model.joints[i].rotor.gear_ratio, 1.0)).sqrt()).collect();
+        let scaled = nalgebra::DMatrix::from_fn(n, n, |r, c| d_sqrt[r] * m_inv[(r, c)] * d_sqrt[c]);
+        let rate = nalgebra::SymmetricEigen::new(scaled.clone()).eigenvalues.max();
+        if rate * h > 2.0 {
+            let worst = (0..n).max_by(|&a, &b| scaled[(a, a)].total_cmp(&scaled[(b, b)])).unwrap_or(0);
+            return Err(err(
+                format!("joint[{worst}].friction.regularization_velocity_rad_s"),
+                format!(
+                    "friction regularisation too stiff for the integrator: rate {rate:.0} 1/s x step {h:.2e} s = {:.2} > 2 \
+                     (joint {worst} dominates); increase plant.substeps to at least {} or the regularisation velocity",
+                    rate * h,
+                    (rate * spec.control_period_s / 2.0).ceil()
+                ),
+            ));
         }
         // Gravity load at the start must be within the motor limits.
         let (_, static_link) = dynamics.rnea(&spec.initial_q_rad, &vec![0.0; n], &vec![0.0; n], true, None);

@@ -79,7 +79,7 @@ impl Errors {
         self.record(field, (ours - reference.as_f64().unwrap()).abs());
     }
     fn check(&self, robot: &str) {
-        let bad: Vec<_> = self.0.iter().filter(|(_, e)| !(*e <= TOL)).collect();
+        let bad: Vec<_> = self.0.iter().filter(|(_, e)| e.is_nan() || *e > TOL).collect();
         for (f, e) in &self.0 {
             eprintln!("{robot:>18} {f:<36} max abs error {e:.2e}");
         }

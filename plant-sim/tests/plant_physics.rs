@@ -271,7 +271,8 @@ fn too_stiff_friction_regularisation_is_refused_with_the_fix() {
     );
     s.substeps = 1;
     let e = Plant::new(&s).unwrap_err();
-    assert_eq!(e.key, "joint[0].friction.regularization_velocity_rad_s");
+    // The distal joint (less inertia behind the same friction) has the fastest in-layer rate.
+    assert_eq!(e.key, "joint[1].friction.regularization_velocity_rad_s");
     assert!(e.message.contains("increase plant.substeps"), "{e}");
 }
 

@@ -12,6 +12,7 @@
 //!   link frame;
 //! - SI units throughout: m, kg, kg m^2, rad.
 
+pub mod assembly;
 pub mod urdf;
 
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, Vector3};
@@ -226,7 +227,7 @@ impl Rotor {
 }
 
 /// How the rotors enter the rigid-body dynamics.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RotorModel {
     /// Rotors ignored: the bare link dynamics.

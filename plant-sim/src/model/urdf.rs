@@ -671,9 +671,7 @@ mod tests {
     #[test]
     fn non_physical_inertias_are_refused() {
         expect_err(
-            &TWO_LINK
-                .replace(r#"<mass value="3"/>"#, r#"<mass value="3"/>"#)
-                .replace(r#"<origin xyz="0.1 0 0"/><mass value="1"/>"#, r#"<origin xyz="0.1 0 0"/><mass value="-1"/>"#),
+            &TWO_LINK.replace(r#"<origin xyz="0.1 0 0"/><mass value="1"/>"#, r#"<origin xyz="0.1 0 0"/><mass value="-1"/>"#),
             &["mass", "value", "not positive"],
         );
         let bad = TWO_LINK.replace(

@@ -78,7 +78,7 @@ impl TorqueSensorParams {
 
     /// Filter rate `2 pi f_c` (1/s), or `None` without a filter.
     pub fn filter_rate(&self) -> Option<f64> {
-        (self.cutoff_hz > 0.0).then(|| std::f64::consts::TAU * self.cutoff_hz)
+        (self.cutoff_hz > 0.0).then_some(std::f64::consts::TAU * self.cutoff_hz)
     }
 }
 

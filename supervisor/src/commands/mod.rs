@@ -1,0 +1,4 @@
+//! The `mrm` subcommands.
+
+pub mod dynamics;
+pub mod validate;

@@ -1,0 +1,104 @@
+//! `mrm validate`: the assembled robot and every joint's controller, as the run will see them.
+
+use std::fmt::Write;
+
+use plant_sim::model::RotorModel;
+
+use crate::config::Loaded;
+
+/// A human-readable description of a validated configuration.
+pub fn describe(loaded: &Loaded) -> String {
+    let mut out = String::new();
+    let c = &loaded.config;
+    let m = loaded.model();
+    let _ = writeln!(
+        out,
+        "{}: {} ({}-DOF, {})",
+        loaded.path.display(),
+        c.name,
+        m.dof(),
+        if c.robot.urdf.is_some() { "URDF" } else { "module assembly" }
+    );
+    if !c.description.is_empty() {
+        let _ = writeln!(out, "  {}", c.description.trim());
+    }
+    let _ = writeln!(
+        out,
+        "run: {} s at {} Hz ({} ticks), mode {:?}, seed {}; plant: RK4 x{} substeps, rotor model {}, gravity {:?} m/s^2",
+        c.run.duration_s,
+        c.run.control_rate_hz,
+        (c.run.duration_s * c.run.control_rate_hz).round(),
+        c.run.mode,
+        c.run.seed,
+        c.plant.substeps,
+        match m.rotor_model {
+            RotorModel::None => "none",
+            RotorModel::Armature => "armature (I_m gamma^2 on the diagonal)",
+            RotorModel::Exact => "exact (rotor on the previous link, eq. 4 couplings)",
+        },
+        c.plant.gravity_m_s2
+    );
+    let _ = writeln!(out, "\njoints (base to tip):");
+    let mut dynamics = plant_sim::dynamics::Dynamics::new(m.clone());
+    let poses = dynamics.joint_poses(&loaded.plant.initial_q_rad).to_vec();
+    for (i, j) in m.joints.iter().enumerate() {
+        let world_axis = poses[i].rotation * j.axis;
+        let jc = &c.joints[i];
+        let _ = writeln!(
+            out,
+            "  [{i}] {} — module `{}`{}",
+            j.name,
+            jc.module,
+            jc.link.as_ref().map(|l| format!(", link `{l}`")).unwrap_or_default()
+        );
+        let _ = writeln!(
+            out,
+            "      origin {:.4?} m, axis (world at q0) {:.4?}; mass {:.4} kg, COM {:.4?} m",
+            [poses[i].translation.x, poses[i].translation.y, poses[i].translation.z],
+            [world_axis.x, world_axis.y, world_axis.z],
+            j.body.mass,
+            [j.body.com.x, j.body.com.y, j.body.com.z]
+        );
+        let p = &loaded.plant.joints[i];
+        let _ = writeln!(
+            out,
+            "      rotor I_m {:e} kg m^2, gear {}, armature {:.4} kg m^2; motor limit {} N m; q0 {:.4} rad",
+            j.rotor.inertia_kgm2,
+            j.rotor.gear_ratio,
+            j.rotor.armature(),
+            p.motor_torque_limit_nm,
+            loaded.plant.initial_q_rad[i]
+        );
+        let s = &loaded.joints[i];
+        let overrides = jc.controller.overridden();
+        let _ = writeln!(
+            out,
+            "      controller: {:?} profile, variant {:?}{}; B = {:.1} rad/s^2 per N m; reference {:?}",
+            jc.controller.profile,
+            s.variant,
+            if overrides.is_empty() { String::new() } else { format!(", overrides: {}", overrides.join(", ")) },
+            s.params.input_gain(),
+            s.reference
+        );
+    }
+    let total: f64 = m.joints.iter().map(|j| j.body.mass).sum();
+    let _ = writeln!(out, "  total moving mass {total:.3} kg");
+    for (k, p) in c.collisions.iter().enumerate() {
+        let _ = writeln!(
+            out,
+            "collision[{k}]: {} N half-sine on {} at {:?} m ({:?} frame dir {:?}), {}..{} s, measured fraction {}",
+            p.peak_n,
+            p.link,
+            p.point_m,
+            p.direction_frame,
+            p.direction,
+            p.start_s,
+            p.start_s + p.duration_s,
+            p.measured_fraction
+        );
+    }
+    for (k, o) in c.obstacles.iter().enumerate() {
+        let _ = writeln!(out, "obstacle[{k}]: {o:?}");
+    }
+    out
+}

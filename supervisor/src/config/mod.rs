@@ -1,0 +1,492 @@
+//! The run configuration: one TOML file describes the robot, its modules, each joint's
+//! controller and reference, the environment, and the run. `docs/config.md` lists every key.
+//!
+//! Loading is strict: unknown keys, wrong types, missing keys and non-physical values are
+//! refused with the file, line, column and key path (and a "did you mean" hint for close
+//! misspellings); nothing is started before the whole file is valid.
+
+pub mod error;
+pub mod locate;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use joint_agent::{ControllerConfig, ControllerParams, Reference, Variant};
+use plant_sim::model::assembly::{LinkType, ModuleInstance, ModuleType, Placement, assemble};
+use plant_sim::model::{RobotModel, RotorModel, Vec3};
+use plant_sim::physics::contact::{CollisionPulse, Obstacle};
+use plant_sim::{JointPhysics, Plant, PlantSpec};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+pub use error::{ConfigError, Invalid};
+
+/// Time domain of a run (see `docs/architecture.md`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Deterministic, as fast as possible: the plant is the clock.
+    #[default]
+    Lockstep,
+    /// Paced by the wall clock at the control rate.
+    Realtime,
+}
+
+fn default_duration() -> f64 {
+    20.0
+}
+fn default_rate() -> f64 {
+    1000.0
+}
+
+/// `[run]`: what to run and for how long.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Simulated duration, s.
+    #[serde(default = "default_duration")]
+    pub duration_s: f64,
+    /// Control rate of every joint agent, Hz.
+    #[serde(default = "default_rate")]
+    pub control_rate_hz: f64,
+    /// Seed of every random stream (sensor noise, faults).
+    #[serde(default)]
+    pub seed: u64,
+    /// Time domain.
+    #[serde(default)]
+    pub mode: Mode,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig { duration_s: default_duration(), control_rate_hz: default_rate(), seed: 0, mode: Mode::Lockstep }
+    }
+}
+
+fn default_substeps() -> u32 {
+    10
+}
+fn default_gravity() -> [f64; 3] {
+    [0.0, 0.0, -9.81]
+}
+fn default_rotor_model() -> RotorModel {
+    RotorModel::Exact
+}
+
+/// `[plant]`: the simulator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConfig {
+    /// RK4 steps per control period.
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+    /// How rotors enter the dynamics: `none`, `armature` or `exact` (NOTES §1).
+    #[serde(default = "default_rotor_model")]
+    pub rotor_model: RotorModel,
+    /// Gravity in the base frame, m/s^2.
+    #[serde(default = "default_gravity")]
+    pub gravity_m_s2: [f64; 3],
+    /// Initial joint positions, rad (default: each joint's reference at t = 0).
+    #[serde(default)]
+    pub initial_q_rad: Option<Vec<f64>>,
+    /// Initial joint velocities, rad/s (default: each joint's reference velocity at t = 0).
+    #[serde(default)]
+    pub initial_qd_rad_s: Option<Vec<f64>>,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig {
+            substeps: default_substeps(),
+            rotor_model: default_rotor_model(),
+            gravity_m_s2: default_gravity(),
+            initial_q_rad: None,
+            initial_qd_rad_s: None,
+        }
+    }
+}
+
+/// `[robot.assembly]`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct AssemblyConfig {
+    /// Pose of the first module's input flange in the world.
+    #[serde(default)]
+    pub base: Placement,
+}
+
+/// `[robot]`: where the geometry comes from (exactly one of `urdf` and `assembly`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Robot name (default: the config's `name`).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// URDF file, relative to the configuration file.
+    #[serde(default)]
+    pub urdf: Option<String>,
+    /// Build the robot from the `[modules]`/`[links]` catalogue and the `[[joint]]` list.
+    #[serde(default)]
+    pub assembly: Option<AssemblyConfig>,
+}
+
+/// One `[[joint]]`: a joint module instance, in chain order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct JointConfig {
+    /// Joint name (required for assemblies; must match the URDF's moving joint if given).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Actuator module type, a key of `[modules]`.
+    pub module: String,
+    /// Link module type, a key of `[links]` (assemblies only).
+    #[serde(default)]
+    pub link: Option<String>,
+    /// Mounting orientation on the previous output flange, rad (assemblies only).
+    #[serde(default)]
+    pub mount_rpy_rad: Option<[f64; 3]>,
+    /// This joint's reference trajectory.
+    #[serde(default)]
+    pub reference: Reference,
+    /// This joint's controller.
+    #[serde(default)]
+    pub controller: ControllerConfig,
+}
+
+/// A whole configuration file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Experiment name (used in run directory names).
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Run settings.
+    #[serde(default)]
+    pub run: RunConfig,
+    /// Simulator settings.
+    #[serde(default)]
+    pub plant: PlantConfig,
+    /// Robot geometry source.
+    pub robot: RobotConfig,
+    /// Catalogue of actuator module types.
+    #[serde(default)]
+    pub modules: BTreeMap<String, ModuleType>,
+    /// Catalogue of link module types (assemblies).
+    #[serde(default)]
+    pub links: BTreeMap<String, LinkType>,
+    /// Joint module instances, base to tip.
+    #[serde(rename = "joint")]
+    pub joints: Vec<JointConfig>,
+    /// Prescribed collision pulses.
+    #[serde(default, rename = "collision")]
+    pub collisions: Vec<CollisionPulse>,
+    /// Obstacles.
+    #[serde(default, rename = "obstacle")]
+    pub obstacles: Vec<Obstacle>,
+}
+
+/// One joint's resolved controller setup.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointSetup {
+    /// Joint name.
+    pub name: String,
+    /// Resolved parameters (profile + overrides).
+    pub params: ControllerParams,
+    /// Variant.
+    pub variant: Variant,
+    /// Reference.
+    pub reference: Reference,
+}
+
+/// A validated configuration with everything derived from it.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    /// The file.
+    pub path: PathBuf,
+    /// Its text.
+    pub text: String,
+    /// The parsed configuration.
+    pub config: Config,
+    /// The plant's complete specification.
+    pub plant: PlantSpec,
+    /// Per joint.
+    pub joints: Vec<JointSetup>,
+}
+
+impl Loaded {
+    /// The robot model.
+    pub fn model(&self) -> &RobotModel {
+        &self.plant.model
+    }
+}
+
+/// Parses a configuration without the semantic checks (types, unknown keys, missing keys).
+pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| {
+        let hint = None;
+        ConfigError::invalid(path, text, e.span(), "", format!("TOML syntax error: {}", e.message()), hint)
+    })?;
+    serde_path_to_error::deserialize::<_, Config>(de).map_err(|e| {
+        let key = e.path().to_string();
+        let inner = e.into_inner();
+        let message = inner.message().to_string();
+        let hint = error::hint_from_serde_message(&message);
+        let key = if key == "." { String::new() } else { key };
+        ConfigError::invalid(path, text, inner.span(), &key, message, hint)
+    })
+}
+
+/// Reads, parses and fully validates a configuration file.
+pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+    load_str(&text, path)
+}
+
+/// As [`load`], from text (`path` resolves relative URDF paths and names the file in errors).
+pub fn load_str(text: &str, path: &Path) -> Result<Loaded, ConfigError> {
+    let config = parse(text, path)?;
+    resolve(config, text, path)
+}
+
+fn finite_positive(v: f64) -> bool {
+    v.is_finite() && v > 0.0
+}
+
+/// The semantic checks and the derivation of the plant and controller setups.
+pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, ConfigError> {
+    let at = |key: &str, message: String| ConfigError::at_key(path, text, key, message);
+    let hinted = |key: &str, message: String, hint: Option<String>| {
+        ConfigError::invalid(path, text, locate::span_of_key(text, key), key, message, hint)
+    };
+
+    // [run], [plant]
+    if !finite_positive(config.run.duration_s) {
+        return Err(at("run.duration_s", format!("must be a finite number > 0, got {}", config.run.duration_s)));
+    }
+    if !finite_positive(config.run.control_rate_hz) || config.run.control_rate_hz > 100_000.0 {
+        return Err(at("run.control_rate_hz", format!("must be in (0, 100000] Hz, got {}", config.run.control_rate_hz)));
+    }
+    if config.plant.substeps == 0 || config.plant.substeps > 10_000 {
+        return Err(at("plant.substeps", format!("must be in [1, 10000], got {}", config.plant.substeps)));
+    }
+    if config.plant.gravity_m_s2.iter().any(|g| !g.is_finite()) {
+        return Err(at("plant.gravity_m_s2", "must be finite".into()));
+    }
+    if config.joints.is_empty() {
+        return Err(at("joint", "at least one [[joint]] is needed".into()));
+    }
+
+    // Catalogue checks (before the geometry so that errors point at the catalogue entry).
+    for (name, m) in &config.modules {
+        let key = |k: &str| format!("modules.{name}.{k}");
+        for (k, v) in [
+            ("rotor_inertia_kgm2", m.rotor_inertia_kgm2),
+            ("gear_ratio", m.gear_ratio),
+            ("motor_torque_limit_nm", m.motor_torque_limit_nm),
+        ] {
+            if !finite_positive(v) {
+                return Err(at(&key(k), format!("must be a finite number > 0, got {v}")));
+            }
+        }
+        m.friction.validate().map_err(|(k, msg)| at(&key(&format!("friction.{k}")), msg))?;
+        m.torque_sensor.validate().map_err(|(k, msg)| at(&key(&format!("torque_sensor.{k}")), msg))?;
+    }
+    let module_of = |i: usize, j: &JointConfig| -> Result<&ModuleType, ConfigError> {
+        config.modules.get(&j.module).ok_or_else(|| {
+            let names: Vec<&str> = config.modules.keys().map(String::as_str).collect();
+            hinted(
+                &format!("joint[{i}].module"),
+                format!(
+                    "no module type `{}` in [modules] (defined: {})",
+                    j.module,
+                    if names.is_empty() { "none".into() } else { names.join(", ") }
+                ),
+                error::did_you_mean(&j.module, names.iter().copied()),
+            )
+        })
+    };
+
+    // Geometry.
+    let gravity = Vec3::from(config.plant.gravity_m_s2);
+    let robot_name = config.robot.name.clone().unwrap_or_else(|| config.name.clone());
+    let model = match (&config.robot.urdf, &config.robot.assembly) {
+        (Some(_), Some(_)) => return Err(at("robot", "give either `urdf` or `[robot.assembly]`, not both".into())),
+        (None, None) => return Err(at("robot", "needs `urdf = \"FILE\"` or a `[robot.assembly]` table".into())),
+        (Some(urdf), None) => {
+            let file = path.parent().unwrap_or(Path::new(".")).join(urdf);
+            let mut model = plant_sim::model::urdf::load_urdf(&file).map_err(|source| ConfigError::Urdf {
+                config: path.to_path_buf(),
+                key: "robot.urdf".into(),
+                source,
+            })?;
+            if model.dof() != config.joints.len() {
+                let names: Vec<&str> = model.joints.iter().map(|j| j.name.as_str()).collect();
+                return Err(at(
+                    "joint",
+                    format!(
+                        "{} [[joint]] entries, but {} has {} moving joints ({})",
+                        config.joints.len(),
+                        urdf,
+                        model.dof(),
+                        names.join(", ")
+                    ),
+                ));
+            }
+            for (i, j) in config.joints.iter().enumerate() {
+                if let Some(name) = &j.name
+                    && *name != model.joints[i].name
+                {
+                    return Err(at(
+                        &format!("joint[{i}].name"),
+                        format!("`{name}` does not match moving joint {i} of the URDF, `{}`", model.joints[i].name),
+                    ));
+                }
+                if j.link.is_some() || j.mount_rpy_rad.is_some() {
+                    return Err(at(
+                        &format!("joint[{i}]"),
+                        "`link` and `mount_rpy_rad` are for assemblies; the URDF gives the geometry".into(),
+                    ));
+                }
+                let m = module_of(i, j)?;
+                model.joints[i].rotor = plant_sim::model::Rotor { inertia_kgm2: m.rotor_inertia_kgm2, gear_ratio: m.gear_ratio };
+            }
+            model.name = robot_name;
+            model.gravity = gravity;
+            model.rotor_model = config.plant.rotor_model;
+            model
+        }
+        (None, Some(asm)) => {
+            let mut instances = Vec::with_capacity(config.joints.len());
+            let mut seen = std::collections::HashSet::new();
+            for (i, j) in config.joints.iter().enumerate() {
+                let name = j.name.clone().ok_or_else(|| at(&format!("joint[{i}]"), "assembly joints need a `name`".into()))?;
+                if !seen.insert(name.clone()) {
+                    return Err(at(&format!("joint[{i}].name"), format!("a joint named `{name}` already exists")));
+                }
+                let module = module_of(i, j)?;
+                let link_name = j
+                    .link
+                    .as_ref()
+                    .ok_or_else(|| at(&format!("joint[{i}]"), "assembly joints need a `link` (a key of [links])".into()))?;
+                let link = config.links.get(link_name).ok_or_else(|| {
+                    let names: Vec<&str> = config.links.keys().map(String::as_str).collect();
+                    hinted(
+                        &format!("joint[{i}].link"),
+                        format!("no link type `{link_name}` in [links]"),
+                        error::did_you_mean(link_name, names.iter().copied()),
+                    )
+                })?;
+                instances.push(ModuleInstance { name, module, link, mount_rpy_rad: j.mount_rpy_rad.unwrap_or([0.0; 3]) });
+            }
+            assemble(&robot_name, &asm.base, &instances, gravity, config.plant.rotor_model).map_err(|e| {
+                let j = &config.joints[e.index];
+                let key = if let Some(k) = e.key.strip_prefix("module.") {
+                    format!("modules.{}.{k}", j.module)
+                } else if let Some(k) = e.key.strip_prefix("link.") {
+                    format!("links.{}.{k}", j.link.as_deref().unwrap_or("?"))
+                } else {
+                    format!("joint[{}].{}", e.index, e.key)
+                };
+                at(&key, e.message)
+            })?
+        }
+    };
+    let n = model.dof();
+
+    // Per joint: reference and controller.
+    let mut joints = Vec::with_capacity(n);
+    for (i, j) in config.joints.iter().enumerate() {
+        j.reference.validate().map_err(|(k, msg)| at(&format!("joint[{i}].reference.{k}"), msg))?;
+        let rotor = model.joints[i].rotor;
+        let mut params = ControllerParams::profile(j.controller.profile, rotor.inertia_kgm2, rotor.gear_ratio);
+        j.controller.apply_overrides(&mut params);
+        params.validate().map_err(|(k, msg)| at(&format!("joint[{i}].controller.{k}"), msg))?;
+        joints.push(JointSetup {
+            name: model.joints[i].name.clone(),
+            params,
+            variant: j.controller.variant,
+            reference: j.reference,
+        });
+    }
+
+    // Environment.
+    for (c, p) in config.collisions.iter().enumerate() {
+        p.validate().map_err(|(k, msg)| at(&format!("collision[{c}].{k}"), msg))?;
+        if model.joint_index(&p.link).is_none() {
+            let names: Vec<&str> = model.joints.iter().map(|j| j.name.as_str()).collect();
+            return Err(hinted(
+                &format!("collision[{c}].link"),
+                format!("no joint named `{}` (joints: {})", p.link, names.join(", ")),
+                error::did_you_mean(&p.link, names.iter().copied()),
+            ));
+        }
+        if p.start_s >= config.run.duration_s {
+            return Err(at(
+                &format!("collision[{c}].start_s"),
+                format!("{} s is not before the end of the run ({} s)", p.start_s, config.run.duration_s),
+            ));
+        }
+    }
+
+    // Initial state: the references at t = 0 unless given.
+    let initial_q = match &config.plant.initial_q_rad {
+        Some(q) if q.len() != n => return Err(at("plant.initial_q_rad", format!("has {} entries for {n} joints", q.len()))),
+        Some(q) => q.clone(),
+        None => joints.iter().map(|j| j.reference.sample(0.0).position_rad).collect(),
+    };
+    let initial_qd = match &config.plant.initial_qd_rad_s {
+        Some(v) if v.len() != n => return Err(at("plant.initial_qd_rad_s", format!("has {} entries for {n} joints", v.len()))),
+        Some(v) => v.clone(),
+        None => joints.iter().map(|j| j.reference.sample(0.0).velocity_rad_s).collect(),
+    };
+
+    let physics: Vec<JointPhysics> = config
+        .joints
+        .iter()
+        .map(|j| {
+            let m = &config.modules[&j.module];
+            JointPhysics {
+                friction: m.friction,
+                torque_sensor: m.torque_sensor,
+                encoder: m.encoder,
+                motor_torque_limit_nm: m.motor_torque_limit_nm,
+            }
+        })
+        .collect();
+    let plant = PlantSpec {
+        model,
+        joints: physics,
+        collisions: config.collisions.clone(),
+        obstacles: config.obstacles.clone(),
+        control_period_s: 1.0 / config.run.control_rate_hz,
+        substeps: config.plant.substeps,
+        initial_q_rad: initial_q,
+        initial_qd_rad_s: initial_qd,
+        seed: config.run.seed,
+    };
+    // The plant's own checks (integrator stiffness, gravity load vs limits, obstacle probes).
+    Plant::new(&plant).map_err(|e| {
+        let key = remap_plant_key(&e.key, &config);
+        at(&key, e.message)
+    })?;
+    Ok(Loaded { path: path.to_path_buf(), text: text.to_string(), config, plant, joints })
+}
+
+/// Plant errors name `joint[i].friction.x`; in the file that lives in the joint's module type.
+fn remap_plant_key(key: &str, config: &Config) -> String {
+    if let Some(rest) = key.strip_prefix("joint[")
+        && let Some((idx, tail)) = rest.split_once("].")
+        && let Ok(i) = idx.parse::<usize>()
+        && let Some(j) = config.joints.get(i)
+    {
+        return format!("modules.{}.{tail}", j.module);
+    }
+    key.to_string()
+}
+
+/// The JSON Schema of the configuration file (for editors).
+pub fn json_schema() -> serde_json::Value {
+    serde_json::to_value(schemars::schema_for!(Config)).expect("schema serialises")
+}
