@@ -337,3 +337,23 @@ fn plant_step_does_not_allocate() {
         assert_eq!(after - before, 0, "{rotor_model:?}: {} allocations in 100 steps", after - before);
     }
 }
+
+#[test]
+fn dynamics_calls_do_not_allocate() {
+    let mut d = Dynamics::new(model("six_dof_modular.urdf", RotorModel::Armature));
+    let mut e = Dynamics::new(model("six_dof_modular.urdf", RotorModel::Exact));
+    let (q, qd, qdd) = ([0.1; 6], [0.2; 6], [0.3; 6]);
+    let placement = plant_sim::model::Pose::IDENTITY;
+    let before = allocations();
+    for _ in 0..100 {
+        std::hint::black_box(d.rnea(&q, &qd, &qdd, true, None));
+        std::hint::black_box(d.mass_matrix(&q));
+        std::hint::black_box(d.aba(&q, &qd, &qdd, None));
+        std::hint::black_box(d.gravity(&q));
+        std::hint::black_box(d.frame_jacobian(&q, 5, &placement));
+        std::hint::black_box(d.kinetic_energy(&q, &qd));
+        std::hint::black_box(e.forward_dynamics(&q, &qd, &qdd, None));
+        std::hint::black_box(e.rnea(&q, &qd, &qdd, true, None));
+    }
+    assert_eq!(allocations() - before, 0);
+}

@@ -185,3 +185,35 @@ fn urdf_joint_count_must_match() {
     let e = config::load_str(&text[..cut], &repo().join("configs/three_dof.toml")).err().unwrap();
     assert!(e.to_string().contains("2 [[joint]] entries, but robots/three_dof_mixed.urdf has 3 moving joints"), "{e}");
 }
+
+/// Every key of the configuration (every property name of its JSON Schema) is documented in
+/// docs/config.md.
+#[test]
+fn every_config_key_is_documented() {
+    fn collect(v: &serde_json::Value, out: &mut std::collections::BTreeSet<String>) {
+        match v {
+            serde_json::Value::Object(map) => {
+                if let Some(serde_json::Value::Object(props)) = map.get("properties") {
+                    out.extend(props.keys().cloned());
+                }
+                map.values().for_each(|x| collect(x, out));
+            }
+            serde_json::Value::Array(a) => a.iter().for_each(|x| collect(x, out)),
+            _ => {}
+        }
+    }
+    let mut keys = std::collections::BTreeSet::new();
+    collect(&config::json_schema(), &mut keys);
+    assert!(keys.len() > 80, "schema has {} keys", keys.len());
+    let doc = std::fs::read_to_string(repo().join("docs/config.md")).unwrap();
+    // Identifiers inside `code spans` of the document.
+    let documented: std::collections::BTreeSet<&str> = doc
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .flat_map(|span| span.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')))
+        .filter(|w| !w.is_empty())
+        .collect();
+    let missing: Vec<&String> = keys.iter().filter(|k| !documented.contains(k.as_str())).collect();
+    assert!(missing.is_empty(), "keys missing from docs/config.md: {missing:?}");
+}

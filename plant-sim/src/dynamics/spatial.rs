@@ -175,9 +175,15 @@ impl RigidInertia {
     pub fn to_parent(&self, x: &Transform) -> RigidInertia {
         let rh = x.e.tr_mul(&self.h);
         let rio = x.e.tr_mul(&(self.io * x.e));
-        let sr = skew(&x.r);
-        let srh = skew(&rh);
-        RigidInertia { m: self.m, h: rh + x.r * self.m, io: rio - srh * sr - sr * srh - sr * sr * self.m }
+        // io' = R io R^T - [Rh]x[r]x - [r]x[Rh]x - m [r]x^2, with [a]x[b]x = b a^T - (a.b) I.
+        let r = x.r;
+        let cross_terms = r * rh.transpose() + rh * r.transpose() + (r * r.transpose()) * self.m;
+        let diag = 2.0 * r.dot(&rh) + self.m * r.dot(&r);
+        let mut io = rio - cross_terms;
+        io[(0, 0)] += diag;
+        io[(1, 1)] += diag;
+        io[(2, 2)] += diag;
+        RigidInertia { m: self.m, h: rh + r * self.m, io }
     }
 
     /// Sum of two inertias in the same frame.
