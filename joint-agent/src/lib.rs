@@ -9,6 +9,7 @@
 //! `docs/controller.md` maps each equation of the paper to the function that implements it
 //! and the test that checks it.
 
+pub mod agent;
 pub mod controller;
 pub mod estimator;
 pub mod params;

@@ -9,5 +9,6 @@ pub mod dynamics;
 pub mod model;
 pub mod physics;
 pub mod plant;
+pub mod runtime;
 
 pub use plant::{JointPhysics, JointTruth, Plant, PlantError, PlantSpec, SensorReading};

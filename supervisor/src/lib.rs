@@ -1,5 +1,6 @@
-//! The `mrm` supervisor: configuration, the subcommands, and (as they arrive) process
-//! supervision, fault injection and run records.
+//! The `mrm` supervisor: configuration, the subcommands, process supervision and run records.
 
+pub mod clean;
 pub mod commands;
 pub mod config;
+pub mod run;

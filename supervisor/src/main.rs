@@ -40,11 +40,176 @@ enum Command {
     },
     /// Print the JSON Schema of the configuration file.
     Schema,
+    /// Run a configuration: a plant process and one agent process per joint (or in-process).
+    Run {
+        /// Configuration file (TOML).
+        config: PathBuf,
+        /// Run directory (default `runs/<timestamp>-<name>/`); must not exist or be empty.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override `run.duration_s`, s.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Override `run.mode`.
+        #[arg(long, value_enum)]
+        mode: Option<ModeArg>,
+        /// Override `run.seed`.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override `runtime.wait`.
+        #[arg(long, value_enum)]
+        wait: Option<WaitArg>,
+        /// Run the plant and the controllers in this process, without IPC.
+        #[arg(long)]
+        in_process: bool,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Remove iceoryx2 resources and locks of dead runs (never those of a live run).
+    Clean {
+        /// Only list what would be removed.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// (internal) The plant process of a run.
+    #[command(hide = true)]
+    Plant {
+        /// The plant spec written by the supervisor.
+        #[arg(long)]
+        spec: PathBuf,
+    },
+    /// (internal) A joint agent process of a run.
+    #[command(hide = true)]
+    Agent {
+        /// The agent spec written by the supervisor.
+        #[arg(long)]
+        spec: PathBuf,
+        /// Bare transport (echo, no controller).
+        #[arg(long)]
+        bare: bool,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ModeArg {
+    Lockstep,
+    Realtime,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum WaitArg {
+    Block,
+    Yield,
+    SpinThenBlock,
+}
+
+fn init_logging() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+}
+
+fn child_setup() {
+    if let Some(pid) = std::env::var("MRM_PARENT_PID").ok().and_then(|p| p.parse().ok()) {
+        mrm_protocol::wait::die_with_parent(Some(pid));
+    }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    init_logging();
     match cli.command {
+        Command::Plant { spec } => {
+            child_setup();
+            plant_sim::runtime::process::main_with_spec(&spec)
+        }
+        Command::Agent { spec, bare } => {
+            child_setup();
+            joint_agent::agent::process::main_with_spec(&spec, bare)
+        }
+        Command::Clean { dry_run } => {
+            let report = supervisor::clean::clean(dry_run);
+            for r in &report.live_runs {
+                println!("live run {r}: left alone");
+            }
+            for r in &report.dead_runs {
+                println!("{} run {r}", if dry_run { "would clean dead" } else { "cleaned dead" });
+            }
+            for f in &report.files {
+                println!("  {} {f}", if dry_run { "would remove" } else { "removed" });
+            }
+            if report.dead_runs.is_empty() && report.live_runs.is_empty() {
+                println!("nothing to clean");
+            }
+            ExitCode::SUCCESS
+        }
+        Command::Run { config, out, duration, mode, seed, wait, in_process, quiet } => {
+            mrm_protocol::wait::install_termination_handler();
+            let loaded = match config::load(&config) {
+                Ok(l) => l,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let opts = supervisor::run::RunOptions {
+                out,
+                duration_s: duration,
+                mode: mode.map(|m| match m {
+                    ModeArg::Lockstep => mrm_protocol::RunMode::Lockstep,
+                    ModeArg::Realtime => mrm_protocol::RunMode::Realtime,
+                }),
+                seed,
+                wait: wait.map(|w| match w {
+                    WaitArg::Block => mrm_protocol::wait::WaitStrategy::Block,
+                    WaitArg::Yield => mrm_protocol::wait::WaitStrategy::Yield,
+                    WaitArg::SpinThenBlock => mrm_protocol::wait::WaitStrategy::SpinThenBlock,
+                }),
+                in_process,
+                progress: !quiet,
+                ..Default::default()
+            };
+            match supervisor::run::run(loaded, &opts) {
+                Err(supervisor::run::RunSetupError::Config(e)) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+                Ok(outcome) => {
+                    let s = &outcome.summary;
+                    println!("{}", outcome.dir.display());
+                    eprintln!(
+                        "{}: {} ticks ({:.2} s simulated) in {:.2} s wall (RTF {:.1}x), {} mode, {}",
+                        s.status,
+                        s.ticks,
+                        s.sim_duration_s,
+                        s.wall_s,
+                        s.realtime_factor,
+                        s.mode,
+                        if s.deterministic { "deterministic" } else { "not deterministic" }
+                    );
+                    for j in &s.joints {
+                        eprintln!(
+                            "  {:<16} rms error {:.3e} rad, max {:.3e} rad, peak torque {:.4} N m, deadline misses {}, fallback ticks {}",
+                            j.name, j.rms_error_rad, j.max_abs_error_rad, j.peak_torque_nm, j.deadline_misses, j.fallback_ticks
+                        );
+                    }
+                    match outcome.exit {
+                        supervisor::run::RunExit::Completed => ExitCode::SUCCESS,
+                        supervisor::run::RunExit::Failed(e) => {
+                            eprintln!("error: {e}");
+                            ExitCode::from(1)
+                        }
+                        supervisor::run::RunExit::Interrupted => ExitCode::from(130),
+                    }
+                }
+            }
+        }
         Command::Validate { config } => match config::load(&config) {
             Ok(loaded) => {
                 print!("{}", commands::validate::describe(&loaded));

@@ -243,16 +243,51 @@ pub enum RotorModel {
 }
 
 /// Position, velocity and effort limits of a joint (URDF `<limit>`).
+///
+/// In JSON (which has no infinity) an absent limit is `null`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JointLimits {
     /// Lower position limit, rad (`-inf` if none).
+    #[serde(with = "unbounded::lower")]
     pub lower_rad: f64,
     /// Upper position limit, rad (`+inf` if none).
+    #[serde(with = "unbounded::upper")]
     pub upper_rad: f64,
     /// Velocity limit, rad/s (`+inf` if none).
+    #[serde(with = "unbounded::upper")]
     pub velocity_rad_s: f64,
     /// Link-side effort limit, N m (`+inf` if none).
+    #[serde(with = "unbounded::upper")]
     pub effort_nm: f64,
+}
+
+/// `null` in JSON for an infinite (absent) limit.
+mod unbounded {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    fn ser<S: Serializer>(v: f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() { s.serialize_some(&v) } else { s.serialize_none() }
+    }
+
+    pub mod upper {
+        use super::*;
+        pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+            ser(*v, s)
+        }
+        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+            Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+        }
+    }
+
+    pub mod lower {
+        use super::*;
+        pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+            ser(*v, s)
+        }
+        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+            Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
+        }
+    }
 }
 
 impl Default for JointLimits {
@@ -386,6 +421,14 @@ mod tests {
         let i = p.compose(&p.inverse());
         assert!((i.rotation - Mat3::identity()).norm() < 1e-14);
         assert!(i.translation.norm() < 1e-15);
+    }
+
+    #[test]
+    fn absent_limits_round_trip_through_json() {
+        let l = JointLimits { lower_rad: f64::NEG_INFINITY, upper_rad: 2.0, ..Default::default() };
+        let text = serde_json::to_string(&l).unwrap();
+        assert_eq!(text, r#"{"lower_rad":null,"upper_rad":2.0,"velocity_rad_s":null,"effort_nm":null}"#);
+        assert_eq!(serde_json::from_str::<JointLimits>(&text).unwrap(), l);
     }
 
     #[test]

@@ -12,25 +12,18 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use joint_agent::{ControllerConfig, ControllerParams, Reference, Variant};
+use mrm_protocol::wait::WaitStrategy;
 use plant_sim::model::assembly::{LinkType, ModuleInstance, ModuleType, Placement, assemble};
 use plant_sim::model::{RobotModel, RotorModel, Vec3};
 use plant_sim::physics::contact::{CollisionPulse, Obstacle};
+use plant_sim::runtime::FallbackConfig;
 use plant_sim::{JointPhysics, Plant, PlantSpec};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 pub use error::{ConfigError, Invalid};
 
-/// Time domain of a run (see `docs/architecture.md`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Mode {
-    /// Deterministic, as fast as possible: the plant is the clock.
-    #[default]
-    Lockstep,
-    /// Paced by the wall clock at the control rate.
-    Realtime,
-}
+pub use mrm_protocol::RunMode as Mode;
 
 fn default_duration() -> f64 {
     20.0
@@ -106,6 +99,71 @@ impl Default for PlantConfig {
     }
 }
 
+fn default_spin_us() -> u64 {
+    100
+}
+fn default_watchdog_ms() -> u64 {
+    2000
+}
+fn default_startup_timeout() -> f64 {
+    10.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_reject_factor() -> f64 {
+    10.0
+}
+
+/// `[runtime]`: processes and transport.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RuntimeConfig {
+    /// Wait strategy of every process: `block`, `yield` or `spin_then_block` (default
+    /// `spin_then_block` in both modes).
+    #[serde(default)]
+    pub wait: Option<WaitStrategy>,
+    /// Spin budget of `spin_then_block`, us.
+    #[serde(default = "default_spin_us")]
+    pub spin_us: u64,
+    /// A joint agent silent this long is declared down (lockstep watchdog), ms.
+    #[serde(default = "default_watchdog_ms")]
+    pub watchdog_ms: u64,
+    /// Time allowed for the plant and every agent to come up, s.
+    #[serde(default = "default_startup_timeout")]
+    pub startup_timeout_s: f64,
+    /// Restarted agents resume from their controller's last checkpoint (else from zero weights).
+    #[serde(default = "default_true")]
+    pub warm_restart: bool,
+    /// Commands beyond this multiple of the motor limit are rejected, not saturated.
+    #[serde(default = "default_reject_factor")]
+    pub reject_above_limit_factor: f64,
+    /// What the plant applies when a command is missing or rejected.
+    #[serde(default)]
+    pub fallback: FallbackConfig,
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        RuntimeConfig {
+            wait: None,
+            spin_us: default_spin_us(),
+            watchdog_ms: default_watchdog_ms(),
+            startup_timeout_s: default_startup_timeout(),
+            warm_restart: true,
+            reject_above_limit_factor: default_reject_factor(),
+            fallback: FallbackConfig::default(),
+        }
+    }
+}
+
+impl RuntimeConfig {
+    /// The wait strategy in effect.
+    pub fn wait_strategy(&self) -> WaitStrategy {
+        self.wait.unwrap_or(WaitStrategy::SpinThenBlock)
+    }
+}
+
 /// `[robot.assembly]`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -168,6 +226,9 @@ pub struct Config {
     /// Simulator settings.
     #[serde(default)]
     pub plant: PlantConfig,
+    /// Processes and transport.
+    #[serde(default)]
+    pub runtime: RuntimeConfig,
     /// Robot geometry source.
     pub robot: RobotConfig,
     /// Catalogue of actuator module types.
@@ -276,6 +337,25 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     }
     if config.joints.is_empty() {
         return Err(at("joint", "at least one [[joint]] is needed".into()));
+    }
+    if config.joints.len() > 32 {
+        return Err(at("joint", format!("{} joints: at most 32 are supported", config.joints.len())));
+    }
+    let rt = &config.runtime;
+    if !(rt.startup_timeout_s.is_finite() && rt.startup_timeout_s > 0.0) {
+        return Err(at("runtime.startup_timeout_s", format!("must be > 0, got {}", rt.startup_timeout_s)));
+    }
+    if rt.watchdog_ms == 0 {
+        return Err(at("runtime.watchdog_ms", "must be > 0".into()));
+    }
+    if !(rt.reject_above_limit_factor.is_finite() && rt.reject_above_limit_factor >= 1.0) {
+        return Err(at("runtime.reject_above_limit_factor", format!("must be >= 1, got {}", rt.reject_above_limit_factor)));
+    }
+    if !(rt.fallback.brake_gain_nm_s_per_rad.is_finite() && rt.fallback.brake_gain_nm_s_per_rad >= 0.0) {
+        return Err(at(
+            "runtime.fallback.brake_gain_nm_s_per_rad",
+            format!("must be >= 0, got {}", rt.fallback.brake_gain_nm_s_per_rad),
+        ));
     }
 
     // Catalogue checks (before the geometry so that errors point at the catalogue entry).
@@ -420,12 +500,6 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
                 &format!("collision[{c}].link"),
                 format!("no joint named `{}` (joints: {})", p.link, names.join(", ")),
                 error::did_you_mean(&p.link, names.iter().copied()),
-            ));
-        }
-        if p.start_s >= config.run.duration_s {
-            return Err(at(
-                &format!("collision[{c}].start_s"),
-                format!("{} s is not before the end of the run ({} s)", p.start_s, config.run.duration_s),
             ));
         }
     }

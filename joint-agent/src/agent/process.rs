@@ -1,0 +1,188 @@
+//! The agent process: waits for its joint's measurement, answers with a command, repeats.
+//!
+//! Start-up: open this joint's services (created by the plant), announce `COMMAND_READY`,
+//! then loop. A `JointRestore` from the plant (sent before the first measurement after a
+//! restart) resumes the controller warm. The process exits cleanly on a `SHUTDOWN` control
+//! message, SIGINT or SIGTERM, and dies with its supervisor (`PR_SET_PDEATHSIG`).
+
+use std::time::Duration;
+
+use mrm_protocol::ipc::{self, IpcError};
+use mrm_protocol::names::RunIdentity;
+use mrm_protocol::wait::{self, WaitOutcome};
+use mrm_protocol::{
+    COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, RunControl, clock, control,
+};
+
+use super::{AgentCore, AgentSpec};
+
+/// What the agent loop computes per measurement: the controller, or an echo for the bare
+/// transport benchmark.
+pub trait Responder {
+    /// The command answering `m`.
+    fn respond(&mut self, m: &JointMeasurement, receive_ns: u64) -> JointCommand;
+    /// Resume from a checkpoint (warm) or stay cold.
+    fn restore(&mut self, restore: &JointRestore);
+}
+
+impl Responder for AgentCore {
+    fn respond(&mut self, m: &JointMeasurement, receive_ns: u64) -> JointCommand {
+        self.command(m, receive_ns)
+    }
+    fn restore(&mut self, restore: &JointRestore) {
+        if restore.flags & RESTORE_WARM != 0 {
+            AgentCore::restore(self, &restore.checkpoint);
+        }
+    }
+}
+
+/// The bare-transport responder: answers every measurement at once with a zero torque.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Echo {
+    /// Joint index.
+    pub joint: u32,
+}
+
+impl Responder for Echo {
+    fn respond(&mut self, m: &JointMeasurement, receive_ns: u64) -> JointCommand {
+        JointCommand {
+            tick: m.tick,
+            joint: self.joint,
+            plant_publish_ns: m.plant_publish_ns,
+            agent_receive_ns: receive_ns,
+            ..Default::default()
+        }
+    }
+    fn restore(&mut self, _: &JointRestore) {}
+}
+
+/// Why the agent stopped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum AgentExit {
+    /// Shutdown requested (control message or signal).
+    Shutdown,
+    /// Communication could not be set up.
+    Setup(IpcError),
+}
+
+/// Runs an agent until shutdown. `warm` is reported in the ready message.
+pub fn run_agent<R: Responder>(spec: &AgentSpec, responder: &mut R) -> AgentExit {
+    match run(spec, responder) {
+        Ok(()) => AgentExit::Shutdown,
+        Err(e) => AgentExit::Setup(e),
+    }
+}
+
+fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), IpcError> {
+    let run = RunIdentity::parse(&spec.run_id).map_err(|e| IpcError { service: "run".into(), message: e.to_string() })?;
+    let j = spec.joint;
+    let node = ipc::node(&run, &format!("agent-{j}"))?;
+    let timeout = Duration::from_secs_f64(spec.startup_timeout_s);
+    let m_name = RunIdentity::measurement_service(j);
+    let c_name = RunIdentity::command_service(j);
+    let r_name = RunIdentity::restore_service(j);
+    let w_name = RunIdentity::agent_wake_service(j);
+    let measurement_service = ipc::open_pubsub::<JointMeasurement>(&node, &run, &m_name, timeout)?;
+    let command_service = ipc::open_pubsub::<JointCommand>(&node, &run, &c_name, timeout)?;
+    let restore_service = ipc::open_pubsub::<JointRestore>(&node, &run, &r_name, timeout)?;
+    let wake_service = ipc::open_event(&node, &run, &w_name, timeout)?;
+    let plant_wake_service = ipc::open_event(&node, &run, RunIdentity::PLANT_WAKE_SERVICE, timeout)?;
+    let control_service = ipc::open_pubsub::<RunControl>(&node, &run, RunIdentity::CONTROL_SERVICE, timeout)?;
+    let measurements = ipc::subscriber(&measurement_service, &m_name)?;
+    let restores = ipc::subscriber(&restore_service, &r_name)?;
+    let commands = ipc::publisher(&command_service, &c_name)?;
+    let wake = ipc::listener(&wake_service, &w_name)?;
+    let plant_wake = ipc::notifier(&plant_wake_service, RunIdentity::PLANT_WAKE_SERVICE)?;
+    let controls = ipc::subscriber(&control_service, RunIdentity::CONTROL_SERVICE)?;
+    let event_id = iceoryx2::prelude::EventId::new(j);
+
+    let ready = JointCommand { tick: u64::MAX, joint: j as u32, flags: COMMAND_READY, ..Default::default() };
+    ipc::send(&commands, ready);
+    let _ = plant_wake.notify_with_custom_event_id(event_id);
+    tracing::info!(joint = j, "agent ready");
+
+    let spin = Duration::from_micros(spec.spin_us);
+    let mut warm = false;
+    let mut pending: Option<JointMeasurement> = None;
+    let mut handled: u64 = 0;
+    loop {
+        let outcome = wait::wait_until(spec.wait, spin, &wake, Duration::from_millis(100), || {
+            if let Some(r) = ipc::receive_latest(&restores) {
+                responder.restore(&r);
+                warm = r.flags & RESTORE_WARM != 0;
+            }
+            if let Some(m) = ipc::receive_latest(&measurements) {
+                pending = Some(m);
+                return true;
+            }
+            false
+        });
+        match outcome {
+            WaitOutcome::Terminated => return Ok(()),
+            WaitOutcome::Timeout => {
+                if shutdown_requested(&controls, j) {
+                    return Ok(());
+                }
+                continue;
+            }
+            WaitOutcome::Ready => {}
+        }
+        let Some(m) = pending.take() else { continue };
+        let receive_ns = clock::monotonic_ns();
+        let mut cmd = responder.respond(&m, receive_ns);
+        if warm {
+            cmd.flags |= COMMAND_WARM_START;
+        }
+        cmd.agent_send_ns = clock::monotonic_ns();
+        ipc::send(&commands, cmd);
+        let _ = plant_wake.notify_with_custom_event_id(event_id);
+        handled += 1;
+        if handled.is_multiple_of(256) && shutdown_requested(&controls, j) {
+            return Ok(());
+        }
+    }
+}
+
+fn shutdown_requested(
+    controls: &iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, RunControl, ()>,
+    joint: usize,
+) -> bool {
+    let mut stop = false;
+    while let Ok(Some(c)) = controls.receive() {
+        if c.command == control::SHUTDOWN && (c.joint < 0 || c.joint as usize == joint) {
+            stop = true;
+        }
+    }
+    stop || wait::termination_requested()
+}
+
+/// Entry point of `mrm agent` / `joint-agent`: reads the spec file and runs the controller.
+pub fn main_with_spec(spec_path: &std::path::Path, bare: bool) -> std::process::ExitCode {
+    wait::install_termination_handler();
+    let text = match std::fs::read_to_string(spec_path) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: {}: cannot read agent spec: {e}", spec_path.display());
+            return std::process::ExitCode::from(2);
+        }
+    };
+    let spec: AgentSpec = match serde_json::from_str(&text) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {}: invalid agent spec: {e}", spec_path.display());
+            return std::process::ExitCode::from(2);
+        }
+    };
+    let exit = if bare {
+        run_agent(&spec, &mut Echo { joint: spec.joint as u32 })
+    } else {
+        run_agent(&spec, &mut AgentCore::new(&spec))
+    };
+    match exit {
+        AgentExit::Shutdown => std::process::ExitCode::SUCCESS,
+        AgentExit::Setup(e) => {
+            eprintln!("error: agent {}: {e}", spec.joint);
+            std::process::ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,315 @@
+//! The deterministic core of a run: one tick at a time, given each joint's command (or its
+//! absence), apply the fallback, step the plant and produce the tick's log record.
+//!
+//! Shared by the plant process and the supervisor's in-process runner: both feed it the same
+//! commands in the same order, so both write the same log bit for bit.
+
+use mrm_protocol::record::{JointRecord, TickRecord, status};
+use mrm_protocol::reference::Reference;
+use mrm_protocol::{JointCommand, JointMeasurement, MEASUREMENT_HAS_VELOCITY, event_kind};
+
+use super::{FallbackConfig, SafeAction};
+use crate::physics::sensors::VelocityOutput;
+use crate::{Plant, PlantError, PlantSpec};
+
+/// Why a command was refused.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RejectReason {
+    /// It names another joint.
+    WrongJoint(u32),
+    /// It answers another tick.
+    WrongTick(u64),
+    /// Its torque is NaN or infinite.
+    NotFinite,
+    /// Its torque is beyond `reject_above_limit_factor` times the motor limit.
+    Absurd(f64),
+    /// The agent flagged its own measurement as bad.
+    AgentRefusedMeasurement,
+}
+
+/// What arrived for a joint at a tick (a command is 368 bytes; slots live in one reused
+/// array, so the size difference between variants costs nothing).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[allow(clippy::large_enum_variant)]
+pub enum Slot {
+    /// A valid command.
+    Command(JointCommand),
+    /// Nothing in time (realtime deadline miss, or a planned drop/stall).
+    Missing,
+    /// A command that failed validation.
+    Rejected(RejectReason),
+    /// The joint's agent is down.
+    Down,
+}
+
+/// An event for the run's event log.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EngineEvent {
+    /// Tick.
+    pub tick: u64,
+    /// One of `mrm_protocol::event_kind`.
+    pub kind: u32,
+    /// Joint.
+    pub joint: i32,
+    /// Kind-specific value.
+    pub value: f64,
+}
+
+/// Per-joint counters.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct JointCounters {
+    /// Ticks with a valid command applied.
+    pub applied: u64,
+    /// Ticks without a valid command.
+    pub fallback_ticks: u64,
+    /// Of which with the safe action.
+    pub safe_action_ticks: u64,
+    /// Ticks whose command was missing.
+    pub missing: u64,
+    /// Commands rejected.
+    pub rejected: u64,
+    /// Ticks with the agent down.
+    pub down: u64,
+    /// Saturated ticks.
+    pub saturated: u64,
+}
+
+/// See the module documentation.
+#[derive(Debug)]
+pub struct TickEngine {
+    plant: Plant,
+    references: Vec<Reference>,
+    fallback: FallbackConfig,
+    reject_above: Vec<f64>,
+    has_velocity: Vec<bool>,
+    last_good: Vec<JointCommand>,
+    has_good: Vec<bool>,
+    streak: Vec<u32>,
+    counters: Vec<JointCounters>,
+    commands: Vec<f64>,
+    record: TickRecord,
+    events: Vec<EngineEvent>,
+}
+
+impl TickEngine {
+    /// An engine at tick 0.
+    pub fn new(
+        spec: &PlantSpec,
+        references: &[Reference],
+        fallback: FallbackConfig,
+        reject_above_limit_factor: f64,
+    ) -> Result<TickEngine, PlantError> {
+        let plant = Plant::new(spec)?;
+        let n = plant.dof();
+        if references.len() != n {
+            return Err(PlantError { key: "joint".into(), message: format!("{} references for {n} joints", references.len()) });
+        }
+        Ok(TickEngine {
+            reject_above: spec.joints.iter().map(|j| j.motor_torque_limit_nm * reject_above_limit_factor).collect(),
+            has_velocity: spec.joints.iter().map(|j| j.encoder.velocity == VelocityOutput::Ideal).collect(),
+            references: references.to_vec(),
+            fallback,
+            last_good: vec![JointCommand::default(); n],
+            has_good: vec![false; n],
+            streak: vec![0; n],
+            counters: vec![JointCounters::default(); n],
+            commands: vec![0.0; n],
+            record: TickRecord { tick: 0, t: 0.0, joints: vec![JointRecord::default(); n] },
+            events: Vec::with_capacity(4 * n + 8),
+            plant,
+        })
+    }
+
+    /// Joints.
+    pub fn dof(&self) -> usize {
+        self.plant.dof()
+    }
+
+    /// The current tick (the one the next [`TickEngine::step`] consumes).
+    pub fn tick(&self) -> u64 {
+        self.plant.tick()
+    }
+
+    /// The plant (for energies and state).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// Counters per joint.
+    pub fn counters(&self) -> &[JointCounters] {
+        &self.counters
+    }
+
+    /// The last valid command of a joint (its checkpoint resumes a restarted agent).
+    pub fn last_good_command(&self, joint: usize) -> Option<&JointCommand> {
+        self.has_good[joint].then_some(&self.last_good[joint])
+    }
+
+    /// Joint `j`'s measurement at the current tick.
+    pub fn measurement(&self, j: usize, plant_publish_ns: u64, tick_scheduled_ns: u64) -> JointMeasurement {
+        let r = self.plant.readings()[j];
+        JointMeasurement {
+            tick: self.plant.tick(),
+            sim_time_s: self.plant.time_s(),
+            joint: j as u32,
+            flags: if self.has_velocity[j] { MEASUREMENT_HAS_VELOCITY } else { 0 },
+            encoder_position_rad: r.encoder_position_rad,
+            velocity_rad_s: r.velocity_rad_s,
+            torque_sensor_nm: r.torque_sensor_nm,
+            plant_publish_ns,
+            tick_scheduled_ns,
+        }
+    }
+
+    /// Validates a command that arrived on joint `j`'s command service for the current tick.
+    pub fn validate(&self, j: usize, cmd: &JointCommand) -> Result<(), RejectReason> {
+        if cmd.joint as usize != j {
+            return Err(RejectReason::WrongJoint(cmd.joint));
+        }
+        if cmd.tick != self.plant.tick() {
+            return Err(RejectReason::WrongTick(cmd.tick));
+        }
+        if cmd.flags & mrm_protocol::COMMAND_BAD_MEASUREMENT != 0 {
+            return Err(RejectReason::AgentRefusedMeasurement);
+        }
+        if !cmd.torque_nm.is_finite() {
+            return Err(RejectReason::NotFinite);
+        }
+        if cmd.torque_nm.abs() > self.reject_above[j] {
+            return Err(RejectReason::Absurd(cmd.torque_nm));
+        }
+        Ok(())
+    }
+
+    /// Events since the last call.
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, EngineEvent> {
+        self.events.drain(..)
+    }
+
+    /// Consumes one tick: `slots[j]` is what arrived for joint j. Returns the tick's record
+    /// (state at the tick and the torque applied over it). Allocates nothing.
+    pub fn step(&mut self, slots: &[Slot]) -> &TickRecord {
+        let n = self.dof();
+        assert_eq!(slots.len(), n);
+        let tick = self.plant.tick();
+        let t = self.plant.time_s();
+        self.record.tick = tick;
+        self.record.t = t;
+        for j in 0..n {
+            let truth = self.plant.truth()[j];
+            let reading = self.plant.readings()[j];
+            let reference = self.references[j].sample(t);
+            let mut st = 0u32;
+            let good = match slots[j] {
+                Slot::Command(c) => Some(c),
+                Slot::Rejected(reason) => {
+                    st |= status::REJECTED;
+                    self.counters[j].rejected += 1;
+                    let value = match reason {
+                        RejectReason::Absurd(v) => v,
+                        _ => f64::NAN,
+                    };
+                    self.events.push(EngineEvent { tick, kind: event_kind::COMMAND_REJECTED, joint: j as i32, value });
+                    None
+                }
+                Slot::Missing => {
+                    self.counters[j].missing += 1;
+                    None
+                }
+                Slot::Down => {
+                    st |= status::AGENT_DOWN;
+                    self.counters[j].down += 1;
+                    None
+                }
+            };
+            let (torque, cmd_torque, source) = match good {
+                Some(c) => {
+                    if self.streak[j] > 0 {
+                        self.events.push(EngineEvent {
+                            tick,
+                            kind: event_kind::FALLBACK_END,
+                            joint: j as i32,
+                            value: self.streak[j] as f64,
+                        });
+                    }
+                    self.streak[j] = 0;
+                    self.last_good[j] = c;
+                    self.has_good[j] = true;
+                    self.counters[j].applied += 1;
+                    st |= status::COMMAND_APPLIED;
+                    (c.torque_nm, c.torque_nm, Some(c))
+                }
+                None => {
+                    self.streak[j] += 1;
+                    self.counters[j].fallback_ticks += 1;
+                    if self.streak[j] == 1 {
+                        self.events.push(EngineEvent { tick, kind: event_kind::FALLBACK_START, joint: j as i32, value: 1.0 });
+                    }
+                    let hold = self.streak[j] <= self.fallback.hold_ticks && self.has_good[j];
+                    let torque = if hold {
+                        st |= status::FALLBACK_HOLD;
+                        self.last_good[j].torque_nm
+                    } else {
+                        if self.streak[j] == self.fallback.hold_ticks + 1 {
+                            self.events.push(EngineEvent {
+                                tick,
+                                kind: event_kind::FALLBACK_SAFE_ACTION,
+                                joint: j as i32,
+                                value: self.streak[j] as f64,
+                            });
+                        }
+                        st |= status::FALLBACK_SAFE;
+                        self.counters[j].safe_action_ticks += 1;
+                        match self.fallback.safe_action {
+                            SafeAction::Brake => -self.fallback.brake_gain_nm_s_per_rad * truth.qd_rad_s,
+                            SafeAction::Zero => 0.0,
+                        }
+                    };
+                    (torque, f64::NAN, None)
+                }
+            };
+            let limit = self.plant.motor_torque_limits()[j];
+            let applied = torque.clamp(-limit, limit);
+            if applied != torque {
+                st |= status::SATURATED;
+                self.counters[j].saturated += 1;
+            }
+            self.commands[j] = applied;
+            let weights = if self.has_good[j] { self.last_good[j].checkpoint } else { Default::default() };
+            let nan = f64::NAN;
+            let terms = source.map(|c| c.terms);
+            let term = |f: fn(&mrm_protocol::ControllerTerms) -> f64| terms.as_ref().map(f).unwrap_or(nan);
+            self.record.joints[j] = JointRecord {
+                q: truth.q_rad,
+                qd: truth.qd_rad_s,
+                qdd: truth.qdd_rad_s2,
+                q_des: reference.position_rad,
+                qd_des: reference.velocity_rad_s,
+                tau_cmd: cmd_torque,
+                tau_applied: applied,
+                tau_s: reading.torque_sensor_nm,
+                tau_s_true: truth.torque_transmitted_nm,
+                friction: truth.friction_nm,
+                contact_torque: truth.contact_torque_nm,
+                encoder: reading.encoder_position_rad,
+                e: term(|t| t.e),
+                e_dot: term(|t| t.e_dot),
+                s: term(|t| t.s),
+                u1: term(|t| t.u1),
+                u2f: term(|t| t.u2f),
+                u2h: term(|t| t.u2h),
+                u3: term(|t| t.u3),
+                probe: term(|t| t.probe),
+                p_hat: term(|t| t.p_hat),
+                s_dot: term(|t| t.s_dot),
+                hji_residual: term(|t| t.hji_residual),
+                critic_weights: weights.critic_weights,
+                actor_weights: weights.actor_weights,
+                disturbance_weights: weights.disturbance_weights,
+                status: st,
+            };
+        }
+        self.plant.step(&self.commands);
+        &self.record
+    }
+}

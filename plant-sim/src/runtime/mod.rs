@@ -1,0 +1,94 @@
+//! The plant as a process of a run: the deterministic tick engine ([`engine`]), the run log
+//! writer ([`recorder`]) and the iceoryx2 loop for both time domains ([`process`]).
+
+pub mod engine;
+pub mod process;
+pub mod recorder;
+
+use std::path::PathBuf;
+
+use mrm_protocol::RunMode;
+use mrm_protocol::reference::Reference;
+use mrm_protocol::wait::WaitStrategy;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::PlantSpec;
+
+/// What the plant applies when a joint's command is missing or rejected.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SafeAction {
+    /// Damping torque `-brake_gain qd` (motor side).
+    #[default]
+    Brake,
+    /// Zero torque.
+    Zero,
+}
+
+fn default_hold_ticks() -> u32 {
+    20
+}
+fn default_brake_gain() -> f64 {
+    0.02
+}
+
+/// `[runtime.fallback]`: hold the last good command for `hold_ticks`, then the safe action.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FallbackConfig {
+    /// Ticks to hold the last good command, then apply `safe_action`.
+    #[serde(default = "default_hold_ticks")]
+    pub hold_ticks: u32,
+    /// `brake` or `zero`.
+    #[serde(default)]
+    pub safe_action: SafeAction,
+    /// Brake damping, N m s/rad (motor torque per joint rad/s).
+    #[serde(default = "default_brake_gain")]
+    pub brake_gain_nm_s_per_rad: f64,
+}
+
+impl Default for FallbackConfig {
+    fn default() -> Self {
+        FallbackConfig {
+            hold_ticks: default_hold_ticks(),
+            safe_action: SafeAction::Brake,
+            brake_gain_nm_s_per_rad: default_brake_gain(),
+        }
+    }
+}
+
+/// Everything the plant process is given (written by the supervisor as `spec/plant.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlantRunSpec {
+    /// Run identity.
+    pub run_id: String,
+    /// The physics.
+    pub plant: PlantSpec,
+    /// Joint names, chain order.
+    pub joint_names: Vec<String>,
+    /// Each joint's reference (logged as `q_des`, never sent to agents).
+    pub references: Vec<Reference>,
+    /// Time domain.
+    pub mode: RunMode,
+    /// Ticks to run.
+    pub ticks: u64,
+    /// Wait strategy.
+    pub wait: WaitStrategy,
+    /// Spin budget of `spin_then_block`, us.
+    pub spin_us: u64,
+    /// Lockstep watchdog: a joint silent this long is declared down, ms.
+    pub watchdog_ms: u64,
+    /// Time allowed for every agent to report ready, s.
+    pub startup_timeout_s: f64,
+    /// Fallback for missing or rejected commands.
+    pub fallback: FallbackConfig,
+    /// Commands above this multiple of the motor limit are rejected (not saturated).
+    pub reject_above_limit_factor: f64,
+    /// Run directory (the log goes here).
+    pub out_dir: PathBuf,
+    /// Restarted agents resume from their last checkpoint (else cold, from zero weights).
+    pub warm_restart: bool,
+    /// Bare transport: no physics, no log (the transport benchmark).
+    pub bare_transport: bool,
+}

@@ -1,0 +1,203 @@
+//! iceoryx2 plumbing shared by the processes of a run: nodes bound to the run's resource prefix,
+//! services created by their owner (an existing service is an error, not a silent open) and
+//! marked with the run id, and opened by the others (verifying the run id).
+
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeCreateError, PublishSubscribeOpenError};
+use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
+
+use crate::names::{RUN_ID_ATTRIBUTE, RunIdentity};
+
+/// A failure setting up communication, naming the service.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{service}: {message}")]
+pub struct IpcError {
+    /// Service name (or `node`).
+    pub service: String,
+    /// What went wrong.
+    pub message: String,
+}
+
+fn fail(service: &str, message: impl std::fmt::Display) -> IpcError {
+    IpcError { service: service.to_string(), message: message.to_string() }
+}
+
+/// A node of this run (signal handling is the caller's: see [`crate::wait`]).
+pub fn node(run: &RunIdentity, name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let node_name = NodeName::new(name).map_err(|e| fail("node", format!("bad node name {name}: {e:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&run.iceoryx_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| fail("node", format!("cannot create node {name}: {e:?}")))
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| fail(name, format!("bad service name: {e:?}")))
+}
+
+fn run_attribute(run: &RunIdentity, name: &str) -> Result<AttributeSpecifier, IpcError> {
+    let key = RUN_ID_ATTRIBUTE.try_into().map_err(|e| fail(name, format!("{e:?}")))?;
+    let value = run.id().try_into().map_err(|e| fail(name, format!("{e:?}")))?;
+    AttributeSpecifier::new().define(&key, &value).map_err(|e| fail(name, format!("{e:?}")))
+}
+
+fn run_verifier(run: &RunIdentity, name: &str) -> Result<AttributeVerifier, IpcError> {
+    let key = RUN_ID_ATTRIBUTE.try_into().map_err(|e| fail(name, format!("{e:?}")))?;
+    let value = run.id().try_into().map_err(|e| fail(name, format!("{e:?}")))?;
+    AttributeVerifier::new().require(&key, &value).map_err(|e| fail(name, format!("{e:?}")))
+}
+
+/// Quality of service of a publish-subscribe service.
+#[derive(Clone, Copy, Debug)]
+pub struct PubSubQos {
+    /// Publishers allowed (1: the service has one owner-writer).
+    pub max_publishers: usize,
+    /// Subscribers allowed.
+    pub max_subscribers: usize,
+    /// Per-subscriber queue length.
+    pub buffer: usize,
+    /// Samples a late subscriber receives.
+    pub history: usize,
+}
+
+/// A publish-subscribe service handle.
+pub type PubSub<T> = pubsub_factory::PortFactory<ipc::Service, T, ()>;
+/// An event service handle.
+pub type Event = event_factory::PortFactory<ipc::Service>;
+
+/// Creates a publish-subscribe service this process owns. An existing service of the same
+/// name in this run is an error (someone else got there first).
+pub fn create_pubsub<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    run: &RunIdentity,
+    name: &str,
+    qos: PubSubQos,
+) -> Result<PubSub<T>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .subscriber_max_buffer_size(qos.buffer)
+        .history_size(qos.history)
+        .max_nodes(qos.max_subscribers + qos.max_publishers + 2)
+        .create_with_attributes(&run_attribute(run, name)?)
+        .map_err(|e| match e {
+            PublishSubscribeCreateError::AlreadyExists => {
+                fail(name, "already exists: another process owns this service (refusing to share it)")
+            }
+            other => fail(name, format!("cannot create: {other:?}")),
+        })
+}
+
+/// Opens a publish-subscribe service of this run, retrying until it exists or `timeout`.
+pub fn open_pubsub<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    run: &RunIdentity,
+    name: &str,
+    timeout: Duration,
+) -> Result<PubSub<T>, IpcError> {
+    let sname = service_name(name)?;
+    let verifier = run_verifier(run, name)?;
+    let start = Instant::now();
+    loop {
+        match node.service_builder(&sname).publish_subscribe::<T>().open_with_attributes(&verifier) {
+            Ok(s) => return Ok(s),
+            Err(PublishSubscribeOpenError::DoesNotExist) if start.elapsed() < timeout => {
+                std::thread::sleep(Duration::from_millis(5))
+            }
+            Err(e) => return Err(fail(name, format!("cannot open: {e:?}"))),
+        }
+    }
+}
+
+/// Creates an event service this process owns.
+pub fn create_event(
+    node: &Node<ipc::Service>,
+    run: &RunIdentity,
+    name: &str,
+    max_notifiers: usize,
+    max_listeners: usize,
+) -> Result<Event, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(max_notifiers)
+        .max_listeners(max_listeners)
+        .max_nodes(max_notifiers + max_listeners + 2)
+        .event_id_max_value(4095)
+        .create_with_attributes(&run_attribute(run, name)?)
+        .map_err(|e| fail(name, format!("cannot create: {e:?}")))
+}
+
+/// Opens an event service of this run, retrying until it exists or `timeout`.
+pub fn open_event(node: &Node<ipc::Service>, run: &RunIdentity, name: &str, timeout: Duration) -> Result<Event, IpcError> {
+    let sname = service_name(name)?;
+    let verifier = run_verifier(run, name)?;
+    let start = Instant::now();
+    loop {
+        match node.service_builder(&sname).event().open_with_attributes(&verifier) {
+            Ok(s) => return Ok(s),
+            Err(iceoryx2::service::builder::event::EventOpenError::DoesNotExist) if start.elapsed() < timeout => {
+                std::thread::sleep(Duration::from_millis(5))
+            }
+            Err(e) => return Err(fail(name, format!("cannot open: {e:?}"))),
+        }
+    }
+}
+
+/// A publisher on `service`.
+pub fn publisher<T: Debug + ZeroCopySend + 'static>(
+    service: &PubSub<T>,
+    name: &str,
+) -> Result<Publisher<ipc::Service, T, ()>, IpcError> {
+    service
+        .publisher_builder()
+        .create()
+        .map_err(|e| fail(name, format!("cannot create publisher: {e:?} (is another process already publishing here?)")))
+}
+
+/// A subscriber on `service`.
+pub fn subscriber<T: Debug + ZeroCopySend + 'static>(
+    service: &PubSub<T>,
+    name: &str,
+) -> Result<Subscriber<ipc::Service, T, ()>, IpcError> {
+    service.subscriber_builder().create().map_err(|e| fail(name, format!("cannot create subscriber: {e:?}")))
+}
+
+/// A notifier on `service`.
+pub fn notifier(service: &Event, name: &str) -> Result<Notifier<ipc::Service>, IpcError> {
+    service.notifier_builder().create().map_err(|e| fail(name, format!("cannot create notifier: {e:?}")))
+}
+
+/// A listener on `service`.
+pub fn listener(service: &Event, name: &str) -> Result<Listener<ipc::Service>, IpcError> {
+    service.listener_builder().create().map_err(|e| fail(name, format!("cannot create listener: {e:?}")))
+}
+
+/// Publishes one value (copy into a loaned sample).
+#[inline]
+pub fn send<T: Debug + ZeroCopySend + Copy + 'static>(publisher: &Publisher<ipc::Service, T, ()>, value: T) -> bool {
+    match publisher.loan_uninit() {
+        Ok(sample) => sample.write_payload(value).send().is_ok(),
+        Err(_) => false,
+    }
+}
+
+/// Receives every queued sample, keeping the newest (`None` if the queue was empty).
+#[inline]
+pub fn receive_latest<T: Debug + ZeroCopySend + Copy + 'static>(subscriber: &Subscriber<ipc::Service, T, ()>) -> Option<T> {
+    let mut latest = None;
+    while let Ok(Some(sample)) = subscriber.receive() {
+        latest = Some(*sample.payload());
+    }
+    latest
+}

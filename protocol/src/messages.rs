@@ -1,0 +1,264 @@
+//! The payloads of every service. All are `#[repr(C)]`, fixed-size, little-endian on the
+//! supported targets, with a versioned iceoryx2 type name. `docs/protocol.md` gives the byte
+//! offsets.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// `JointMeasurement::flags`: the velocity field is valid (the module reports its velocity).
+pub const MEASUREMENT_HAS_VELOCITY: u32 = 1;
+
+/// What the plant publishes to joint i's agent at each tick: that module's sensors only.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("mrm.JointMeasurement.v1")]
+pub struct JointMeasurement {
+    /// Tick index k (simulated time k T).
+    pub tick: u64,
+    /// Simulated time of the tick, s.
+    pub sim_time_s: f64,
+    /// Joint index (0-based, chain order).
+    pub joint: u32,
+    /// Bit set of `MEASUREMENT_*`.
+    pub flags: u32,
+    /// Encoder position, rad (quantised by the module's encoder).
+    pub encoder_position_rad: f64,
+    /// Joint velocity, rad/s; NaN when the module does not report it.
+    pub velocity_rad_s: f64,
+    /// Joint torque-sensor reading, N m (link side).
+    pub torque_sensor_nm: f64,
+    /// CLOCK_MONOTONIC when the plant published this sample, ns.
+    pub plant_publish_ns: u64,
+    /// CLOCK_MONOTONIC when the plant's tick was scheduled (realtime) or started (lockstep), ns.
+    pub tick_scheduled_ns: u64,
+}
+
+/// `JointCommand::flags`: the agent is up and waiting for its first measurement (`tick` is
+/// `u64::MAX`).
+pub const COMMAND_READY: u32 = 1;
+/// `JointCommand::flags`: the agent resumed from a checkpoint (warm restart).
+pub const COMMAND_WARM_START: u32 = 2;
+/// `JointCommand::flags`: the agent's input measurement failed validation; `torque_nm` is NaN.
+pub const COMMAND_BAD_MEASUREMENT: u32 = 4;
+
+/// Every internal term of one controller step (for the run log).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct ControllerTerms {
+    /// Position error e, rad.
+    pub e: f64,
+    /// Velocity error e_dot, rad/s.
+    pub e_dot: f64,
+    /// Filtered error s (eq. 10), rad/s.
+    pub s: f64,
+    /// u_i1 (eq. 18), N m.
+    pub u1: f64,
+    /// u_i2f (eq. 23), N m.
+    pub u2f: f64,
+    /// u_i2h (eq. 29), N m.
+    pub u2h: f64,
+    /// u_i3 (eq. 43 or 42), N m.
+    pub u3: f64,
+    /// Probing signal, N m.
+    pub probe: f64,
+    /// Worst-case disturbance p_hat (eq. 43), rad/s^2.
+    pub p_hat: f64,
+    /// s_dot used by the critic, rad/s^2.
+    pub s_dot: f64,
+    /// HJI residual e_c (eq. 38).
+    pub hji_residual: f64,
+    /// Velocity the controller used (measured or estimated), rad/s.
+    pub velocity_rad_s: f64,
+    /// The agent's reference x_d, rad.
+    pub reference_position_rad: f64,
+    /// The agent's reference xd_dot, rad/s.
+    pub reference_velocity_rad_s: f64,
+}
+
+/// `ControllerCheckpoint::flags`: the velocity estimator has seen a first sample.
+pub const CHECKPOINT_ESTIMATOR_STARTED: u32 = 1;
+/// `ControllerCheckpoint::flags`: `previous_s` is valid.
+pub const CHECKPOINT_HAS_PREVIOUS_S: u32 = 2;
+
+/// The complete evolving state of a joint controller: enough to resume it bit for bit.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+pub struct ControllerCheckpoint {
+    /// `int Y s dt` of eq. (25).
+    pub friction_integral: [f64; 4],
+    /// `int eps_Us s dt` of eq. (30).
+    pub coupling_u_integral: f64,
+    /// `int eps_Vs s dt` of eq. (31).
+    pub coupling_v_integral: f64,
+    /// Critic weights w_c.
+    pub critic_weights: [f64; 5],
+    /// u-action NN weights w_a.
+    pub actor_weights: [f64; 5],
+    /// p-action NN weights w_p.
+    pub disturbance_weights: [f64; 5],
+    /// Velocity estimator: last encoder position, rad.
+    pub estimator_previous_position_rad: f64,
+    /// Velocity estimator: filtered velocity, rad/s.
+    pub estimator_velocity_rad_s: f64,
+    /// Previous s, rad/s.
+    pub previous_s: f64,
+    /// Controller steps taken.
+    pub steps: u64,
+    /// Bit set of `CHECKPOINT_*`.
+    pub flags: u32,
+    /// Padding (zero).
+    pub reserved: u32,
+}
+
+/// What joint i's agent sends back for tick k.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("mrm.JointCommand.v1")]
+pub struct JointCommand {
+    /// The tick this command answers (`u64::MAX` with `COMMAND_READY`).
+    pub tick: u64,
+    /// Joint index.
+    pub joint: u32,
+    /// Bit set of `COMMAND_*`.
+    pub flags: u32,
+    /// Motor torque command, N m (motor side).
+    pub torque_nm: f64,
+    /// Echo of the measurement's `plant_publish_ns`.
+    pub plant_publish_ns: u64,
+    /// CLOCK_MONOTONIC when the agent received the measurement, ns.
+    pub agent_receive_ns: u64,
+    /// CLOCK_MONOTONIC when the agent sent this command, ns.
+    pub agent_send_ns: u64,
+    /// The controller's internal terms.
+    pub terms: ControllerTerms,
+    /// The controller's state after this step (the plant keeps the latest for warm restarts).
+    pub checkpoint: ControllerCheckpoint,
+}
+
+/// `JointRestore::flags`: restore the checkpoint (warm restart); without it, start cold.
+pub const RESTORE_WARM: u32 = 1;
+
+/// Sent by the plant to a (re)started agent before its first measurement.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("mrm.JointRestore.v1")]
+pub struct JointRestore {
+    /// The tick of the next measurement.
+    pub tick: u64,
+    /// Joint index.
+    pub joint: u32,
+    /// Bit set of `RESTORE_*`.
+    pub flags: u32,
+    /// The state to resume from.
+    pub checkpoint: ControllerCheckpoint,
+}
+
+/// `PlantStatus::state`.
+pub mod plant_state {
+    /// Services created, waiting for the agents.
+    pub const STARTING: u32 = 0;
+    /// Every agent has reported ready.
+    pub const READY: u32 = 1;
+    /// Ticking.
+    pub const RUNNING: u32 = 2;
+    /// Reached the last tick; log flushed.
+    pub const FINISHED: u32 = 3;
+    /// Stopped on an error; log flushed.
+    pub const FAILED: u32 = 4;
+    /// Stopped on a shutdown request; log flushed.
+    pub const STOPPED: u32 = 5;
+}
+
+/// The plant's periodic status for the supervisor (progress, readiness, end).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("mrm.PlantStatus.v1")]
+pub struct PlantStatus {
+    /// Last completed tick.
+    pub tick: u64,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// One of [`plant_state`].
+    pub state: u32,
+    /// Bit i set: joint i's agent is connected and answering.
+    pub joints_up: u32,
+    /// CLOCK_MONOTONIC at publication, ns.
+    pub monotonic_ns: u64,
+    /// Total deadline misses so far (all joints).
+    pub deadline_misses: u64,
+    /// Total ticks in fallback so far (all joints).
+    pub fallback_ticks: u64,
+}
+
+/// `RunControl::command`.
+pub mod control {
+    /// Stop cleanly: flush logs, drop ports, exit.
+    pub const SHUTDOWN: u32 = 1;
+}
+
+/// Supervisor to every process of the run.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("mrm.RunControl.v1")]
+pub struct RunControl {
+    /// Increasing sequence number.
+    pub seq: u64,
+    /// One of [`control`].
+    pub command: u32,
+    /// Target joint, or -1 for all.
+    pub joint: i32,
+}
+
+/// `PlantEvent::kind`.
+pub mod event_kind {
+    /// A joint's command missed its deadline (realtime) or was missing; `value` = consecutive ticks.
+    pub const FALLBACK_START: u32 = 1;
+    /// The joint's commands are back; `value` = ticks spent in fallback.
+    pub const FALLBACK_END: u32 = 2;
+    /// A command was rejected (bad joint id, stale tick, non-finite or absurd torque); `value` = torque.
+    pub const COMMAND_REJECTED: u32 = 3;
+    /// The joint's agent stopped answering (watchdog); `value` = silence in ms.
+    pub const JOINT_DOWN: u32 = 4;
+    /// The joint's agent is back; `value` = 1 for a warm restart.
+    pub const JOINT_UP: u32 = 5;
+    /// The fallback moved from holding the last command to the safe action.
+    pub const FALLBACK_SAFE_ACTION: u32 = 6;
+    /// A realtime tick started late; `value` = lateness in us.
+    pub const TICK_LATE: u32 = 7;
+}
+
+/// Something the plant observed, for the run's event log.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("mrm.PlantEvent.v1")]
+pub struct PlantEvent {
+    /// Tick at which it happened.
+    pub tick: u64,
+    /// CLOCK_MONOTONIC, ns.
+    pub monotonic_ns: u64,
+    /// One of [`event_kind`].
+    pub kind: u32,
+    /// Joint index or -1.
+    pub joint: i32,
+    /// Kind-specific value.
+    pub value: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layouts_are_fixed() {
+        // docs/protocol.md documents these sizes and offsets; a change must bump the versions.
+        assert_eq!(std::mem::size_of::<JointMeasurement>(), 64);
+        assert_eq!(std::mem::align_of::<JointMeasurement>(), 8);
+        assert_eq!(std::mem::size_of::<ControllerTerms>(), 14 * 8);
+        assert_eq!(std::mem::size_of::<ControllerCheckpoint>(), 25 * 8 + 8);
+        assert_eq!(std::mem::size_of::<JointCommand>(), 48 + 14 * 8 + 25 * 8 + 8);
+        assert_eq!(std::mem::size_of::<PlantStatus>(), 48);
+        assert_eq!(std::mem::offset_of!(JointMeasurement, encoder_position_rad), 24);
+        assert_eq!(std::mem::offset_of!(JointMeasurement, torque_sensor_nm), 40);
+        assert_eq!(std::mem::offset_of!(JointCommand, torque_nm), 16);
+        assert_eq!(std::mem::offset_of!(JointCommand, terms), 48);
+    }
+}

@@ -1,0 +1,632 @@
+//! `mrm run`: one run of a configuration, distributed (a plant process and one agent process
+//! per joint over iceoryx2) or in-process (the same plant engine and controllers, no IPC).
+//!
+//! The run directory (`--out DIR`, else `runs/<timestamp>-<name>/`) receives:
+//! `config.toml` (resolved), `spec/` (what each process was given), `ticks.bin` and `ticks.csv`
+//! (the per-tick log, simulated quantities only), `events.jsonl`, `plant_summary.json`,
+//! `summary.json`, and `logs/` (each child's output).
+
+pub mod events;
+pub mod spawn;
+pub mod summary;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::ipc;
+use joint_agent::agent::{AgentCore, AgentSpec};
+use mrm_protocol::ipc as mipc;
+use mrm_protocol::names::RunIdentity;
+use mrm_protocol::wait::{self, WaitStrategy};
+use mrm_protocol::{PlantEvent, PlantStatus, RunControl, RunMode, control, plant_state};
+use plant_sim::runtime::PlantRunSpec;
+use plant_sim::runtime::engine::{Slot, TickEngine};
+use plant_sim::runtime::process::{PlantSummary, write_atomic};
+use plant_sim::runtime::recorder::Recorder;
+
+use crate::clean::{self, RunLock};
+use crate::config::{self, ConfigError, Loaded};
+use events::{Event, EventLog};
+use spawn::RunChild;
+use summary::Summary;
+
+/// Command-line overrides and options of a run.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Run directory (must not exist or be empty).
+    pub out: Option<PathBuf>,
+    /// Where `runs/<timestamp>-<name>/` directories go.
+    pub runs_root: Option<PathBuf>,
+    /// Override of `run.duration_s`.
+    pub duration_s: Option<f64>,
+    /// Override of `run.mode`.
+    pub mode: Option<RunMode>,
+    /// Override of `run.seed`.
+    pub seed: Option<u64>,
+    /// Override of `runtime.wait`.
+    pub wait: Option<WaitStrategy>,
+    /// Run plant and controllers in this process, without IPC.
+    pub in_process: bool,
+    /// Show a progress bar (on a terminal).
+    pub progress: bool,
+    /// The executable that serves `mrm plant` / `mrm agent` (default: this one).
+    pub exe: Option<PathBuf>,
+    /// Bare transport (no physics, no controller): the transport benchmark.
+    pub bare_transport: bool,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunExit {
+    /// All ticks done.
+    Completed,
+    /// Stopped by an error.
+    Failed(String),
+    /// Stopped by SIGINT/SIGTERM.
+    Interrupted,
+}
+
+/// The result of a run.
+#[derive(Clone, Debug)]
+pub struct RunOutcome {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Its summary (also in `summary.json`).
+    pub summary: Summary,
+    /// How it ended.
+    pub exit: RunExit,
+}
+
+/// Why a run could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RunSetupError {
+    /// The configuration (after overrides) is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The run directory cannot be used.
+    #[error("{path}: {message}")]
+    RunDir {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+}
+
+fn dir_error(path: &Path, message: impl std::fmt::Display) -> RunSetupError {
+    RunSetupError::RunDir { path: path.to_path_buf(), message: message.to_string() }
+}
+
+/// Applies the command-line overrides and validates again.
+pub fn apply_overrides(loaded: Loaded, opts: &RunOptions) -> Result<Loaded, ConfigError> {
+    let mut cfg = loaded.config.clone();
+    if let Some(d) = opts.duration_s {
+        cfg.run.duration_s = d;
+    }
+    if let Some(m) = opts.mode {
+        cfg.run.mode = m;
+    }
+    if let Some(s) = opts.seed {
+        cfg.run.seed = s;
+    }
+    if let Some(w) = opts.wait {
+        cfg.runtime.wait = Some(w);
+    }
+    if cfg == loaded.config {
+        return Ok(loaded);
+    }
+    config::resolve(cfg, &loaded.text, &loaded.path)
+}
+
+fn create_run_dir(opts: &RunOptions, name: &str) -> Result<PathBuf, RunSetupError> {
+    let dir = match &opts.out {
+        Some(d) => {
+            if d.exists() {
+                let non_empty = std::fs::read_dir(d).map_err(|e| dir_error(d, e))?.next().is_some();
+                if non_empty {
+                    return Err(dir_error(d, "exists and is not empty (refusing to overwrite a run)"));
+                }
+            }
+            d.clone()
+        }
+        None => {
+            let root = opts.runs_root.clone().unwrap_or_else(|| PathBuf::from("runs"));
+            let stamp = chrono::Utc::now().format("%Y%m%d-%H%M%S");
+            let mut d = root.join(format!("{stamp}-{name}"));
+            let mut k = 2;
+            while d.exists() {
+                d = root.join(format!("{stamp}-{name}-{k}"));
+                k += 1;
+            }
+            d
+        }
+    };
+    std::fs::create_dir_all(dir.join("spec")).map_err(|e| dir_error(&dir, e))?;
+    std::fs::create_dir_all(dir.join("logs")).map_err(|e| dir_error(&dir, e))?;
+    Ok(dir)
+}
+
+/// The specs every process is given.
+pub struct Specs {
+    /// The plant's.
+    pub plant: PlantRunSpec,
+    /// One per joint.
+    pub agents: Vec<AgentSpec>,
+}
+
+/// Derives the process specs of a validated configuration.
+pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Specs {
+    let c = &loaded.config;
+    let ticks = (c.run.duration_s * c.run.control_rate_hz).round() as u64;
+    let wait = c.runtime.wait_strategy();
+    let plant = PlantRunSpec {
+        run_id: run.id().to_string(),
+        plant: loaded.plant.clone(),
+        joint_names: loaded.joints.iter().map(|j| j.name.clone()).collect(),
+        references: loaded.joints.iter().map(|j| j.reference).collect(),
+        mode: c.run.mode,
+        ticks,
+        wait,
+        spin_us: c.runtime.spin_us,
+        watchdog_ms: c.runtime.watchdog_ms,
+        startup_timeout_s: c.runtime.startup_timeout_s,
+        fallback: c.runtime.fallback,
+        reject_above_limit_factor: c.runtime.reject_above_limit_factor,
+        out_dir: dir.to_path_buf(),
+        warm_restart: c.runtime.warm_restart,
+        bare_transport: bare,
+    };
+    let agents = loaded
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| AgentSpec {
+            run_id: run.id().to_string(),
+            joint: i,
+            name: j.name.clone(),
+            params: j.params,
+            variant: j.variant,
+            reference: j.reference,
+            control_period_s: 1.0 / c.run.control_rate_hz,
+            wait,
+            spin_us: c.runtime.spin_us,
+            startup_timeout_s: c.runtime.startup_timeout_s,
+        })
+        .collect();
+    Specs { plant, agents }
+}
+
+/// Runs a validated configuration. Setup errors (bad overrides, unusable run directory) are
+/// returned; everything after the run directory exists ends in a [`RunOutcome`] with a summary.
+pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupError> {
+    let loaded = apply_overrides(loaded, opts)?;
+    let dir = create_run_dir(opts, &loaded.config.name)?;
+    let resolved = toml::to_string(&loaded.config).map_err(|e| dir_error(&dir, format!("cannot write config.toml: {e}")))?;
+    std::fs::write(
+        dir.join("config.toml"),
+        format!("# Resolved configuration of this run (from {}).\n{resolved}", loaded.path.display()),
+    )
+    .map_err(|e| dir_error(&dir, e))?;
+    let run = RunIdentity::unique();
+    let lock = RunLock::acquire(&run, &dir).map_err(|e| dir_error(&dir, format!("cannot take the run lock: {e}")))?;
+    // Leftovers of dead runs (crashed supervisors) are removed before this run starts.
+    let _ = clean::clean(false);
+    let specs = specs(&loaded, &run, &dir, opts.bare_transport);
+    let write_json = |name: &str, v: &dyn erased::Json| -> Result<PathBuf, RunSetupError> {
+        let p = dir.join("spec").join(name);
+        std::fs::write(&p, v.json()).map_err(|e| dir_error(&p, e))?;
+        Ok(p)
+    };
+    let plant_spec_path = write_json("plant.json", &specs.plant)?;
+    let mut agent_spec_paths = Vec::new();
+    for a in &specs.agents {
+        agent_spec_paths.push(write_json(&format!("joint_{}.json", a.joint), a)?);
+    }
+    let mut log = EventLog::create(&dir).map_err(|e| dir_error(&dir, e))?;
+    log.write(&Event::supervisor("run_started").detail(format!(
+        "run {} of {} ({} mode, {})",
+        run,
+        loaded.config.name,
+        mode_name(specs.plant.mode),
+        if opts.in_process { "in-process" } else { "distributed" }
+    )));
+    let started = Instant::now();
+    let (exit, plant_summary) = if opts.in_process {
+        in_process(&specs, &dir, &mut log, opts.progress)
+    } else {
+        let exe = opts.exe.clone().unwrap_or_else(|| std::env::current_exe().expect("current executable"));
+        distributed(&run, &specs, &exe, &plant_spec_path, &agent_spec_paths, &dir, &mut log, opts.progress)
+    };
+    let wall = started.elapsed().as_secs_f64();
+    let summary = summarize(&loaded, &run, &specs, &dir, &exit, plant_summary.as_ref(), wall, !opts.in_process);
+    if let Ok(text) = serde_json::to_string_pretty(&summary) {
+        let _ = write_atomic(&dir.join("summary.json"), text.as_bytes());
+    }
+    log.write(&Event::supervisor("run_finished").detail(summary.status.clone()));
+    drop(lock);
+    clean::remove_run_resources(&run);
+    Ok(RunOutcome { dir, summary, exit })
+}
+
+mod erased {
+    pub trait Json {
+        fn json(&self) -> String;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self) -> String {
+            serde_json::to_string_pretty(self).expect("spec serialises")
+        }
+    }
+}
+
+fn mode_name(m: RunMode) -> &'static str {
+    match m {
+        RunMode::Lockstep => "lockstep",
+        RunMode::Realtime => "realtime",
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarize(
+    loaded: &Loaded,
+    run: &RunIdentity,
+    specs: &Specs,
+    dir: &Path,
+    exit: &RunExit,
+    plant: Option<&PlantSummary>,
+    wall: f64,
+    distributed: bool,
+) -> Summary {
+    let names: Vec<String> = specs.plant.joint_names.clone();
+    let (records, truncated, log_error) = match summary::read_run_log(dir) {
+        Ok((r, t)) => (r, t, None),
+        Err(e) => (Vec::new(), false, Some(e)),
+    };
+    let mut joints = summary::joint_metrics(&records, &names);
+    if let Some(p) = plant {
+        summary::apply_counters(&mut joints, &p.joints, &p.deadline_misses);
+    }
+    let ticks = records.len() as u64;
+    let period = specs.plant.plant.control_period_s;
+    let sim = ticks as f64 * period;
+    let loop_wall = plant.map(|p| p.wall_s).filter(|w| *w > 0.0).unwrap_or(wall);
+    let misses: u64 = joints.iter().map(|j| j.deadline_misses).sum();
+    let planned_ok = plant.map(|p| p.deterministic).unwrap_or(false);
+    let (status, error) = match exit {
+        RunExit::Completed => ("completed".to_string(), log_error),
+        RunExit::Failed(e) => ("failed".to_string(), Some(e.clone())),
+        RunExit::Interrupted => ("interrupted".to_string(), Some("interrupted by a signal".into())),
+    };
+    let deterministic = matches!(exit, RunExit::Completed) && planned_ok && misses == 0;
+    Summary {
+        run_id: run.id().to_string(),
+        name: loaded.config.name.clone(),
+        status,
+        error,
+        mode: mode_name(specs.plant.mode).into(),
+        distributed,
+        seed: loaded.config.run.seed,
+        ticks,
+        ticks_planned: specs.plant.ticks,
+        sim_duration_s: sim,
+        wall_s: loop_wall,
+        realtime_factor: if loop_wall > 0.0 { sim / loop_wall } else { 0.0 },
+        deterministic,
+        joints,
+        log_truncated: truncated,
+        max_tick_late_us: (specs.plant.mode == RunMode::Realtime).then(|| plant.map(|p| p.max_tick_late_us).unwrap_or(0.0)),
+        extra: Default::default(),
+    }
+}
+
+fn progress_bar(enabled: bool, ticks: u64) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !enabled || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(ticks);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} ticks  {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+fn in_process(specs: &Specs, dir: &Path, log: &mut EventLog, progress: bool) -> (RunExit, Option<PlantSummary>) {
+    let p = &specs.plant;
+    let mut summary = PlantSummary { ticks_planned: p.ticks, deterministic: true, ..Default::default() };
+    let mut engine = match TickEngine::new(&p.plant, &p.references, p.fallback, p.reject_above_limit_factor) {
+        Ok(e) => e,
+        Err(e) => return (RunExit::Failed(e.to_string()), None),
+    };
+    let header = mrm_protocol::record::log_header(&p.joint_names, p.plant.control_period_s);
+    let recorder = match Recorder::spawn(dir, &header, engine.dof()) {
+        Ok(r) => r,
+        Err(e) => return (RunExit::Failed(format!("cannot write the run log: {e}")), None),
+    };
+    let mut cores: Vec<AgentCore> = specs.agents.iter().map(AgentCore::new).collect();
+    let n = engine.dof();
+    let mut slots = vec![Slot::Missing; n];
+    let bar = progress_bar(progress, p.ticks);
+    let start = Instant::now();
+    let mut exit = RunExit::Completed;
+    for k in 0..p.ticks {
+        for j in 0..n {
+            let m = engine.measurement(j, 0, 0);
+            let cmd = cores[j].command(&m, 0);
+            slots[j] = match engine.validate(j, &cmd) {
+                Ok(()) => Slot::Command(cmd),
+                Err(r) => Slot::Rejected(r),
+            };
+        }
+        let rec = engine.step(&slots);
+        recorder.record(rec);
+        for e in engine.drain_events() {
+            log.write(&Event::from_plant(&PlantEvent {
+                tick: e.tick,
+                monotonic_ns: mrm_protocol::clock::monotonic_ns(),
+                kind: e.kind,
+                joint: e.joint,
+                value: e.value,
+            }));
+        }
+        if k.is_multiple_of(256) {
+            bar.set_position(k);
+            let wall = start.elapsed().as_secs_f64();
+            bar.set_message(format!(
+                "t = {:.2} s, RTF {:.1}x",
+                k as f64 * p.plant.control_period_s,
+                k as f64 * p.plant.control_period_s / wall.max(1e-9)
+            ));
+            if wait::termination_requested() {
+                exit = RunExit::Interrupted;
+                break;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    summary.wall_s = start.elapsed().as_secs_f64();
+    summary.ticks = engine.tick();
+    summary.joints = engine.counters().to_vec();
+    summary.deadline_misses = vec![0; n];
+    summary.state = if exit == RunExit::Completed { "finished".into() } else { "stopped".into() };
+    match recorder.finish() {
+        Ok(s) => summary.records = s.records,
+        Err(e) => exit = RunExit::Failed(format!("run log: {e}")),
+    }
+    if let Ok(text) = serde_json::to_string_pretty(&summary) {
+        let _ = write_atomic(&dir.join("plant_summary.json"), text.as_bytes());
+    }
+    (exit, Some(summary))
+}
+
+struct SupervisorPorts {
+    status: Subscriber<ipc::Service, PlantStatus, ()>,
+    events: Subscriber<ipc::Service, PlantEvent, ()>,
+    control: Publisher<ipc::Service, RunControl, ()>,
+    seq: u64,
+}
+
+impl SupervisorPorts {
+    fn shutdown(&mut self) {
+        self.seq += 1;
+        mipc::send(&self.control, RunControl { seq: self.seq, command: control::SHUTDOWN, joint: -1 });
+    }
+    fn drain_events(&self, log: &mut EventLog) {
+        while let Ok(Some(e)) = self.events.receive() {
+            log.write(&Event::from_plant(e.payload()));
+        }
+    }
+}
+
+fn failure_with_log(child: &RunChild, what: &str) -> String {
+    let tail = child.log_tail(8);
+    if tail.is_empty() { format!("{} {what}", child.name) } else { format!("{} {what}; its last output:\n{tail}", child.name) }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn distributed(
+    run: &RunIdentity,
+    specs: &Specs,
+    exe: &Path,
+    plant_spec: &Path,
+    agent_specs: &[PathBuf],
+    dir: &Path,
+    log: &mut EventLog,
+    progress: bool,
+) -> (RunExit, Option<PlantSummary>) {
+    let startup = Duration::from_secs_f64(specs.plant.startup_timeout_s);
+    let mut children: Vec<RunChild> = Vec::new();
+    let spawn = |name: &str, args: &[&str], log: &mut EventLog| -> Result<RunChild, String> {
+        let c = RunChild::spawn(name, exe, args, &dir.join("logs").join(format!("{name}.log")))
+            .map_err(|e| format!("cannot start {name}: {e}"))?;
+        log.write(&Event::supervisor("process_started").detail(format!("{name} pid {}", c.pid())));
+        Ok(c)
+    };
+    let plant_spec_s = plant_spec.to_string_lossy().to_string();
+    match spawn("plant", &["plant", "--spec", plant_spec_s.as_str()], log) {
+        Ok(c) => children.push(c),
+        Err(e) => return (RunExit::Failed(e), None),
+    }
+    let result = supervise(run, specs, &mut children, agent_specs, &spawn, log, progress, startup);
+    // Stop everything that still runs.
+    for c in &mut children {
+        if c.poll().is_none() {
+            c.signal(libc::SIGTERM);
+        }
+    }
+    for c in &mut children {
+        let s = c.stop(Duration::from_secs(5));
+        log.write(&Event::supervisor("process_exited").detail(format!("{} {}", c.name, spawn::describe(s))));
+    }
+    let plant_summary: Option<PlantSummary> = std::fs::read_to_string(dir.join("plant_summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .map(plant_summary_from_json);
+    (result, plant_summary)
+}
+
+fn plant_summary_from_json(v: serde_json::Value) -> PlantSummary {
+    let joints = v["joints"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|j| serde_json::from_value(j.clone()).ok()).collect())
+        .unwrap_or_default();
+    PlantSummary {
+        state: v["state"].as_str().unwrap_or("").into(),
+        error: v["error"].as_str().map(String::from),
+        ticks: v["ticks"].as_u64().unwrap_or(0),
+        ticks_planned: v["ticks_planned"].as_u64().unwrap_or(0),
+        wall_s: v["wall_s"].as_f64().unwrap_or(0.0),
+        deterministic: v["deterministic"].as_bool().unwrap_or(false),
+        joints,
+        deadline_misses: v["deadline_misses"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_u64()).collect())
+            .unwrap_or_default(),
+        max_tick_late_us: v["max_tick_late_us"].as_f64().unwrap_or(0.0),
+        ticks_late: v["ticks_late"].as_u64().unwrap_or(0),
+        records: v["records"].as_u64().unwrap_or(0),
+    }
+}
+
+type SpawnFn<'a> = dyn Fn(&str, &[&str], &mut EventLog) -> Result<RunChild, String> + 'a;
+
+#[allow(clippy::too_many_arguments)]
+fn supervise(
+    run: &RunIdentity,
+    specs: &Specs,
+    children: &mut Vec<RunChild>,
+    agent_specs: &[PathBuf],
+    spawn: &SpawnFn<'_>,
+    log: &mut EventLog,
+    progress: bool,
+    startup: Duration,
+) -> RunExit {
+    let node = match mipc::node(run, "supervisor") {
+        Ok(n) => n,
+        Err(e) => return RunExit::Failed(e.to_string()),
+    };
+    // The plant creates every service; wait for it (or for its death).
+    let deadline = Instant::now() + startup;
+    let status_service = loop {
+        if let Some(s) = children[0].poll() {
+            return RunExit::Failed(failure_with_log(&children[0], &format!("exited during start-up ({})", spawn::describe(s))));
+        }
+        match mipc::open_pubsub::<PlantStatus>(&node, run, RunIdentity::STATUS_SERVICE, Duration::from_millis(50)) {
+            Ok(s) => break s,
+            Err(e) if Instant::now() > deadline => {
+                return RunExit::Failed(format!("the plant did not come up within {startup:?}: {e}"));
+            }
+            Err(_) => {}
+        }
+    };
+    let open = || -> Result<SupervisorPorts, mipc::IpcError> {
+        let events = mipc::open_pubsub::<PlantEvent>(&node, run, RunIdentity::EVENTS_SERVICE, startup)?;
+        let control = mipc::open_pubsub::<RunControl>(&node, run, RunIdentity::CONTROL_SERVICE, startup)?;
+        Ok(SupervisorPorts {
+            status: mipc::subscriber(&status_service, RunIdentity::STATUS_SERVICE)?,
+            events: mipc::subscriber(&events, RunIdentity::EVENTS_SERVICE)?,
+            control: mipc::publisher(&control, RunIdentity::CONTROL_SERVICE)?,
+            seq: 0,
+        })
+    };
+    let mut ports = match open() {
+        Ok(p) => p,
+        Err(e) => return RunExit::Failed(e.to_string()),
+    };
+    for (i, path) in agent_specs.iter().enumerate() {
+        let p = path.to_string_lossy().to_string();
+        let mut args = vec!["agent", "--spec", p.as_str()];
+        if specs.plant.bare_transport {
+            args.push("--bare");
+        }
+        match spawn(&format!("agent-{i}"), &args, log) {
+            Ok(c) => children.push(c),
+            Err(e) => {
+                ports.shutdown();
+                return RunExit::Failed(e);
+            }
+        }
+    }
+    let bar = progress_bar(progress, specs.plant.ticks);
+    let started = Instant::now();
+    let mut ready = false;
+    let mut last = PlantStatus::default();
+    loop {
+        while let Ok(Some(s)) = ports.status.receive() {
+            last = *s.payload();
+        }
+        ports.drain_events(log);
+        if !ready && last.state >= plant_state::READY {
+            ready = true;
+            log.write(&Event::supervisor("all_ready").detail(format!(
+                "plant and {} agents ready after {:.0} ms",
+                agent_specs.len(),
+                started.elapsed().as_secs_f64() * 1e3
+            )));
+        }
+        match last.state {
+            plant_state::FINISHED => {
+                bar.finish_and_clear();
+                ports.shutdown();
+                ports.drain_events(log);
+                return RunExit::Completed;
+            }
+            plant_state::FAILED => {
+                bar.finish_and_clear();
+                ports.shutdown();
+                return RunExit::Failed(failure_with_log(&children[0], "reported a failure"));
+            }
+            plant_state::STOPPED => {
+                bar.finish_and_clear();
+                ports.shutdown();
+                return if wait::termination_requested() {
+                    RunExit::Interrupted
+                } else {
+                    RunExit::Failed("the plant stopped early".into())
+                };
+            }
+            _ => {}
+        }
+        for c in children.iter_mut() {
+            if let Some(s) = c.poll() {
+                bar.finish_and_clear();
+                log.write(&Event::supervisor("process_died").detail(format!("{} {}", c.name, spawn::describe(s))));
+                ports.shutdown();
+                let what = format!("exited unexpectedly ({})", spawn::describe(s));
+                return RunExit::Failed(failure_with_log(c, &what));
+            }
+        }
+        if wait::termination_requested() {
+            bar.finish_and_clear();
+            log.write(&Event::supervisor("interrupted"));
+            ports.shutdown();
+            // Let the plant flush its log before the children are stopped.
+            let t = Instant::now();
+            while t.elapsed() < Duration::from_secs(5) && children[0].poll().is_none() {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            return RunExit::Interrupted;
+        }
+        if !ready && started.elapsed() > startup + Duration::from_secs(1) {
+            ports.shutdown();
+            return RunExit::Failed(format!(
+                "the agents did not all report ready within {startup:?} (joints up: {:#b})",
+                last.joints_up
+            ));
+        }
+        if ready {
+            bar.set_position(last.tick);
+            let wall = started.elapsed().as_secs_f64();
+            bar.set_message(format!("t = {:.2} s, RTF {:.1}x", last.sim_time_s, last.sim_time_s / wall.max(1e-9)));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// `Path` of the bundled run log of a directory.
+pub fn log_path(dir: &Path) -> PathBuf {
+    dir.join("ticks.bin")
+}

@@ -1,0 +1,124 @@
+//! `summary.json`: what a run did, computed from the run log and the plant's counters.
+
+use std::path::Path;
+
+use mrm_protocol::record::{TickRecord, read_log, status};
+use plant_sim::runtime::engine::JointCounters;
+use serde::{Deserialize, Serialize};
+
+/// Per-joint metrics.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointSummary {
+    /// Joint name.
+    pub name: String,
+    /// RMS of `q - q_des` over the logged ticks, rad.
+    pub rms_error_rad: f64,
+    /// Largest `|q - q_des|`, rad.
+    pub max_abs_error_rad: f64,
+    /// Largest `|tau_applied|` (motor side), N m.
+    pub peak_torque_nm: f64,
+    /// RMS of `tau_applied`, N m.
+    pub rms_torque_nm: f64,
+    /// Realtime ticks whose command missed its deadline.
+    pub deadline_misses: u64,
+    /// Ticks in fallback (hold or safe action).
+    pub fallback_ticks: u64,
+    /// Commands rejected by the plant.
+    pub rejected_commands: u64,
+    /// Ticks with the applied torque saturated.
+    pub saturated_ticks: u64,
+    /// Ticks whose command arrived and was applied.
+    pub applied_ticks: u64,
+}
+
+/// The run summary.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Run identity.
+    pub run_id: String,
+    /// Config name.
+    pub name: String,
+    /// `completed`, `failed` or `interrupted`.
+    pub status: String,
+    /// Why it failed or stopped.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// `lockstep` or `realtime`.
+    pub mode: String,
+    /// Whether the plant and agents ran as separate processes.
+    pub distributed: bool,
+    /// Seed.
+    pub seed: u64,
+    /// Ticks logged.
+    pub ticks: u64,
+    /// Ticks planned.
+    pub ticks_planned: u64,
+    /// Simulated duration logged, s.
+    pub sim_duration_s: f64,
+    /// Wall time of the tick loop, s.
+    pub wall_s: f64,
+    /// `sim_duration_s / wall_s`.
+    pub realtime_factor: f64,
+    /// Whether the log is reproducible: lockstep (or realtime without a single deadline miss)
+    /// and nothing unplanned happened.
+    pub deterministic: bool,
+    /// Per joint.
+    pub joints: Vec<JointSummary>,
+    /// Whether the log ended in a truncated frame (a crash while writing).
+    pub log_truncated: bool,
+    /// Realtime: the largest lateness of a tick start, us.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_tick_late_us: Option<f64>,
+    /// Extra sections (latency, faults, metrics) added by later stages.
+    #[serde(flatten)]
+    pub extra: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Per-joint metrics of a set of records.
+pub fn joint_metrics(records: &[TickRecord], names: &[String]) -> Vec<JointSummary> {
+    let n = names.len();
+    let mut out: Vec<JointSummary> = names.iter().map(|name| JointSummary { name: name.clone(), ..Default::default() }).collect();
+    let mut sq_err = vec![0.0; n];
+    let mut sq_tau = vec![0.0; n];
+    for rec in records {
+        for (j, r) in rec.joints.iter().enumerate().take(n) {
+            let e = r.q - r.q_des;
+            sq_err[j] += e * e;
+            sq_tau[j] += r.tau_applied * r.tau_applied;
+            out[j].max_abs_error_rad = out[j].max_abs_error_rad.max(e.abs());
+            out[j].peak_torque_nm = out[j].peak_torque_nm.max(r.tau_applied.abs());
+            if r.status & status::SATURATED != 0 {
+                out[j].saturated_ticks += 1;
+            }
+        }
+    }
+    let count = records.len().max(1) as f64;
+    for j in 0..n {
+        out[j].rms_error_rad = (sq_err[j] / count).sqrt();
+        out[j].rms_torque_nm = (sq_tau[j] / count).sqrt();
+    }
+    out
+}
+
+/// Fills the counters the plant kept.
+pub fn apply_counters(joints: &mut [JointSummary], counters: &[JointCounters], deadline_misses: &[u64]) {
+    for (j, s) in joints.iter_mut().enumerate() {
+        if let Some(c) = counters.get(j) {
+            s.fallback_ticks = c.fallback_ticks;
+            s.rejected_commands = c.rejected;
+            s.applied_ticks = c.applied;
+        }
+        if let Some(d) = deadline_misses.get(j) {
+            s.deadline_misses = *d;
+        }
+    }
+}
+
+/// Reads the log of a run directory.
+pub fn read_run_log(dir: &Path) -> Result<(Vec<TickRecord>, bool), String> {
+    let path = dir.join("ticks.bin");
+    match read_log(&path) {
+        Ok((_, records, truncated)) => Ok((records, truncated)),
+        Err(e) => Err(format!("{}: {e}", path.display())),
+    }
+}
