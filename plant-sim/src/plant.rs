@@ -87,18 +87,19 @@ pub struct SensorReading {
     pub torque_sensor_nm: f64,
 }
 
-/// The true state of joint i at a tick (for the run log, never sent to agents).
+/// The true state of joint i at the start of the last control period `t_k`, with the command
+/// applied over it (for the run log, never sent to agents).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct JointTruth {
-    /// Position, rad.
+    /// Position at `t_k`, rad.
     pub q_rad: f64,
-    /// Velocity, rad/s.
+    /// Velocity at `t_k`, rad/s.
     pub qd_rad_s: f64,
-    /// Acceleration just before the tick (with the previous command), rad/s^2.
+    /// Acceleration at `t_k` under the command of the period, rad/s^2.
     pub qdd_rad_s2: f64,
     /// True transmitted torque (what an ideal sensor reads), N m link side.
     pub torque_transmitted_nm: f64,
-    /// Motor torque applied during the previous period (after saturation), N m.
+    /// Motor torque applied during the period (after saturation), N m.
     pub motor_torque_applied_nm: f64,
     /// Whether that command was saturated.
     pub saturated: bool,
@@ -271,6 +272,8 @@ pub struct Plant {
     qd: Vec<f64>,
     filtered: Vec<f64>,
     cmd: Vec<f64>,
+    sensor_link: Vec<f64>,
+    any_unfiltered: bool,
     qdd_scratch: Vec<f64>,
     zdot_scratch: Vec<f64>,
     period: f64,
@@ -432,6 +435,8 @@ impl Plant {
             qd: spec.initial_qd_rad_s.clone(),
             filtered: start_link.clone(),
             cmd: vec![0.0; n],
+            sensor_link: start_link.clone(),
+            any_unfiltered: spec.joints.iter().any(|j| j.torque_sensor.filter_rate().is_none()),
             qdd_scratch: vec![0.0; n],
             zdot_scratch: vec![0.0; n],
             period: spec.control_period_s,
@@ -443,7 +448,12 @@ impl Plant {
             rejected: vec![0; n],
         };
         for i in 0..n {
-            plant.truth[i].torque_transmitted_nm = start_link[i];
+            plant.truth[i] = JointTruth {
+                q_rad: spec.initial_q_rad[i],
+                qd_rad_s: spec.initial_qd_rad_s[i],
+                torque_transmitted_nm: start_link[i],
+                ..Default::default()
+            };
         }
         plant.sample();
         Ok(plant)
@@ -474,7 +484,8 @@ impl Plant {
         &self.readings
     }
 
-    /// True joint states at the current tick.
+    /// True joint states at the start of the last control period (the tick the last
+    /// [`Plant::step`] consumed), with the command applied over it.
     pub fn truth(&self) -> &[JointTruth] {
         &self.truth
     }
@@ -539,18 +550,11 @@ impl Plant {
         }
         let h = self.period / self.substeps as f64;
         let t0 = self.time_s();
-        for s in 0..self.substeps {
-            let t = t0 + s as f64 * h;
+        // The dynamics at (t_k, x_k, u_k): the truth of this tick, and RK4's first stage.
+        {
             let (physics, cmd) = (&mut self.physics, &self.cmd);
-            self.rk4.step_with_aux(t, &mut self.q, &mut self.qd, &mut self.filtered, h, |t, q, qd, z, qdd, zdot| {
-                physics.derivatives(t, q, qd, z, cmd, qdd, zdot);
-            });
+            physics.derivatives(t0, &self.q, &self.qd, &self.filtered, cmd, &mut self.qdd_scratch, &mut self.zdot_scratch);
         }
-        self.tick += 1;
-        // Truth at the new tick (left limit: still under the held command).
-        let t1 = self.time_s();
-        let (physics, cmd) = (&mut self.physics, &self.cmd);
-        physics.derivatives(t1, &self.q, &self.qd, &self.filtered, cmd, &mut self.qdd_scratch, &mut self.zdot_scratch);
         let link = self.physics.dynamics.transmitted_torques();
         for i in 0..n {
             let tr = &mut self.truth[i];
@@ -561,12 +565,41 @@ impl Plant {
             tr.friction_nm = self.physics.friction_now[i];
             tr.contact_torque_nm = if self.physics.has_contact_now { self.physics.contact_total[i] } else { 0.0 };
         }
+        for s in 0..self.substeps {
+            let t = t0 + s as f64 * h;
+            let (physics, cmd) = (&mut self.physics, &self.cmd);
+            let f = |t, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zdot: &mut [f64]| {
+                physics.derivatives(t, q, qd, z, cmd, qdd, zdot)
+            };
+            if s == 0 {
+                self.rk4.step_with_aux_first_stage(
+                    t,
+                    &mut self.q,
+                    &mut self.qd,
+                    &mut self.filtered,
+                    h,
+                    &self.qdd_scratch,
+                    &self.zdot_scratch,
+                    f,
+                );
+            } else {
+                self.rk4.step_with_aux(t, &mut self.q, &mut self.qd, &mut self.filtered, h, f);
+            }
+        }
+        self.tick += 1;
+        if self.any_unfiltered {
+            // An unfiltered sensor reads the transmitted torque at t_{k+1} (still under u_k).
+            let t1 = self.time_s();
+            let (physics, cmd) = (&mut self.physics, &self.cmd);
+            physics.derivatives(t1, &self.q, &self.qd, &self.filtered, cmd, &mut self.qdd_scratch, &mut self.zdot_scratch);
+            self.sensor_link.copy_from_slice(self.physics.dynamics.transmitted_torques());
+        }
         self.sample();
     }
 
     fn sample(&mut self) {
         for i in 0..self.dof() {
-            let filtered = if self.physics.filter_rate[i] > 0.0 { self.filtered[i] } else { self.truth[i].torque_transmitted_nm };
+            let filtered = if self.physics.filter_rate[i] > 0.0 { self.filtered[i] } else { self.sensor_link[i] };
             self.readings[i] = SensorReading {
                 encoder_position_rad: self.encoders[i].position_rad(self.q[i]),
                 velocity_rad_s: self.encoders[i].velocity_rad_s(self.qd[i]),

@@ -25,14 +25,15 @@ pub mod status {
     pub const AGENT_DOWN: u32 = 32;
 }
 
-/// One joint at one tick.
+/// One joint at one tick k: the state at `t_k`, what the agent was sent and answered, and the
+/// true dynamics at `t_k` under the torque applied over `[t_k, t_k+1)`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct JointRecord {
     /// True position, rad.
     pub q: f64,
     /// True velocity, rad/s.
     pub qd: f64,
-    /// True acceleration (left limit), rad/s^2.
+    /// True acceleration under the applied torque, rad/s^2.
     pub qdd: f64,
     /// Reference position, rad.
     pub q_des: f64,
@@ -44,7 +45,7 @@ pub struct JointRecord {
     pub tau_applied: f64,
     /// Torque-sensor reading sent to the agent at this tick, N m link side.
     pub tau_s: f64,
-    /// True transmitted torque at this tick, N m link side.
+    /// True transmitted torque at `t_k` under the applied torque, N m link side.
     pub tau_s_true: f64,
     /// True friction torque, N m motor side.
     pub friction: f64,
@@ -142,6 +143,27 @@ pub fn csv_row(out: &mut String, tick: u64, t: f64, joint: usize, r: &JointRecor
 pub fn log_header(joint_names: &[String], control_period_s: f64) -> String {
     let names: Vec<String> = joint_names.iter().map(|n| serde_json::to_string(n).expect("a string serialises")).collect();
     format!("{{\"record\":\"TickRecord v1\",\"control_period_s\":{control_period_s},\"joints\":[{}]}}", names.join(","))
+}
+
+/// Writes `ticks.csv` (header and one row per tick and joint) from the records of a log,
+/// atomically (a temporary file renamed into place).
+pub fn write_csv(path: &std::path::Path, records: &[TickRecord]) -> std::io::Result<()> {
+    use std::io::Write;
+    let tmp = path.with_extension("csv.tmp");
+    {
+        let mut out = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&tmp)?);
+        writeln!(out, "{CSV_HEADER}")?;
+        let mut line = String::with_capacity(8192);
+        for rec in records {
+            line.clear();
+            for (j, r) in rec.joints.iter().enumerate() {
+                csv_row(&mut line, rec.tick, rec.t, j, r);
+            }
+            out.write_all(line.as_bytes())?;
+        }
+        out.flush()?;
+    }
+    std::fs::rename(&tmp, path)
 }
 
 /// The bincode configuration of the log (fixed-width little-endian integers).

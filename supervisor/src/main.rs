@@ -66,6 +66,11 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        bench: BenchCommand,
+    },
     /// Remove iceoryx2 resources and locks of dead runs (never those of a live run).
     Clean {
         /// Only list what would be removed.
@@ -89,6 +94,36 @@ enum Command {
         #[arg(long)]
         bare: bool,
     },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Lockstep ticks/s of the full system beside the bare transport and the in-process runner.
+    Throughput {
+        /// Joint counts.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,6,12")]
+        joints: Vec<usize>,
+        /// Wait strategies.
+        #[arg(long, value_delimiter = ',', value_enum, default_values = ["block", "yield", "spin-then-block"])]
+        wait: Vec<WaitArg>,
+        /// Ticks per run.
+        #[arg(long, default_value_t = 20000)]
+        ticks: u64,
+        /// Runs per cell (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Also write the report as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+fn wait_of(w: WaitArg) -> mrm_protocol::wait::WaitStrategy {
+    match w {
+        WaitArg::Block => mrm_protocol::wait::WaitStrategy::Block,
+        WaitArg::Yield => mrm_protocol::wait::WaitStrategy::Yield,
+        WaitArg::SpinThenBlock => mrm_protocol::wait::WaitStrategy::SpinThenBlock,
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -129,6 +164,27 @@ fn main() -> ExitCode {
             child_setup();
             joint_agent::agent::process::main_with_spec(&spec, bare)
         }
+        Command::Bench { bench: BenchCommand::Throughput { joints, wait, ticks, repeats, json } } => {
+            mrm_protocol::wait::install_termination_handler();
+            let waits: Vec<_> = wait.into_iter().map(wait_of).collect();
+            let mut progress = |m: &str| eprintln!("bench: {m}");
+            match commands::bench::throughput(&joints, &waits, ticks, repeats.max(1), &mut progress) {
+                Ok(report) => {
+                    print!("{}", commands::bench::throughput_table(&report));
+                    if let Some(path) = json
+                        && let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&report).expect("report"))
+                    {
+                        eprintln!("error: {}: {e}", path.display());
+                        return ExitCode::from(1);
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         Command::Clean { dry_run } => {
             let report = supervisor::clean::clean(dry_run);
             for r in &report.live_runs {
@@ -162,11 +218,7 @@ fn main() -> ExitCode {
                     ModeArg::Realtime => mrm_protocol::RunMode::Realtime,
                 }),
                 seed,
-                wait: wait.map(|w| match w {
-                    WaitArg::Block => mrm_protocol::wait::WaitStrategy::Block,
-                    WaitArg::Yield => mrm_protocol::wait::WaitStrategy::Yield,
-                    WaitArg::SpinThenBlock => mrm_protocol::wait::WaitStrategy::SpinThenBlock,
-                }),
+                wait: wait.map(wait_of),
                 in_process,
                 progress: !quiet,
                 ..Default::default()

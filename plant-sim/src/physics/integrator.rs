@@ -42,12 +42,53 @@ impl Rk4 {
     }
 
     /// As [`Rk4::step`], with auxiliary states `z`: `f(t, q, qd, z, qdd_out, zdot_out)`.
-    pub fn step_with_aux<F>(&mut self, t: f64, q: &mut [f64], qd: &mut [f64], z: &mut [f64], dt: f64, mut f: F)
+    pub fn step_with_aux<F>(&mut self, t: f64, q: &mut [f64], qd: &mut [f64], z: &mut [f64], dt: f64, f: F)
     where
+        F: FnMut(f64, &[f64], &[f64], &[f64], &mut [f64], &mut [f64]),
+    {
+        self.step_impl(t, q, qd, z, dt, None, f)
+    }
+
+    /// As [`Rk4::step_with_aux`] with the first stage's derivatives already evaluated at
+    /// `(t, q, qd, z)` by the caller (who needed them anyway).
+    pub fn step_with_aux_first_stage<F>(
+        &mut self,
+        t: f64,
+        q: &mut [f64],
+        qd: &mut [f64],
+        z: &mut [f64],
+        dt: f64,
+        qdd0: &[f64],
+        zdot0: &[f64],
+        f: F,
+    ) where
+        F: FnMut(f64, &[f64], &[f64], &[f64], &mut [f64], &mut [f64]),
+    {
+        self.step_impl(t, q, qd, z, dt, Some((qdd0, zdot0)), f)
+    }
+
+    fn step_impl<F>(
+        &mut self,
+        t: f64,
+        q: &mut [f64],
+        qd: &mut [f64],
+        z: &mut [f64],
+        dt: f64,
+        first: Option<(&[f64], &[f64])>,
+        mut f: F,
+    ) where
         F: FnMut(f64, &[f64], &[f64], &[f64], &mut [f64], &mut [f64]),
     {
         let (n, m) = (q.len(), z.len());
         for stage in 0..4 {
+            if stage == 0
+                && let Some((qdd0, zdot0)) = first
+            {
+                self.k_q[0].copy_from_slice(qd);
+                self.k_qd[0].copy_from_slice(qdd0);
+                self.k_z[0].copy_from_slice(zdot0);
+                continue;
+            }
             if stage == 0 {
                 self.q_stage.copy_from_slice(q);
                 self.qd_stage.copy_from_slice(qd);

@@ -196,8 +196,8 @@ impl TickEngine {
         self.record.tick = tick;
         self.record.t = t;
         for j in 0..n {
-            let truth = self.plant.truth()[j];
             let reading = self.plant.readings()[j];
+            let qd_now = self.plant.qd()[j];
             let reference = self.references[j].sample(t);
             let mut st = 0u32;
             let good = match slots[j] {
@@ -261,7 +261,7 @@ impl TickEngine {
                         st |= status::FALLBACK_SAFE;
                         self.counters[j].safe_action_ticks += 1;
                         match self.fallback.safe_action {
-                            SafeAction::Brake => -self.fallback.brake_gain_nm_s_per_rad * truth.qd_rad_s,
+                            SafeAction::Brake => -self.fallback.brake_gain_nm_s_per_rad * qd_now,
                             SafeAction::Zero => 0.0,
                         }
                     };
@@ -280,17 +280,17 @@ impl TickEngine {
             let terms = source.map(|c| c.terms);
             let term = |f: fn(&mrm_protocol::ControllerTerms) -> f64| terms.as_ref().map(f).unwrap_or(nan);
             self.record.joints[j] = JointRecord {
-                q: truth.q_rad,
-                qd: truth.qd_rad_s,
-                qdd: truth.qdd_rad_s2,
+                q: f64::NAN,
+                qd: f64::NAN,
+                qdd: f64::NAN,
                 q_des: reference.position_rad,
                 qd_des: reference.velocity_rad_s,
                 tau_cmd: cmd_torque,
                 tau_applied: applied,
                 tau_s: reading.torque_sensor_nm,
-                tau_s_true: truth.torque_transmitted_nm,
-                friction: truth.friction_nm,
-                contact_torque: truth.contact_torque_nm,
+                tau_s_true: f64::NAN,
+                friction: f64::NAN,
+                contact_torque: f64::NAN,
                 encoder: reading.encoder_position_rad,
                 e: term(|t| t.e),
                 e_dot: term(|t| t.e_dot),
@@ -310,6 +310,15 @@ impl TickEngine {
             };
         }
         self.plant.step(&self.commands);
+        // The truth of the tick: the dynamics at (t_k, x_k, u_k), from the step's first stage.
+        for (r, tr) in self.record.joints.iter_mut().zip(self.plant.truth()) {
+            r.q = tr.q_rad;
+            r.qd = tr.qd_rad_s;
+            r.qdd = tr.qdd_rad_s2;
+            r.tau_s_true = tr.torque_transmitted_nm;
+            r.friction = tr.friction_nm;
+            r.contact_torque = tr.contact_torque_nm;
+        }
         &self.record
     }
 }

@@ -2,8 +2,10 @@
 //! runs on the control loop. Record buffers are recycled through a second channel: after the
 //! first ticks the control loop neither allocates nor blocks.
 //!
-//! Writes `ticks.bin` (bincode frames, see `mrm_protocol::record`) and `ticks.csv` (one row per
-//! tick and joint), flushed every 1000 ticks and at the end.
+//! Writes `ticks.bin` (bincode frames, see `mrm_protocol::record`), flushed every 1000 ticks
+//! and at the end. `ticks.csv` is derived from it after the run (`mrm_protocol::record::write_csv`):
+//! formatting ~40 floats per joint and tick costs more than a tick of physics, and on a 2-core
+//! machine a writer thread doing it would compete with the control loop for a core.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -36,11 +38,8 @@ impl Recorder {
     /// Creates the files (the header now) and starts the writer thread.
     pub fn spawn(dir: &Path, header_json: &str, joints: usize) -> std::io::Result<Recorder> {
         let mut bin = BufWriter::with_capacity(1 << 20, File::create(dir.join("ticks.bin"))?);
-        let mut csv = BufWriter::with_capacity(1 << 20, File::create(dir.join("ticks.csv"))?);
         writeln!(bin, "MRMLOG v1 {header_json}")?;
-        writeln!(csv, "{}", record::CSV_HEADER)?;
         bin.flush()?;
-        csv.flush()?;
         let (full_tx, full_rx) = bounded::<TickRecord>(CAPACITY);
         let (empty_tx, empty_rx) = bounded::<TickRecord>(CAPACITY);
         for _ in 0..256 {
@@ -49,10 +48,20 @@ impl Recorder {
         let handle = std::thread::Builder::new().name("recorder".into()).spawn(move || -> std::io::Result<RecorderStats> {
             let mut stats = RecorderStats::default();
             let mut frame = Vec::with_capacity(4096);
-            let mut line = String::with_capacity(4096);
             let config = record::bincode_config();
             let mut bin_bytes = 0u64;
-            for rec in full_rx.iter() {
+            // Batches: wake every 2 ms and drain what is queued. A blocking recv would park the
+            // thread whenever the queue empties, and every tick's send would then pay a futex
+            // wake-up on the control loop.
+            loop {
+                let rec = match full_rx.try_recv() {
+                    Ok(r) => r,
+                    Err(crossbeam_channel::TryRecvError::Empty) => {
+                        std::thread::sleep(std::time::Duration::from_millis(2));
+                        continue;
+                    }
+                    Err(crossbeam_channel::TryRecvError::Disconnected) => break,
+                };
                 frame.clear();
                 frame.extend_from_slice(&[0u8; 4]);
                 bincode::serde::encode_into_std_write(&rec, &mut frame, config)
@@ -61,22 +70,14 @@ impl Recorder {
                 frame[..4].copy_from_slice(&len.to_le_bytes());
                 bin.write_all(&frame)?;
                 bin_bytes += frame.len() as u64;
-                line.clear();
-                for (j, r) in rec.joints.iter().enumerate() {
-                    record::csv_row(&mut line, rec.tick, rec.t, j, r);
-                }
-                csv.write_all(line.as_bytes())?;
                 stats.records += 1;
-                if stats.records % 1000 == 0 {
+                if stats.records.is_multiple_of(1000) {
                     bin.flush()?;
-                    csv.flush()?;
                 }
                 let _ = empty_tx.try_send(rec);
             }
             bin.flush()?;
-            csv.flush()?;
             bin.get_ref().sync_data()?;
-            csv.get_ref().sync_data()?;
             stats.bin_bytes = bin_bytes;
             Ok(stats)
         })?;

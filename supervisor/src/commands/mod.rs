@@ -1,4 +1,5 @@
 //! The `mrm` subcommands.
 
+pub mod bench;
 pub mod dynamics;
 pub mod validate;

@@ -203,7 +203,15 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
 pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupError> {
     let loaded = apply_overrides(loaded, opts)?;
     let dir = create_run_dir(opts, &loaded.config.name)?;
-    let resolved = toml::to_string(&loaded.config).map_err(|e| dir_error(&dir, format!("cannot write config.toml: {e}")))?;
+    // The resolved config is self-contained: a URDF path becomes absolute.
+    let mut resolved_config = loaded.config.clone();
+    if let Some(u) = &resolved_config.robot.urdf {
+        let base = loaded.path.parent().unwrap_or(Path::new("."));
+        if let Ok(abs) = std::fs::canonicalize(base.join(u)) {
+            resolved_config.robot.urdf = Some(abs.display().to_string());
+        }
+    }
+    let resolved = toml::to_string(&resolved_config).map_err(|e| dir_error(&dir, format!("cannot write config.toml: {e}")))?;
     std::fs::write(
         dir.join("config.toml"),
         format!("# Resolved configuration of this run (from {}).\n{resolved}", loaded.path.display()),
@@ -282,13 +290,19 @@ fn summarize(
     let names: Vec<String> = specs.plant.joint_names.clone();
     let (records, truncated, log_error) = match summary::read_run_log(dir) {
         Ok((r, t)) => (r, t, None),
-        Err(e) => (Vec::new(), false, Some(e)),
+        Err(e) => (Vec::new(), false, if specs.plant.bare_transport { None } else { Some(e) }),
     };
+    if !specs.plant.bare_transport
+        && let Err(e) = mrm_protocol::record::write_csv(&dir.join("ticks.csv"), &records)
+    {
+        tracing::error!("cannot write ticks.csv: {e}");
+    }
     let mut joints = summary::joint_metrics(&records, &names);
     if let Some(p) = plant {
         summary::apply_counters(&mut joints, &p.joints, &p.deadline_misses);
     }
-    let ticks = records.len() as u64;
+    // The bare transport writes no log: its tick count is the plant's.
+    let ticks = if specs.plant.bare_transport { plant.map(|p| p.ticks).unwrap_or(0) } else { records.len() as u64 };
     let period = specs.plant.plant.control_period_s;
     let sim = ticks as f64 * period;
     let loop_wall = plant.map(|p| p.wall_s).filter(|w| *w > 0.0).unwrap_or(wall);
@@ -439,14 +453,25 @@ fn distributed(
 ) -> (RunExit, Option<PlantSummary>) {
     let startup = Duration::from_secs_f64(specs.plant.startup_timeout_s);
     let mut children: Vec<RunChild> = Vec::new();
+    // Agents run the small `joint-agent` binary when it sits next to `mrm` (less memory per
+    // process), else `mrm agent`; the plant runs `plant-sim` likewise.
+    let sibling = |bin: &str| exe.parent().map(|d| d.join(bin)).filter(|p| p.is_file());
+    let agent_exe = sibling("joint-agent");
+    let plant_exe = sibling("plant-sim");
     let spawn = |name: &str, args: &[&str], log: &mut EventLog| -> Result<RunChild, String> {
-        let c = RunChild::spawn(name, exe, args, &dir.join("logs").join(format!("{name}.log")))
+        let (program, mut full): (&Path, Vec<&str>) = match (name == "plant", &plant_exe, &agent_exe) {
+            (true, Some(p), _) | (false, _, Some(p)) => (p.as_path(), vec![]),
+            (true, None, _) => (exe, vec!["plant"]),
+            (false, _, None) => (exe, vec!["agent"]),
+        };
+        full.extend_from_slice(args);
+        let c = RunChild::spawn(name, program, &full, &dir.join("logs").join(format!("{name}.log")), None)
             .map_err(|e| format!("cannot start {name}: {e}"))?;
         log.write(&Event::supervisor("process_started").detail(format!("{name} pid {}", c.pid())));
         Ok(c)
     };
     let plant_spec_s = plant_spec.to_string_lossy().to_string();
-    match spawn("plant", &["plant", "--spec", plant_spec_s.as_str()], log) {
+    match spawn("plant", &["--spec", plant_spec_s.as_str()], log) {
         Ok(c) => children.push(c),
         Err(e) => return (RunExit::Failed(e), None),
     }
@@ -538,7 +563,7 @@ fn supervise(
     };
     for (i, path) in agent_specs.iter().enumerate() {
         let p = path.to_string_lossy().to_string();
-        let mut args = vec!["agent", "--spec", p.as_str()];
+        let mut args = vec!["--spec", p.as_str()];
         if specs.plant.bare_transport {
             args.push("--bare");
         }
@@ -570,6 +595,15 @@ fn supervise(
         match last.state {
             plant_state::FINISHED => {
                 bar.finish_and_clear();
+                for c in children.iter() {
+                    if let Some((rss, pss)) = memory_kb(c.pid()) {
+                        log.write(
+                            &Event::supervisor("process_memory")
+                                .detail(format!("{} rss_kb {rss} pss_kb {pss}", c.name))
+                                .value(rss as f64),
+                        );
+                    }
+                }
                 ports.shutdown();
                 ports.drain_events(log);
                 return RunExit::Completed;
@@ -624,6 +658,17 @@ fn supervise(
         }
         std::thread::sleep(Duration::from_millis(10));
     }
+}
+
+/// Resident and proportional set sizes of a process, kB (from /proc).
+pub fn memory_kb(pid: u32) -> Option<(u64, u64)> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss = status.lines().find_map(|l| l.strip_prefix("VmRSS:")).and_then(|v| v.split_whitespace().next()?.parse().ok())?;
+    let pss = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup"))
+        .ok()
+        .and_then(|t| t.lines().find_map(|l| l.strip_prefix("Pss:")).and_then(|v| v.split_whitespace().next()?.parse().ok()))
+        .unwrap_or(0);
+    Some((rss, pss))
 }
 
 /// `Path` of the bundled run log of a directory.

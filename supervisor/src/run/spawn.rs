@@ -23,17 +23,31 @@ pub struct RunChild {
 }
 
 impl RunChild {
-    /// Spawns `exe args...` with its output to `log`.
-    pub fn spawn(name: &str, exe: &Path, args: &[&str], log: &Path) -> std::io::Result<RunChild> {
+    /// Spawns `exe args...` with its output to `log`, pinned to `cpus` when given.
+    pub fn spawn(name: &str, exe: &Path, args: &[&str], log: &Path, cpus: Option<&[usize]>) -> std::io::Result<RunChild> {
         let out = File::create(log)?;
         let err = out.try_clone()?;
         let mut cmd = Command::new(exe);
         cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err).env("MRM_PARENT_PID", std::process::id().to_string());
-        // SAFETY: only async-signal-safe calls (setpgid, prctl) between fork and exec.
+        // SAFETY: only async-signal-safe calls (setpgid, prctl, sched_setaffinity) between fork
+        // and exec; the CPU set is built before the fork.
+        let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+        let pin = match cpus {
+            Some(list) if !list.is_empty() => {
+                for &c in list {
+                    unsafe { libc::CPU_SET(c, &mut set) };
+                }
+                true
+            }
+            _ => false,
+        };
         unsafe {
-            cmd.pre_exec(|| {
+            cmd.pre_exec(move || {
                 libc::setpgid(0, 0);
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0);
+                if pin {
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                }
                 Ok(())
             });
         }

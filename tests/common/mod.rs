@@ -1,0 +1,132 @@
+//! Helpers for the end-to-end tests: run `mrm`, find a run's processes and resources.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+/// The `mrm` binary under test.
+pub fn mrm() -> &'static str {
+    env!("CARGO_BIN_EXE_mrm")
+}
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// A fresh, empty, unique directory under the system temp dir.
+pub fn temp_dir(label: &str) -> PathBuf {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static N: AtomicU32 = AtomicU32::new(0);
+    let d = std::env::temp_dir().join(format!("mrm-test-{}-{}-{label}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `mrm args...` to completion.
+pub fn run(args: &[&str]) -> Output {
+    Command::new(mrm()).args(args).output().expect("run mrm")
+}
+
+/// `mrm run CONFIG --out DIR -q extra...`; returns the output.
+pub fn run_config(config: &str, out: &Path, extra: &[&str]) -> Output {
+    let cfg = repo().join("configs").join(config);
+    let mut args = vec!["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
+/// The summary of a run directory.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json")).unwrap()
+}
+
+/// The run id of a run directory (from its event log).
+pub fn run_id(dir: &Path) -> String {
+    let text = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    first["detail"].as_str().unwrap().split_whitespace().nth(1).unwrap().to_string()
+}
+
+/// Processes whose command line mentions `needle` (a run directory).
+pub fn processes_mentioning(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        if pid == std::process::id() {
+            continue;
+        }
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            if cmd.contains(needle) {
+                // Zombies still have a cmdline only briefly; check the state.
+                let stat = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+                if !stat.contains(") Z ") {
+                    out.push(pid);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// iceoryx2 files of a run (shared memory and the iceoryx2 root).
+pub fn resources_of(run_id: &str) -> Vec<PathBuf> {
+    let prefix = format!("mrm{run_id}_");
+    let mut out = Vec::new();
+    let mut stack = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
+    while let Some(d) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else { continue };
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                out.push(e.path());
+            } else if e.path().is_dir() {
+                stack.push(e.path());
+            }
+        }
+    }
+    out
+}
+
+/// Asserts that nothing of the run in `dir` is left: no process, no iceoryx2 file.
+pub fn assert_nothing_left(dir: &Path) {
+    let id = run_id(dir);
+    let deadline = Instant::now() + Duration::from_secs(2);
+    loop {
+        let procs = processes_mentioning(dir.to_str().unwrap());
+        let files = resources_of(&id);
+        if procs.is_empty() && files.is_empty() {
+            return;
+        }
+        if Instant::now() > deadline {
+            panic!("run {id} left processes {procs:?} and resources {files:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits until `events.jsonl` of `dir` has an event of `kind`.
+pub fn wait_for_event(dir: &Path, kind: &str, timeout: Duration) -> bool {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if let Ok(text) = std::fs::read_to_string(dir.join("events.jsonl"))
+            && text.lines().any(|l| l.contains(&format!("\"kind\":\"{kind}\"")))
+        {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    false
+}
+
+/// The pid of a child process of a run, from its `process_started` event.
+pub fn child_pid(dir: &Path, name: &str) -> Option<u32> {
+    let text = std::fs::read_to_string(dir.join("events.jsonl")).ok()?;
+    text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()).find_map(|v| {
+        let d = v["detail"].as_str()?;
+        (v["kind"] == "process_started" && d.starts_with(&format!("{name} pid "))).then(|| d.rsplit(' ').next()?.parse().ok())?
+    })
+}
