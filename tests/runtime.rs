@@ -203,3 +203,35 @@ fn children_die_with_a_sigkilled_supervisor_and_the_next_clean_removes_the_lefto
     );
     assert!(resources_of(&id).is_empty(), "left: {:?}", resources_of(&id));
 }
+
+#[test]
+fn throughput_bench_reports_every_cell() {
+    let dir = temp_dir("bench");
+    let json = dir.join("throughput.json");
+    let o = run(&[
+        "bench",
+        "throughput",
+        "--joints",
+        "1,2",
+        "--wait",
+        "yield,block",
+        "--ticks",
+        "300",
+        "--repeats",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let cells = v["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 4);
+    for c in cells {
+        assert!(c["bare"]["ticks_per_s"].as_f64().unwrap() > 0.0);
+        assert!(c["full"]["ticks_per_s"].as_f64().unwrap() > 0.0);
+        assert!(c["full"]["agent_rss_kb"].as_u64().unwrap() > 0);
+    }
+    assert_eq!(v["in_process"].as_array().unwrap().len(), 2);
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("| 2 | Block |"), "{table}");
+}

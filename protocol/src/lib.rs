@@ -30,3 +30,27 @@ pub enum RunMode {
     /// Paced by the wall clock at the control rate.
     Realtime,
 }
+
+/// A fingerprint of this protocol's source (messages, names, record, wait, ipc), fixed at compile
+/// time. Binaries built from different sources never talk to each other: the supervisor starts a
+/// sibling `plant-sim` / `joint-agent` only if it reports the same fingerprint.
+pub const PROTOCOL_FINGERPRINT: u64 = {
+    const fn fnv(mut h: u64, bytes: &[u8]) -> u64 {
+        let mut i = 0;
+        while i < bytes.len() {
+            h ^= bytes[i] as u64;
+            h = h.wrapping_mul(0x100_0000_01b3);
+            i += 1;
+        }
+        h
+    }
+    let mut h = 0xcbf2_9ce4_8422_2325;
+    h = fnv(h, include_str!("messages.rs").as_bytes());
+    h = fnv(h, include_str!("names.rs").as_bytes());
+    h = fnv(h, include_str!("record.rs").as_bytes());
+    h = fnv(h, include_str!("wait.rs").as_bytes());
+    h = fnv(h, include_str!("ipc.rs").as_bytes());
+    h = fnv(h, include_str!("reference.rs").as_bytes());
+    h = fnv(h, env!("CARGO_PKG_VERSION").as_bytes());
+    h
+};

@@ -218,3 +218,41 @@ pub fn read_log(path: &std::path::Path) -> Result<(String, Vec<TickRecord>, bool
     }
     Ok((json, records, truncated))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_record_frame_has_the_documented_fixed_size() {
+        // docs/protocol.md: 8 (tick) + 8 (t) + 8 (joint count) + 308 per joint.
+        for n in [1usize, 2, 6] {
+            let rec = TickRecord { tick: 3, t: 0.003, joints: vec![JointRecord { status: 1, ..Default::default() }; n] };
+            let bytes = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+            assert_eq!(bytes.len(), 24 + 308 * n);
+            let (back, _): (TickRecord, usize) = bincode::serde::decode_from_slice(&bytes, bincode_config()).unwrap();
+            assert_eq!(back, rec);
+        }
+    }
+
+    #[test]
+    fn a_truncated_last_frame_is_ignored() {
+        let dir = std::env::temp_dir().join(format!("mrm-record-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("ticks.bin");
+        let mut bytes = format!("MRMLOG v1 {}\n", log_header(&["a".into()], 1e-3)).into_bytes();
+        for k in 0..3u64 {
+            let rec = TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![JointRecord::default()] };
+            let frame = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+            bytes.extend_from_slice(&(frame.len() as u32).to_le_bytes());
+            bytes.extend_from_slice(&frame);
+        }
+        bytes.truncate(bytes.len() - 10);
+        std::fs::write(&path, &bytes).unwrap();
+        let (header, records, truncated) = read_log(&path).unwrap();
+        assert!(header.contains("\"joints\":[\"a\"]"));
+        assert_eq!(records.len(), 2);
+        assert!(truncated);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -127,6 +127,7 @@ pub fn child_pid(dir: &Path, name: &str) -> Option<u32> {
     let text = std::fs::read_to_string(dir.join("events.jsonl")).ok()?;
     text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()).find_map(|v| {
         let d = v["detail"].as_str()?;
-        (v["kind"] == "process_started" && d.starts_with(&format!("{name} pid "))).then(|| d.rsplit(' ').next()?.parse().ok())?
+        let rest = d.strip_prefix(&format!("{name} pid "))?;
+        (v["kind"] == "process_started").then(|| rest.split_whitespace().next()?.parse().ok())?
     })
 }

@@ -11,6 +11,10 @@ fn main() -> ExitCode {
         match a.as_str() {
             "--spec" => spec = args.next(),
             "--bare" => bare = true,
+            "--protocol-fingerprint" => {
+                println!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT);
+                return ExitCode::SUCCESS;
+            }
             "--help" | "-h" => {
                 println!(
                     "usage: joint-agent --spec FILE [--bare]\n\nRuns one joint agent of an mrm run (FILE is spec/joint_<i>.json of the run directory)."

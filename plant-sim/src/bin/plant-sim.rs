@@ -13,6 +13,10 @@ fn main() -> ExitCode {
             iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
             plant_sim::runtime::process::main_with_spec(std::path::Path::new(spec))
         }
+        [f] if f == "--protocol-fingerprint" => {
+            println!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT);
+            ExitCode::SUCCESS
+        }
         [h] if h == "--help" || h == "-h" => {
             println!(
                 "usage: plant-sim --spec FILE\n\nRuns the plant of an mrm run (FILE is spec/plant.json of the run directory)."

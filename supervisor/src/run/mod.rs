@@ -455,7 +455,7 @@ fn distributed(
     let mut children: Vec<RunChild> = Vec::new();
     // Agents run the small `joint-agent` binary when it sits next to `mrm` (less memory per
     // process), else `mrm agent`; the plant runs `plant-sim` likewise.
-    let sibling = |bin: &str| exe.parent().map(|d| d.join(bin)).filter(|p| p.is_file());
+    let sibling = |bin: &str| exe.parent().map(|d| d.join(bin)).filter(|p| p.is_file() && same_protocol(p));
     let agent_exe = sibling("joint-agent");
     let plant_exe = sibling("plant-sim");
     let spawn = |name: &str, args: &[&str], log: &mut EventLog| -> Result<RunChild, String> {
@@ -467,7 +467,12 @@ fn distributed(
         full.extend_from_slice(args);
         let c = RunChild::spawn(name, program, &full, &dir.join("logs").join(format!("{name}.log")), None)
             .map_err(|e| format!("cannot start {name}: {e}"))?;
-        log.write(&Event::supervisor("process_started").detail(format!("{name} pid {}", c.pid())));
+        log.write(&Event::supervisor("process_started").detail(format!(
+            "{name} pid {} ({} {})",
+            c.pid(),
+            program.display(),
+            full.join(" ")
+        )));
         Ok(c)
     };
     let plant_spec_s = plant_spec.to_string_lossy().to_string();
@@ -658,6 +663,20 @@ fn supervise(
         }
         std::thread::sleep(Duration::from_millis(10));
     }
+}
+
+/// Whether a sibling binary was built from the same protocol sources as this one.
+fn same_protocol(binary: &Path) -> bool {
+    let mine = format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT);
+    let same = std::process::Command::new(binary)
+        .arg("--protocol-fingerprint")
+        .output()
+        .map(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == mine)
+        .unwrap_or(false);
+    if !same {
+        tracing::warn!("{} was built from other sources; using this executable's built-in role instead", binary.display());
+    }
+    same
 }
 
 /// Resident and proportional set sizes of a process, kB (from /proc).
