@@ -15,6 +15,7 @@ fn python_has_iceoryx2() -> bool {
 
 #[test]
 fn python_example_receives_live_measurements() {
+    let _serial = serial();
     if !python_has_iceoryx2() {
         assert!(std::env::var("MRM_REQUIRE_PYTHON").is_err(), "MRM_REQUIRE_PYTHON is set but `import iceoryx2` fails");
         eprintln!("skipped: python3 with the iceoryx2 bindings is not installed (pip install iceoryx2==0.10.0)");

@@ -8,6 +8,7 @@ use common::*;
 
 #[test]
 fn two_dof_lockstep_run_is_distributed_complete_and_leaves_nothing() {
+    let _serial = serial();
     let out = temp_dir("2dof");
     let o = run_config("paper_2dof.toml", &out, &["--duration", "1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -48,6 +49,7 @@ fn two_dof_lockstep_run_is_distributed_complete_and_leaves_nothing() {
 
 #[test]
 fn six_dof_lockstep_run_completes() {
+    let _serial = serial();
     let out = temp_dir("6dof");
     let o = run_config("six_dof.toml", &out, &["--duration", "0.5"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -63,6 +65,7 @@ fn six_dof_lockstep_run_completes() {
 
 #[test]
 fn lockstep_runs_are_bit_identical_and_equal_to_the_in_process_runner() {
+    let _serial = serial();
     let a = temp_dir("det-a");
     let b = temp_dir("det-b");
     let c = temp_dir("det-inproc");
@@ -89,6 +92,7 @@ fn lockstep_runs_are_bit_identical_and_equal_to_the_in_process_runner() {
 
 #[test]
 fn short_realtime_run_is_paced_by_the_wall_clock() {
+    let _serial = serial();
     let out = temp_dir("rt");
     let o = run_config("paper_2dof.toml", &out, &["--duration", "1", "--mode", "realtime"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -105,6 +109,7 @@ fn short_realtime_run_is_paced_by_the_wall_clock() {
 
 #[test]
 fn two_concurrent_runs_of_the_same_config_do_not_interfere() {
+    let _serial = serial();
     let a = temp_dir("conc-a");
     let b = temp_dir("conc-b");
     let cfg = repo().join("configs/paper_2dof.toml");
@@ -129,6 +134,7 @@ fn two_concurrent_runs_of_the_same_config_do_not_interfere() {
 
 #[test]
 fn sigint_stops_the_run_cleanly_with_the_log_flushed() {
+    let _serial = serial();
     let out = temp_dir("sigint");
     let cfg = repo().join("configs/paper_2dof.toml");
     let mut child = std::process::Command::new(mrm())
@@ -152,6 +158,7 @@ fn sigint_stops_the_run_cleanly_with_the_log_flushed() {
 
 #[test]
 fn an_agent_that_dies_stops_the_run_with_a_clear_message() {
+    let _serial = serial();
     let out = temp_dir("agentdeath");
     let cfg = repo().join("configs/paper_2dof.toml");
     let child = std::process::Command::new(mrm())
@@ -175,6 +182,7 @@ fn an_agent_that_dies_stops_the_run_with_a_clear_message() {
 
 #[test]
 fn children_die_with_a_sigkilled_supervisor_and_the_next_clean_removes_the_leftovers() {
+    let _serial = serial();
     let out = temp_dir("sigkill");
     let cfg = repo().join("configs/paper_2dof.toml");
     let mut child = std::process::Command::new(mrm())
@@ -206,6 +214,7 @@ fn children_die_with_a_sigkilled_supervisor_and_the_next_clean_removes_the_lefto
 
 #[test]
 fn throughput_bench_reports_every_cell() {
+    let _serial = serial();
     let dir = temp_dir("bench");
     let json = dir.join("throughput.json");
     let o = run(&[

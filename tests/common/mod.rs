@@ -131,3 +131,10 @@ pub fn child_pid(dir: &Path, name: &str) -> Option<u32> {
         (v["kind"] == "process_started").then(|| rest.split_whitespace().next()?.parse().ok())?
     })
 }
+
+/// Serialises the tests of one test binary that start runs: on a 2-core machine, parallel runs
+/// would distort each other's timing (realtime deadlines) for no gain.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
