@@ -10,6 +10,7 @@
 //! Byte layouts are documented in `docs/protocol.md`.
 
 pub mod clock;
+pub mod faults;
 pub mod ipc;
 pub mod messages;
 pub mod names;
@@ -51,6 +52,7 @@ pub const PROTOCOL_FINGERPRINT: u64 = {
     h = fnv(h, include_str!("wait.rs").as_bytes());
     h = fnv(h, include_str!("ipc.rs").as_bytes());
     h = fnv(h, include_str!("reference.rs").as_bytes());
+    h = fnv(h, include_str!("faults.rs").as_bytes());
     h = fnv(h, env!("CARGO_PKG_VERSION").as_bytes());
     h
 };

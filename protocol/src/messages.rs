@@ -148,6 +148,8 @@ pub struct JointRestore {
     pub joint: u32,
     /// Bit set of `RESTORE_*`.
     pub flags: u32,
+    /// The tick whose command carried `checkpoint` (the controller resumes after it).
+    pub checkpoint_tick: u64,
     /// The state to resume from.
     pub checkpoint: ControllerCheckpoint,
 }
@@ -193,6 +195,8 @@ pub struct PlantStatus {
 pub mod control {
     /// Stop cleanly: flush logs, drop ports, exit.
     pub const SHUTDOWN: u32 = 1;
+    /// Supervisor to plant: the agent of `joint` died without a planned kill.
+    pub const JOINT_DIED: u32 = 2;
 }
 
 /// Supervisor to every process of the run.
@@ -224,6 +228,18 @@ pub mod event_kind {
     pub const FALLBACK_SAFE_ACTION: u32 = 6;
     /// A realtime tick started late; `value` = lateness in us.
     pub const TICK_LATE: u32 = 7;
+    /// A planned fault begins; `value` = fault id.
+    pub const FAULT_START: u32 = 8;
+    /// A planned fault's window ends; `value` = fault id.
+    pub const FAULT_END: u32 = 9;
+    /// Plant asks the supervisor to SIGKILL the joint's agent now; `value` = fault id.
+    pub const ACTION_KILL: u32 = 10;
+    /// Plant asks the supervisor to SIGSTOP the joint's agent now; `value` = fault id.
+    pub const ACTION_STOP: u32 = 11;
+    /// Plant asks the supervisor to SIGCONT the joint's agent now; `value` = fault id.
+    pub const ACTION_CONT: u32 = 12;
+    /// The plant waits for the restarted agent of the joint (planned kill); `value` = ticks down.
+    pub const AWAITING_RESTART: u32 = 13;
 }
 
 /// Something the plant observed, for the run's event log.
@@ -256,6 +272,7 @@ mod tests {
         assert_eq!(std::mem::size_of::<ControllerCheckpoint>(), 25 * 8 + 8);
         assert_eq!(std::mem::size_of::<JointCommand>(), 48 + 14 * 8 + 25 * 8 + 8);
         assert_eq!(std::mem::size_of::<PlantStatus>(), 48);
+        assert_eq!(std::mem::size_of::<JointRestore>(), 24 + 208);
         assert_eq!(std::mem::offset_of!(JointMeasurement, encoder_position_rad), 24);
         assert_eq!(std::mem::offset_of!(JointMeasurement, torque_sensor_nm), 40);
         assert_eq!(std::mem::offset_of!(JointCommand, torque_nm), 16);

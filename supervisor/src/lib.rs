@@ -3,4 +3,6 @@
 pub mod clean;
 pub mod commands;
 pub mod config;
+pub mod plot;
+pub mod report;
 pub mod run;

@@ -62,9 +62,30 @@ enum Command {
         /// Run the plant and the controllers in this process, without IPC.
         #[arg(long)]
         in_process: bool,
+        /// A fault to inject, e.g. `kill:joint=1@6s`, `stall:joint=0@3s..3.5s`,
+        /// `delay:joint=0@4s..6s,d=3ms,jitter=1ms`, `drop:joint=1@5s..7s,p=0.2`,
+        /// `corrupt:joint=0@5s,value=nan` (repeatable; docs/faults.md).
+        #[arg(long = "fault", value_name = "SPEC")]
+        faults: Vec<String>,
+        /// Override the restart policy of every joint.
+        #[arg(long, value_enum)]
+        restart: Option<RestartArg>,
+        /// Skip the in-process reference runs (fault-free for a run with faults, collision-free
+        /// for a run with collisions) and their deviation metrics.
+        #[arg(long)]
+        no_reference: bool,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Figures and metrics of a run (PNG files and metrics.md in the run directory).
+    Report {
+        /// The run directory.
+        run_dir: PathBuf,
+        /// Compare with this reference run directory (default: RUN_DIR/reference or
+        /// RUN_DIR/collision_free when present).
+        #[arg(long)]
+        against: Option<PathBuf>,
     },
     /// Benchmarks.
     Bench {
@@ -127,6 +148,13 @@ fn wait_of(w: WaitArg) -> mrm_protocol::wait::WaitStrategy {
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
+enum RestartArg {
+    Never,
+    OnFailure,
+    Always,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
 enum ModeArg {
     Lockstep,
     Realtime,
@@ -185,6 +213,20 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Report { run_dir, against } => match supervisor::report::report(&run_dir, against.as_deref()) {
+            Ok(out) => {
+                for f in &out.figures {
+                    println!("{}", f.display());
+                }
+                println!("{}", run_dir.join("metrics.md").display());
+                print!("{}", supervisor::report::metrics_table(&out.joints, out.collision_s));
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
         Command::Clean { dry_run } => {
             let report = supervisor::clean::clean(dry_run);
             for r in &report.live_runs {
@@ -201,7 +243,7 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Command::Run { config, out, duration, mode, seed, wait, in_process, quiet } => {
+        Command::Run { config, out, duration, mode, seed, wait, in_process, faults, restart, no_reference, quiet } => {
             mrm_protocol::wait::install_termination_handler();
             let loaded = match config::load(&config) {
                 Ok(l) => l,
@@ -221,6 +263,13 @@ fn main() -> ExitCode {
                 wait: wait.map(wait_of),
                 in_process,
                 progress: !quiet,
+                faults,
+                restart: restart.map(|r| match r {
+                    RestartArg::Never => mrm_protocol::faults::RestartPolicy::Never,
+                    RestartArg::OnFailure => mrm_protocol::faults::RestartPolicy::OnFailure,
+                    RestartArg::Always => mrm_protocol::faults::RestartPolicy::Always,
+                }),
+                no_reference,
                 ..Default::default()
             };
             match supervisor::run::run(loaded, &opts) {

@@ -7,6 +7,7 @@
 
 pub mod process;
 
+use mrm_protocol::faults::{CorruptValue, FaultKind, FaultSpec};
 use mrm_protocol::wait::WaitStrategy;
 use mrm_protocol::{
     CHECKPOINT_ESTIMATOR_STARTED, CHECKPOINT_HAS_PREVIOUS_S, COMMAND_BAD_MEASUREMENT, ControllerCheckpoint, ControllerTerms,
@@ -42,6 +43,9 @@ pub struct AgentSpec {
     pub spin_us: u64,
     /// How long to wait for the plant's services at start-up, s.
     pub startup_timeout_s: f64,
+    /// The faults this agent injects itself (corruption of its own commands).
+    #[serde(default)]
+    pub faults: Vec<FaultSpec>,
 }
 
 /// Why a measurement was refused.
@@ -64,6 +68,7 @@ pub struct AgentCore {
     period: f64,
     last_tick: Option<u64>,
     rejected: u64,
+    faults: Vec<FaultSpec>,
 }
 
 impl From<&ControllerState> for ControllerCheckpoint {
@@ -136,6 +141,7 @@ impl AgentCore {
             period: spec.control_period_s,
             last_tick: None,
             rejected: 0,
+            faults: spec.faults.iter().filter(|f| f.kind == FaultKind::Corrupt && f.joint == spec.joint).copied().collect(),
         }
     }
 
@@ -149,9 +155,10 @@ impl AgentCore {
         self.rejected
     }
 
-    /// Resumes the controller from a checkpoint (warm restart).
-    pub fn restore(&mut self, checkpoint: &ControllerCheckpoint) {
+    /// Resumes the controller from a checkpoint (warm restart) taken at `checkpoint_tick`.
+    pub fn restore(&mut self, checkpoint: &ControllerCheckpoint, checkpoint_tick: u64) {
         self.controller.restore(&ControllerState::from(checkpoint));
+        self.last_tick = Some(checkpoint_tick);
     }
 
     /// The controller's state as a checkpoint.
@@ -194,6 +201,12 @@ impl AgentCore {
             cmd.checkpoint = self.checkpoint();
             return cmd;
         }
+        // The controller integrates over the time since its last step: after a stall or a
+        // restart that is several periods.
+        let dt = match self.last_tick {
+            Some(last) => (m.tick - last) as f64 * self.period,
+            None => self.period,
+        };
         self.last_tick = Some(m.tick);
         let reference = self.reference.sample(m.sim_time_s);
         let velocity = if m.flags & MEASUREMENT_HAS_VELOCITY != 0 { m.velocity_rad_s } else { f64::NAN };
@@ -204,11 +217,27 @@ impl AgentCore {
             torque_sensor_nm: m.torque_sensor_nm,
             reference,
         };
-        let out = self.controller.step(&input, self.period);
+        let out = self.controller.step(&input, dt);
         cmd.torque_nm = out.torque_nm;
         cmd.terms = terms(&out, &reference);
         cmd.checkpoint = ControllerCheckpoint::from(&self.controller.checkpoint());
+        self.corrupt(&mut cmd);
         cmd
+    }
+
+    /// A planned corrupt fault rewrites the command in transit (the controller stepped
+    /// normally; only the message is bad).
+    fn corrupt(&self, cmd: &mut JointCommand) {
+        let tick = cmd.tick;
+        for f in self.faults.iter().filter(|f| f.active_at(tick)) {
+            match f.value {
+                CorruptValue::Nan => cmd.torque_nm = f64::NAN,
+                CorruptValue::Inf => cmd.torque_nm = f64::INFINITY,
+                CorruptValue::Absurd => cmd.torque_nm = 1.0e6,
+                CorruptValue::StaleTick => cmd.tick = cmd.tick.saturating_sub(5),
+                CorruptValue::WrongJoint => cmd.joint += 1,
+            }
+        }
     }
 }
 
@@ -229,6 +258,7 @@ mod tests {
             wait: WaitStrategy::Block,
             spin_us: 0,
             startup_timeout_s: 1.0,
+            faults: vec![],
         }
     }
 
@@ -255,8 +285,10 @@ mod tests {
         let back = ControllerCheckpoint::from(&ControllerState::from(&cp));
         assert_eq!(cp, back);
         let mut other = AgentCore::new(&spec());
-        other.restore(&cp);
+        other.restore(&cp, 49);
         assert_eq!(other.checkpoint(), cp);
+        // Resumed after the checkpoint's tick, both continue identically.
+        assert_eq!(other.command(&measurement(50), 0), core.command(&measurement(50), 0));
     }
 
     #[test]
@@ -276,5 +308,24 @@ mod tests {
         }
         assert_eq!(core.rejected(), 3);
         assert!(core.command(&measurement(1), 0).torque_nm.is_finite());
+    }
+
+    #[test]
+    fn corrupt_faults_rewrite_only_commands_inside_their_window() {
+        let mut s = spec();
+        s.faults = vec![FaultSpec {
+            id: 0,
+            kind: FaultKind::Corrupt,
+            joint: 1,
+            start_tick: 3,
+            end_tick: 5,
+            delay_s: 0.0,
+            jitter_s: 0.0,
+            probability: 0.0,
+            value: CorruptValue::WrongJoint,
+        }];
+        let mut core = AgentCore::new(&s);
+        let joints: Vec<u32> = (0..7).map(|k| core.command(&measurement(k), 0).joint).collect();
+        assert_eq!(joints, vec![1, 1, 1, 2, 2, 1, 1]);
     }
 }

@@ -31,7 +31,7 @@ impl Responder for AgentCore {
     }
     fn restore(&mut self, restore: &JointRestore) {
         if restore.flags & RESTORE_WARM != 0 {
-            AgentCore::restore(self, &restore.checkpoint);
+            AgentCore::restore(self, &restore.checkpoint, restore.checkpoint_tick);
         }
     }
 }

@@ -163,10 +163,16 @@ impl TickEngine {
 
     /// Validates a command that arrived on joint `j`'s command service for the current tick.
     pub fn validate(&self, j: usize, cmd: &JointCommand) -> Result<(), RejectReason> {
+        self.validate_at(j, cmd, self.plant.tick())
+    }
+
+    /// Validates a command against the tick it must answer (a late realtime command answers an
+    /// older tick than the current one).
+    pub fn validate_at(&self, j: usize, cmd: &JointCommand, tick: u64) -> Result<(), RejectReason> {
         if cmd.joint as usize != j {
             return Err(RejectReason::WrongJoint(cmd.joint));
         }
-        if cmd.tick != self.plant.tick() {
+        if cmd.tick != tick || tick > self.plant.tick() {
             return Err(RejectReason::WrongTick(cmd.tick));
         }
         if cmd.flags & mrm_protocol::COMMAND_BAD_MEASUREMENT != 0 {

@@ -89,6 +89,8 @@ pub struct PlantRunSpec {
     pub out_dir: PathBuf,
     /// Restarted agents resume from their last checkpoint (else cold, from zero weights).
     pub warm_restart: bool,
+    /// Planned faults and restart policies.
+    pub faults: mrm_protocol::faults::FaultPlan,
     /// Bare transport: no physics, no log (the transport benchmark).
     pub bare_transport: bool,
 }

@@ -17,6 +17,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
+use mrm_protocol::faults::{FaultKind, RestartPolicy, unit_random};
 use mrm_protocol::ipc::{self as mipc, IpcError, PubSubQos};
 use mrm_protocol::names::RunIdentity;
 use mrm_protocol::wait::{self, WaitOutcome};
@@ -62,7 +63,7 @@ struct Ports {
     commands: Vec<Subscriber<ipc::Service, JointCommand, ()>>,
     restores: Vec<Publisher<ipc::Service, JointRestore, ()>>,
     agent_wake: Vec<Notifier<ipc::Service>>,
-    plant_wake: Listener<ipc::Service>,
+    plant_wake: Option<Listener<ipc::Service>>,
     status: Publisher<ipc::Service, PlantStatus, ()>,
     events: Publisher<ipc::Service, PlantEvent, ()>,
     control: Subscriber<ipc::Service, RunControl, ()>,
@@ -136,7 +137,17 @@ fn create_ports(node: &iceoryx2::node::Node<ipc::Service>, run: &RunIdentity, n:
     )?;
     let control = mipc::subscriber(&s, RunIdentity::CONTROL_SERVICE)?;
     services.push(Box::new(s));
-    Ok(Ports { measurements, commands, restores, agent_wake, plant_wake, status, events, control, _services: services })
+    Ok(Ports {
+        measurements,
+        commands,
+        restores,
+        agent_wake,
+        plant_wake: Some(plant_wake),
+        status,
+        events,
+        control,
+        _services: services,
+    })
 }
 
 /// The physics engine with its recorder, or the bare transport (no physics, no log).
@@ -179,6 +190,16 @@ impl Core {
             }
         }
     }
+    /// Validation of a command against a given tick (realtime late commands).
+    fn classify_at(&self, j: usize, cmd: &JointCommand, tick: u64) -> Slot {
+        match self {
+            Core::Physics { engine, .. } => match engine.validate_at(j, cmd, tick) {
+                Ok(()) => Slot::Command(*cmd),
+                Err(r) => Slot::Rejected(r),
+            },
+            Core::Bare { .. } => Slot::Command(*cmd),
+        }
+    }
     fn last_good(&self, j: usize) -> Option<JointCommand> {
         match self {
             Core::Physics { engine, .. } => engine.last_good_command(j).copied(),
@@ -209,46 +230,58 @@ impl Core {
     }
 }
 
-/// Per-joint bookkeeping of the tick loop.
-struct Joints {
-    up: Vec<bool>,
-    need_restore: Vec<bool>,
-    last_seen: Vec<Instant>,
-    slots: Vec<Slot>,
-    got: Vec<bool>,
-    /// Nothing unplanned happened so far.
-    deterministic: bool,
+/// Where a joint's agent stands.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Presence {
+    /// Answering every tick.
+    Up,
+    /// Planned stall (lockstep): no measurements, fallback until the window ends.
+    Stalled,
+    /// Planned kill (lockstep): down; at `resume_at` the plant waits for the restarted agent.
+    Killed { resume_at: Option<u64> },
+    /// Unplanned: watchdog or death. Resumes on a READY (restart) or a current answer (recovery).
+    Down,
 }
 
-impl Joints {
-    /// Drains joint j's command queue; in lockstep the first answer after the measurement is the
-    /// answer for this tick; in realtime the newest for `tick` wins.
-    fn drain(&mut self, j: usize, commands: &Subscriber<ipc::Service, JointCommand, ()>, core: &Core, tick: u64, lockstep: bool) {
-        while let Ok(Some(sample)) = commands.receive() {
-            let cmd = *sample.payload();
-            self.last_seen[j] = Instant::now();
-            if cmd.flags & COMMAND_READY != 0 {
-                // A (re)started agent: it has not seen this tick's measurement.
-                if self.up[j] {
-                    self.deterministic = false;
-                }
-                self.need_restore[j] = true;
-                self.up[j] = false;
-                continue;
-            }
-            if !self.up[j] {
-                continue;
-            }
-            if lockstep {
-                if !self.got[j] {
-                    self.slots[j] = core.classify(j, &cmd);
-                    self.got[j] = true;
-                }
-            } else if cmd.tick == tick {
-                self.slots[j] = core.classify(j, &cmd);
-                self.got[j] = true;
-            }
+/// A command held back by a delay fault.
+#[derive(Clone, Copy, Debug)]
+struct Delayed {
+    due_tick: u64,
+    due_ns: u64,
+    cmd: JointCommand,
+}
+
+/// Per-joint state of the tick loop.
+struct JointRt {
+    presence: Presence,
+    /// A READY arrived since the agent went away.
+    ready: bool,
+    last_seen: Instant,
+    got: bool,
+    slot: Slot,
+    delay: Vec<Delayed>,
+    /// Simulated times of the planned restarts (for the restart policy's window).
+    restarts: Vec<f64>,
+    last_applied_tick: Option<u64>,
+}
+
+impl JointRt {
+    fn new() -> JointRt {
+        JointRt {
+            presence: Presence::Down,
+            ready: false,
+            last_seen: Instant::now(),
+            got: false,
+            slot: Slot::Missing,
+            delay: Vec::with_capacity(256),
+            restarts: Vec::new(),
+            last_applied_tick: None,
         }
+    }
+
+    /// Whether the plant publishes this joint's measurements.
+    fn receives_measurements(&self) -> bool {
+        matches!(self.presence, Presence::Up | Presence::Down)
     }
 }
 
@@ -257,12 +290,14 @@ struct Runner<'a> {
     ports: Ports,
     core: Core,
     n: usize,
-    joints: Joints,
+    joints: Vec<JointRt>,
+    deterministic: bool,
     deadline_misses: Vec<u64>,
     shutdown: bool,
     last_status: Instant,
     max_late_us: f64,
     ticks_late: u64,
+    slots: Vec<Slot>,
 }
 
 impl Runner<'_> {
@@ -275,8 +310,8 @@ impl Runner<'_> {
 
     fn publish_status(&mut self, state: u32) {
         let mut joints_up = 0u32;
-        for (j, up) in self.joints.up.iter().enumerate() {
-            if *up && j < 32 {
+        for (j, rt) in self.joints.iter().enumerate() {
+            if rt.presence == Presence::Up && j < 32 {
                 joints_up |= 1 << j;
             }
         }
@@ -299,8 +334,19 @@ impl Runner<'_> {
 
     fn check_control(&mut self) {
         while let Ok(Some(c)) = self.ports.control.receive() {
-            if c.command == control::SHUTDOWN && c.joint < 0 {
-                self.shutdown = true;
+            let c = *c.payload();
+            match c.command {
+                control::SHUTDOWN if c.joint < 0 => self.shutdown = true,
+                control::JOINT_DIED if c.joint >= 0 && (c.joint as usize) < self.n => {
+                    let rt = &mut self.joints[c.joint as usize];
+                    if !matches!(rt.presence, Presence::Killed { .. }) {
+                        rt.presence = Presence::Down;
+                        rt.ready = false;
+                        self.deterministic = false;
+                        self.event(event_kind::JOINT_DOWN, c.joint, 0.0);
+                    }
+                }
+                _ => {}
             }
         }
         if wait::termination_requested() {
@@ -308,49 +354,143 @@ impl Runner<'_> {
         }
     }
 
-    /// Serves restores to agents that (re)joined, before their first measurement.
-    fn serve_restores(&mut self) {
+    /// Sleeps on the plant's wake listener (returns early when an agent notifies).
+    fn nap(&self, d: Duration) {
+        match &self.ports.plant_wake {
+            Some(l) => {
+                let _ = l.timed_wait(|_| {}, d);
+            }
+            None => std::thread::sleep(d),
+        }
+    }
+
+    fn period(&self) -> f64 {
+        self.spec.plant.control_period_s
+    }
+
+    /// Starts and ends the planned faults of tick `k`: events for the log, signal requests for
+    /// the supervisor, and (lockstep) the planned presence of the joint.
+    fn schedule(&mut self, k: u64) {
+        let lockstep = self.spec.mode == RunMode::Lockstep;
+        for f in self.spec.faults.faults.clone().iter() {
+            let j = f.joint;
+            if f.start_tick == k {
+                self.event(event_kind::FAULT_START, j as i32, f.id as f64);
+                match f.kind {
+                    FaultKind::Kill => {
+                        self.event(event_kind::ACTION_KILL, j as i32, f.id as f64);
+                        if lockstep {
+                            let t = k as f64 * self.period();
+                            let r = self.spec.faults.restart.get(j).copied();
+                            let rt = &mut self.joints[j];
+                            rt.ready = false;
+                            let resume_at = r.and_then(|r| {
+                                rt.restarts.retain(|s| t - s < r.window_s);
+                                let allowed = r.policy != RestartPolicy::Never && (rt.restarts.len() as u32) < r.max_restarts;
+                                allowed.then(|| {
+                                    let delay = r.delay_for(rt.restarts.len() as u32);
+                                    rt.restarts.push(t);
+                                    k + ((delay / self.spec.plant.control_period_s).round() as u64).max(1)
+                                })
+                            });
+                            rt.presence = Presence::Killed { resume_at };
+                        }
+                    }
+                    FaultKind::Stall => {
+                        self.event(event_kind::ACTION_STOP, j as i32, f.id as f64);
+                        if lockstep && self.joints[j].presence == Presence::Up {
+                            self.joints[j].presence = Presence::Stalled;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            if f.end_tick == k {
+                self.event(event_kind::FAULT_END, j as i32, f.id as f64);
+                if f.kind == FaultKind::Stall {
+                    self.event(event_kind::ACTION_CONT, j as i32, f.id as f64);
+                    if self.joints[j].presence == Presence::Stalled {
+                        self.joints[j].presence = Presence::Up;
+                        self.joints[j].last_seen = Instant::now();
+                    }
+                }
+            }
+        }
+    }
+
+    fn send_restore(&mut self, j: usize) {
+        let mut r = JointRestore { tick: self.core.tick(), joint: j as u32, ..Default::default() };
+        if self.spec.warm_restart
+            && let Some(c) = self.core.last_good(j)
+        {
+            r.flags = RESTORE_WARM;
+            r.checkpoint = c.checkpoint;
+            r.checkpoint_tick = c.tick;
+        }
+        mipc::send(&self.ports.restores[j], r);
+        let rt = &mut self.joints[j];
+        rt.presence = Presence::Up;
+        rt.ready = false;
+        rt.last_seen = Instant::now();
+        rt.delay.clear();
+        self.event(event_kind::JOINT_UP, j as i32, if r.flags & RESTORE_WARM != 0 { 1.0 } else { 0.0 });
+    }
+
+    /// Restarted agents: unplanned ones as soon as they report ready; planned kills (lockstep)
+    /// exactly at their resume tick, waiting for the agent if it is not up yet.
+    fn serve_restores(&mut self, k: u64) {
         for j in 0..self.n {
-            if !self.joints.need_restore[j] {
-                continue;
+            match self.joints[j].presence {
+                Presence::Down if self.joints[j].ready => self.send_restore(j),
+                Presence::Killed { resume_at: Some(at) } if at == k => {
+                    if !self.joints[j].ready {
+                        self.event(event_kind::AWAITING_RESTART, j as i32, 0.0);
+                        self.publish_status(plant_state::RUNNING);
+                        let deadline = Instant::now() + Duration::from_secs_f64(self.spec.startup_timeout_s.max(5.0));
+                        while !self.joints[j].ready && Instant::now() < deadline {
+                            self.drain(j, k, true);
+                            self.check_control();
+                            if self.shutdown {
+                                return;
+                            }
+                            self.nap(Duration::from_millis(10));
+                        }
+                    }
+                    if self.joints[j].ready {
+                        self.send_restore(j);
+                    } else {
+                        // The supervisor did not restart it (policy or failure): stay down.
+                        self.joints[j].presence = Presence::Killed { resume_at: None };
+                        self.deterministic = false;
+                    }
+                }
+                _ => {}
             }
-            self.joints.need_restore[j] = false;
-            let mut r = JointRestore { tick: self.core.tick(), joint: j as u32, ..Default::default() };
-            if self.spec.warm_restart
-                && let Some(c) = self.core.last_good(j)
-            {
-                r.flags = RESTORE_WARM;
-                r.checkpoint = c.checkpoint;
-            }
-            mipc::send(&self.ports.restores[j], r);
-            self.joints.up[j] = true;
-            self.joints.last_seen[j] = Instant::now();
-            self.event(event_kind::JOINT_UP, j as i32, if r.flags & RESTORE_WARM != 0 { 1.0 } else { 0.0 });
         }
     }
 
     fn publish_measurements(&mut self, scheduled_ns: u64) {
         for j in 0..self.n {
+            if !self.joints[j].receives_measurements() {
+                continue;
+            }
             let m = self.core.measurement(j, clock::monotonic_ns(), scheduled_ns);
             mipc::send(&self.ports.measurements[j], m);
-            if self.joints.up[j] {
-                let _ = self.ports.agent_wake[j].notify();
-            }
+            let _ = self.ports.agent_wake[j].notify();
         }
     }
 
     fn startup(&mut self) -> Result<(), String> {
         let deadline = Instant::now() + Duration::from_secs_f64(self.spec.startup_timeout_s);
-        let mut ready = vec![false; self.n];
         loop {
             for j in 0..self.n {
                 while let Ok(Some(s)) = self.ports.commands[j].receive() {
                     if s.flags & COMMAND_READY != 0 {
-                        ready[j] = true;
+                        self.joints[j].ready = true;
                     }
                 }
             }
-            if ready.iter().all(|r| *r) {
+            if self.joints.iter().all(|r| r.ready) {
                 break;
             }
             self.check_control();
@@ -358,8 +498,10 @@ impl Runner<'_> {
                 return Err("shutdown requested during start-up".into());
             }
             if Instant::now() > deadline {
-                let missing: Vec<String> =
-                    (0..self.n).filter(|j| !ready[*j]).map(|j| format!("{} ({})", j, self.spec.joint_names[j])).collect();
+                let missing: Vec<String> = (0..self.n)
+                    .filter(|j| !self.joints[*j].ready)
+                    .map(|j| format!("{} ({})", j, self.spec.joint_names[j]))
+                    .collect();
                 return Err(format!(
                     "agents of joints {} did not report ready within {} s",
                     missing.join(", "),
@@ -369,14 +511,131 @@ impl Runner<'_> {
             if self.last_status.elapsed() > Duration::from_millis(50) {
                 self.publish_status(plant_state::STARTING);
             }
-            let _ = self.ports.plant_wake.timed_wait(|_| {}, Duration::from_millis(10));
+            self.nap(Duration::from_millis(10));
         }
-        for j in 0..self.n {
-            self.joints.up[j] = true;
-            self.joints.last_seen[j] = Instant::now();
+        for rt in &mut self.joints {
+            rt.presence = Presence::Up;
+            rt.ready = false;
+            rt.last_seen = Instant::now();
         }
         self.publish_status(plant_state::READY);
         Ok(())
+    }
+
+    /// Drains joint j's command queue. Lockstep: the first answer after the measurement is the
+    /// answer for tick `tick`. Realtime: every command goes through the drop/delay shims into
+    /// the delay line; [`Runner::pick_realtime`] chooses.
+    fn drain(&mut self, j: usize, tick: u64, lockstep: bool) {
+        while let Ok(Some(sample)) = self.ports.commands[j].receive() {
+            let cmd = *sample.payload();
+            let now_ns = clock::monotonic_ns();
+            let rt = &mut self.joints[j];
+            rt.last_seen = Instant::now();
+            if cmd.flags & COMMAND_READY != 0 {
+                rt.ready = true;
+                if rt.presence == Presence::Up {
+                    // Restarted behind our back: it has not seen this tick's measurement.
+                    rt.presence = Presence::Down;
+                    self.deterministic = false;
+                }
+                continue;
+            }
+            match rt.presence {
+                Presence::Up => {}
+                Presence::Down if cmd.tick >= tick.saturating_sub(1) => {
+                    // A hung agent answering again: recovered.
+                    rt.presence = Presence::Up;
+                    self.event(event_kind::JOINT_UP, j as i32, 2.0);
+                }
+                _ => continue,
+            }
+            if lockstep {
+                if !self.joints[j].got {
+                    let slot = self.core.classify(j, &cmd);
+                    let slot = self.shim_lockstep(j, tick, slot);
+                    self.joints[j].slot = slot;
+                    self.joints[j].got = true;
+                }
+            } else {
+                self.shim_realtime(j, cmd, now_ns);
+            }
+        }
+    }
+
+    /// Lockstep drop and delay: deterministic in ticks.
+    fn shim_lockstep(&mut self, j: usize, k: u64, slot: Slot) -> Slot {
+        let seed = self.spec.plant.seed;
+        let period = self.period();
+        let mut delay_ticks: Option<u64> = None;
+        for f in self.spec.faults.faults.iter().filter(|f| f.joint == j && f.active_at(k)) {
+            match f.kind {
+                FaultKind::Drop if unit_random(seed, f.id, k) < f.probability => return Slot::Missing,
+                FaultKind::Delay => {
+                    let jitter = f.jitter_s * (2.0 * unit_random(seed ^ 0x5bd1_e995, f.id, k) - 1.0);
+                    delay_ticks = Some(((f.delay_s + jitter).max(0.0) / period).round() as u64);
+                }
+                _ => {}
+            }
+        }
+        let rt = &mut self.joints[j];
+        let Slot::Command(cmd) = slot else {
+            return slot;
+        };
+        match delay_ticks {
+            None if rt.delay.is_empty() => slot,
+            None => {
+                // After a delay window the newest command (this one) supersedes the queue.
+                rt.delay.clear();
+                slot
+            }
+            Some(d) => {
+                if rt.delay.len() < rt.delay.capacity() {
+                    rt.delay.push(Delayed { due_tick: k + d, due_ns: 0, cmd });
+                }
+                take_newest_due(&mut rt.delay, |e| e.due_tick <= k).map(Slot::Command).unwrap_or(Slot::Missing)
+            }
+        }
+    }
+
+    /// Realtime drop and delay: a command becomes available `delay + jitter` after it arrived.
+    fn shim_realtime(&mut self, j: usize, cmd: JointCommand, now_ns: u64) {
+        let seed = self.spec.plant.seed;
+        let mut due_ns = now_ns;
+        for f in self.spec.faults.faults.iter().filter(|f| f.joint == j && f.active_at(cmd.tick)) {
+            match f.kind {
+                FaultKind::Drop if unit_random(seed, f.id, cmd.tick) < f.probability => return,
+                FaultKind::Delay => {
+                    let jitter = f.jitter_s * (2.0 * unit_random(seed ^ 0x5bd1_e995, f.id, cmd.tick) - 1.0);
+                    due_ns = now_ns + ((f.delay_s + jitter).max(0.0) * 1e9) as u64;
+                }
+                _ => {}
+            }
+        }
+        let rt = &mut self.joints[j];
+        if rt.delay.len() < rt.delay.capacity() {
+            rt.delay.push(Delayed { due_tick: cmd.tick, due_ns, cmd });
+        }
+    }
+
+    /// Realtime: the newest available command newer than the last applied one.
+    fn pick_realtime(&mut self, j: usize, prev: u64) -> (Slot, bool) {
+        let now = clock::monotonic_ns();
+        let rt = &mut self.joints[j];
+        let last = rt.last_applied_tick;
+        let newest = take_newest_due(&mut rt.delay, |e| e.due_ns <= now && last.is_none_or(|l| e.cmd.tick > l));
+        match newest {
+            Some(cmd) => {
+                rt.last_applied_tick = Some(cmd.tick);
+                let on_time = cmd.tick == prev;
+                // A late command is validated against its own tick.
+                let slot = match self.core.classify_at(j, &cmd, cmd.tick) {
+                    Slot::Command(c) => Slot::Command(c),
+                    other => other,
+                };
+                (slot, on_time)
+            }
+            None => (Slot::Missing, false),
+        }
     }
 
     fn lockstep(&mut self) {
@@ -394,23 +653,35 @@ impl Runner<'_> {
                     self.publish_status(plant_state::RUNNING);
                 }
             }
-            self.serve_restores();
-            for j in 0..self.n {
-                self.joints.slots[j] = Slot::Down;
-                self.joints.got[j] = !self.joints.up[j];
+            self.schedule(k);
+            self.serve_restores(k);
+            if self.shutdown {
+                return;
+            }
+            for rt in &mut self.joints {
+                rt.slot = match rt.presence {
+                    Presence::Up => Slot::Missing,
+                    Presence::Stalled | Presence::Killed { .. } => Slot::Missing,
+                    Presence::Down => Slot::Down,
+                };
+                rt.got = rt.presence != Presence::Up;
             }
             self.publish_measurements(clock::monotonic_ns());
             let started = Instant::now();
             loop {
-                let (joints, commands, core, n) = (&mut self.joints, &self.ports.commands, &self.core, self.n);
-                let outcome = wait::wait_until(self.spec.wait, spin, &self.ports.plant_wake, Duration::from_millis(50), || {
+                let n = self.n;
+                // The listener is taken out of `self` for the wait, so that the poll closure
+                // can borrow the rest of `self` mutably.
+                let listener = self.ports.plant_wake.take().expect("plant wake listener");
+                let outcome = wait::wait_until(self.spec.wait, spin, &listener, Duration::from_millis(50), || {
                     for j in 0..n {
-                        if !joints.got[j] || joints.need_restore[j] {
-                            joints.drain(j, &commands[j], core, k, true);
+                        if !self.joints[j].got || self.joints[j].presence != Presence::Up {
+                            self.drain(j, k, true);
                         }
                     }
-                    (0..n).all(|j| joints.got[j] || !joints.up[j])
+                    self.joints.iter().all(|rt| rt.got || rt.presence != Presence::Up)
                 });
+                self.ports.plant_wake = Some(listener);
                 match outcome {
                     WaitOutcome::Ready => break,
                     WaitOutcome::Terminated => {
@@ -422,11 +693,15 @@ impl Runner<'_> {
                         if self.shutdown {
                             return;
                         }
+                        if self.last_status.elapsed() > Duration::from_millis(50) {
+                            self.publish_status(plant_state::RUNNING);
+                        }
                         if started.elapsed() >= watchdog {
                             for j in 0..self.n {
-                                if self.joints.up[j] && !self.joints.got[j] {
-                                    self.joints.up[j] = false;
-                                    self.joints.deterministic = false;
+                                if self.joints[j].presence == Presence::Up && !self.joints[j].got {
+                                    self.joints[j].presence = Presence::Down;
+                                    self.joints[j].slot = Slot::Down;
+                                    self.deterministic = false;
                                     self.event(event_kind::JOINT_DOWN, j as i32, started.elapsed().as_secs_f64() * 1e3);
                                     tracing::warn!(joint = j, "agent silent for {:?}: declared down", started.elapsed());
                                 }
@@ -437,11 +712,9 @@ impl Runner<'_> {
                 }
             }
             for j in 0..self.n {
-                if !self.joints.up[j] && !self.joints.got[j] {
-                    self.joints.slots[j] = Slot::Down;
-                }
+                self.slots[j] = self.joints[j].slot;
             }
-            self.core.step(&self.joints.slots, &self.ports.events);
+            self.core.step(&self.slots, &self.ports.events);
         }
     }
 
@@ -462,20 +735,31 @@ impl Runner<'_> {
             if k > 0 {
                 let prev = k - 1;
                 for j in 0..self.n {
-                    self.joints.slots[j] = if self.joints.up[j] { Slot::Missing } else { Slot::Down };
-                    self.joints.got[j] = false;
-                    self.joints.drain(j, &self.ports.commands[j], &self.core, prev, false);
-                    if self.joints.up[j] && !self.joints.got[j] {
-                        self.deadline_misses[j] += 1;
-                        if self.joints.last_seen[j].elapsed() > watchdog {
-                            self.joints.up[j] = false;
-                            self.joints.deterministic = false;
-                            self.joints.slots[j] = Slot::Down;
-                            self.event(event_kind::JOINT_DOWN, j as i32, self.joints.last_seen[j].elapsed().as_secs_f64() * 1e3);
+                    self.drain(j, prev, false);
+                    let slot = match self.joints[j].presence {
+                        Presence::Up => {
+                            let (slot, on_time) = self.pick_realtime(j, prev);
+                            if !on_time {
+                                self.deadline_misses[j] += 1;
+                            }
+                            if self.joints[j].last_seen.elapsed() > watchdog {
+                                self.joints[j].presence = Presence::Down;
+                                self.deterministic = false;
+                                self.event(
+                                    event_kind::JOINT_DOWN,
+                                    j as i32,
+                                    self.joints[j].last_seen.elapsed().as_secs_f64() * 1e3,
+                                );
+                                Slot::Down
+                            } else {
+                                slot
+                            }
                         }
-                    }
+                        _ => Slot::Down,
+                    };
+                    self.slots[j] = slot;
                 }
-                self.core.step(&self.joints.slots, &self.ports.events);
+                self.core.step(&self.slots, &self.ports.events);
             }
             if k == ticks {
                 break;
@@ -489,10 +773,19 @@ impl Runner<'_> {
                     self.publish_status(plant_state::RUNNING);
                 }
             }
-            self.serve_restores();
+            self.schedule(k);
+            self.serve_restores(k);
             self.publish_measurements(scheduled);
         }
     }
+}
+
+/// Removes every entry of `queue` matching `ready` and returns the newest of them (by command
+/// tick); entries older than the chosen one are dropped too.
+fn take_newest_due(queue: &mut Vec<Delayed>, ready: impl Fn(&Delayed) -> bool) -> Option<JointCommand> {
+    let newest = queue.iter().filter(|e| ready(e)).map(|e| e.cmd).max_by_key(|c| c.tick)?;
+    queue.retain(|e| e.cmd.tick > newest.tick);
+    Some(newest)
 }
 
 /// Runs the plant of `spec` to the end. Returns the summary (also written to
@@ -537,19 +830,14 @@ pub fn run_plant(spec: &PlantRunSpec) -> PlantSummary {
         ports,
         core,
         n,
-        joints: Joints {
-            up: vec![false; n],
-            need_restore: vec![false; n],
-            last_seen: vec![Instant::now(); n],
-            slots: vec![Slot::Missing; n],
-            got: vec![false; n],
-            deterministic: true,
-        },
+        joints: (0..n).map(|_| JointRt::new()).collect(),
+        deterministic: true,
         deadline_misses: vec![0; n],
         shutdown: false,
         last_status: Instant::now() - Duration::from_secs(1),
         max_late_us: 0.0,
         ticks_late: 0,
+        slots: vec![Slot::Missing; n],
     };
     runner.publish_status(plant_state::STARTING);
     if let Err(e) = runner.startup() {
@@ -572,7 +860,7 @@ fn finish(runner: Runner<'_>, mut summary: PlantSummary) -> PlantSummary {
     summary.ticks = runner.core.tick();
     summary.joints = runner.core.counters();
     summary.deadline_misses = runner.deadline_misses.clone();
-    summary.deterministic = runner.joints.deterministic;
+    summary.deterministic = runner.deterministic;
     summary.max_tick_late_us = runner.max_late_us;
     summary.ticks_late = runner.ticks_late;
     let state = match summary.state.as_str() {

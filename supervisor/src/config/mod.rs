@@ -6,6 +6,7 @@
 //! misspellings); nothing is started before the whole file is valid.
 
 pub mod error;
+pub mod faults;
 pub mod locate;
 
 use std::collections::BTreeMap;
@@ -22,6 +23,8 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 pub use error::{ConfigError, Invalid};
+pub use faults::{FaultConfig, JointRef, RestartConfig, parse_fault_spec};
+use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, RestartSpec};
 
 pub use mrm_protocol::RunMode as Mode;
 
@@ -209,6 +212,9 @@ pub struct JointConfig {
     /// This joint's controller.
     #[serde(default)]
     pub controller: ControllerConfig,
+    /// This joint's restart policy (default: `[supervision]`).
+    #[serde(default)]
+    pub restart: Option<RestartConfig>,
 }
 
 /// A whole configuration file.
@@ -229,6 +235,9 @@ pub struct Config {
     /// Processes and transport.
     #[serde(default)]
     pub runtime: RuntimeConfig,
+    /// Default restart policy of every joint's agent.
+    #[serde(default)]
+    pub supervision: RestartConfig,
     /// Robot geometry source.
     pub robot: RobotConfig,
     /// Catalogue of actuator module types.
@@ -246,6 +255,9 @@ pub struct Config {
     /// Obstacles.
     #[serde(default, rename = "obstacle")]
     pub obstacles: Vec<Obstacle>,
+    /// Planned faults.
+    #[serde(default, rename = "fault", skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultConfig>,
 }
 
 /// One joint's resolved controller setup.
@@ -274,6 +286,8 @@ pub struct Loaded {
     pub plant: PlantSpec,
     /// Per joint.
     pub joints: Vec<JointSetup>,
+    /// Planned faults (resolved to ticks) and restart policies.
+    pub faults: FaultPlan,
 }
 
 impl Loaded {
@@ -545,7 +559,181 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
         let key = remap_plant_key(&e.key, &config);
         at(&key, e.message)
     })?;
-    Ok(Loaded { path: path.to_path_buf(), text: text.to_string(), config, plant, joints })
+    let faults = resolve_faults(&config, &plant.model, text, path)?;
+    Ok(Loaded { path: path.to_path_buf(), text: text.to_string(), config, plant, joints, faults })
+}
+
+fn check_restart(r: &RestartConfig, key: &str, at: &dyn Fn(&str, String) -> ConfigError) -> Result<RestartSpec, ConfigError> {
+    if !(r.window_s.is_finite() && r.window_s > 0.0) {
+        return Err(at(&format!("{key}.window_s"), format!("must be > 0, got {}", r.window_s)));
+    }
+    if !(r.delay_s.is_finite() && r.delay_s >= 0.0) {
+        return Err(at(&format!("{key}.delay_s"), format!("must be >= 0, got {}", r.delay_s)));
+    }
+    if !(r.backoff.is_finite() && r.backoff >= 1.0) {
+        return Err(at(&format!("{key}.backoff"), format!("must be >= 1, got {}", r.backoff)));
+    }
+    Ok(RestartSpec {
+        policy: r.policy,
+        max_restarts: r.max_restarts,
+        window_s: r.window_s,
+        delay_s: r.delay_s,
+        backoff: r.backoff,
+    })
+}
+
+/// Resolves `[[fault]]` (and `--fault`) to ticks, checking joints, times, parameters and
+/// overlaps; and the restart policy of every joint.
+fn resolve_faults(config: &Config, model: &RobotModel, text: &str, path: &Path) -> Result<FaultPlan, ConfigError> {
+    let at = |key: &str, message: String| ConfigError::at_key(path, text, key, message);
+    let mut restart = Vec::with_capacity(config.joints.len());
+    let default = check_restart(&config.supervision, "supervision", &at)?;
+    for (i, j) in config.joints.iter().enumerate() {
+        restart.push(match &j.restart {
+            Some(r) => check_restart(r, &format!("joint[{i}].restart"), &at)?,
+            None => default,
+        });
+    }
+    let period = 1.0 / config.run.control_rate_hz;
+    let duration = config.run.duration_s;
+    let ticks = (duration * config.run.control_rate_hz).round() as u64;
+    let names: Vec<&str> = model.joints.iter().map(|j| j.name.as_str()).collect();
+    let mut faults = Vec::new();
+    for (i, f) in config.faults.iter().enumerate() {
+        let key = format!("fault[{i}]");
+        // Faults from the command line are not in the file: name the spec instead.
+        let err = |field: &str, message: String| match &f.origin {
+            Some(o) => ConfigError::invalid(path, text, None, &format!("{o} ({field})"), message, None),
+            None => at(&format!("{key}.{field}"), message),
+        };
+        let joint = match &f.joint {
+            JointRef::Index(k) if *k < model.dof() => *k,
+            JointRef::Index(k) => {
+                return Err(err(
+                    "joint",
+                    format!(
+                        "joint index {k} does not exist: this robot has joints 0..{} ({})",
+                        model.dof() - 1,
+                        names.join(", ")
+                    ),
+                ));
+            }
+            JointRef::Name(n) => match model.joint_index(n) {
+                Some(k) => k,
+                None => {
+                    let hint = error::did_you_mean(n, names.iter().copied());
+                    let message = format!("no joint named `{n}` (joints: {})", names.join(", "));
+                    return Err(match &f.origin {
+                        Some(o) => ConfigError::invalid(path, text, None, &format!("{o} (joint)"), message, hint),
+                        None => ConfigError::invalid(
+                            path,
+                            text,
+                            locate::span_of_key(text, &format!("{key}.joint")),
+                            &format!("{key}.joint"),
+                            message,
+                            hint,
+                        ),
+                    });
+                }
+            },
+        };
+        let finite = |v: f64, field: &str| if v.is_finite() { Ok(v) } else { Err(err(field, format!("{v} is not finite"))) };
+        let (start, end) = match (f.at_s, f.start_s, f.end_s) {
+            (Some(t), None, None) => {
+                let t = finite(t, "at_s")?;
+                if matches!(f.kind, FaultKind::Stall | FaultKind::Delay | FaultKind::Drop) {
+                    return Err(err(
+                        "at_s",
+                        format!("a {} fault needs a window: start_s and end_s (START..END in a spec)", f.kind.name()),
+                    ));
+                }
+                (t, t + period)
+            }
+            (None, Some(a), Some(b)) => {
+                let (a, b) = (finite(a, "start_s")?, finite(b, "end_s")?);
+                if f.kind == FaultKind::Kill {
+                    return Err(err("start_s", "a kill is instant: give at_s (TIME in a spec), not a window".into()));
+                }
+                if b <= a {
+                    return Err(err("end_s", format!("window {a}..{b} s is empty")));
+                }
+                (a, b)
+            }
+            (None, None, None) => return Err(err("at_s", "needs at_s, or start_s and end_s".into())),
+            _ => return Err(err("at_s", "give either at_s or start_s and end_s".into())),
+        };
+        if start < 0.0 || start >= duration {
+            return Err(err(
+                if f.at_s.is_some() { "at_s" } else { "start_s" },
+                format!("{start} s is outside the run (0..{duration} s)"),
+            ));
+        }
+        if end > duration + 1e-9 {
+            return Err(err("end_s", format!("{end} s is after the end of the run ({duration} s)")));
+        }
+        let start_tick = (start / period).round() as u64;
+        let end_tick = ((end / period).round() as u64).clamp(start_tick + 1, ticks.max(start_tick + 1));
+        let mut spec = FaultSpec {
+            id: i,
+            kind: f.kind,
+            joint,
+            start_tick,
+            end_tick,
+            delay_s: 0.0,
+            jitter_s: 0.0,
+            probability: 0.0,
+            value: f.value.unwrap_or_default(),
+        };
+        match f.kind {
+            FaultKind::Delay => {
+                let d = f.delay_ms.ok_or_else(|| err("delay_ms", "a delay fault needs delay_ms (d=3ms in a spec)".into()))?;
+                let jit = f.jitter_ms.unwrap_or(0.0);
+                if !(d.is_finite() && d > 0.0) {
+                    return Err(err("delay_ms", format!("must be > 0, got {d}")));
+                }
+                if !(jit.is_finite() && (0.0..=d).contains(&jit)) {
+                    return Err(err("jitter_ms", format!("must be in [0, delay_ms = {d}], got {jit}")));
+                }
+                spec.delay_s = d * 1e-3;
+                spec.jitter_s = jit * 1e-3;
+            }
+            FaultKind::Drop => {
+                let p =
+                    f.probability.ok_or_else(|| err("probability", "a drop fault needs probability (p=0.2 in a spec)".into()))?;
+                if !(p.is_finite() && p > 0.0 && p <= 1.0) {
+                    return Err(err("probability", format!("must be in (0, 1], got {p}")));
+                }
+                spec.probability = p;
+            }
+            _ => {}
+        }
+        for (field, present, allowed) in [
+            ("delay_ms", f.delay_ms.is_some(), f.kind == FaultKind::Delay),
+            ("jitter_ms", f.jitter_ms.is_some(), f.kind == FaultKind::Delay),
+            ("probability", f.probability.is_some(), f.kind == FaultKind::Drop),
+            ("value", f.value.is_some(), f.kind == FaultKind::Corrupt),
+        ] {
+            if present && !allowed {
+                return Err(err(field, format!("does not apply to a {} fault", f.kind.name())));
+            }
+        }
+        if let Some(other) =
+            faults.iter().find(|o: &&FaultSpec| o.joint == joint && o.start_tick < spec.end_tick && spec.start_tick < o.end_tick)
+        {
+            return Err(err(
+                "start_s",
+                format!(
+                    "overlaps fault[{}] ({} on the same joint, {:.3}..{:.3} s)",
+                    other.id,
+                    other.kind.name(),
+                    other.start_tick as f64 * period,
+                    other.end_tick as f64 * period
+                ),
+            ));
+        }
+        faults.push(spec);
+    }
+    Ok(FaultPlan { faults, restart })
 }
 
 /// Plant errors name `joint[i].friction.x`; in the file that lives in the joint's module type.

@@ -96,6 +96,12 @@ impl Event {
             event_kind::JOINT_UP => "joint_up",
             event_kind::FALLBACK_SAFE_ACTION => "fallback_safe_action",
             event_kind::TICK_LATE => "tick_late",
+            event_kind::FAULT_START => "fault_start",
+            event_kind::FAULT_END => "fault_end",
+            event_kind::ACTION_KILL => "kill_requested",
+            event_kind::ACTION_STOP => "stop_requested",
+            event_kind::ACTION_CONT => "continue_requested",
+            event_kind::AWAITING_RESTART => "awaiting_restart",
             _ => "unknown",
         };
         Event {

@@ -7,6 +7,7 @@
 //! `summary.json`, and `logs/` (each child's output).
 
 pub mod events;
+pub mod fault_metrics;
 pub mod spawn;
 pub mod summary;
 
@@ -17,10 +18,11 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use joint_agent::agent::{AgentCore, AgentSpec};
+use mrm_protocol::faults::RestartPolicy;
 use mrm_protocol::ipc as mipc;
 use mrm_protocol::names::RunIdentity;
 use mrm_protocol::wait::{self, WaitStrategy};
-use mrm_protocol::{PlantEvent, PlantStatus, RunControl, RunMode, control, plant_state};
+use mrm_protocol::{PlantEvent, PlantStatus, RunControl, RunMode, control, event_kind, plant_state};
 use plant_sim::runtime::PlantRunSpec;
 use plant_sim::runtime::engine::{Slot, TickEngine};
 use plant_sim::runtime::process::{PlantSummary, write_atomic};
@@ -55,6 +57,12 @@ pub struct RunOptions {
     pub exe: Option<PathBuf>,
     /// Bare transport (no physics, no controller): the transport benchmark.
     pub bare_transport: bool,
+    /// Extra faults, `--fault SPEC` (docs/faults.md).
+    pub faults: Vec<String>,
+    /// Override of `supervision.policy` (and every joint's).
+    pub restart: Option<RestartPolicy>,
+    /// Skip the reference runs (fault-free for faults, collision-free for collisions).
+    pub no_reference: bool,
 }
 
 /// How a run ended.
@@ -114,6 +122,19 @@ pub fn apply_overrides(loaded: Loaded, opts: &RunOptions) -> Result<Loaded, Conf
     if let Some(w) = opts.wait {
         cfg.runtime.wait = Some(w);
     }
+    for spec in &opts.faults {
+        let f = config::parse_fault_spec(spec)
+            .map_err(|m| ConfigError::invalid(&loaded.path, &loaded.text, None, "--fault", m, None))?;
+        cfg.faults.push(f);
+    }
+    if let Some(p) = opts.restart {
+        cfg.supervision.policy = p;
+        for j in &mut cfg.joints {
+            if let Some(r) = &mut j.restart {
+                r.policy = p;
+            }
+        }
+    }
     if cfg == loaded.config {
         return Ok(loaded);
     }
@@ -149,6 +170,7 @@ fn create_run_dir(opts: &RunOptions, name: &str) -> Result<PathBuf, RunSetupErro
 }
 
 /// The specs every process is given.
+#[derive(Clone)]
 pub struct Specs {
     /// The plant's.
     pub plant: PlantRunSpec,
@@ -176,6 +198,7 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
         reject_above_limit_factor: c.runtime.reject_above_limit_factor,
         out_dir: dir.to_path_buf(),
         warm_restart: c.runtime.warm_restart,
+        faults: loaded.faults.clone(),
         bare_transport: bare,
     };
     let agents = loaded
@@ -193,6 +216,13 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
             wait,
             spin_us: c.runtime.spin_us,
             startup_timeout_s: c.runtime.startup_timeout_s,
+            faults: loaded
+                .faults
+                .faults
+                .iter()
+                .filter(|f| f.joint == i && f.kind == mrm_protocol::faults::FaultKind::Corrupt)
+                .copied()
+                .collect(),
         })
         .collect();
     Specs { plant, agents }
@@ -241,14 +271,45 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         if opts.in_process { "in-process" } else { "distributed" }
     )));
     let started = Instant::now();
-    let (exit, plant_summary) = if opts.in_process {
-        in_process(&specs, &dir, &mut log, opts.progress)
+    let (exit, plant_summary, restarts) = if opts.in_process {
+        let (e, p) = in_process(&specs, &dir, &mut log, opts.progress);
+        (e, p, vec![0; specs.agents.len()])
     } else {
         let exe = opts.exe.clone().unwrap_or_else(|| std::env::current_exe().expect("current executable"));
         distributed(&run, &specs, &exe, &plant_spec_path, &agent_spec_paths, &dir, &mut log, opts.progress)
     };
     let wall = started.elapsed().as_secs_f64();
-    let summary = summarize(&loaded, &run, &specs, &dir, &exit, plant_summary.as_ref(), wall, !opts.in_process);
+    let mut summary = summarize(&loaded, &run, &specs, &dir, &exit, plant_summary.as_ref(), wall, !opts.in_process);
+    for (j, r) in restarts.iter().enumerate() {
+        if let Some(js) = summary.joints.get_mut(j) {
+            js.restarts = *r;
+        }
+    }
+    if !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport {
+        let reference = if opts.no_reference { None } else { reference_run(&specs, &dir) };
+        let (records, _) = summary::read_run_log(&dir).unwrap_or_default();
+        let events = fault_metrics::read_events(&dir.join("events.jsonl"));
+        let metrics = fault_metrics::compute(
+            &specs.plant.faults,
+            &specs.plant.joint_names,
+            specs.plant.plant.control_period_s,
+            &events,
+            &records,
+            reference.as_deref(),
+        );
+        summary.extra.insert("faults".into(), serde_json::to_value(&metrics).unwrap_or_default());
+        summary.extra.insert(
+            "reference_run".into(),
+            serde_json::Value::String(if reference.is_some() { "reference/".into() } else { "none".into() }),
+        );
+    }
+    if !specs.plant.plant.collisions.is_empty()
+        && !specs.plant.bare_transport
+        && !opts.no_reference
+        && collision_free_run(&specs, &dir).is_some()
+    {
+        summary.extra.insert("collision_free_run".into(), serde_json::Value::String("collision_free/".into()));
+    }
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
         let _ = write_atomic(&dir.join("summary.json"), text.as_bytes());
     }
@@ -256,6 +317,46 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     drop(lock);
     clean::remove_run_resources(&run);
     Ok(RunOutcome { dir, summary, exit })
+}
+
+/// The fault-free reference of a run with faults: the same config and seed, in-process (which
+/// gives the same log as a distributed lockstep run), in `DIR/reference/`.
+fn reference_run(specs: &Specs, dir: &Path) -> Option<Vec<mrm_protocol::record::TickRecord>> {
+    variant_run(specs, &dir.join("reference"), false)
+}
+
+/// The collision-free (and fault-free) twin of a run with collisions, in `DIR/collision_free/`.
+fn collision_free_run(specs: &Specs, dir: &Path) -> Option<Vec<mrm_protocol::record::TickRecord>> {
+    variant_run(specs, &dir.join("collision_free"), true)
+}
+
+fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Option<Vec<mrm_protocol::record::TickRecord>> {
+    let ref_dir = ref_dir.to_path_buf();
+    std::fs::create_dir_all(&ref_dir).ok()?;
+    let mut plant = specs.plant.clone();
+    plant.faults.faults.clear();
+    if without_collisions {
+        plant.plant.collisions.clear();
+    }
+    plant.out_dir = ref_dir.clone();
+    let agents = specs
+        .agents
+        .iter()
+        .cloned()
+        .map(|mut a| {
+            a.faults.clear();
+            a
+        })
+        .collect();
+    let ref_specs = Specs { plant, agents };
+    let mut log = EventLog::create(&ref_dir).ok()?;
+    let (exit, _) = in_process(&ref_specs, &ref_dir, &mut log, false);
+    if exit != RunExit::Completed {
+        return None;
+    }
+    let (records, _) = summary::read_run_log(&ref_dir).ok()?;
+    let _ = mrm_protocol::record::write_csv(&ref_dir.join("ticks.csv"), &records);
+    Some(records)
 }
 
 mod erased {
@@ -428,11 +529,6 @@ impl SupervisorPorts {
         self.seq += 1;
         mipc::send(&self.control, RunControl { seq: self.seq, command: control::SHUTDOWN, joint: -1 });
     }
-    fn drain_events(&self, log: &mut EventLog) {
-        while let Ok(Some(e)) = self.events.receive() {
-            log.write(&Event::from_plant(e.payload()));
-        }
-    }
 }
 
 fn failure_with_log(child: &RunChild, what: &str) -> String {
@@ -450,7 +546,7 @@ fn distributed(
     dir: &Path,
     log: &mut EventLog,
     progress: bool,
-) -> (RunExit, Option<PlantSummary>) {
+) -> (RunExit, Option<PlantSummary>, Vec<u32>) {
     let startup = Duration::from_secs_f64(specs.plant.startup_timeout_s);
     let mut children: Vec<RunChild> = Vec::new();
     // Agents run the small `joint-agent` binary when it sits next to `mrm` (less memory per
@@ -478,12 +574,13 @@ fn distributed(
     let plant_spec_s = plant_spec.to_string_lossy().to_string();
     match spawn("plant", &["--spec", plant_spec_s.as_str()], log) {
         Ok(c) => children.push(c),
-        Err(e) => return (RunExit::Failed(e), None),
+        Err(e) => return (RunExit::Failed(e), None, vec![0; agent_specs.len()]),
     }
-    let result = supervise(run, specs, &mut children, agent_specs, &spawn, log, progress, startup);
-    // Stop everything that still runs.
+    let supervised = supervise(run, specs, &mut children, agent_specs, &spawn, log, progress, startup);
+    // Stop everything that still runs (a stopped process must be continued to act on SIGTERM).
     for c in &mut children {
         if c.poll().is_none() {
+            c.signal(libc::SIGCONT);
             c.signal(libc::SIGTERM);
         }
     }
@@ -495,7 +592,7 @@ fn distributed(
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .map(plant_summary_from_json);
-    (result, plant_summary)
+    (supervised.exit, plant_summary, supervised.restarts)
 }
 
 fn plant_summary_from_json(v: serde_json::Value) -> PlantSummary {
@@ -523,6 +620,25 @@ fn plant_summary_from_json(v: serde_json::Value) -> PlantSummary {
 
 type SpawnFn<'a> = dyn Fn(&str, &[&str], &mut EventLog) -> Result<RunChild, String> + 'a;
 
+/// What the supervisor tracks of each agent.
+#[derive(Default)]
+struct AgentWatch {
+    /// The plant asked for this agent's death (planned kill): its exit is expected.
+    planned_kill: bool,
+    /// SIGSTOPped by a stall fault.
+    stopped: bool,
+    /// Wall times of its restarts (for the policy's window).
+    restarts: Vec<Instant>,
+    /// When to start it again.
+    respawn_at: Option<Instant>,
+}
+
+/// The outcome of supervising, and how often each joint's agent was restarted.
+struct Supervised {
+    exit: RunExit,
+    restarts: Vec<u32>,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn supervise(
     run: &RunIdentity,
@@ -533,21 +649,33 @@ fn supervise(
     log: &mut EventLog,
     progress: bool,
     startup: Duration,
-) -> RunExit {
+) -> Supervised {
+    let n = agent_specs.len();
+    let mut watch: Vec<AgentWatch> = (0..n).map(|_| AgentWatch::default()).collect();
+    let restarts = |w: &[AgentWatch]| w.iter().map(|a| a.restarts.len() as u32).collect::<Vec<u32>>();
     let node = match mipc::node(run, "supervisor") {
         Ok(n) => n,
-        Err(e) => return RunExit::Failed(e.to_string()),
+        Err(e) => return Supervised { exit: RunExit::Failed(e.to_string()), restarts: vec![0; n] },
     };
     // The plant creates every service; wait for it (or for its death).
     let deadline = Instant::now() + startup;
     let status_service = loop {
         if let Some(s) = children[0].poll() {
-            return RunExit::Failed(failure_with_log(&children[0], &format!("exited during start-up ({})", spawn::describe(s))));
+            return Supervised {
+                exit: RunExit::Failed(failure_with_log(
+                    &children[0],
+                    &format!("exited during start-up ({})", spawn::describe(s)),
+                )),
+                restarts: vec![0; n],
+            };
         }
         match mipc::open_pubsub::<PlantStatus>(&node, run, RunIdentity::STATUS_SERVICE, Duration::from_millis(50)) {
             Ok(s) => break s,
             Err(e) if Instant::now() > deadline => {
-                return RunExit::Failed(format!("the plant did not come up within {startup:?}: {e}"));
+                return Supervised {
+                    exit: RunExit::Failed(format!("the plant did not come up within {startup:?}: {e}")),
+                    restarts: vec![0; n],
+                };
             }
             Err(_) => {}
         }
@@ -564,38 +692,94 @@ fn supervise(
     };
     let mut ports = match open() {
         Ok(p) => p,
-        Err(e) => return RunExit::Failed(e.to_string()),
+        Err(e) => return Supervised { exit: RunExit::Failed(e.to_string()), restarts: vec![0; n] },
     };
-    for (i, path) in agent_specs.iter().enumerate() {
-        let p = path.to_string_lossy().to_string();
-        let mut args = vec!["--spec", p.as_str()];
+    let agent_args = |i: usize| -> Vec<String> {
+        let mut a = vec!["--spec".to_string(), agent_specs[i].to_string_lossy().to_string()];
         if specs.plant.bare_transport {
-            args.push("--bare");
+            a.push("--bare".into());
         }
+        a
+    };
+    for i in 0..n {
+        let args = agent_args(i);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
         match spawn(&format!("agent-{i}"), &args, log) {
             Ok(c) => children.push(c),
             Err(e) => {
                 ports.shutdown();
-                return RunExit::Failed(e);
+                return Supervised { exit: RunExit::Failed(e), restarts: vec![0; n] };
             }
         }
     }
+    let lockstep = specs.plant.mode == RunMode::Lockstep;
     let bar = progress_bar(progress, specs.plant.ticks);
     let started = Instant::now();
     let mut ready = false;
     let mut last = PlantStatus::default();
+    let fail = |ports: &mut SupervisorPorts, watch: &[AgentWatch], bar: &indicatif::ProgressBar, message: String| {
+        bar.finish_and_clear();
+        ports.shutdown();
+        Supervised { exit: RunExit::Failed(message), restarts: restarts(watch) }
+    };
     loop {
         while let Ok(Some(s)) = ports.status.receive() {
             last = *s.payload();
         }
-        ports.drain_events(log);
+        // Plant events: into the log, and the signals the plant asks for.
+        while let Ok(Some(sample)) = ports.events.receive() {
+            let e = *sample.payload();
+            log.write(&Event::from_plant(&e));
+            let j = e.joint;
+            if j < 0 || j as usize >= n {
+                continue;
+            }
+            let j = j as usize;
+            let child = &children[1 + j];
+            match e.kind {
+                event_kind::ACTION_KILL => {
+                    watch[j].planned_kill = true;
+                    if watch[j].stopped {
+                        child.signal(libc::SIGCONT);
+                        watch[j].stopped = false;
+                    }
+                    child.signal(libc::SIGKILL);
+                    log.write(
+                        &Event::supervisor("signal_sent")
+                            .joint(j)
+                            .tick(e.tick)
+                            .detail(format!("SIGKILL to {} (fault {})", child.name, e.value)),
+                    );
+                }
+                event_kind::ACTION_STOP => {
+                    child.signal(libc::SIGSTOP);
+                    watch[j].stopped = true;
+                    log.write(
+                        &Event::supervisor("signal_sent")
+                            .joint(j)
+                            .tick(e.tick)
+                            .detail(format!("SIGSTOP to {} (fault {})", child.name, e.value)),
+                    );
+                }
+                event_kind::ACTION_CONT => {
+                    child.signal(libc::SIGCONT);
+                    watch[j].stopped = false;
+                    log.write(
+                        &Event::supervisor("signal_sent")
+                            .joint(j)
+                            .tick(e.tick)
+                            .detail(format!("SIGCONT to {} (fault {})", child.name, e.value)),
+                    );
+                }
+                _ => {}
+            }
+        }
         if !ready && last.state >= plant_state::READY {
             ready = true;
-            log.write(&Event::supervisor("all_ready").detail(format!(
-                "plant and {} agents ready after {:.0} ms",
-                agent_specs.len(),
-                started.elapsed().as_secs_f64() * 1e3
-            )));
+            log.write(
+                &Event::supervisor("all_ready")
+                    .detail(format!("plant and {n} agents ready after {:.0} ms", started.elapsed().as_secs_f64() * 1e3)),
+            );
         }
         match last.state {
             plant_state::FINISHED => {
@@ -610,58 +794,133 @@ fn supervise(
                     }
                 }
                 ports.shutdown();
-                ports.drain_events(log);
-                return RunExit::Completed;
+                while let Ok(Some(e)) = ports.events.receive() {
+                    log.write(&Event::from_plant(e.payload()));
+                }
+                return Supervised { exit: RunExit::Completed, restarts: restarts(&watch) };
             }
             plant_state::FAILED => {
-                bar.finish_and_clear();
-                ports.shutdown();
-                return RunExit::Failed(failure_with_log(&children[0], "reported a failure"));
+                let m = failure_with_log(&children[0], "reported a failure");
+                return fail(&mut ports, &watch, &bar, m);
             }
             plant_state::STOPPED => {
                 bar.finish_and_clear();
                 ports.shutdown();
-                return if wait::termination_requested() {
+                let exit = if wait::termination_requested() {
                     RunExit::Interrupted
                 } else {
                     RunExit::Failed("the plant stopped early".into())
                 };
+                return Supervised { exit, restarts: restarts(&watch) };
             }
             _ => {}
         }
-        for c in children.iter_mut() {
-            if let Some(s) = c.poll() {
-                bar.finish_and_clear();
-                log.write(&Event::supervisor("process_died").detail(format!("{} {}", c.name, spawn::describe(s))));
-                ports.shutdown();
-                let what = format!("exited unexpectedly ({})", spawn::describe(s));
-                return RunExit::Failed(failure_with_log(c, &what));
+        if let Some(s) = children[0].poll() {
+            let m = failure_with_log(
+                &children[0],
+                &format!("exited unexpectedly ({}); the run log holds what it flushed", spawn::describe(s)),
+            );
+            log.write(&Event::supervisor("process_died").detail(format!("plant {}", spawn::describe(s))));
+            return fail(&mut ports, &watch, &bar, m);
+        }
+        // Agents: deaths (planned or not), restart policies, respawns.
+        for j in 0..n {
+            let child = &mut children[1 + j];
+            if watch[j].respawn_at.is_none()
+                && let Some(s) = child.poll()
+            {
+                let planned = std::mem::take(&mut watch[j].planned_kill);
+                watch[j].stopped = false;
+                log.write(&Event::supervisor(if planned { "process_killed" } else { "process_died" }).joint(j).detail(format!(
+                    "{} {}",
+                    child.name,
+                    spawn::describe(s)
+                )));
+                if !planned {
+                    ports.seq += 1;
+                    mipc::send(&ports.control, RunControl { seq: ports.seq, command: control::JOINT_DIED, joint: j as i32 });
+                }
+                let policy = specs.plant.faults.restart.get(j).copied();
+                let abnormal = !s.success();
+                let why = if planned {
+                    "was killed by a planned fault".to_string()
+                } else {
+                    format!("exited unexpectedly ({})", spawn::describe(s))
+                };
+                let Some(r) = policy else {
+                    let m = failure_with_log(child, &why);
+                    return fail(&mut ports, &watch, &bar, m);
+                };
+                let restart = match r.policy {
+                    RestartPolicy::Never => false,
+                    RestartPolicy::OnFailure => abnormal,
+                    RestartPolicy::Always => true,
+                };
+                if !restart {
+                    let m = failure_with_log(child, &format!("{why} and its restart policy is {:?}", r.policy));
+                    return fail(&mut ports, &watch, &bar, m);
+                }
+                let window = Duration::from_secs_f64(r.window_s);
+                watch[j].restarts.retain(|t| t.elapsed() < window);
+                if watch[j].restarts.len() as u32 >= r.max_restarts {
+                    let m = format!(
+                        "{} {why}: restart limit exceeded ({} restarts within {} s); stopping the run",
+                        child.name, r.max_restarts, r.window_s
+                    );
+                    log.write(&Event::supervisor("restart_limit_exceeded").joint(j).detail(m.clone()));
+                    return fail(&mut ports, &watch, &bar, m);
+                }
+                // Lockstep: the plant holds the joint down for the restart delay in simulated
+                // time, so the agent may come back at once; realtime: wait the delay for real.
+                let delay = if lockstep { 0.0 } else { r.delay_for(watch[j].restarts.len() as u32) };
+                watch[j].restarts.push(Instant::now());
+                watch[j].respawn_at = Some(Instant::now() + Duration::from_secs_f64(delay));
+            }
+            if let Some(at) = watch[j].respawn_at
+                && Instant::now() >= at
+            {
+                watch[j].respawn_at = None;
+                let args = agent_args(j);
+                let args: Vec<&str> = args.iter().map(String::as_str).collect();
+                match spawn(&format!("agent-{j}"), &args, log) {
+                    Ok(c) => {
+                        log.write(&Event::supervisor("process_restarted").joint(j).detail(format!(
+                            "agent-{j} restart {} pid {}",
+                            watch[j].restarts.len(),
+                            c.pid()
+                        )));
+                        children[1 + j] = c;
+                    }
+                    Err(e) => return fail(&mut ports, &watch, &bar, e),
+                }
             }
         }
         if wait::termination_requested() {
             bar.finish_and_clear();
             log.write(&Event::supervisor("interrupted"));
+            for (j, w) in watch.iter().enumerate() {
+                if w.stopped {
+                    children[1 + j].signal(libc::SIGCONT);
+                }
+            }
             ports.shutdown();
             // Let the plant flush its log before the children are stopped.
             let t = Instant::now();
             while t.elapsed() < Duration::from_secs(5) && children[0].poll().is_none() {
                 std::thread::sleep(Duration::from_millis(5));
             }
-            return RunExit::Interrupted;
+            return Supervised { exit: RunExit::Interrupted, restarts: restarts(&watch) };
         }
         if !ready && started.elapsed() > startup + Duration::from_secs(1) {
-            ports.shutdown();
-            return RunExit::Failed(format!(
-                "the agents did not all report ready within {startup:?} (joints up: {:#b})",
-                last.joints_up
-            ));
+            let m = format!("the agents did not all report ready within {startup:?} (joints up: {:#b})", last.joints_up);
+            return fail(&mut ports, &watch, &bar, m);
         }
         if ready {
             bar.set_position(last.tick);
             let wall = started.elapsed().as_secs_f64();
             bar.set_message(format!("t = {:.2} s, RTF {:.1}x", last.sim_time_s, last.sim_time_s / wall.max(1e-9)));
         }
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(Duration::from_millis(if ready { 5 } else { 2 }));
     }
 }
 

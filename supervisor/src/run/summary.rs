@@ -29,6 +29,8 @@ pub struct JointSummary {
     pub saturated_ticks: u64,
     /// Ticks whose command arrived and was applied.
     pub applied_ticks: u64,
+    /// Times the joint's agent was restarted.
+    pub restarts: u32,
 }
 
 /// The run summary.

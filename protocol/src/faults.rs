@@ -1,0 +1,169 @@
+//! Fault plans: what goes wrong, where and when, resolved to ticks.
+//!
+//! The supervisor parses `[[fault]]` tables and `--fault` specs into a [`FaultPlan`]; the plant
+//! gets the whole plan (it drives the schedule), each agent only the faults it injects itself
+//! (corruption of its own commands). See `docs/faults.md`.
+
+use serde::{Deserialize, Serialize};
+
+/// The kinds of fault.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// The agent process gets SIGKILL.
+    Kill,
+    /// The agent process is stopped (SIGSTOP) and continued (SIGCONT).
+    Stall,
+    /// The agent's commands arrive late by `delay` (+ jitter).
+    Delay,
+    /// Each command is lost with probability `probability` (seeded).
+    Drop,
+    /// The agent's commands carry a bad value.
+    Corrupt,
+}
+
+impl FaultKind {
+    /// The name used in specs and logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            FaultKind::Kill => "kill",
+            FaultKind::Stall => "stall",
+            FaultKind::Delay => "delay",
+            FaultKind::Drop => "drop",
+            FaultKind::Corrupt => "corrupt",
+        }
+    }
+}
+
+/// What a corrupted command carries.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum CorruptValue {
+    /// A NaN torque.
+    #[default]
+    Nan,
+    /// An infinite torque.
+    Inf,
+    /// A torque of 1e6 N m (far beyond any limit).
+    Absurd,
+    /// The tick of an older measurement.
+    StaleTick,
+    /// Another joint's id.
+    WrongJoint,
+}
+
+/// One fault, resolved to ticks of the run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FaultSpec {
+    /// Index in the plan (reported in events and the summary).
+    pub id: usize,
+    /// What.
+    pub kind: FaultKind,
+    /// Which joint (0-based chain index).
+    pub joint: usize,
+    /// First affected tick.
+    pub start_tick: u64,
+    /// First tick no longer affected (`start_tick + 1` for an instant fault).
+    pub end_tick: u64,
+    /// Delay, s (delay faults).
+    pub delay_s: f64,
+    /// Jitter amplitude, s: each command's delay is `delay + u jitter`, `u ~ U[-1, 1]` (seeded).
+    pub jitter_s: f64,
+    /// Loss probability (drop faults).
+    pub probability: f64,
+    /// Corruption (corrupt faults).
+    pub value: CorruptValue,
+}
+
+impl FaultSpec {
+    /// Whether tick `k` is inside the fault window.
+    #[inline]
+    pub fn active_at(&self, k: u64) -> bool {
+        k >= self.start_tick && k < self.end_tick
+    }
+}
+
+/// Restart policy of a joint's agent.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// A dead agent ends the run.
+    Never,
+    /// Restart an agent that died abnormally (signal or non-zero exit).
+    #[default]
+    OnFailure,
+    /// Restart an agent whatever the way it exited.
+    Always,
+}
+
+/// How a joint's agent is restarted.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RestartSpec {
+    /// Policy.
+    pub policy: RestartPolicy,
+    /// At most this many restarts ...
+    pub max_restarts: u32,
+    /// ... within this window, s.
+    pub window_s: f64,
+    /// Delay before the first restart, s (simulated time in lockstep, wall time in realtime).
+    pub delay_s: f64,
+    /// Each further restart within the window waits `backoff` times longer.
+    pub backoff: f64,
+}
+
+impl RestartSpec {
+    /// The delay before restart number `n` (0-based) within the window, s.
+    pub fn delay_for(&self, n: u32) -> f64 {
+        self.delay_s * self.backoff.powi(n as i32)
+    }
+}
+
+/// Every fault of a run plus the restart policies.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultPlan {
+    /// The faults, in the order given.
+    pub faults: Vec<FaultSpec>,
+    /// Per joint.
+    pub restart: Vec<RestartSpec>,
+}
+
+impl FaultPlan {
+    /// The faults of one joint.
+    pub fn of_joint(&self, joint: usize) -> impl Iterator<Item = &FaultSpec> {
+        self.faults.iter().filter(move |f| f.joint == joint)
+    }
+}
+
+/// Deterministic uniform number in [0, 1) for (seed, fault, tick): the same plan and seed give
+/// the same drops and jitters in every run (SplitMix64).
+#[inline]
+pub fn unit_random(seed: u64, fault: usize, tick: u64) -> f64 {
+    let mut x = seed ^ (fault as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ tick.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^= x >> 31;
+    (x >> 11) as f64 / (1u64 << 53) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_random_is_uniform_and_reproducible() {
+        let n = 100_000;
+        let mean = (0..n).map(|k| unit_random(7, 1, k)).sum::<f64>() / n as f64;
+        assert!((mean - 0.5).abs() < 0.01);
+        assert_eq!(unit_random(7, 1, 42), unit_random(7, 1, 42));
+        assert_ne!(unit_random(7, 1, 42), unit_random(8, 1, 42));
+        let dropped = (0..n).filter(|k| unit_random(3, 0, *k) < 0.2).count() as f64 / n as f64;
+        assert!((dropped - 0.2).abs() < 0.01);
+    }
+
+    #[test]
+    fn restart_delays_back_off() {
+        let r = RestartSpec { policy: RestartPolicy::OnFailure, max_restarts: 3, window_s: 60.0, delay_s: 0.1, backoff: 2.0 };
+        assert_eq!(r.delay_for(0), 0.1);
+        assert_eq!(r.delay_for(2), 0.4);
+    }
+}

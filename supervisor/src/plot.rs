@@ -1,0 +1,153 @@
+//! PNG figures with plotters (bitmap backend, embedded DejaVu Sans so that figures render the
+//! same on every machine).
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+static FONT: Once = Once::new();
+
+fn ensure_font() {
+    FONT.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, include_bytes!("../assets/DejaVuSans.ttf"));
+    });
+}
+
+/// One line of a chart.
+pub struct Series {
+    /// Legend label.
+    pub label: String,
+    /// (x, y) points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One panel: a title, axis labels and lines.
+pub struct Panel {
+    /// Panel title.
+    pub title: String,
+    /// y-axis label with unit.
+    pub y_label: String,
+    /// The lines.
+    pub series: Vec<Series>,
+}
+
+/// Decorations shared by the panels of a figure.
+#[derive(Default)]
+pub struct Marks {
+    /// Shaded intervals of x (fault windows), with a label.
+    pub shaded: Vec<(f64, f64, String)>,
+    /// Vertical lines (e.g. the collision instant), with a label.
+    pub lines: Vec<(f64, String)>,
+    /// Horizontal dashed limits (e.g. +-torque limit), with a label.
+    pub limits: Vec<(f64, String)>,
+}
+
+fn bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
+    let mut x = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut y = (f64::INFINITY, f64::NEG_INFINITY);
+    for s in &panel.series {
+        for &(a, b) in &s.points {
+            if a.is_finite() && b.is_finite() {
+                x = (x.0.min(a), x.1.max(a));
+                y = (y.0.min(b), y.1.max(b));
+            }
+        }
+    }
+    if !x.0.is_finite() {
+        x = (0.0, 1.0);
+    }
+    if !y.0.is_finite() {
+        y = (-1.0, 1.0);
+    }
+    if (y.1 - y.0).abs() < 1e-12 {
+        y = (y.0 - 1e-3, y.1 + 1e-3);
+    }
+    let pad = 0.06 * (y.1 - y.0);
+    (x, (y.0 - pad, y.1 + pad))
+}
+
+/// Draws `panels` stacked vertically into a PNG at `path`, with a figure title and x label.
+pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &Marks) -> Result<(), String> {
+    ensure_font();
+    let height = 120 + 330 * panels.len() as u32;
+    let root = BitMapBackend::new(path, (1400, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let root = root.titled(title, ("sans-serif", 30)).map_err(|e| e.to_string())?;
+    let areas = root.split_evenly((panels.len().max(1), 1));
+    for (panel, area) in panels.iter().zip(areas) {
+        let ((x0, x1), (y0, y1)) = bounds(panel);
+        let mut chart = ChartBuilder::on(&area)
+            .caption(&panel.title, ("sans-serif", 22))
+            .margin(14)
+            .x_label_area_size(48)
+            .y_label_area_size(95)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| e.to_string())?;
+        let span = (y1 - y0).abs().max(y0.abs().max(y1.abs()) * 1e-12);
+        let y_fmt = move |v: &f64| {
+            if span < 1e-2 || y0.abs().max(y1.abs()) >= 1e4 {
+                format!("{v:.2e}")
+            } else {
+                let digits = (2.0 - span.log10().floor()).clamp(0.0, 6.0) as usize;
+                format!("{v:.digits$}")
+            }
+        };
+        chart
+            .configure_mesh()
+            .y_label_formatter(&y_fmt)
+            .x_desc(x_label)
+            .y_desc(&panel.y_label)
+            .label_style(("sans-serif", 17))
+            .axis_desc_style(("sans-serif", 19))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (k, (a, b, label)) in marks.shaded.iter().filter(|(a, b, _)| *b >= x0 && *a <= x1).enumerate() {
+            let (a, b) = (a.max(x0), b.min(x1));
+            let s = chart
+                .draw_series(std::iter::once(Rectangle::new([(a, y0), (b, y1)], RGBColor(255, 170, 90).mix(0.25).filled())))
+                .map_err(|e| e.to_string())?;
+            if k == 0 {
+                s.label(label.clone())
+                    .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], RGBColor(255, 170, 90).mix(0.5).filled()));
+            }
+        }
+        for (x, label) in marks.lines.iter().filter(|(x, _)| *x >= x0 && *x <= x1) {
+            chart
+                .draw_series(DashedLineSeries::new(vec![(*x, y0), (*x, y1)], 10, 5, BLACK.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(label.clone())
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2)));
+        }
+        for (v, label) in &marks.limits {
+            if *v >= y0 && *v <= y1 {
+                chart
+                    .draw_series(DashedLineSeries::new(vec![(x0, *v), (x1, *v)], 8, 6, BLACK.mix(0.6).stroke_width(1)))
+                    .map_err(|e| e.to_string())?
+                    .label(label.clone())
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.6)));
+            }
+        }
+        for (i, s) in panel.series.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            chart
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()),
+                    color.stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?
+                .label(s.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font(("sans-serif", 17))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| format!("{}: {e}", path.display()))
+}
