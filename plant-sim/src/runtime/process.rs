@@ -628,10 +628,7 @@ impl Runner<'_> {
                 rt.last_applied_tick = Some(cmd.tick);
                 let on_time = cmd.tick == prev;
                 // A late command is validated against its own tick.
-                let slot = match self.core.classify_at(j, &cmd, cmd.tick) {
-                    Slot::Command(c) => Slot::Command(c),
-                    other => other,
-                };
+                let slot = self.core.classify_at(j, &cmd, cmd.tick);
                 (slot, on_time)
             }
             None => (Slot::Missing, false),
