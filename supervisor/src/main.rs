@@ -87,6 +87,29 @@ enum Command {
         #[arg(long)]
         against: Option<PathBuf>,
     },
+    /// N runs with random faults drawn from a seed, in parallel, and one table.
+    Campaign {
+        /// Configuration file (TOML).
+        config: PathBuf,
+        /// Number of runs.
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Seed of the fault draws.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Override `run.duration_s` of every run, s.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Campaign directory (default `runs/<timestamp>-campaign-<name>/`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs in parallel (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -167,6 +190,10 @@ enum WaitArg {
     SpinThenBlock,
 }
 
+fn chrono_stamp() -> String {
+    chrono::Utc::now().format("%Y%m%d-%H%M%S").to_string()
+}
+
 fn init_logging() {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
@@ -227,6 +254,34 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+        Command::Campaign { config, runs, seed, duration, out, jobs, quiet } => {
+            mrm_protocol::wait::install_termination_handler();
+            let name = config.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-campaign-{name}", chrono_stamp())));
+            let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+            let exe = std::env::current_exe().expect("current executable");
+            match commands::campaign::campaign(&exe, &config, runs, seed, duration, &out, jobs, !quiet) {
+                Ok(report) => {
+                    let table = commands::campaign::table(&report);
+                    let _ = std::fs::write(
+                        out.join("campaign.md"),
+                        format!("# Campaign of {} ({runs} runs, seed {seed})\n\n{table}", config.display()),
+                    );
+                    let _ = std::fs::write(out.join("campaign.json"), serde_json::to_string_pretty(&report).unwrap_or_default());
+                    println!("{}", out.display());
+                    print!("{table}");
+                    if report.completed == report.runs.len() && report.nan_count == 0 {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
         Command::Clean { dry_run } => {
             let report = supervisor::clean::clean(dry_run);
             for r in &report.live_runs {

@@ -1,5 +1,6 @@
 //! The `mrm` subcommands.
 
 pub mod bench;
+pub mod campaign;
 pub mod dynamics;
 pub mod validate;
