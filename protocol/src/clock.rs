@@ -28,3 +28,12 @@ pub fn sleep_until_ns(deadline_ns: u64) {
 pub fn wall_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
 }
+
+/// Sets this thread's timer slack to 1 ns (`PR_SET_TIMERSLACK`): absolute sleeps then wake at
+/// their deadline instead of up to 50 us after it (the Linux default slack for SCHED_OTHER).
+pub fn minimize_timer_slack() {
+    // SAFETY: prctl with PR_SET_TIMERSLACK and an integer argument.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
+    }
+}

@@ -5,17 +5,21 @@
 //!   layout: a layout change must bump the version in the name);
 //! - [`names`]: the service naming scheme and the per-run iceoryx2 prefix;
 //! - [`clock`]: CLOCK_MONOTONIC timestamps;
-//! - [`record`]: the per-tick run log record (simulated quantities only).
+//! - [`record`]: the per-tick run log record (simulated quantities only);
+//! - [`latency`]: the latency report of a run;
+//! - [`rt`]: SCHED_FIFO, locked memory and CPU affinity of a process.
 //!
 //! Byte layouts are documented in `docs/protocol.md`.
 
 pub mod clock;
 pub mod faults;
 pub mod ipc;
+pub mod latency;
 pub mod messages;
 pub mod names;
 pub mod record;
 pub mod reference;
+pub mod rt;
 pub mod wait;
 
 pub use messages::*;

@@ -83,6 +83,9 @@ pub fn die_with_parent(expected_parent: Option<u32>) {
     }
 }
 
+/// The shortest wait handed to the listener (shorter ones are yielded out).
+const MIN_BLOCK: Duration = Duration::from_micros(20);
+
 /// Waits until `poll()` returns true, following `strategy`, for at most `timeout`.
 ///
 /// `poll` is called first, then after every wake-up; it must drain whatever it receives.
@@ -130,9 +133,50 @@ pub fn wait_until<F: FnMut() -> bool>(
             return if poll() { WaitOutcome::Ready } else { WaitOutcome::Timeout };
         }
         let remaining = (timeout - elapsed).min(slice);
-        let _ = listener.timed_wait(|_| {}, remaining);
+        if remaining < MIN_BLOCK {
+            // The listener's socket timeout has microsecond resolution and 0 means "forever":
+            // never block for less than that; yield out the last microseconds instead.
+            // SAFETY: sched_yield has no preconditions.
+            unsafe { libc::sched_yield() };
+        } else {
+            let _ = listener.timed_wait(|_| {}, remaining);
+        }
         if poll() {
             return WaitOutcome::Ready;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ipc;
+    use crate::names::RunIdentity;
+
+    /// Regression: the listener's socket timeout has microsecond resolution and 0 means
+    /// "block forever", so a wait whose remaining time fell below 1 us never returned (a realtime
+    /// plant hung mid-run). Every timeout, however small, must be honoured.
+    #[test]
+    fn sub_microsecond_remainders_do_not_block_forever() {
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let run = RunIdentity::unique();
+            let node = ipc::node(&run, "wait-test").unwrap();
+            let service = ipc::create_event(&node, &run, "mrm/test/wake", 2, 2).unwrap();
+            let listener = ipc::listener(&service, "mrm/test/wake").unwrap();
+            for strategy in [WaitStrategy::Block, WaitStrategy::SpinThenBlock] {
+                for timeout_ns in [1u64, 300, 999, 1_000, 1_500, 20_000, 50_000, 2_000_000] {
+                    let start = Instant::now();
+                    let outcome = wait_until(strategy, Duration::ZERO, &listener, Duration::from_nanos(timeout_ns), || false);
+                    assert_eq!(outcome, WaitOutcome::Timeout);
+                    assert!(start.elapsed() >= Duration::from_nanos(timeout_ns));
+                }
+            }
+            drop(listener);
+            drop(service);
+            drop(node);
+            done_tx.send(()).unwrap();
+        });
+        done_rx.recv_timeout(Duration::from_secs(10)).expect("a wait with a tiny timeout blocked for 10 s");
     }
 }

@@ -74,6 +74,13 @@ enum Command {
         /// for a run with collisions) and their deviation metrics.
         #[arg(long)]
         no_reference: bool,
+        /// Ask for SCHED_FIFO (priority 80), locked memory and CPU affinity (plant on CPU 0,
+        /// agents on the others), unless the config has its own `[runtime.rt]`.
+        #[arg(long)]
+        rt: bool,
+        /// Do not timestamp the hops (`runtime.timestamps = false`): no latency histograms.
+        #[arg(long)]
+        no_timestamps: bool,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -160,6 +167,45 @@ enum BenchCommand {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Per-hop latency percentiles over joints x rates x wait strategies, each cell beside the
+    /// bare transport, plus the cost of timestamping (docs/benchmarks.md).
+    Latency {
+        /// Joint counts.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,6,12")]
+        joints: Vec<usize>,
+        /// Control rates: Hz (`500`, `2k`) or `max` for back-to-back lockstep.
+        #[arg(long, value_delimiter = ',', default_value = "500,1000,2000,4000,max")]
+        rates: Vec<String>,
+        /// Wait strategies.
+        #[arg(long, value_delimiter = ',', value_enum, default_values = ["block", "yield", "spin-then-block"])]
+        wait: Vec<WaitArg>,
+        /// Length of each realtime cell, s.
+        #[arg(long, default_value_t = 2.0)]
+        duration: f64,
+        /// Ticks of each back-to-back cell.
+        #[arg(long, default_value_t = 20000)]
+        ticks: u64,
+        /// Runs per cell and side (percentiles: median over the repeats).
+        #[arg(long, default_value_t = 1)]
+        repeats: usize,
+        /// Runs each way of the timestamping-cost measurement (0 skips it).
+        #[arg(long, default_value_t = 5)]
+        timestamp_cost_repeats: usize,
+        /// Ask for SCHED_FIFO (priority 80), locked memory and CPU affinity (plant on CPU 0,
+        /// agents on the others); the report says what was granted.
+        #[arg(long)]
+        rt: bool,
+        /// Output directory: latency_bench.json, latency_bench.md and the figures (default
+        /// `runs/<timestamp>-bench-latency/`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Also write the JSON report here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// No figures.
+        #[arg(long)]
+        no_plots: bool,
+    },
 }
 
 fn wait_of(w: WaitArg) -> mrm_protocol::wait::WaitStrategy {
@@ -240,6 +286,83 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Bench {
+            bench:
+                BenchCommand::Latency {
+                    joints,
+                    rates,
+                    wait,
+                    duration,
+                    ticks,
+                    repeats,
+                    timestamp_cost_repeats,
+                    rt,
+                    out,
+                    json,
+                    no_plots,
+                },
+        } => {
+            use supervisor::commands::bench::latency::{self, LatencyBenchOptions, Rate};
+            mrm_protocol::wait::install_termination_handler();
+            let rates: Result<Vec<Rate>, String> = rates.iter().map(|r| Rate::parse(r)).collect();
+            let rates = match rates {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("error: --rates {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            if !(duration.is_finite() && duration > 0.0) || ticks == 0 {
+                eprintln!("error: --duration and --ticks must be > 0");
+                return ExitCode::from(2);
+            }
+            if let Some(n) = joints.iter().find(|n| **n == 0 || **n > 32) {
+                eprintln!("error: --joints {n}: between 1 and 32 joints");
+                return ExitCode::from(2);
+            }
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-bench-latency", chrono_stamp())));
+            if let Err(e) = std::fs::create_dir_all(&out) {
+                eprintln!("error: {}: {e}", out.display());
+                return ExitCode::from(1);
+            }
+            let opts = LatencyBenchOptions {
+                joints,
+                rates,
+                waits: wait.into_iter().map(wait_of).collect(),
+                duration_s: duration,
+                back_to_back_ticks: ticks,
+                repeats: repeats.max(1),
+                timestamp_cost_repeats,
+                rt,
+                plots_dir: (!no_plots).then(|| out.clone()),
+            };
+            let mut progress = |m: &str| eprintln!("bench: {m}");
+            match latency::latency(&opts, &mut progress) {
+                Ok(report) => {
+                    let table = latency::latency_table(&report);
+                    print!("{table}");
+                    let text = serde_json::to_string_pretty(&report).expect("report");
+                    let mut targets = vec![out.join("latency_bench.json")];
+                    targets.extend(json);
+                    for path in targets {
+                        if let Err(e) = std::fs::write(&path, &text) {
+                            eprintln!("error: {}: {e}", path.display());
+                            return ExitCode::from(1);
+                        }
+                    }
+                    if let Err(e) = std::fs::write(out.join("latency_bench.md"), &table) {
+                        eprintln!("error: {}: {e}", out.display());
+                        return ExitCode::from(1);
+                    }
+                    eprintln!("bench: report in {}", out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         Command::Report { run_dir, against } => match supervisor::report::report(&run_dir, against.as_deref()) {
             Ok(out) => {
                 for f in &out.figures {
@@ -298,7 +421,21 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Command::Run { config, out, duration, mode, seed, wait, in_process, faults, restart, no_reference, quiet } => {
+        Command::Run {
+            config,
+            out,
+            duration,
+            mode,
+            seed,
+            wait,
+            in_process,
+            faults,
+            restart,
+            no_reference,
+            rt,
+            no_timestamps,
+            quiet,
+        } => {
             mrm_protocol::wait::install_termination_handler();
             let loaded = match config::load(&config) {
                 Ok(l) => l,
@@ -325,6 +462,8 @@ fn main() -> ExitCode {
                     RestartArg::Always => mrm_protocol::faults::RestartPolicy::Always,
                 }),
                 no_reference,
+                rt,
+                timestamps: no_timestamps.then_some(false),
                 ..Default::default()
             };
             match supervisor::run::run(loaded, &opts) {
@@ -354,6 +493,9 @@ fn main() -> ExitCode {
                             "  {:<16} rms error {:.3e} rad, max {:.3e} rad, peak torque {:.4} N m, deadline misses {}, fallback ticks {}",
                             j.name, j.rms_error_rad, j.max_abs_error_rad, j.peak_torque_nm, j.deadline_misses, j.fallback_ticks
                         );
+                    }
+                    if let Some(l) = supervisor::run::read_latency(&outcome.dir) {
+                        eprintln!("  latency: {}", l.one_line());
                     }
                     match outcome.exit {
                         supervisor::run::RunExit::Completed => ExitCode::SUCCESS,

@@ -151,3 +151,160 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
     }
     root.present().map_err(|e| format!("{}: {e}", path.display()))
 }
+
+/// The range of the finite, positive values of `values` (for log axes), padded by `pad` decades.
+fn log_range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite() && *v > 0.0) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (1.0, 10.0);
+    }
+    if hi / lo < 1.5 {
+        hi *= 1.5;
+        lo /= 1.5;
+    }
+    (lo / 10f64.powf(pad), hi * 10f64.powf(pad))
+}
+
+fn legend_chart<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font(("sans-serif", 17))
+        .position(position)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+/// Panels with both axes logarithmic (e.g. latency percentiles against rate or joint count).
+/// Non-positive points are skipped.
+pub fn log_log_figure(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<(), String> {
+    ensure_font();
+    let height = 120 + 380 * panels.len() as u32;
+    let root = BitMapBackend::new(path, (1200, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let root = root.titled(title, ("sans-serif", 28)).map_err(|e| e.to_string())?;
+    let areas = root.split_evenly((panels.len().max(1), 1));
+    let x_all = log_range(panels.iter().flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|p| p.0))), 0.05);
+    for (panel, area) in panels.iter().zip(areas) {
+        let y = log_range(panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.1)), 0.15);
+        let mut chart = ChartBuilder::on(&area)
+            .caption(&panel.title, ("sans-serif", 22))
+            .margin(14)
+            .x_label_area_size(48)
+            .y_label_area_size(80)
+            .build_cartesian_2d((x_all.0..x_all.1).log_scale(), (y.0..y.1).log_scale())
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(&panel.y_label)
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| if *v >= 10.0 { format!("{v:.0}") } else { format!("{v:.1}") })
+            .label_style(("sans-serif", 17))
+            .axis_desc_style(("sans-serif", 19))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (i, s) in panel.series.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| p.0 > 0.0 && p.1 > 0.0 && p.1.is_finite()).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(s.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3)));
+            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled()))).map_err(|e| e.to_string())?;
+        }
+        legend_chart(&mut chart, SeriesLabelPosition::UpperLeft)?;
+    }
+    root.present().map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// A latency distribution: the CDF (fraction of samples <= x, linear) above the complementary
+/// CDF (fraction > x, logarithmic, where the tails show), both against a logarithmic latency
+/// axis. Each series' points are `(latency, fraction <= latency)`.
+pub fn cdf_figure(path: &Path, title: &str, x_label: &str, series: &[Series], marks: &[(f64, String)]) -> Result<(), String> {
+    ensure_font();
+    let root = BitMapBackend::new(path, (1200, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let root = root.titled(title, ("sans-serif", 26)).map_err(|e| e.to_string())?;
+    let (top, bottom) = root.split_vertically(400);
+    let x = log_range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).chain(marks.iter().map(|m| m.0)), 0.05);
+    let x_fmt = |v: &f64| if *v >= 10.0 { format!("{v:.0}") } else { format!("{v:.1}") };
+    {
+        let mut chart = ChartBuilder::on(&top)
+            .caption("CDF", ("sans-serif", 20))
+            .margin(14)
+            .x_label_area_size(44)
+            .y_label_area_size(80)
+            .build_cartesian_2d((x.0..x.1).log_scale(), 0.0..1.0)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc("fraction <= x")
+            .x_label_formatter(&x_fmt)
+            .label_style(("sans-serif", 16))
+            .axis_desc_style(("sans-serif", 18))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (i, s) in series.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            chart
+                .draw_series(LineSeries::new(s.points.iter().copied().filter(|p| p.0 > 0.0), color.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(s.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3)));
+        }
+        for (v, label) in marks {
+            chart
+                .draw_series(DashedLineSeries::new(vec![(*v, 0.0), (*v, 1.0)], 10, 5, BLACK.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(label.clone())
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2)));
+        }
+        legend_chart(&mut chart, SeriesLabelPosition::LowerRight)?;
+    }
+    let floor = 1e-5;
+    let mut chart = ChartBuilder::on(&bottom)
+        .caption("complementary CDF (tail)", ("sans-serif", 20))
+        .margin(14)
+        .x_label_area_size(44)
+        .y_label_area_size(80)
+        .build_cartesian_2d((x.0..x.1).log_scale(), (floor..1.0).log_scale())
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("fraction > x")
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, s) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        let pts = s.points.iter().filter(|p| p.0 > 0.0 && 1.0 - p.1 >= floor).map(|p| (p.0, 1.0 - p.1));
+        chart.draw_series(LineSeries::new(pts, color.stroke_width(2))).map_err(|e| e.to_string())?;
+    }
+    for (v, _) in marks {
+        chart
+            .draw_series(DashedLineSeries::new(vec![(*v, floor), (*v, 1.0)], 10, 5, BLACK.stroke_width(2)))
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| format!("{}: {e}", path.display()))
+}

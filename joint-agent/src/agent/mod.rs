@@ -46,6 +46,16 @@ pub struct AgentSpec {
     /// The faults this agent injects itself (corruption of its own commands).
     #[serde(default)]
     pub faults: Vec<FaultSpec>,
+    /// Timestamp the receive and send hops (`runtime.timestamps`).
+    #[serde(default = "default_true")]
+    pub timestamps: bool,
+    /// Real-time scheduling requests (`runtime.rt`; this agent uses `agent_cpus`).
+    #[serde(default)]
+    pub rt: mrm_protocol::rt::RtRequest,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// Why a measurement was refused.
@@ -259,6 +269,8 @@ mod tests {
             spin_us: 0,
             startup_timeout_s: 1.0,
             faults: vec![],
+            timestamps: true,
+            rt: Default::default(),
         }
     }
 

@@ -102,8 +102,10 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), IpcError
     tracing::info!(joint = j, "agent ready");
 
     let spin = Duration::from_micros(spec.spin_us);
+    let stamp = || if spec.timestamps { clock::monotonic_ns() } else { 0 };
     let mut warm = false;
     let mut pending: Option<JointMeasurement> = None;
+    let mut receive_ns = 0;
     let mut handled: u64 = 0;
     loop {
         let outcome = wait::wait_until(spec.wait, spin, &wake, Duration::from_millis(100), || {
@@ -112,6 +114,7 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), IpcError
                 warm = r.flags & RESTORE_WARM != 0;
             }
             if let Some(m) = ipc::receive_latest(&measurements) {
+                receive_ns = stamp();
                 pending = Some(m);
                 return true;
             }
@@ -128,12 +131,11 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), IpcError
             WaitOutcome::Ready => {}
         }
         let Some(m) = pending.take() else { continue };
-        let receive_ns = clock::monotonic_ns();
         let mut cmd = responder.respond(&m, receive_ns);
         if warm {
             cmd.flags |= COMMAND_WARM_START;
         }
-        cmd.agent_send_ns = clock::monotonic_ns();
+        cmd.agent_send_ns = stamp();
         ipc::send(&commands, cmd);
         let _ = plant_wake.notify_with_custom_event_id(event_id);
         handled += 1;
@@ -173,6 +175,10 @@ pub fn main_with_spec(spec_path: &std::path::Path, bare: bool) -> std::process::
             return std::process::ExitCode::from(2);
         }
     };
+    for r in mrm_protocol::rt::apply(&spec.rt, &spec.rt.agent_cpus) {
+        tracing::warn!(joint = spec.joint, "real-time request refused: {r}");
+        eprintln!("warning: agent {}: real-time request refused: {r}", spec.joint);
+    }
     let exit = if bare {
         run_agent(&spec, &mut Echo { joint: spec.joint as u32 })
     } else {

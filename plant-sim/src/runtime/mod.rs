@@ -2,6 +2,7 @@
 //! writer ([`recorder`]) and the iceoryx2 loop for both time domains ([`process`]).
 
 pub mod engine;
+pub mod latency;
 pub mod process;
 pub mod recorder;
 
@@ -93,4 +94,14 @@ pub struct PlantRunSpec {
     pub faults: mrm_protocol::faults::FaultPlan,
     /// Bare transport: no physics, no log (the transport benchmark).
     pub bare_transport: bool,
+    /// Timestamp every hop and record the latency histograms (`runtime.timestamps`).
+    #[serde(default = "default_true")]
+    pub timestamps: bool,
+    /// Real-time scheduling requests (`runtime.rt`).
+    #[serde(default)]
+    pub rt: mrm_protocol::rt::RtRequest,
+}
+
+fn default_true() -> bool {
+    true
 }

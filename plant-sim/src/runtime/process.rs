@@ -29,6 +29,7 @@ use serde::Serialize;
 
 use super::PlantRunSpec;
 use super::engine::{JointCounters, Slot, TickEngine};
+use super::latency::{LatencyHistograms, ReportContext};
 use super::recorder::Recorder;
 
 /// What the plant reports at the end of a run (`plant_summary.json`).
@@ -56,6 +57,10 @@ pub struct PlantSummary {
     pub ticks_late: u64,
     /// Records written to the log.
     pub records: u64,
+    /// Real-time requests (`runtime.rt`) the kernel refused.
+    pub rt_refused: Vec<String>,
+    /// CPU time stolen by the hypervisor during the tick loop, % (`/proc/stat`).
+    pub cpu_steal_percent: Option<f64>,
 }
 
 struct Ports {
@@ -263,6 +268,8 @@ struct JointRt {
     /// Simulated times of the planned restarts (for the restart policy's window).
     restarts: Vec<f64>,
     last_applied_tick: Option<u64>,
+    /// Realtime: the newest tick a command was received for.
+    received_tick: Option<u64>,
 }
 
 impl JointRt {
@@ -276,6 +283,7 @@ impl JointRt {
             delay: Vec::with_capacity(256),
             restarts: Vec::new(),
             last_applied_tick: None,
+            received_tick: None,
         }
     }
 
@@ -298,6 +306,7 @@ struct Runner<'a> {
     max_late_us: f64,
     ticks_late: u64,
     slots: Vec<Slot>,
+    latency: LatencyHistograms,
 }
 
 impl Runner<'_> {
@@ -469,12 +478,16 @@ impl Runner<'_> {
         }
     }
 
+    fn timestamp(&self) -> u64 {
+        if self.spec.timestamps { clock::monotonic_ns() } else { 0 }
+    }
+
     fn publish_measurements(&mut self, scheduled_ns: u64) {
         for j in 0..self.n {
             if !self.joints[j].receives_measurements() {
                 continue;
             }
-            let m = self.core.measurement(j, clock::monotonic_ns(), scheduled_ns);
+            let m = self.core.measurement(j, self.timestamp(), scheduled_ns);
             mipc::send(&self.ports.measurements[j], m);
             let _ = self.ports.agent_wake[j].notify();
         }
@@ -528,7 +541,7 @@ impl Runner<'_> {
     fn drain(&mut self, j: usize, tick: u64, lockstep: bool) {
         while let Ok(Some(sample)) = self.ports.commands[j].receive() {
             let cmd = *sample.payload();
-            let now_ns = clock::monotonic_ns();
+            let now_ns = if lockstep { self.timestamp() } else { clock::monotonic_ns() };
             let rt = &mut self.joints[j];
             rt.last_seen = Instant::now();
             if cmd.flags & COMMAND_READY != 0 {
@@ -549,6 +562,7 @@ impl Runner<'_> {
                 }
                 _ => continue,
             }
+            self.latency.record_command(j, &cmd, now_ns);
             if lockstep {
                 if !self.joints[j].got {
                     let slot = self.core.classify(j, &cmd);
@@ -557,6 +571,8 @@ impl Runner<'_> {
                     self.joints[j].got = true;
                 }
             } else {
+                let rt = &mut self.joints[j];
+                rt.received_tick = Some(rt.received_tick.map_or(cmd.tick, |t| t.max(cmd.tick)));
                 self.shim_realtime(j, cmd, now_ns);
             }
         }
@@ -663,7 +679,8 @@ impl Runner<'_> {
                 };
                 rt.got = rt.presence != Presence::Up;
             }
-            self.publish_measurements(clock::monotonic_ns());
+            let tick_start = self.timestamp();
+            self.publish_measurements(tick_start);
             let started = Instant::now();
             loop {
                 let n = self.n;
@@ -719,11 +736,15 @@ impl Runner<'_> {
         let ticks = self.spec.ticks;
         let period_ns = (self.spec.plant.control_period_s * 1e9).round() as u64;
         let watchdog = Duration::from_millis(self.spec.watchdog_ms);
+        // The default timer slack (50 us) would make every tick start that much late.
+        clock::minimize_timer_slack();
         let t0 = clock::monotonic_ns() + 20_000_000;
         for k in 0..=ticks {
             let scheduled = t0 + k * period_ns;
             clock::sleep_until_ns(scheduled);
-            let late_us = (clock::monotonic_ns().saturating_sub(scheduled)) as f64 / 1e3;
+            let started = clock::monotonic_ns();
+            self.latency.record_tick_start(scheduled, started);
+            let late_us = started.saturating_sub(scheduled) as f64 / 1e3;
             self.max_late_us = self.max_late_us.max(late_us);
             if late_us > period_ns as f64 / 1e3 {
                 self.ticks_late += 1;
@@ -773,7 +794,41 @@ impl Runner<'_> {
             self.schedule(k);
             self.serve_restores(k);
             self.publish_measurements(scheduled);
+            if self.collect_realtime(k, scheduled + period_ns) {
+                return;
+            }
         }
+    }
+
+    /// Realtime: receives the answers to tick `k` as they arrive (with the run's wait strategy)
+    /// until every live joint has answered or the next tick is due at `deadline_ns`, so that
+    /// each command is stamped when it arrives rather than at the next tick. Returns true on
+    /// termination.
+    fn collect_realtime(&mut self, k: u64, deadline_ns: u64) -> bool {
+        let spin = Duration::from_micros(self.spec.spin_us);
+        // Leave the last 50 us of the period for the wake-up of the next tick.
+        let deadline_ns = deadline_ns.saturating_sub(50_000);
+        let now = clock::monotonic_ns();
+        if now >= deadline_ns {
+            return false;
+        }
+        let n = self.n;
+        let listener = self.ports.plant_wake.take().expect("plant wake listener");
+        let outcome = wait::wait_until(self.spec.wait, spin, &listener, Duration::from_nanos(deadline_ns - now), || {
+            let mut all = true;
+            for j in 0..n {
+                if self.joints[j].presence != Presence::Up {
+                    continue;
+                }
+                if self.joints[j].received_tick.is_none_or(|t| t < k) {
+                    self.drain(j, k, false);
+                }
+                all &= self.joints[j].received_tick.is_some_and(|t| t >= k);
+            }
+            all || clock::monotonic_ns() >= deadline_ns
+        });
+        self.ports.plant_wake = Some(listener);
+        outcome == WaitOutcome::Terminated
     }
 }
 
@@ -789,6 +844,11 @@ fn take_newest_due(queue: &mut Vec<Delayed>, ready: impl Fn(&Delayed) -> bool) -
 /// `plant_summary.json` in the run directory).
 pub fn run_plant(spec: &PlantRunSpec) -> PlantSummary {
     let mut summary = PlantSummary { ticks_planned: spec.ticks, ..Default::default() };
+    // Real-time scheduling first, so that every later allocation is locked too.
+    summary.rt_refused = mrm_protocol::rt::apply(&spec.rt, &spec.rt.plant_cpus);
+    for r in &summary.rt_refused {
+        tracing::warn!("real-time request refused: {r}");
+    }
     let fail = |mut s: PlantSummary, e: String| {
         tracing::error!("{e}");
         s.state = "failed".into();
@@ -835,6 +895,7 @@ pub fn run_plant(spec: &PlantRunSpec) -> PlantSummary {
         max_late_us: 0.0,
         ticks_late: 0,
         slots: vec![Slot::Missing; n],
+        latency: LatencyHistograms::new(n, spec.plant.control_period_s, spec.timestamps),
     };
     runner.publish_status(plant_state::STARTING);
     if let Err(e) = runner.startup() {
@@ -843,11 +904,13 @@ pub fn run_plant(spec: &PlantRunSpec) -> PlantSummary {
         finish(runner, s)
     } else {
         let start = Instant::now();
+        let cpu_before = mrm_protocol::rt::cpu_times();
         match spec.mode {
             RunMode::Lockstep => runner.lockstep(),
             RunMode::Realtime => runner.realtime(),
         }
         summary.wall_s = start.elapsed().as_secs_f64();
+        summary.cpu_steal_percent = mrm_protocol::rt::steal_percent(cpu_before, mrm_protocol::rt::cpu_times());
         summary.state = if runner.shutdown { "stopped".into() } else { "finished".into() };
         finish(runner, summary)
     }
@@ -865,6 +928,25 @@ fn finish(runner: Runner<'_>, mut summary: PlantSummary) -> PlantSummary {
         "stopped" => plant_state::STOPPED,
         _ => plant_state::FAILED,
     };
+    let lockstep = spec_mode_is_lockstep(runner.spec);
+    let report = runner.latency.report(ReportContext {
+        mode: if lockstep { "lockstep" } else { "realtime" },
+        wait: wait_name(runner.spec.wait),
+        ticks: summary.ticks,
+        joint_names: &runner.spec.joint_names,
+        deadline_misses: (!lockstep).then_some(runner.deadline_misses.as_slice()),
+        bare_transport: runner.spec.bare_transport,
+        cpu_steal_percent: summary.cpu_steal_percent,
+    });
+    if let Ok(text) = serde_json::to_string_pretty(&report) {
+        let _ = write_atomic(&runner.spec.out_dir.join("latency.json"), text.as_bytes());
+    }
+    if runner.spec.timestamps {
+        let _ = runner.latency.write_interval_log(
+            &runner.spec.out_dir.join("latency.hlog"),
+            summary.ticks as f64 * runner.spec.plant.control_period_s,
+        );
+    }
     let Runner { core, ports, spec, shutdown, .. } = runner;
     if let Core::Physics { recorder, .. } = core {
         match recorder.finish() {
@@ -927,5 +1009,18 @@ pub fn main_with_spec(spec_path: &Path) -> ExitCode {
             eprintln!("error: plant: {}", summary.error.unwrap_or_default());
             ExitCode::from(1)
         }
+    }
+}
+
+fn spec_mode_is_lockstep(spec: &PlantRunSpec) -> bool {
+    spec.mode == RunMode::Lockstep
+}
+
+/// The config name of a wait strategy.
+pub fn wait_name(w: wait::WaitStrategy) -> &'static str {
+    match w {
+        wait::WaitStrategy::Block => "block",
+        wait::WaitStrategy::Yield => "yield",
+        wait::WaitStrategy::SpinThenBlock => "spin_then_block",
     }
 }

@@ -144,6 +144,13 @@ pub struct RuntimeConfig {
     /// What the plant applies when a command is missing or rejected.
     #[serde(default)]
     pub fallback: FallbackConfig,
+    /// Timestamp every hop (plant publish, agent receive, agent send, plant receive) and record
+    /// the latency histograms (`latency.json`, `latency.hlog`). Off only to measure its cost.
+    #[serde(default = "default_true")]
+    pub timestamps: bool,
+    /// `[runtime.rt]`: SCHED_FIFO, locked memory, CPU affinity of the plant and the agents.
+    #[serde(default, skip_serializing_if = "mrm_protocol::rt::RtRequest::is_empty")]
+    pub rt: mrm_protocol::rt::RtRequest,
 }
 
 impl Default for RuntimeConfig {
@@ -156,6 +163,8 @@ impl Default for RuntimeConfig {
             warm_restart: true,
             reject_above_limit_factor: default_reject_factor(),
             fallback: FallbackConfig::default(),
+            timestamps: true,
+            rt: Default::default(),
         }
     }
 }
@@ -364,6 +373,17 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     }
     if !(rt.reject_above_limit_factor.is_finite() && rt.reject_above_limit_factor >= 1.0) {
         return Err(at("runtime.reject_above_limit_factor", format!("must be >= 1, got {}", rt.reject_above_limit_factor)));
+    }
+    if let Some(p) = rt.rt.fifo_priority
+        && !(1..=99).contains(&p)
+    {
+        return Err(at("runtime.rt.fifo_priority", format!("must be in [1, 99], got {p}")));
+    }
+    let cpus = mrm_protocol::rt::online_cpus();
+    for (key, list) in [("runtime.rt.plant_cpus", &rt.rt.plant_cpus), ("runtime.rt.agent_cpus", &rt.rt.agent_cpus)] {
+        if let Some(c) = list.iter().find(|c| **c >= cpus) {
+            return Err(at(key, format!("CPU {c} does not exist: this machine has CPUs 0..{}", cpus - 1)));
+        }
     }
     if !(rt.fallback.brake_gain_nm_s_per_rad.is_finite() && rt.fallback.brake_gain_nm_s_per_rad >= 0.0) {
         return Err(at(

@@ -63,6 +63,13 @@ pub struct RunOptions {
     pub restart: Option<RestartPolicy>,
     /// Skip the reference runs (fault-free for faults, collision-free for collisions).
     pub no_reference: bool,
+    /// Ask for real-time scheduling ([`mrm_protocol::rt::RtRequest::recommended`]) unless the
+    /// config has a `[runtime.rt]` of its own.
+    pub rt: bool,
+    /// Override of `runtime.timestamps`.
+    pub timestamps: Option<bool>,
+    /// Override of `run.control_rate_hz`.
+    pub control_rate_hz: Option<f64>,
 }
 
 /// How a run ended.
@@ -115,6 +122,15 @@ pub fn apply_overrides(loaded: Loaded, opts: &RunOptions) -> Result<Loaded, Conf
     }
     if let Some(m) = opts.mode {
         cfg.run.mode = m;
+    }
+    if opts.rt && cfg.runtime.rt.is_empty() {
+        cfg.runtime.rt = mrm_protocol::rt::RtRequest::recommended();
+    }
+    if let Some(t) = opts.timestamps {
+        cfg.runtime.timestamps = t;
+    }
+    if let Some(r) = opts.control_rate_hz {
+        cfg.run.control_rate_hz = r;
     }
     if let Some(s) = opts.seed {
         cfg.run.seed = s;
@@ -200,6 +216,8 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
         warm_restart: c.runtime.warm_restart,
         faults: loaded.faults.clone(),
         bare_transport: bare,
+        timestamps: c.runtime.timestamps,
+        rt: c.runtime.rt.clone(),
     };
     let agents = loaded
         .joints
@@ -223,6 +241,8 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
                 .filter(|f| f.joint == i && f.kind == mrm_protocol::faults::FaultKind::Corrupt)
                 .copied()
                 .collect(),
+            timestamps: c.runtime.timestamps,
+            rt: c.runtime.rt.clone(),
         })
         .collect();
     Specs { plant, agents }
@@ -310,6 +330,17 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     {
         summary.extra.insert("collision_free_run".into(), serde_json::Value::String("collision_free/".into()));
     }
+    if let Some(latency) = read_latency(&dir) {
+        let mut v = serde_json::to_value(&latency).unwrap_or_default();
+        // The CDF stays in latency.json; the summary keeps the percentiles.
+        if let Some(o) = v.as_object_mut() {
+            o.remove("round_trip_cdf");
+        }
+        summary.extra.insert("latency".into(), v);
+    }
+    if !opts.in_process {
+        summary.extra.insert("rt".into(), rt_section(&specs, &dir, plant_summary.as_ref()));
+    }
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
         let _ = write_atomic(&dir.join("summary.json"), text.as_bytes());
     }
@@ -317,6 +348,32 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     drop(lock);
     clean::remove_run_resources(&run);
     Ok(RunOutcome { dir, summary, exit })
+}
+
+/// The plant's `latency.json` of a run directory.
+pub fn read_latency(dir: &Path) -> Option<mrm_protocol::latency::LatencyReport> {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("latency.json")).ok()?).ok()
+}
+
+/// The `rt` section of the summary: what was asked (`runtime.rt`), what the kernel reported for
+/// each process once all were ready (`rt_state` events), and what the plant was refused.
+fn rt_section(specs: &Specs, dir: &Path, plant: Option<&PlantSummary>) -> serde_json::Value {
+    let events = fault_metrics::read_events(&dir.join("events.jsonl"));
+    let processes: Vec<serde_json::Value> = events
+        .iter()
+        .filter(|e| e["kind"] == "rt_state")
+        .filter_map(|e| serde_json::from_str::<serde_json::Value>(e["detail"].as_str()?).ok())
+        .map(|d| {
+            let mut o = d["state"].clone();
+            o["process"] = d["process"].clone();
+            o
+        })
+        .collect();
+    serde_json::json!({
+        "requested": specs.plant.rt,
+        "processes": processes,
+        "plant_refused": plant.map(|p| p.rt_refused.clone()).unwrap_or_default(),
+    })
 }
 
 /// The fault-free reference of a run with faults: the same config and seed, in-process (which
@@ -615,6 +672,11 @@ fn plant_summary_from_json(v: serde_json::Value) -> PlantSummary {
         max_tick_late_us: v["max_tick_late_us"].as_f64().unwrap_or(0.0),
         ticks_late: v["ticks_late"].as_u64().unwrap_or(0),
         records: v["records"].as_u64().unwrap_or(0),
+        cpu_steal_percent: v["cpu_steal_percent"].as_f64(),
+        rt_refused: v["rt_refused"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_str().map(String::from)).collect())
+            .unwrap_or_default(),
     }
 }
 
@@ -780,6 +842,13 @@ fn supervise(
                 &Event::supervisor("all_ready")
                     .detail(format!("plant and {n} agents ready after {:.0} ms", started.elapsed().as_secs_f64() * 1e3)),
             );
+            // What the kernel granted each process (runtime.rt), observed from outside.
+            for c in children.iter() {
+                if let Some(state) = mrm_protocol::rt::observe(c.pid()) {
+                    let detail = serde_json::json!({ "process": c.name, "state": state }).to_string();
+                    log.write(&Event::supervisor("rt_state").detail(detail));
+                }
+            }
         }
         match last.state {
             plant_state::FINISHED => {

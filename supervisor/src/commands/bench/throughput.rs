@@ -12,45 +12,9 @@ use std::path::{Path, PathBuf};
 use mrm_protocol::wait::WaitStrategy;
 use serde::Serialize;
 
+use super::{median, synthetic_config};
 use crate::config;
 use crate::run::{self, RunOptions};
-
-/// A synthetic n-joint configuration for benchmarks (TOML text).
-pub fn synthetic_config(n: usize, ticks: u64) -> String {
-    let mut s = format!(
-        r#"name = "bench_{n}dof"
-description = "synthetic {n}-joint planar chain for throughput and latency benchmarks"
-[run]
-duration_s = {duration}
-control_rate_hz = 1000.0
-seed = 1
-[plant]
-substeps = 1
-rotor_model = "armature"
-[robot.assembly]
-[modules.m]
-rotor_inertia_kgm2 = 1.2e-5
-gear_ratio = 100.0
-motor_torque_limit_nm = 0.5
-axis = [0.0, 1.0, 0.0]
-[modules.m.friction]
-regularization_velocity_rad_s = 0.05
-[links.l]
-mass_kg = 0.5
-com_m = [0.0, 0.0, 0.05]
-inertia_kgm2 = {{ ixx = 4.2e-4, iyy = 4.2e-4, izz = 2.0e-5 }}
-output = {{ xyz_m = [0.0, 0.0, 0.1] }}
-"#,
-        duration = ticks as f64 / 1000.0
-    );
-    for i in 0..n {
-        s.push_str(&format!(
-            "[[joint]]\nname = \"j{i}\"\nmodule = \"m\"\nlink = \"l\"\nreference = {{ kind = \"sine\", amplitude_rad = 0.05, period_s = {} }}\n",
-            1.0 + 0.1 * i as f64
-        ));
-    }
-    s
-}
 
 /// One measured configuration.
 #[derive(Debug, Clone, Serialize)]
@@ -89,12 +53,6 @@ pub struct ThroughputReport {
     pub cells: Vec<ThroughputCell>,
     /// In-process runner per joint count.
     pub in_process: Vec<(usize, Measurement)>,
-}
-
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    if s.is_empty() { 0.0 } else { s[s.len() / 2] }
 }
 
 fn measure(

@@ -1,0 +1,655 @@
+//! `mrm bench latency`: per-hop latency percentiles of the distributed system over a sweep of
+//! joint counts x control rates x wait strategies, each cell beside the bare transport (the
+//! same process layout, services, messages and wait strategy, echo agents, no physics, no
+//! controller, no log) measured in the same invocation, so that every cell's overhead is a
+//! ratio taken side by side.
+//!
+//! A realtime cell runs the synthetic n-joint chain of [`super::synthetic_config`] paced at the
+//! rate for `duration_s`; a back-to-back cell runs it in lockstep (the plant publishes the next
+//! tick as soon as every answer is in) for `back_to_back_ticks`. The numbers come from each
+//! run's `latency.json` (the plant's HDR histograms, `mrm_protocol::latency`). With several
+//! repeats, every percentile is the median over the repeats and the deadline misses are summed.
+//!
+//! The cost of timestamping is measured on its own: lockstep back-to-back throughput of the full
+//! system with `runtime.timestamps` on and off, interleaved, median of the repeats.
+//!
+//! Defaults: joints 1, 2, 6, 12; rates 500, 1000, 2000, 4000 Hz and back-to-back; waits
+//! `block`, `yield`, `spin_then_block`; 2 s per realtime cell; 20000 back-to-back ticks;
+//! 1 repeat; 5 timestamping-cost repeats.
+
+use std::path::{Path, PathBuf};
+
+use mrm_protocol::RunMode;
+use mrm_protocol::latency::{LatencyReport, Percentiles};
+use mrm_protocol::wait::WaitStrategy;
+use plant_sim::runtime::process::wait_name;
+use serde::{Deserialize, Serialize};
+
+use super::{median, synthetic_config};
+use crate::config;
+use crate::plot::{self, Panel, Series};
+use crate::run::{self, RunOptions};
+
+/// A control rate of the sweep.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rate {
+    /// Realtime, paced at this rate, Hz.
+    Hz(f64),
+    /// Lockstep, ticks back to back.
+    BackToBack,
+}
+
+impl Rate {
+    /// Parses `500`, `1000`, `2k`, `4khz`, `max` or `back-to-back`.
+    pub fn parse(s: &str) -> Result<Rate, String> {
+        let t = s.trim().to_ascii_lowercase();
+        if matches!(t.as_str(), "max" | "b2b" | "back-to-back" | "back_to_back") {
+            return Ok(Rate::BackToBack);
+        }
+        let t = t.trim_end_matches("hz");
+        let (num, scale) = match t.strip_suffix('k') {
+            Some(n) => (n, 1e3),
+            None => (t, 1.0),
+        };
+        match num.parse::<f64>() {
+            Ok(v) if v.is_finite() && v > 0.0 && v * scale <= 100_000.0 => Ok(Rate::Hz(v * scale)),
+            _ => Err(format!("`{s}`: a rate is a number of Hz in (0, 100000] (e.g. 1000, 2k) or `max` (back-to-back)")),
+        }
+    }
+
+    /// Short label (`1000 Hz`, `back-to-back`).
+    pub fn label(&self) -> String {
+        match self {
+            Rate::Hz(h) => format!("{h:.0} Hz"),
+            Rate::BackToBack => "back-to-back".into(),
+        }
+    }
+
+    fn slug(&self) -> String {
+        match self {
+            Rate::Hz(h) => format!("{h:.0}hz"),
+            Rate::BackToBack => "b2b".into(),
+        }
+    }
+}
+
+/// What to sweep.
+#[derive(Clone, Debug)]
+pub struct LatencyBenchOptions {
+    /// Joint counts.
+    pub joints: Vec<usize>,
+    /// Rates.
+    pub rates: Vec<Rate>,
+    /// Wait strategies.
+    pub waits: Vec<WaitStrategy>,
+    /// Length of a realtime cell, s.
+    pub duration_s: f64,
+    /// Ticks of a back-to-back cell.
+    pub back_to_back_ticks: u64,
+    /// Runs per cell and side.
+    pub repeats: usize,
+    /// Interleaved runs per side of the timestamping-cost measurement (0: skip it).
+    pub timestamp_cost_repeats: usize,
+    /// Ask for SCHED_FIFO, locked memory and CPU affinity (`RtRequest::recommended`).
+    pub rt: bool,
+    /// Where the plots go (none: no plots).
+    pub plots_dir: Option<PathBuf>,
+}
+
+impl Default for LatencyBenchOptions {
+    fn default() -> Self {
+        LatencyBenchOptions {
+            joints: vec![1, 2, 6, 12],
+            rates: vec![Rate::Hz(500.0), Rate::Hz(1000.0), Rate::Hz(2000.0), Rate::Hz(4000.0), Rate::BackToBack],
+            waits: vec![WaitStrategy::Block, WaitStrategy::Yield, WaitStrategy::SpinThenBlock],
+            duration_s: 2.0,
+            back_to_back_ticks: 20_000,
+            repeats: 1,
+            timestamp_cost_repeats: 5,
+            rt: false,
+            plots_dir: None,
+        }
+    }
+}
+
+/// The latency of one side (full system or bare transport) of a cell.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SideStats {
+    /// Round trip (plant publish to plant receive), every joint.
+    pub round_trip: Percentiles,
+    /// Plant publish to agent receive.
+    pub plant_to_agent: Percentiles,
+    /// Agent receive to agent send.
+    pub agent_compute: Percentiles,
+    /// Agent send to plant receive.
+    pub agent_to_plant: Percentiles,
+    /// Realtime tick start lateness; `None` back-to-back.
+    pub tick_jitter: Option<Percentiles>,
+    /// Realtime deadline misses (sum over repeats); `None` back-to-back.
+    pub deadline_misses: Option<u64>,
+    /// Realtime: misses / (ticks x joints).
+    pub deadline_miss_fraction: Option<f64>,
+    /// Ticks (sum over repeats).
+    pub ticks: u64,
+    /// CPU time stolen by the hypervisor during the runs, % (median over the repeats).
+    pub cpu_steal_percent: Option<f64>,
+    /// Round-trip CDF of the first repeat, `[us, fraction]`.
+    pub round_trip_cdf: Vec<[f64; 2]>,
+}
+
+/// One cell of the sweep.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LatencyCell {
+    /// Joints (agent processes).
+    pub joints: usize,
+    /// Rate.
+    pub rate: Rate,
+    /// Wait strategy.
+    pub wait: WaitStrategy,
+    /// Full system (physics and controllers).
+    pub full: Option<SideStats>,
+    /// Bare transport.
+    pub bare: Option<SideStats>,
+    /// Round-trip p50 of the full system over the bare transport's.
+    pub p50_full_over_bare: Option<f64>,
+    /// Round-trip p99 of the full system over the bare transport's.
+    pub p99_full_over_bare: Option<f64>,
+    /// Why a side could not be measured.
+    pub error: Option<String>,
+}
+
+/// The cost of timestamping: throughput with and without.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TimestampCost {
+    /// Joints.
+    pub joints: usize,
+    /// Wait strategy.
+    pub wait: WaitStrategy,
+    /// Lockstep ticks/s with timestamps (median).
+    pub with_timestamps_ticks_per_s: f64,
+    /// Lockstep ticks/s without timestamps (median).
+    pub without_timestamps_ticks_per_s: f64,
+    /// Every repeat, with.
+    pub with_repeats: Vec<f64>,
+    /// Every repeat, without.
+    pub without_repeats: Vec<f64>,
+    /// `(without - with) / without`, %: the throughput lost to timestamping.
+    pub cost_percent: f64,
+}
+
+/// The machine a report was measured on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Machine {
+    /// Online CPUs.
+    pub cpus: usize,
+    /// `model name` of /proc/cpuinfo.
+    pub cpu_model: String,
+    /// Kernel release.
+    pub kernel: String,
+    /// Clock source of CLOCK_MONOTONIC.
+    pub clocksource: String,
+}
+
+impl Machine {
+    /// This machine.
+    pub fn this() -> Machine {
+        let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default().trim().to_string();
+        let cpu_model = read("/proc/cpuinfo")
+            .lines()
+            .find(|l| l.starts_with("model name"))
+            .and_then(|l| l.split(':').nth(1))
+            .unwrap_or("unknown")
+            .trim()
+            .to_string();
+        Machine {
+            cpus: mrm_protocol::rt::online_cpus(),
+            cpu_model,
+            kernel: read("/proc/sys/kernel/osrelease"),
+            clocksource: read("/sys/devices/system/clocksource/clocksource0/current_clocksource"),
+        }
+    }
+}
+
+/// The result of `mrm bench latency`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LatencyBenchReport {
+    /// Where it ran.
+    pub machine: Machine,
+    /// Length of a realtime cell, s.
+    pub duration_s: f64,
+    /// Ticks of a back-to-back cell.
+    pub back_to_back_ticks: u64,
+    /// Runs per cell and side.
+    pub repeats: usize,
+    /// Whether real-time scheduling was asked for (`--rt`).
+    pub rt_requested: bool,
+    /// What the kernel granted each process of the first run (`summary.json` `rt` section).
+    pub rt_granted: Option<serde_json::Value>,
+    /// Every cell, in sweep order (joints, then rate, then wait).
+    pub cells: Vec<LatencyCell>,
+    /// The cost of timestamping, per joint count.
+    pub timestamp_cost: Vec<TimestampCost>,
+}
+
+fn median_percentiles(v: &[Percentiles]) -> Percentiles {
+    let m = |f: fn(&Percentiles) -> f64| median(&v.iter().map(f).collect::<Vec<_>>());
+    Percentiles {
+        count: v.iter().map(|p| p.count).sum(),
+        min_us: m(|p| p.min_us),
+        p50_us: m(|p| p.p50_us),
+        p90_us: m(|p| p.p90_us),
+        p99_us: m(|p| p.p99_us),
+        p99_9_us: m(|p| p.p99_9_us),
+        p99_99_us: m(|p| p.p99_99_us),
+        max_us: m(|p| p.max_us),
+        mean_us: m(|p| p.mean_us),
+    }
+}
+
+/// Combines the reports of the repeats of one side.
+pub fn combine(reports: &[LatencyReport]) -> SideStats {
+    let hop = |f: fn(&LatencyReport) -> Percentiles| median_percentiles(&reports.iter().map(f).collect::<Vec<_>>());
+    let jitters: Vec<Percentiles> = reports.iter().filter_map(|r| r.tick_jitter).collect();
+    let misses: Option<u64> = reports.iter().map(|r| r.deadline_misses).sum();
+    let ticks: u64 = reports.iter().map(|r| r.ticks).sum();
+    let slots: u64 = reports.iter().map(|r| r.ticks * r.joints as u64).sum();
+    SideStats {
+        round_trip: hop(|r| r.all_joints.round_trip),
+        plant_to_agent: hop(|r| r.all_joints.plant_to_agent),
+        agent_compute: hop(|r| r.all_joints.agent_compute),
+        agent_to_plant: hop(|r| r.all_joints.agent_to_plant),
+        tick_jitter: (!jitters.is_empty()).then(|| median_percentiles(&jitters)),
+        deadline_misses: misses,
+        deadline_miss_fraction: misses.map(|m| if slots == 0 { 0.0 } else { m as f64 / slots as f64 }),
+        ticks,
+        cpu_steal_percent: {
+            let st: Vec<f64> = reports.iter().filter_map(|r| r.cpu_steal_percent).collect();
+            (!st.is_empty()).then(|| median(&st))
+        },
+        round_trip_cdf: reports.first().map(|r| r.round_trip_cdf.clone()).unwrap_or_default(),
+    }
+}
+
+struct Cell<'a> {
+    config: &'a Path,
+    rate: Rate,
+    wait: WaitStrategy,
+}
+
+/// One run of a cell; returns its latency report (and the summary's `rt` section).
+fn run_once(
+    cell: &Cell<'_>,
+    root: &Path,
+    opts: &LatencyBenchOptions,
+    bare: bool,
+    timestamps: bool,
+) -> Result<(LatencyReport, Option<serde_json::Value>, f64), String> {
+    let loaded = config::load(cell.config).map_err(|e| e.to_string())?;
+    let out = root.join(format!("run-{}-{}", if bare { "bare" } else { "full" }, mrm_protocol::clock::monotonic_ns()));
+    let (mode, rate_hz, duration_s) = match cell.rate {
+        Rate::Hz(h) => (RunMode::Realtime, h, opts.duration_s),
+        Rate::BackToBack => (RunMode::Lockstep, 1000.0, opts.back_to_back_ticks as f64 / 1000.0),
+    };
+    let run_opts = RunOptions {
+        out: Some(out.clone()),
+        wait: Some(cell.wait),
+        mode: Some(mode),
+        control_rate_hz: Some(rate_hz),
+        duration_s: Some(duration_s),
+        bare_transport: bare,
+        timestamps: Some(timestamps),
+        rt: opts.rt,
+        no_reference: true,
+        progress: false,
+        ..Default::default()
+    };
+    let outcome = run::run(loaded, &run_opts).map_err(|e| e.to_string())?;
+    let result = match &outcome.exit {
+        run::RunExit::Completed => run::read_latency(&out)
+            .map(|l| {
+                let tps = outcome.summary.ticks_planned as f64 / outcome.summary.wall_s.max(1e-9);
+                (l, outcome.summary.extra.get("rt").cloned(), tps)
+            })
+            .ok_or_else(|| format!("{}: no latency.json", out.display())),
+        other => Err(format!("{}: run ended {other:?}", out.display())),
+    };
+    let _ = std::fs::remove_dir_all(&out);
+    result
+}
+
+/// Runs the sweep. `progress` gets a line per run.
+pub fn latency(opts: &LatencyBenchOptions, progress: &mut dyn FnMut(&str)) -> Result<LatencyBenchReport, String> {
+    if opts.joints.is_empty() || opts.rates.is_empty() || opts.waits.is_empty() {
+        return Err("nothing to measure: --joints, --rates and --wait need at least one value each".into());
+    }
+    if let Some(&n) = opts.joints.iter().find(|n| **n == 0 || **n > 32) {
+        return Err(format!("--joints {n}: between 1 and 32 joints"));
+    }
+    let root: PathBuf = std::env::temp_dir().join(format!("mrm-bench-latency-{}", std::process::id()));
+    std::fs::create_dir_all(&root).map_err(|e| format!("{}: {e}", root.display()))?;
+    let result = sweep(opts, &root, progress);
+    let _ = std::fs::remove_dir_all(&root);
+    let report = result?;
+    if let Some(dir) = &opts.plots_dir {
+        plots(&report, dir)?;
+    }
+    Ok(report)
+}
+
+fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)) -> Result<LatencyBenchReport, String> {
+    let mut cells = Vec::new();
+    let mut rt_granted = None;
+    let mut timestamp_cost = Vec::new();
+    let total = opts.joints.len() * opts.rates.len() * opts.waits.len();
+    let mut done = 0;
+    for &n in &opts.joints {
+        let cfg = root.join(format!("bench_{n}dof.toml"));
+        std::fs::write(&cfg, synthetic_config(n, 1000)).map_err(|e| format!("{}: {e}", cfg.display()))?;
+        for &rate in &opts.rates {
+            for &wait in &opts.waits {
+                done += 1;
+                progress(&format!("[{done}/{total}] {n} joints, {}, {}", rate.label(), wait_name(wait)));
+                let cell = Cell { config: &cfg, rate, wait };
+                let mut full = Vec::new();
+                let mut bare = Vec::new();
+                let mut error = None;
+                // Interleave the sides so that drifts of the machine hit both alike.
+                for _ in 0..opts.repeats.max(1) {
+                    match run_once(&cell, root, opts, true, true) {
+                        Ok((l, _, _)) => bare.push(l),
+                        Err(e) => error = Some(format!("bare transport: {e}")),
+                    }
+                    match run_once(&cell, root, opts, false, true) {
+                        Ok((l, rt, _)) => {
+                            full.push(l);
+                            if rt_granted.is_none() {
+                                rt_granted = rt;
+                            }
+                        }
+                        Err(e) => error = Some(format!("full system: {e}")),
+                    }
+                }
+                let full = (!full.is_empty()).then(|| combine(&full));
+                let bare = (!bare.is_empty()).then(|| combine(&bare));
+                let ratio = |f: fn(&Percentiles) -> f64| match (&full, &bare) {
+                    (Some(a), Some(b)) if f(&b.round_trip) > 0.0 => Some(f(&a.round_trip) / f(&b.round_trip)),
+                    _ => None,
+                };
+                cells.push(LatencyCell {
+                    joints: n,
+                    rate,
+                    wait,
+                    p50_full_over_bare: ratio(|p| p.p50_us),
+                    p99_full_over_bare: ratio(|p| p.p99_us),
+                    full,
+                    bare,
+                    error,
+                });
+            }
+        }
+        if opts.timestamp_cost_repeats > 0 {
+            let wait = WaitStrategy::SpinThenBlock;
+            progress(&format!("{n} joints: cost of timestamping ({} runs each way)", opts.timestamp_cost_repeats));
+            let cell = Cell { config: &cfg, rate: Rate::BackToBack, wait };
+            let mut with = Vec::new();
+            let mut without = Vec::new();
+            for _ in 0..opts.timestamp_cost_repeats {
+                with.push(run_once(&cell, root, opts, false, true)?.2);
+                without.push(run_once(&cell, root, opts, false, false)?.2);
+            }
+            let (w, wo) = (median(&with), median(&without));
+            timestamp_cost.push(TimestampCost {
+                joints: n,
+                wait,
+                with_timestamps_ticks_per_s: w,
+                without_timestamps_ticks_per_s: wo,
+                with_repeats: with,
+                without_repeats: without,
+                cost_percent: 100.0 * (wo - w) / wo.max(1e-9),
+            });
+        }
+    }
+    Ok(LatencyBenchReport {
+        machine: Machine::this(),
+        duration_s: opts.duration_s,
+        back_to_back_ticks: opts.back_to_back_ticks,
+        repeats: opts.repeats.max(1),
+        rt_requested: opts.rt,
+        rt_granted,
+        cells,
+        timestamp_cost,
+    })
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map(|x| format!("{x:.digits$}")).unwrap_or_else(|| "-".into())
+}
+
+/// The report as markdown tables (round trip of the full system beside the bare transport,
+/// then the hops, then the timestamping cost).
+pub fn latency_table(r: &LatencyBenchReport) -> String {
+    let mut s = String::from(
+        "| joints | rate | wait | p50 us | p90 us | p99 us | p99.9 us | p99.99 us | max us | deadline misses | bare p50 us | bare p99 us | p50 full/bare | tick jitter p99 us | CPU steal % |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for c in &r.cells {
+        let f = c.full.as_ref();
+        let b = c.bare.as_ref();
+        let rt = |x: Option<&SideStats>, g: fn(&Percentiles) -> f64| opt(x.map(|s| g(&s.round_trip)), 1);
+        let misses = match f.and_then(|s| s.deadline_misses.zip(s.deadline_miss_fraction)) {
+            Some((m, fr)) => format!("{m} ({:.3} %)", 100.0 * fr),
+            None => "n/a".into(),
+        };
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            c.joints,
+            c.rate.label(),
+            wait_name(c.wait),
+            rt(f, |p| p.p50_us),
+            rt(f, |p| p.p90_us),
+            rt(f, |p| p.p99_us),
+            rt(f, |p| p.p99_9_us),
+            rt(f, |p| p.p99_99_us),
+            rt(f, |p| p.max_us),
+            if c.error.is_some() && f.is_none() { "failed".into() } else { misses },
+            rt(b, |p| p.p50_us),
+            rt(b, |p| p.p99_us),
+            opt(c.p50_full_over_bare, 2),
+            opt(f.and_then(|s| s.tick_jitter.map(|j| j.p99_us)), 1),
+            opt(f.and_then(|s| s.cpu_steal_percent), 1),
+        ));
+    }
+    s.push_str(
+        "\nHops of the full system (p50 / p99, us):\n\n| joints | rate | wait | plant->agent | agent compute | agent->plant |\n|---|---|---|---|---|---|\n",
+    );
+    for c in &r.cells {
+        if let Some(f) = &c.full {
+            let h = |p: &Percentiles| format!("{:.1} / {:.1}", p.p50_us, p.p99_us);
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} |\n",
+                c.joints,
+                c.rate.label(),
+                wait_name(c.wait),
+                h(&f.plant_to_agent),
+                h(&f.agent_compute),
+                h(&f.agent_to_plant)
+            ));
+        }
+    }
+    if !r.timestamp_cost.is_empty() {
+        s.push_str("\nCost of timestamping (lockstep back-to-back, full system, median ticks/s):\n\n| joints | wait | with | without | cost |\n|---|---|---|---|---|\n");
+        for t in &r.timestamp_cost {
+            s.push_str(&format!(
+                "| {} | {} | {:.0} | {:.0} | {:+.1} % |\n",
+                t.joints,
+                wait_name(t.wait),
+                t.with_timestamps_ticks_per_s,
+                t.without_timestamps_ticks_per_s,
+                t.cost_percent
+            ));
+        }
+    }
+    for c in r.cells.iter().filter(|c| c.error.is_some()) {
+        s.push_str(&format!(
+            "\nnote: {} joints, {}, {}: {}\n",
+            c.joints,
+            c.rate.label(),
+            wait_name(c.wait),
+            c.error.as_deref().unwrap_or("")
+        ));
+    }
+    s
+}
+
+/// The figures of a report: a CDF per cell (full and bare), and per wait strategy the round-trip
+/// p50 and p99 against the rate and against the joint count.
+pub fn plots(r: &LatencyBenchReport, dir: &Path) -> Result<Vec<PathBuf>, String> {
+    std::fs::create_dir_all(dir.join("cdf")).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut written = Vec::new();
+    for c in &r.cells {
+        let mut series = Vec::new();
+        for (label, side) in [("full system", &c.full), ("bare transport", &c.bare)] {
+            if let Some(s) = side {
+                series.push(Series { label: label.into(), points: s.round_trip_cdf.iter().map(|p| (p[0], p[1])).collect() });
+            }
+        }
+        if series.is_empty() {
+            continue;
+        }
+        let marks: Vec<(f64, String)> = match c.rate {
+            Rate::Hz(h) => vec![(1e6 / h, "control period".into())],
+            Rate::BackToBack => vec![],
+        };
+        let path = dir.join("cdf").join(format!("{}j_{}_{}.png", c.joints, c.rate.slug(), wait_name(c.wait)));
+        plot::cdf_figure(
+            &path,
+            &format!("Round trip, {} joints, {}, {}", c.joints, c.rate.label(), wait_name(c.wait)),
+            "round trip (us)",
+            &series,
+            &marks,
+        )?;
+        written.push(path);
+    }
+    let mut waits: Vec<WaitStrategy> = Vec::new();
+    for c in &r.cells {
+        if !waits.contains(&c.wait) {
+            waits.push(c.wait);
+        }
+    }
+    let mut joints: Vec<usize> = r.cells.iter().map(|c| c.joints).collect();
+    joints.dedup();
+    let mut rates: Vec<Rate> = Vec::new();
+    for c in &r.cells {
+        if !rates.contains(&c.rate) {
+            rates.push(c.rate);
+        }
+    }
+    let value = |c: &LatencyCell, bare: bool, f: fn(&Percentiles) -> f64| {
+        let side = if bare { &c.bare } else { &c.full };
+        side.as_ref().map(|s| f(&s.round_trip))
+    };
+    for &w in &waits {
+        let panels_vs = |series_of: &dyn Fn(f64) -> Vec<Series>| {
+            vec![
+                Panel { title: "round trip p50".into(), y_label: "us".into(), series: series_of(0.5) },
+                Panel { title: "round trip p99".into(), y_label: "us".into(), series: series_of(0.99) },
+            ]
+        };
+        let pick = |q: f64| -> fn(&Percentiles) -> f64 { if q < 0.9 { |p| p.p50_us } else { |p| p.p99_us } };
+        // Against the rate (realtime cells).
+        let by_rate = |q: f64| -> Vec<Series> {
+            let mut out = Vec::new();
+            for &n in &joints {
+                for bare in [false, true] {
+                    let points: Vec<(f64, f64)> = r
+                        .cells
+                        .iter()
+                        .filter(|c| c.joints == n && c.wait == w)
+                        .filter_map(|c| match c.rate {
+                            Rate::Hz(h) => value(c, bare, pick(q)).map(|v| (h, v)),
+                            Rate::BackToBack => None,
+                        })
+                        .collect();
+                    if !points.is_empty() {
+                        out.push(Series { label: format!("{n} joints{}", if bare { " (bare)" } else { "" }), points });
+                    }
+                }
+            }
+            out
+        };
+        let panels = panels_vs(&by_rate);
+        if panels.iter().any(|p| !p.series.is_empty()) {
+            let path = dir.join(format!("percentiles_vs_rate_{}.png", wait_name(w)));
+            plot::log_log_figure(
+                &path,
+                &format!("Round trip against control rate ({})", wait_name(w)),
+                "control rate (Hz)",
+                &panels,
+            )?;
+            written.push(path);
+        }
+        // Against the joint count (every rate, back-to-back included).
+        let by_joints = |q: f64| -> Vec<Series> {
+            let mut out = Vec::new();
+            for &rate in &rates {
+                for bare in [false, true] {
+                    let points: Vec<(f64, f64)> = r
+                        .cells
+                        .iter()
+                        .filter(|c| c.rate == rate && c.wait == w)
+                        .filter_map(|c| value(c, bare, pick(q)).map(|v| (c.joints as f64, v)))
+                        .collect();
+                    if !points.is_empty() {
+                        out.push(Series { label: format!("{}{}", rate.label(), if bare { " (bare)" } else { "" }), points });
+                    }
+                }
+            }
+            out
+        };
+        let panels = panels_vs(&by_joints);
+        if panels.iter().any(|p| !p.series.is_empty()) {
+            let path = dir.join(format!("percentiles_vs_joints_{}.png", wait_name(w)));
+            plot::log_log_figure(&path, &format!("Round trip against joint count ({})", wait_name(w)), "joints", &panels)?;
+            written.push(path);
+        }
+    }
+    Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_parse_in_the_forms_users_type() {
+        assert_eq!(Rate::parse("500").unwrap(), Rate::Hz(500.0));
+        assert_eq!(Rate::parse("2k").unwrap(), Rate::Hz(2000.0));
+        assert_eq!(Rate::parse("4kHz").unwrap(), Rate::Hz(4000.0));
+        assert_eq!(Rate::parse("max").unwrap(), Rate::BackToBack);
+        assert_eq!(Rate::parse("back-to-back").unwrap(), Rate::BackToBack);
+        for bad in ["0", "-5", "fast", "1e9", "nan"] {
+            assert!(Rate::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn repeats_combine_as_medians_and_sums() {
+        let rep = |p50: f64, misses: u64| LatencyReport {
+            ticks: 100,
+            joints: 2,
+            deadline_misses: Some(misses),
+            all_joints: mrm_protocol::latency::HopPercentiles {
+                round_trip: Percentiles { count: 200, p50_us: p50, ..Default::default() },
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let c = combine(&[rep(10.0, 1), rep(30.0, 2), rep(20.0, 3)]);
+        assert_eq!(c.round_trip.p50_us, 20.0);
+        assert_eq!(c.round_trip.count, 600);
+        assert_eq!(c.deadline_misses, Some(6));
+        assert_eq!(c.deadline_miss_fraction, Some(6.0 / 600.0));
+        assert_eq!(c.ticks, 300);
+    }
+}

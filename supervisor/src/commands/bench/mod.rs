@@ -1,0 +1,56 @@
+//! `mrm bench`: benchmarks of the distributed system, each measured side by side with its
+//! baseline in the same invocation (this machine kind is noisy: ratios taken in one run are
+//! meaningful, absolute times between runs much less).
+//!
+//! - [`throughput`]: lockstep ticks per second, full system vs bare transport vs in-process;
+//! - [`latency`]: per-hop latency percentiles over joints x rates x wait strategies, full
+//!   system vs bare transport, plus the cost of timestamping.
+
+pub mod latency;
+pub mod throughput;
+
+pub use throughput::{ThroughputReport, throughput, throughput_table};
+
+/// A synthetic n-joint configuration for benchmarks (TOML text).
+pub fn synthetic_config(n: usize, ticks: u64) -> String {
+    let mut s = format!(
+        r#"name = "bench_{n}dof"
+description = "synthetic {n}-joint planar chain for throughput and latency benchmarks"
+[run]
+duration_s = {duration}
+control_rate_hz = 1000.0
+seed = 1
+[plant]
+substeps = 1
+rotor_model = "armature"
+[robot.assembly]
+[modules.m]
+rotor_inertia_kgm2 = 1.2e-5
+gear_ratio = 100.0
+motor_torque_limit_nm = 0.5
+axis = [0.0, 1.0, 0.0]
+[modules.m.friction]
+regularization_velocity_rad_s = 0.05
+[links.l]
+mass_kg = 0.5
+com_m = [0.0, 0.0, 0.05]
+inertia_kgm2 = {{ ixx = 4.2e-4, iyy = 4.2e-4, izz = 2.0e-5 }}
+output = {{ xyz_m = [0.0, 0.0, 0.1] }}
+"#,
+        duration = ticks as f64 / 1000.0
+    );
+    for i in 0..n {
+        s.push_str(&format!(
+            "[[joint]]\nname = \"j{i}\"\nmodule = \"m\"\nlink = \"l\"\nreference = {{ kind = \"sine\", amplitude_rad = 0.05, period_s = {} }}\n",
+            1.0 + 0.1 * i as f64
+        ));
+    }
+    s
+}
+
+/// The median of `v` (the upper one for an even count; 0 for none).
+pub fn median(v: &[f64]) -> f64 {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| !x.is_nan()).collect();
+    s.sort_by(f64::total_cmp);
+    if s.is_empty() { 0.0 } else { s[s.len() / 2] }
+}
