@@ -157,12 +157,25 @@ fn sigint_stops_the_run_cleanly_with_the_log_flushed() {
 }
 
 #[test]
-fn an_agent_that_dies_stops_the_run_with_a_clear_message() {
+fn an_agent_that_dies_stops_the_run_with_a_clear_message_under_restart_never() {
+    // (The default policy, on-failure, restarts it instead: tests/faults.rs.)
     let _serial = serial();
     let out = temp_dir("agentdeath");
     let cfg = repo().join("configs/paper_2dof.toml");
     let child = std::process::Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--mode", "realtime", "--duration", "30"])
+        .args([
+            "run",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "-q",
+            "--mode",
+            "realtime",
+            "--duration",
+            "30",
+            "--restart",
+            "never",
+        ])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -177,6 +190,30 @@ fn an_agent_that_dies_stops_the_run_with_a_clear_message() {
     let s = summary(&out);
     assert_eq!(s["status"], "failed");
     assert_eq!(s["deterministic"], false);
+    assert_nothing_left(&out);
+}
+
+#[test]
+fn an_agent_killed_from_outside_is_restarted_by_the_default_policy() {
+    let _serial = serial();
+    let out = temp_dir("outsidekill");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let child = std::process::Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--mode", "realtime", "--duration", "2"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(10)));
+    let pid = child_pid(&out, "agent-1").expect("agent-1 pid");
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["joints"][1]["restarts"], 1);
+    assert_eq!(s["deterministic"], false);
+    assert!(wait_for_event(&out, "process_restarted", Duration::from_secs(1)));
     assert_nothing_left(&out);
 }
 
