@@ -102,8 +102,10 @@ fn short_realtime_run_is_paced_by_the_wall_clock() {
     let rtf = s["realtime_factor"].as_f64().unwrap();
     assert!((0.9..1.05).contains(&rtf), "realtime factor {rtf}");
     let misses: u64 = s["joints"].as_array().unwrap().iter().map(|j| j["deadline_misses"].as_u64().unwrap()).sum();
-    // A VM hiccup may cost a few ticks; a broken pacing loop would miss most of them.
-    assert!(misses < 100, "{misses} deadline misses");
+    // Hypervisor CPU steal on a shared 2-vCPU runner has cost up to ~8 % of the answers
+    // (155 of 2000 in one CI run); a broken pacing or receive loop misses most of them.
+    let steal = s["latency"]["cpu_steal_percent"].as_f64().unwrap_or(f64::NAN);
+    assert!(misses < 1000, "{misses} of 2000 deadline misses (CPU steal {steal:.1} %)");
     assert_nothing_left(&out);
 }
 
