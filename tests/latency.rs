@@ -206,7 +206,8 @@ fn the_latency_bench_json_has_every_cell_and_its_figures() {
         "--joints",
         "1,2",
         "--rates",
-        "1000,max",
+        // 500 Hz: the plant needs 2 substeps there (a regression: those cells once all failed).
+        "500,max",
         "--wait",
         "block,spin-then-block",
         "--duration",
@@ -228,7 +229,7 @@ fn the_latency_bench_json_has_every_cell_and_its_figures() {
     let cells = r["cells"].as_array().unwrap();
     assert_eq!(cells.len(), 2 * 2 * 2);
     for n in [1u64, 2] {
-        for rate in [serde_json::json!({ "hz": 1000.0 }), serde_json::json!("back_to_back")] {
+        for rate in [serde_json::json!({ "hz": 500.0 }), serde_json::json!("back_to_back")] {
             for wait in ["block", "spin_then_block"] {
                 let c = cells
                     .iter()
@@ -239,7 +240,7 @@ fn the_latency_bench_json_has_every_cell_and_its_figures() {
                 for side in ["full", "bare"] {
                     let s = &c[side];
                     let ticks = s["ticks"].as_u64().unwrap();
-                    assert_eq!(ticks, if realtime { 300 } else { 500 }, "{side}");
+                    assert_eq!(ticks, if realtime { 150 } else { 500 }, "{side}");
                     let count = s["round_trip"]["count"].as_u64().unwrap();
                     assert!(count <= ticks * n && count > 0, "{side}: {count}");
                     for w in ORDER.windows(2) {
@@ -249,7 +250,7 @@ fn the_latency_bench_json_has_every_cell_and_its_figures() {
                     assert_eq!(s["tick_jitter"].is_null(), !realtime);
                 }
                 assert!(f(&c["p50_full_over_bare"]) > 0.0);
-                let slug = if realtime { "1000hz" } else { "b2b" };
+                let slug = if realtime { "500hz" } else { "b2b" };
                 assert!(out.join(format!("cdf/{n}j_{slug}_{wait}.png")).exists(), "cdf/{n}j_{slug}_{wait}.png");
             }
         }

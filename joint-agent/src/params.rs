@@ -226,6 +226,9 @@ controller_params! {
     eps_vs_weight: f64,
     /// Boundary layer eps_iVB of eq. (31).
     eps_vb: f64,
+    /// Scale of the whole robust term u2 of eq. (32) (every rho and eps gain of eqs. 23-31
+    /// together; the boundary layers unchanged). 1 = the paper; < 1 weakens it for the ADP study.
+    robust_gain_scale: f64,
     /// State weight Q of eq. (9), 1/(rad/s)^2 per unit cost.
     q_weight: f64,
     /// Control weight R of eq. (9), 1/(N m)^2 per unit cost.
@@ -366,6 +369,7 @@ impl ControllerParams {
             eps_vs_gain: PaperTable::EPS_S * t,
             eps_vs_weight: PaperTable::EPS_S,
             eps_vb: PaperTable::EPS_B,
+            robust_gain_scale: 1.0,
             q_weight: assumed::Q_WEIGHT,
             r_weight: assumed::R_WEIGHT,
             gamma_p: PaperTable::GAMMA_P,
@@ -466,6 +470,7 @@ impl ControllerParams {
             ("eps_us_gain", self.eps_us_gain),
             ("rho_vv_nm", self.rho_vv_nm),
             ("eps_vs_gain", self.eps_vs_gain),
+            ("robust_gain_scale", self.robust_gain_scale),
             ("q_weight", self.q_weight),
             ("critic_rate", self.critic_rate),
             ("actor_rate", self.actor_rate),

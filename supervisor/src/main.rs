@@ -117,6 +117,35 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// The cartesian product of `--set` values, each cell a full run, in parallel, and one table
+    /// of the collision and tracking metrics (sweep.md, sweep.csv, sweep.json).
+    Sweep {
+        /// Base configuration file (TOML).
+        config: PathBuf,
+        /// `KEY=V1,V2,...`: a dotted key of the configuration and its values (repeatable; the
+        /// cells are the product). `joint.controller.profile=paper,paper-1khz-safe`,
+        /// `collision.measured_fraction=1,0.7,0`, `joint[1].controller.r_weight=10,1000`.
+        #[arg(long = "set", value_name = "KEY=V1,V2,...", required = true)]
+        sets: Vec<String>,
+        /// Override `run.duration_s` of every cell, s.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Sweep directory (default `runs/<timestamp>-sweep-<name>/`); must not exist or be empty.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Cells in parallel (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run each cell in-process (no IPC; same numbers in lockstep, faster).
+        #[arg(long)]
+        in_process: bool,
+        /// Also write every cell's figures (`mrm report`).
+        #[arg(long)]
+        figures: bool,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -402,6 +431,88 @@ fn main() -> ExitCode {
                 Err(e) => {
                     eprintln!("error: {e}");
                     ExitCode::from(2)
+                }
+            }
+        }
+        Command::Sweep { config, sets, duration, out, jobs, in_process, figures, quiet } => {
+            use supervisor::commands::sweep::{self, SetAxis, SweepOptions};
+            mrm_protocol::wait::install_termination_handler();
+            let axes: Result<Vec<SetAxis>, _> = sets.iter().map(|s| SetAxis::parse(s)).collect();
+            let axes = match axes {
+                Ok(a) => a,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            if let Some(d) = duration
+                && !(d.is_finite() && d > 0.0)
+            {
+                eprintln!("error: --duration {d}: must be > 0 s");
+                return ExitCode::from(2);
+            }
+            let name = config.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-sweep-{name}", chrono_stamp())));
+            if std::fs::read_dir(&out).is_ok_and(|mut d| d.next().is_some()) {
+                eprintln!("error: {}: the sweep directory exists and is not empty", out.display());
+                return ExitCode::from(2);
+            }
+            let opts = SweepOptions {
+                config: config.clone(),
+                axes,
+                duration_s: duration,
+                out: out.clone(),
+                jobs: jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1),
+                in_process,
+                figures,
+                progress: !quiet,
+            };
+            let exe = std::env::current_exe().expect("current executable");
+            match sweep::sweep(&exe, &opts) {
+                Ok(report) => {
+                    let table = sweep::table(&report);
+                    let md = format!(
+                        "# Sweep of {}\n\n{}\n\n{table}",
+                        config.display(),
+                        sets.iter().map(|s| format!("- `--set {s}`")).collect::<Vec<_>>().join("\n")
+                    );
+                    let csv = match sweep::csv(&report) {
+                        Ok(c) => c,
+                        Err(e) => {
+                            eprintln!("error: sweep.csv: {e}");
+                            return ExitCode::from(1);
+                        }
+                    };
+                    for (file, text) in [
+                        ("sweep.md", md),
+                        ("sweep.csv", csv),
+                        ("sweep.json", serde_json::to_string_pretty(&report).unwrap_or_default()),
+                    ] {
+                        if let Err(e) = plant_sim::runtime::process::write_atomic(&out.join(file), text.as_bytes()) {
+                            eprintln!("error: {}: {e}", out.join(file).display());
+                            return ExitCode::from(1);
+                        }
+                    }
+                    println!("{}", out.display());
+                    print!("{table}");
+                    let missing = report.cells.iter().filter(|c| c.joints.is_empty()).count();
+                    if missing > 0 {
+                        eprintln!("error: {missing} cell(s) left no run log (see their run directories)");
+                        return ExitCode::from(1);
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e @ (sweep::SweepError::BadSet { .. } | sweep::SweepError::BadKey { .. } | sweep::SweepError::InvalidCell { .. })) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+                Err(sweep::SweepError::Interrupted(d)) => {
+                    eprintln!("error: sweep interrupted; finished cells are in {}", d.display());
+                    ExitCode::from(130)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
                 }
             }
         }

@@ -185,10 +185,7 @@ pub fn metrics_table(m: &[JointMetrics], collision_s: Option<f64>) -> String {
 
 /// Writes the figures, `metrics.md` and the `metrics` section of `summary.json` of a run.
 pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, String> {
-    let spec_path = run_dir.join("spec/plant.json");
-    let spec: plant_sim::runtime::PlantRunSpec =
-        serde_json::from_str(&std::fs::read_to_string(&spec_path).map_err(|e| format!("{}: {e}", spec_path.display()))?)
-            .map_err(|e| format!("{}: {e}", spec_path.display()))?;
+    let spec = load_spec(run_dir)?;
     let records = load_records(run_dir)?;
     if records.is_empty() {
         return Err(format!("{}: the run log has no ticks", run_dir.display()));
@@ -322,10 +319,31 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, St
         )?;
         used_reference = Some(ref_dir.clone());
     }
+    let (joints, _) = write_metrics(run_dir)?;
+    Ok(ReportOutput { figures, joints, collision_s, reference: used_reference })
+}
+
+fn load_spec(run_dir: &Path) -> Result<plant_sim::runtime::PlantRunSpec, String> {
+    let spec_path = run_dir.join("spec/plant.json");
+    serde_json::from_str(&std::fs::read_to_string(&spec_path).map_err(|e| format!("{}: {e}", spec_path.display()))?)
+        .map_err(|e| format!("{}: {e}", spec_path.display()))
+}
+
+/// Computes the metrics of a run (against `RUN_DIR/collision_free/` when present) and writes
+/// `metrics.md` and the `metrics` section of `summary.json`, without figures. Returns the metrics
+/// and the collision instant.
+pub fn write_metrics(run_dir: &Path) -> Result<(Vec<JointMetrics>, Option<f64>), String> {
+    let spec = load_spec(run_dir)?;
+    let records = load_records(run_dir)?;
+    if records.is_empty() {
+        return Err(format!("{}: the run log has no ticks", run_dir.display()));
+    }
+    let collision_s =
+        spec.plant.collisions.iter().map(|c| c.start_s).fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))));
     let collision_free_dir = run_dir.join("collision_free");
     let collision_free =
         if collision_free_dir.join("ticks.bin").exists() { Some(load_records(&collision_free_dir)?) } else { None };
-    let joints = metrics(&records, &names, period, collision_s, collision_free.as_deref());
+    let joints = metrics(&records, &spec.joint_names, spec.plant.control_period_s, collision_s, collision_free.as_deref());
     let table = metrics_table(&joints, collision_s);
     std::fs::write(run_dir.join("metrics.md"), format!("# Metrics of {}\n\n{table}", run_dir.display()))
         .map_err(|e| e.to_string())?;
@@ -339,5 +357,5 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, St
             serde_json::to_string_pretty(&v).unwrap_or_default().as_bytes(),
         );
     }
-    Ok(ReportOutput { figures, joints, collision_s, reference: used_reference })
+    Ok((joints, collision_s))
 }

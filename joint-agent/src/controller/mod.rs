@@ -212,7 +212,7 @@ impl JointController {
             let u2f = robust::friction_robust(u_fu, &y, &u_fc, &u_fv);
             let u_hu = robust::coupling_term(s, st.coupling_u_integral, p.eps_us_gain, p.eps_us_weight, p.rho_uv_nm, p.eps_ub);
             let u_hv = robust::coupling_term(s, st.coupling_v_integral, p.eps_vs_gain, p.eps_vs_weight, p.rho_vv_nm, p.eps_vb);
-            (u2f, u_hu + u_hv)
+            (p.robust_gain_scale * u2f, p.robust_gain_scale * (u_hu + u_hv))
         } else if self.variant == Variant::PdTorqueFeedback {
             (0.0, -p.pd_gain_nm_s_per_rad * s)
         } else {

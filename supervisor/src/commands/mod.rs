@@ -3,4 +3,5 @@
 pub mod bench;
 pub mod campaign;
 pub mod dynamics;
+pub mod sweep;
 pub mod validate;

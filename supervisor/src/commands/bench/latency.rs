@@ -25,7 +25,7 @@ use mrm_protocol::wait::WaitStrategy;
 use plant_sim::runtime::process::wait_name;
 use serde::{Deserialize, Serialize};
 
-use super::{median, synthetic_config};
+use super::{median, synthetic_config_substeps};
 use crate::config;
 use crate::plot::{self, Panel, Series};
 use crate::run::{self, RunOptions};
@@ -344,9 +344,15 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
     let total = opts.joints.len() * opts.rates.len() * opts.waits.len();
     let mut done = 0;
     for &n in &opts.joints {
-        let cfg = root.join(format!("bench_{n}dof.toml"));
-        std::fs::write(&cfg, synthetic_config(n, 1000)).map_err(|e| format!("{}: {e}", cfg.display()))?;
         for &rate in &opts.rates {
+            // The plant step stays <= 1 ms at every rate (500 Hz: 2 substeps).
+            let substeps = match rate {
+                Rate::Hz(hz) if hz < 1000.0 => (1000.0 / hz).ceil() as u32,
+                _ => 1,
+            };
+            let cfg = root.join(format!("bench_{n}dof_{substeps}sub.toml"));
+            std::fs::write(&cfg, synthetic_config_substeps(n, 1000, substeps))
+                .map_err(|e| format!("{}: {e}", cfg.display()))?;
             for &wait in &opts.waits {
                 done += 1;
                 progress(&format!("[{done}/{total}] {n} joints, {}, {}", rate.label(), wait_name(wait)));
@@ -391,6 +397,8 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
         if opts.timestamp_cost_repeats > 0 {
             let wait = WaitStrategy::SpinThenBlock;
             progress(&format!("{n} joints: cost of timestamping ({} runs each way)", opts.timestamp_cost_repeats));
+            let cfg = root.join(format!("bench_{n}dof_1sub.toml"));
+            std::fs::write(&cfg, synthetic_config_substeps(n, 1000, 1)).map_err(|e| format!("{}: {e}", cfg.display()))?;
             let cell = Cell { config: &cfg, rate: Rate::BackToBack, wait };
             let mut with = Vec::new();
             let mut without = Vec::new();

@@ -11,8 +11,14 @@ pub mod throughput;
 
 pub use throughput::{ThroughputReport, throughput, throughput_table};
 
-/// A synthetic n-joint configuration for benchmarks (TOML text).
+/// A synthetic n-joint configuration for benchmarks (TOML text), one RK4 step per 1 ms tick.
 pub fn synthetic_config(n: usize, ticks: u64) -> String {
+    synthetic_config_substeps(n, ticks, 1)
+}
+
+/// As [`synthetic_config`] with `substeps` RK4 steps per tick (control rates below 1 kHz need
+/// more than one to keep the plant step at or below 1 ms, the friction regularisation's limit).
+pub fn synthetic_config_substeps(n: usize, ticks: u64, substeps: u32) -> String {
     let mut s = format!(
         r#"name = "bench_{n}dof"
 description = "synthetic {n}-joint planar chain for throughput and latency benchmarks"
@@ -21,7 +27,7 @@ duration_s = {duration}
 control_rate_hz = 1000.0
 seed = 1
 [plant]
-substeps = 1
+substeps = {substeps}
 rotor_model = "armature"
 [robot.assembly]
 [modules.m]

@@ -1,0 +1,584 @@
+//! `mrm sweep CONFIG --set KEY=V1,V2,... [--set ...]`: the cartesian product of the `--set`
+//! values, each cell a full `mrm run` (separate processes unless `--in-process`), run in parallel
+//! up to `--jobs` (default: the core count), then one table of the collision/tracking metrics of
+//! every cell and joint (`sweep.md`, `sweep.csv`, `sweep.json` in the sweep directory).
+//!
+//! # Keys
+//! A key is a dotted path into the configuration file: `run.duration_s`,
+//! `collision.measured_fraction`, `joint.controller.profile`. A path through an array of tables
+//! (`[[joint]]`, `[[collision]]`) without an index sets the key in every element; `joint[1]`
+//! selects one. Missing tables on the way are created, so any controller parameter of
+//! `docs/config.md` can be set (`joint.controller.r_weight=1,100`).
+//!
+//! # Values
+//! Each value is read as a TOML value (`0.7`, `true`, `[0.15, 0.15, 0.15, 1.5e-4]`,
+//! `{ profile = "paper", variant = "full" }`); anything that is not TOML is a string (`paper`,
+//! `paper-1khz-safe`). Values are separated by commas outside brackets, braces and quotes, so one
+//! `--set` can list arrays and inline tables.
+//!
+//! Every cell's configuration is validated before the first run starts: a key or value that makes
+//! an invalid configuration is refused (exit 2) with the cell, the `--set` values and the
+//! configuration error, and nothing is written.
+//!
+//! # Output
+//! `SWEEP_DIR/cell-NNN/config.toml` (the cell's configuration), `SWEEP_DIR/cell-NNN/run/` (its run
+//! directory, with `metrics.md` and `summary.json`; figures with `--figures`),
+//! `SWEEP_DIR/sweep.{md,csv,json}`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use serde::Serialize;
+
+use crate::report::JointMetrics;
+
+/// One `--set KEY=V1,V2,...`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetAxis {
+    /// The dotted key path as written.
+    pub key: String,
+    /// Its parsed segments.
+    pub path: Vec<KeySegment>,
+    /// The values, as written (for labels) and parsed.
+    pub values: Vec<(String, toml::Value)>,
+}
+
+/// One segment of a key path: a name and an optional array index.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeySegment {
+    /// Table key.
+    pub name: String,
+    /// `name[i]`.
+    pub index: Option<usize>,
+}
+
+/// Why a `--set` or a sweep cell was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// `--set` is not `KEY=V1,V2,...`.
+    #[error("--set {arg:?}: {message}")]
+    BadSet {
+        /// The argument.
+        arg: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A key cannot be set in the configuration.
+    #[error("--set {key}: {message}")]
+    BadKey {
+        /// The key path.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A cell's configuration is invalid.
+    #[error("sweep cell {cell} ({label}): {error}")]
+    InvalidCell {
+        /// Cell index.
+        cell: usize,
+        /// Its settings.
+        label: String,
+        /// The configuration error (names the key and the line of the cell's configuration).
+        error: crate::config::ConfigError,
+    },
+    /// Reading the configuration or writing the sweep directory failed.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What happened.
+        message: String,
+    },
+    /// The sweep was interrupted (SIGINT/SIGTERM).
+    #[error("sweep interrupted; finished cells are in {0}")]
+    Interrupted(PathBuf),
+}
+
+fn split_top_level(s: &str) -> Vec<String> {
+    let (mut out, mut cur, mut depth, mut quote) = (Vec::new(), String::new(), 0i32, None::<char>);
+    for c in s.chars() {
+        match (quote, c) {
+            (Some(q), c) if c == q => {
+                quote = None;
+                cur.push(c)
+            }
+            (Some(_), c) => cur.push(c),
+            (None, '"' | '\'') => {
+                quote = Some(c);
+                cur.push(c)
+            }
+            (None, '[' | '{') => {
+                depth += 1;
+                cur.push(c)
+            }
+            (None, ']' | '}') => {
+                depth -= 1;
+                cur.push(c)
+            }
+            (None, ',') if depth == 0 => out.push(std::mem::take(&mut cur)),
+            (None, c) => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out.into_iter().map(|v| v.trim().to_string()).collect()
+}
+
+fn parse_value(text: &str) -> toml::Value {
+    match toml::from_str::<toml::Table>(&format!("v = {text}")) {
+        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(text.into())),
+        Err(_) => toml::Value::String(text.trim_matches(|c| c == '"' || c == '\'').into()),
+    }
+}
+
+fn parse_path(key: &str) -> Result<Vec<KeySegment>, String> {
+    key.split('.')
+        .map(|seg| {
+            let (name, index) = match seg.split_once('[') {
+                None => (seg, None),
+                Some((name, rest)) => {
+                    let i = rest
+                        .strip_suffix(']')
+                        .and_then(|i| i.parse::<usize>().ok())
+                        .ok_or_else(|| format!("bad index in {seg:?} (expected name[0], name[1], ...)"))?;
+                    (name, Some(i))
+                }
+            };
+            let ok = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            if !ok {
+                return Err(format!("bad key segment {seg:?}"));
+            }
+            Ok(KeySegment { name: name.into(), index })
+        })
+        .collect()
+}
+
+impl SetAxis {
+    /// Parses `KEY=V1,V2,...`.
+    pub fn parse(arg: &str) -> Result<SetAxis, SweepError> {
+        let bad = |message: String| SweepError::BadSet { arg: arg.into(), message };
+        let (key, values) = arg.split_once('=').ok_or_else(|| bad("expected KEY=V1,V2,...".into()))?;
+        let key = key.trim();
+        let path = parse_path(key).map_err(bad)?;
+        let values: Vec<(String, toml::Value)> = split_top_level(values).into_iter().map(|v| (v.clone(), parse_value(&v))).collect();
+        if values.iter().any(|(v, _)| v.is_empty()) {
+            return Err(bad("empty value".into()));
+        }
+        Ok(SetAxis { key: key.into(), path, values })
+    }
+}
+
+/// Sets `path` to `value` in `table`; arrays of tables without an index: every element.
+pub fn set_key(table: &mut toml::Table, path: &[KeySegment], value: &toml::Value, key: &str) -> Result<(), SweepError> {
+    let bad = |message: String| SweepError::BadKey { key: key.into(), message };
+    let (seg, rest) = path.split_first().ok_or_else(|| bad("empty key".into()))?;
+    if rest.is_empty() && seg.index.is_none() {
+        table.insert(seg.name.clone(), value.clone());
+        return Ok(());
+    }
+    let entry = table.entry(seg.name.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    match (entry, seg.index) {
+        (toml::Value::Array(items), index) => {
+            let selected: Vec<&mut toml::Value> = match index {
+                Some(i) => {
+                    let n = items.len();
+                    vec![items.get_mut(i).ok_or_else(|| bad(format!("{} has {n} entries, no [{i}]", seg.name)))?]
+                }
+                None => items.iter_mut().collect(),
+            };
+            for item in selected {
+                if rest.is_empty() {
+                    *item = value.clone();
+                } else if let toml::Value::Table(t) = item {
+                    set_key(t, rest, value, key)?;
+                } else {
+                    return Err(bad(format!("{} is an array of values, not of tables", seg.name)));
+                }
+            }
+            Ok(())
+        }
+        (toml::Value::Table(t), None) => set_key(t, rest, value, key),
+        (toml::Value::Table(_), Some(i)) => Err(bad(format!("{} is a table, not an array ([{i}])", seg.name))),
+        (other, _) => Err(bad(format!("{} is a {}, not a table", seg.name, other.type_str()))),
+    }
+}
+
+/// One cell of the product.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepCell {
+    /// Index (row-major over the `--set` axes, the last varying fastest).
+    pub index: usize,
+    /// `(key, value)` of every axis.
+    pub settings: Vec<(String, String)>,
+    /// The cell directory.
+    pub dir: PathBuf,
+    /// `mrm run` exit code.
+    pub exit_code: Option<i32>,
+    /// `summary.json` status (`completed`, `failed`, ...).
+    pub status: String,
+    /// The run's error, if it failed.
+    pub error: Option<String>,
+    /// Collision instant, s.
+    pub collision_s: Option<f64>,
+    /// Metrics of every joint (empty when the run left no log).
+    pub joints: Vec<JointMetrics>,
+    /// Non-finite values in q, qd or the applied torque.
+    pub nan_count: u64,
+}
+
+impl SweepCell {
+    /// `key=value, key=value`.
+    pub fn label(&self) -> String {
+        self.settings.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ")
+    }
+}
+
+/// The sweep's options.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    /// The base configuration.
+    pub config: PathBuf,
+    /// The axes.
+    pub axes: Vec<SetAxis>,
+    /// Override `run.duration_s`, s.
+    pub duration_s: Option<f64>,
+    /// Sweep directory.
+    pub out: PathBuf,
+    /// Runs in parallel.
+    pub jobs: usize,
+    /// Run each cell in-process (no IPC).
+    pub in_process: bool,
+    /// Write each cell's figures (`mrm report`).
+    pub figures: bool,
+    /// Progress bar.
+    pub progress: bool,
+}
+
+/// The sweep's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepReport {
+    /// The base configuration.
+    pub config: PathBuf,
+    /// The axis keys.
+    pub keys: Vec<String>,
+    /// Every cell.
+    pub cells: Vec<SweepCell>,
+}
+
+fn absolutize_urdf(table: &mut toml::Table, config: &Path) {
+    if let Some(toml::Value::Table(robot)) = table.get_mut("robot")
+        && let Some(toml::Value::String(urdf)) = robot.get_mut("urdf")
+        && Path::new(urdf.as_str()).is_relative()
+    {
+        let base = config.parent().unwrap_or(Path::new("."));
+        let joined = base.join(urdf.as_str());
+        *urdf = std::fs::canonicalize(&joined).unwrap_or(joined).display().to_string();
+    }
+}
+
+/// Builds and validates every cell's configuration text (nothing is written).
+pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Vec<(String, String)>, String)>, SweepError> {
+    let text = std::fs::read_to_string(&opts.config)
+        .map_err(|e| SweepError::Io { path: opts.config.clone(), message: e.to_string() })?;
+    // The base must be valid on its own (its errors name its own lines).
+    crate::config::load_str(&text, &opts.config)
+        .map_err(|error| SweepError::InvalidCell { cell: 0, label: "the base configuration".into(), error })?;
+    let base: toml::Table =
+        toml::from_str(&text).map_err(|e| SweepError::Io { path: opts.config.clone(), message: e.to_string() })?;
+    let total: usize = opts.axes.iter().map(|a| a.values.len()).product();
+    let mut cells = Vec::with_capacity(total);
+    for index in 0..total {
+        let mut table = base.clone();
+        absolutize_urdf(&mut table, &opts.config);
+        let mut rem = index;
+        let mut picks = vec![0; opts.axes.len()];
+        for (k, axis) in opts.axes.iter().enumerate().rev() {
+            picks[k] = rem % axis.values.len();
+            rem /= axis.values.len();
+        }
+        let mut settings = Vec::new();
+        for (axis, &p) in opts.axes.iter().zip(&picks) {
+            let (raw, value) = &axis.values[p];
+            set_key(&mut table, &axis.path, value, &axis.key)?;
+            settings.push((axis.key.clone(), raw.clone()));
+        }
+        if let Some(d) = opts.duration_s {
+            let run = table.entry("run").or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let toml::Value::Table(run) = run {
+                run.insert("duration_s".into(), toml::Value::Float(d));
+            }
+        }
+        let label = settings.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ");
+        let body = toml::to_string(&table)
+            .map_err(|e| SweepError::Io { path: opts.config.clone(), message: format!("cell {index}: {e}") })?;
+        let cell_text = format!(
+            "# mrm sweep cell {index} of {}: {label}\n# generated from {}\n\n{body}",
+            total,
+            opts.config.display()
+        );
+        let cell_path = opts.out.join(format!("cell-{index:03}")).join("config.toml");
+        crate::config::load_str(&cell_text, &cell_path)
+            .map_err(|error| SweepError::InvalidCell { cell: index, label: label.clone(), error })?;
+        cells.push((settings, cell_text));
+    }
+    Ok(cells)
+}
+
+fn nan_count(records: &[mrm_protocol::record::TickRecord]) -> u64 {
+    records
+        .iter()
+        .flat_map(|r| r.joints.iter())
+        .map(|j| [j.q, j.qd, j.tau_applied].iter().filter(|v| !v.is_finite()).count() as u64)
+        .sum()
+}
+
+fn collect(index: usize, settings: Vec<(String, String)>, dir: PathBuf, exit_code: Option<i32>, figures: bool) -> SweepCell {
+    let run_dir = dir.join("run");
+    let summary: serde_json::Value = std::fs::read_to_string(run_dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    let metrics = if figures {
+        crate::report::report(&run_dir, None).map(|o| (o.joints, o.collision_s))
+    } else {
+        crate::report::write_metrics(&run_dir)
+    };
+    let (joints, collision_s) = metrics.unwrap_or_default();
+    let nan_count = crate::run::summary::read_run_log(&run_dir).map(|(r, _)| nan_count(&r)).unwrap_or(0);
+    SweepCell {
+        index,
+        settings,
+        exit_code,
+        status: summary["status"].as_str().unwrap_or("no summary").into(),
+        error: summary["error"].as_str().map(String::from),
+        collision_s,
+        joints,
+        nan_count,
+        dir,
+    }
+}
+
+/// Runs the sweep: validates every cell, writes the cell configurations, runs them `jobs` at a
+/// time as `mrm run` processes of `exe`, and collects their metrics.
+pub fn sweep(exe: &Path, opts: &SweepOptions) -> Result<SweepReport, SweepError> {
+    let cells = cell_configs(opts)?;
+    let io = |path: &Path, e: std::io::Error| SweepError::Io { path: path.to_path_buf(), message: e.to_string() };
+    for (index, (_, text)) in cells.iter().enumerate() {
+        let dir = opts.out.join(format!("cell-{index:03}"));
+        std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        std::fs::write(dir.join("config.toml"), text).map_err(|e| io(&dir, e))?;
+    }
+    let bar = if opts.progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        let b = indicatif::ProgressBar::new(cells.len() as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("sweep {bar:30} {pos}/{len} cells, {elapsed} elapsed, eta {eta} {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut pending: Vec<(usize, Vec<(String, String)>)> =
+        cells.into_iter().enumerate().map(|(i, (s, _))| (i, s)).rev().collect();
+    let mut active: Vec<(usize, Vec<(String, String)>, PathBuf, Child)> = Vec::new();
+    let mut done = Vec::new();
+    while !pending.is_empty() || !active.is_empty() {
+        while active.len() < opts.jobs.max(1)
+            && let Some((i, settings)) = pending.pop()
+        {
+            let dir = opts.out.join(format!("cell-{i:03}"));
+            let mut cmd = Command::new(exe);
+            cmd.arg("run").arg(dir.join("config.toml")).arg("--out").arg(dir.join("run")).arg("-q");
+            if opts.in_process {
+                cmd.arg("--in-process");
+            }
+            let child = cmd
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .map_err(|e| SweepError::Io { path: exe.to_path_buf(), message: format!("cannot start cell {i}: {e}") })?;
+            active.push((i, settings, dir, child));
+        }
+        let mut k = 0;
+        while k < active.len() {
+            if let Ok(Some(status)) = active[k].3.try_wait() {
+                let (i, settings, dir, _) = active.swap_remove(k);
+                let cell = collect(i, settings, dir, status.code(), opts.figures);
+                bar.set_message(format!("last: cell {i} {}", cell.status));
+                done.push(cell);
+                bar.inc(1);
+            } else {
+                k += 1;
+            }
+        }
+        if mrm_protocol::wait::termination_requested() {
+            for a in &mut active {
+                let _ = a.3.kill();
+                let _ = a.3.wait();
+            }
+            return Err(SweepError::Interrupted(opts.out.clone()));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    bar.finish_and_clear();
+    done.sort_by_key(|c| c.index);
+    Ok(SweepReport { config: opts.config.clone(), keys: opts.axes.iter().map(|a| a.key.clone()).collect(), cells: done })
+}
+
+fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
+    v.map(|x| format!("{:.digits$}", x * scale)).unwrap_or_else(|| "-".into())
+}
+
+/// The columns of one (cell, joint) row, as text: (header, value).
+fn row(cell: &SweepCell, j: Option<&JointMetrics>) -> Vec<(&'static str, String)> {
+    let mut v = vec![("cell", cell.index.to_string())];
+    let m = |f: &dyn Fn(&JointMetrics) -> String| j.map(f).unwrap_or_else(|| "-".into());
+    v.extend([
+        ("status", cell.status.clone()),
+        ("joint", m(&|j| j.name.clone())),
+        ("peak deviation (mrad)", m(&|j| opt(j.peak_collision_deviation_rad, 1e3, 3))),
+        ("deviation settles (s)", m(&|j| match (j.peak_collision_deviation_rad, j.deviation_settling_time_s) {
+            (None, _) => "-".into(),
+            (Some(_), Some(t)) => format!("{t:.3}"),
+            (Some(_), None) => "never".into(),
+        })),
+        ("peak abs e after (mrad)", m(&|j| opt(j.peak_abs_e_after_collision_rad, 1e3, 3))),
+        ("RMS e before (mrad)", m(&|j| format!("{:.3}", j.rms_e_before_rad * 1e3))),
+        ("RMS e after (mrad)", m(&|j| opt(j.rms_e_after_rad, 1e3, 3))),
+        ("peak torque (N m)", m(&|j| format!("{:.4}", j.peak_torque_nm))),
+        ("RMS torque (N m)", m(&|j| format!("{:.4}", j.rms_torque_nm))),
+        ("chattering (N m/s)", m(&|j| format!("{:.3}", j.chattering_index_nm_per_s))),
+        ("weight drift last 2 s", m(&|j| format!("{:.2e}", j.critic_weight_drift_last_2s))),
+        ("HJI RMS last 1 s", m(&|j| format!("{:.2e}", j.hji_rms_last_s))),
+        ("non-finite", cell.nan_count.to_string()),
+    ]);
+    v
+}
+
+fn rows(r: &SweepReport) -> Vec<(Vec<String>, Vec<(&'static str, String)>)> {
+    let mut out = Vec::new();
+    for c in &r.cells {
+        let values: Vec<String> = c.settings.iter().map(|(_, v)| v.clone()).collect();
+        if c.joints.is_empty() {
+            out.push((values, row(c, None)));
+        } else {
+            for j in &c.joints {
+                out.push((values.clone(), row(c, Some(j))));
+            }
+        }
+    }
+    out
+}
+
+/// The combined table (markdown): one row per cell and joint.
+pub fn table(r: &SweepReport) -> String {
+    let rows = rows(r);
+    let Some((_, first)) = rows.first() else { return "no cells\n".into() };
+    let mut s = String::new();
+    let headers: Vec<&str> = r.keys.iter().map(String::as_str).chain(first.iter().map(|(h, _)| *h)).collect();
+    s.push_str(&format!("| {} |\n", headers.join(" | ")));
+    s.push_str(&format!("|{}\n", "---|".repeat(headers.len())));
+    for (values, cols) in &rows {
+        let cells: Vec<&str> = values.iter().map(String::as_str).chain(cols.iter().map(|(_, v)| v.as_str())).collect();
+        s.push_str(&format!("| {} |\n", cells.join(" | ").replace('\n', " ")));
+    }
+    s
+}
+
+/// The combined table as CSV, full precision.
+pub fn csv(r: &SweepReport) -> Result<String, String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut header: Vec<String> = r.keys.clone();
+    header.extend(
+        [
+            "cell",
+            "status",
+            "joint",
+            "peak_collision_deviation_rad",
+            "deviation_settling_time_s",
+            "peak_abs_e_after_collision_rad",
+            "rms_e_before_rad",
+            "rms_e_after_rad",
+            "peak_torque_nm",
+            "rms_torque_nm",
+            "chattering_index_nm_per_s",
+            "critic_weight_drift_last_2s",
+            "hji_rms_first_s",
+            "hji_rms_last_s",
+            "non_finite",
+            "error",
+        ]
+        .map(String::from),
+    );
+    w.write_record(&header).map_err(|e| e.to_string())?;
+    let f = |v: Option<f64>| v.map(|x| format!("{x:e}")).unwrap_or_default();
+    for c in &r.cells {
+        let values: Vec<String> = c.settings.iter().map(|(_, v)| v.clone()).collect();
+        let joints: Vec<Option<&JointMetrics>> =
+            if c.joints.is_empty() { vec![None] } else { c.joints.iter().map(Some).collect() };
+        for j in joints {
+            let mut rec = values.clone();
+            rec.push(c.index.to_string());
+            rec.push(c.status.clone());
+            rec.push(j.map(|j| j.name.clone()).unwrap_or_default());
+            rec.push(f(j.and_then(|j| j.peak_collision_deviation_rad)));
+            rec.push(f(j.and_then(|j| j.deviation_settling_time_s)));
+            rec.push(f(j.and_then(|j| j.peak_abs_e_after_collision_rad)));
+            rec.push(f(j.map(|j| j.rms_e_before_rad)));
+            rec.push(f(j.and_then(|j| j.rms_e_after_rad)));
+            rec.push(f(j.map(|j| j.peak_torque_nm)));
+            rec.push(f(j.map(|j| j.rms_torque_nm)));
+            rec.push(f(j.map(|j| j.chattering_index_nm_per_s)));
+            rec.push(f(j.map(|j| j.critic_weight_drift_last_2s)));
+            rec.push(f(j.map(|j| j.hji_rms_first_s)));
+            rec.push(f(j.map(|j| j.hji_rms_last_s)));
+            rec.push(c.nan_count.to_string());
+            rec.push(c.error.clone().unwrap_or_default());
+            w.write_record(&rec).map_err(|e| e.to_string())?;
+        }
+    }
+    String::from_utf8(w.into_inner().map_err(|e| e.to_string())?).map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_split_outside_brackets_braces_and_quotes() {
+        let a = SetAxis::parse("joint.controller.eps_fv=[0.1, 0.1, 0.1, 1e-5],{x = 1, y = 2},\"a,b\",paper-nm,0.7").unwrap();
+        let raw: Vec<&str> = a.values.iter().map(|(r, _)| r.as_str()).collect();
+        assert_eq!(raw, ["[0.1, 0.1, 0.1, 1e-5]", "{x = 1, y = 2}", "\"a,b\"", "paper-nm", "0.7"]);
+        assert!(matches!(a.values[0].1, toml::Value::Array(ref v) if v.len() == 4));
+        assert!(matches!(a.values[1].1, toml::Value::Table(_)));
+        assert_eq!(a.values[2].1, toml::Value::String("a,b".into()));
+        assert_eq!(a.values[3].1, toml::Value::String("paper-nm".into()));
+        assert_eq!(a.values[4].1, toml::Value::Float(0.7));
+    }
+
+    #[test]
+    fn a_key_without_index_sets_every_element_of_an_array_of_tables() {
+        let mut t: toml::Table = toml::from_str("[[joint]]\nname = \"a\"\n[[joint]]\nname = \"b\"\n").unwrap();
+        let all = SetAxis::parse("joint.controller.profile=paper").unwrap();
+        set_key(&mut t, &all.path, &all.values[0].1, &all.key).unwrap();
+        let one = SetAxis::parse("joint[1].controller.r_weight=5.0").unwrap();
+        set_key(&mut t, &one.path, &one.values[0].1, &one.key).unwrap();
+        let joints = t["joint"].as_array().unwrap();
+        for j in joints {
+            assert_eq!(j["controller"]["profile"].as_str(), Some("paper"));
+        }
+        assert!(joints[0]["controller"].get("r_weight").is_none());
+        assert_eq!(joints[1]["controller"]["r_weight"].as_float(), Some(5.0));
+        let out_of_range = SetAxis::parse("joint[2].name=x").unwrap();
+        let e = set_key(&mut t, &out_of_range.path, &out_of_range.values[0].1, &out_of_range.key).unwrap_err();
+        assert!(e.to_string().contains("has 2 entries, no [2]"), "{e}");
+    }
+
+    #[test]
+    fn malformed_sets_are_refused_with_the_argument() {
+        for bad in ["joint.controller.profile", "joint..x=1", "joint[x].a=1", "a=1,,2", "=1"] {
+            let e = SetAxis::parse(bad).unwrap_err().to_string();
+            assert!(e.contains(bad), "{e}");
+        }
+    }
+}
