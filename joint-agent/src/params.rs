@@ -93,7 +93,7 @@ pub enum BasisKind {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SDotSource {
-    /// `B (u2 + u3) + p_hat`: the known part of the residual dynamics.
+    /// `B (u2 + u3 + probe) + p_hat`: the known part of the residual dynamics.
     #[default]
     Model,
     /// `(s_k - s_{k-1}) / T`.

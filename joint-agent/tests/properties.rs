@@ -599,6 +599,35 @@ fn p12_cold_start_learns_nothing_without_the_robust_term() {
     assert!(last.iter().all(|o| o.critic_weights.iter().any(|w| *w != 0.0)), "the robust term should start learning");
 }
 
+/// A probing torque enters the model-based s_dot (it is applied with u3): from a cold start
+/// without the robust term, a probe alone starts the critic learning. Regression: the probe was
+/// once left out of s_dot_hat, and `adp_only` + probing learned exactly nothing.
+#[test]
+fn p12b_a_probe_alone_excites_the_critic_from_a_cold_start() {
+    let mut p = params(Profile::Paper1khzSafe);
+    p.probing_amplitude_nm = 0.002;
+    let refs = [
+        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: 0.5, period_s: 8.0 },
+        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: -0.3, period_s: 8.0 },
+    ];
+    let ctrl = (0..2).map(|_| JointController::new(p, Variant::AdpOnly)).collect();
+    let run = closed_loop(
+        RotorModel::Exact,
+        FrictionParams::default(),
+        TorqueSensorParams::default(),
+        ctrl,
+        refs,
+        [0.0, 0.0],
+        [0.0, 0.0],
+        1.0,
+    );
+    let last = run.outputs.last().unwrap();
+    for o in last {
+        assert!(o.critic_weights.iter().all(|w| w.is_finite()));
+        assert!(o.critic_weights.iter().any(|w| *w != 0.0), "the probe excited nothing: {:?}", o.critic_weights);
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // Checkpoint / restore and closed loops
 // ---------------------------------------------------------------------------------------

@@ -231,9 +231,11 @@ impl JointController {
                 U3Source::Critic => u3_critic,
                 U3Source::Actor => critic::dot(&st.actor_weights, &sigma),
             };
-            // 5. Learning (eqs. 38-40, 44, 45).
+            // 5. Learning (eqs. 38-40, 44, 45). The probing torque is applied with u3, so the
+            // model's s_dot includes it (without it a probe would excite nothing the critic sees).
+            let probe = Self::probing(&p, input.time_s);
             let s_dot = match p.s_dot_source {
-                SDotSource::Model => b * (u2 + u3) + p_hat,
+                SDotSource::Model => b * (u2 + u3 + probe) + p_hat,
                 SDotSource::FiniteDifference => {
                     if st.has_previous_s {
                         (s - st.previous_s) / dt
@@ -254,7 +256,7 @@ impl JointController {
             out.u3 = u3;
             out.p_hat = p_hat;
             out.s_dot = s_dot;
-            out.probe = Self::probing(&p, input.time_s);
+            out.probe = probe;
         }
         out.critic_weights = st.critic_weights;
         out.actor_weights = st.actor_weights;
