@@ -224,6 +224,11 @@ pub struct SweepCell {
     pub joints: Vec<JointMetrics>,
     /// Non-finite values in q, qd or the applied torque.
     pub nan_count: u64,
+    /// Per joint: ticks the plant applied its fallback (no valid command: missing, late, or
+    /// refused, e.g. a non-finite torque from a diverged controller).
+    pub fallback_ticks: Vec<u64>,
+    /// Per joint: commands the plant refused.
+    pub rejected_commands: Vec<u64>,
 }
 
 impl SweepCell {
@@ -345,7 +350,12 @@ fn collect(index: usize, settings: Vec<(String, String)>, dir: PathBuf, exit_cod
     };
     let (joints, collision_s) = metrics.unwrap_or_default();
     let nan_count = crate::run::summary::read_run_log(&run_dir).map(|(r, _)| nan_count(&r)).unwrap_or(0);
+    let per_joint = |key: &str| -> Vec<u64> {
+        summary["joints"].as_array().map(|a| a.iter().map(|j| j[key].as_u64().unwrap_or(0)).collect()).unwrap_or_default()
+    };
     SweepCell {
+        fallback_ticks: per_joint("fallback_ticks"),
+        rejected_commands: per_joint("rejected_commands"),
         index,
         settings,
         exit_code,
@@ -430,7 +440,7 @@ fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
 }
 
 /// The columns of one (cell, joint) row, as text: (header, value).
-fn row(cell: &SweepCell, j: Option<&JointMetrics>) -> Vec<(&'static str, String)> {
+fn row(cell: &SweepCell, index: usize, j: Option<&JointMetrics>) -> Vec<(&'static str, String)> {
     let mut v = vec![("cell", cell.index.to_string())];
     let m = |f: &dyn Fn(&JointMetrics) -> String| j.map(f).unwrap_or_else(|| "-".into());
     v.extend([
@@ -450,6 +460,7 @@ fn row(cell: &SweepCell, j: Option<&JointMetrics>) -> Vec<(&'static str, String)
         ("chattering (N m/s)", m(&|j| format!("{:.3}", j.chattering_index_nm_per_s))),
         ("weight drift last 2 s", m(&|j| format!("{:.2e}", j.critic_weight_drift_last_2s))),
         ("HJI RMS last 1 s", m(&|j| format!("{:.2e}", j.hji_rms_last_s))),
+        ("fallback ticks", cell.fallback_ticks.get(index).map(|v| v.to_string()).unwrap_or_else(|| "-".into())),
         ("non-finite", cell.nan_count.to_string()),
     ]);
     v
@@ -460,10 +471,10 @@ fn rows(r: &SweepReport) -> Vec<(Vec<String>, Vec<(&'static str, String)>)> {
     for c in &r.cells {
         let values: Vec<String> = c.settings.iter().map(|(_, v)| v.clone()).collect();
         if c.joints.is_empty() {
-            out.push((values, row(c, None)));
+            out.push((values, row(c, 0, None)));
         } else {
-            for j in &c.joints {
-                out.push((values.clone(), row(c, Some(j))));
+            for (i, j) in c.joints.iter().enumerate() {
+                out.push((values.clone(), row(c, i, Some(j))));
             }
         }
     }
@@ -505,6 +516,8 @@ pub fn csv(r: &SweepReport) -> Result<String, String> {
             "critic_weight_drift_last_2s",
             "hji_rms_first_s",
             "hji_rms_last_s",
+            "fallback_ticks",
+            "rejected_commands",
             "non_finite",
             "error",
         ]
@@ -516,7 +529,8 @@ pub fn csv(r: &SweepReport) -> Result<String, String> {
         let values: Vec<String> = c.settings.iter().map(|(_, v)| v.clone()).collect();
         let joints: Vec<Option<&JointMetrics>> =
             if c.joints.is_empty() { vec![None] } else { c.joints.iter().map(Some).collect() };
-        for j in joints {
+        for (i, j) in joints.into_iter().enumerate() {
+            let count = |v: &Vec<u64>| v.get(i).map(|x| x.to_string()).unwrap_or_default();
             let mut rec = values.clone();
             rec.push(c.index.to_string());
             rec.push(c.status.clone());
@@ -532,6 +546,8 @@ pub fn csv(r: &SweepReport) -> Result<String, String> {
             rec.push(f(j.map(|j| j.critic_weight_drift_last_2s)));
             rec.push(f(j.map(|j| j.hji_rms_first_s)));
             rec.push(f(j.map(|j| j.hji_rms_last_s)));
+            rec.push(count(&c.fallback_ticks));
+            rec.push(count(&c.rejected_commands));
             rec.push(c.nan_count.to_string());
             rec.push(c.error.clone().unwrap_or_default());
             w.write_record(&rec).map_err(|e| e.to_string())?;
