@@ -502,7 +502,11 @@ fn main() -> ExitCode {
                     }
                     ExitCode::SUCCESS
                 }
-                Err(e @ (sweep::SweepError::BadSet { .. } | sweep::SweepError::BadKey { .. } | sweep::SweepError::InvalidCell { .. })) => {
+                Err(
+                    e @ (sweep::SweepError::BadSet { .. }
+                    | sweep::SweepError::BadKey { .. }
+                    | sweep::SweepError::InvalidCell { .. }),
+                ) => {
                     eprintln!("error: {e}");
                     ExitCode::from(2)
                 }

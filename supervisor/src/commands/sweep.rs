@@ -73,7 +73,9 @@ pub enum SweepError {
         message: String,
     },
     /// A cell's configuration is invalid.
-    #[error("sweep cell {cell} ({label}): {error}")]
+    #[error(
+        "sweep cell {cell} ({label}) is an invalid configuration (nothing was written; lines are those of the cell's generated config.toml): {error}"
+    )]
     InvalidCell {
         /// Cell index.
         cell: usize,
@@ -160,7 +162,8 @@ impl SetAxis {
         let (key, values) = arg.split_once('=').ok_or_else(|| bad("expected KEY=V1,V2,...".into()))?;
         let key = key.trim();
         let path = parse_path(key).map_err(bad)?;
-        let values: Vec<(String, toml::Value)> = split_top_level(values).into_iter().map(|v| (v.clone(), parse_value(&v))).collect();
+        let values: Vec<(String, toml::Value)> =
+            split_top_level(values).into_iter().map(|v| (v.clone(), parse_value(&v))).collect();
         if values.iter().any(|(v, _)| v.is_empty()) {
             return Err(bad("empty value".into()));
         }
@@ -202,6 +205,12 @@ pub fn set_key(table: &mut toml::Table, path: &[KeySegment], value: &toml::Value
         (other, _) => Err(bad(format!("{} is a {}, not a table", seg.name, other.type_str()))),
     }
 }
+
+/// `(key, value as written)` of every axis of one cell.
+pub type Settings = Vec<(String, String)>;
+
+/// One row of the table: the cell's values, then `(header, text)` columns.
+type Row = (Vec<String>, Vec<(&'static str, String)>);
 
 /// One cell of the product.
 #[derive(Debug, Clone, Serialize)]
@@ -282,12 +291,15 @@ fn absolutize_urdf(table: &mut toml::Table, config: &Path) {
 }
 
 /// Builds and validates every cell's configuration text (nothing is written).
-pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Vec<(String, String)>, String)>, SweepError> {
+pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Settings, String)>, SweepError> {
     let text = std::fs::read_to_string(&opts.config)
         .map_err(|e| SweepError::Io { path: opts.config.clone(), message: e.to_string() })?;
     // The base must be valid on its own (its errors name its own lines).
-    crate::config::load_str(&text, &opts.config)
-        .map_err(|error| SweepError::InvalidCell { cell: 0, label: "the base configuration".into(), error })?;
+    crate::config::load_str(&text, &opts.config).map_err(|error| SweepError::InvalidCell {
+        cell: 0,
+        label: "the base configuration".into(),
+        error,
+    })?;
     let base: toml::Table =
         toml::from_str(&text).map_err(|e| SweepError::Io { path: opts.config.clone(), message: e.to_string() })?;
     let total: usize = opts.axes.iter().map(|a| a.values.len()).product();
@@ -316,14 +328,14 @@ pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Vec<(String, String)>, S
         let label = settings.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ");
         let body = toml::to_string(&table)
             .map_err(|e| SweepError::Io { path: opts.config.clone(), message: format!("cell {index}: {e}") })?;
-        let cell_text = format!(
-            "# mrm sweep cell {index} of {}: {label}\n# generated from {}\n\n{body}",
-            total,
-            opts.config.display()
-        );
+        let cell_text =
+            format!("# mrm sweep cell {index} of {}: {label}\n# generated from {}\n\n{body}", total, opts.config.display());
         let cell_path = opts.out.join(format!("cell-{index:03}")).join("config.toml");
-        crate::config::load_str(&cell_text, &cell_path)
-            .map_err(|error| SweepError::InvalidCell { cell: index, label: label.clone(), error })?;
+        crate::config::load_str(&cell_text, &cell_path).map_err(|error| SweepError::InvalidCell {
+            cell: index,
+            label: label.clone(),
+            error,
+        })?;
         cells.push((settings, cell_text));
     }
     Ok(cells)
@@ -337,7 +349,7 @@ fn nan_count(records: &[mrm_protocol::record::TickRecord]) -> u64 {
         .sum()
 }
 
-fn collect(index: usize, settings: Vec<(String, String)>, dir: PathBuf, exit_code: Option<i32>, figures: bool) -> SweepCell {
+fn collect(index: usize, settings: Settings, dir: PathBuf, exit_code: Option<i32>, figures: bool) -> SweepCell {
     let run_dir = dir.join("run");
     let summary: serde_json::Value = std::fs::read_to_string(run_dir.join("summary.json"))
         .ok()
@@ -388,9 +400,8 @@ pub fn sweep(exe: &Path, opts: &SweepOptions) -> Result<SweepReport, SweepError>
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut pending: Vec<(usize, Vec<(String, String)>)> =
-        cells.into_iter().enumerate().map(|(i, (s, _))| (i, s)).rev().collect();
-    let mut active: Vec<(usize, Vec<(String, String)>, PathBuf, Child)> = Vec::new();
+    let mut pending: Vec<(usize, Settings)> = cells.into_iter().enumerate().map(|(i, (s, _))| (i, s)).rev().collect();
+    let mut active: Vec<(usize, Settings, PathBuf, Child)> = Vec::new();
     let mut done = Vec::new();
     while !pending.is_empty() || !active.is_empty() {
         while active.len() < opts.jobs.max(1)
@@ -447,11 +458,14 @@ fn row(cell: &SweepCell, index: usize, j: Option<&JointMetrics>) -> Vec<(&'stati
         ("status", cell.status.clone()),
         ("joint", m(&|j| j.name.clone())),
         ("peak deviation (mrad)", m(&|j| opt(j.peak_collision_deviation_rad, 1e3, 3))),
-        ("deviation settles (s)", m(&|j| match (j.peak_collision_deviation_rad, j.deviation_settling_time_s) {
-            (None, _) => "-".into(),
-            (Some(_), Some(t)) => format!("{t:.3}"),
-            (Some(_), None) => "never".into(),
-        })),
+        (
+            "deviation settles (s)",
+            m(&|j| match (j.peak_collision_deviation_rad, j.deviation_settling_time_s) {
+                (None, _) => "-".into(),
+                (Some(_), Some(t)) => format!("{t:.3}"),
+                (Some(_), None) => "never".into(),
+            }),
+        ),
         ("peak abs e after (mrad)", m(&|j| opt(j.peak_abs_e_after_collision_rad, 1e3, 3))),
         ("RMS e before (mrad)", m(&|j| format!("{:.3}", j.rms_e_before_rad * 1e3))),
         ("RMS e after (mrad)", m(&|j| opt(j.rms_e_after_rad, 1e3, 3))),
@@ -466,7 +480,7 @@ fn row(cell: &SweepCell, index: usize, j: Option<&JointMetrics>) -> Vec<(&'stati
     v
 }
 
-fn rows(r: &SweepReport) -> Vec<(Vec<String>, Vec<(&'static str, String)>)> {
+fn rows(r: &SweepReport) -> Vec<Row> {
     let mut out = Vec::new();
     for c in &r.cells {
         let values: Vec<String> = c.settings.iter().map(|(_, v)| v.clone()).collect();

@@ -351,8 +351,7 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
                 _ => 1,
             };
             let cfg = root.join(format!("bench_{n}dof_{substeps}sub.toml"));
-            std::fs::write(&cfg, synthetic_config_substeps(n, 1000, substeps))
-                .map_err(|e| format!("{}: {e}", cfg.display()))?;
+            std::fs::write(&cfg, synthetic_config_substeps(n, 1000, substeps)).map_err(|e| format!("{}: {e}", cfg.display()))?;
             for &wait in &opts.waits {
                 done += 1;
                 progress(&format!("[{done}/{total}] {n} joints, {}, {}", rate.label(), wait_name(wait)));
