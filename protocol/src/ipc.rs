@@ -3,6 +3,7 @@
 //! marked with the run id, and opened by the others (verifying the run id).
 
 use std::fmt::Debug;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
@@ -30,15 +31,45 @@ fn fail(service: &str, message: impl std::fmt::Display) -> IpcError {
     IpcError { service: service.to_string(), message: message.to_string() }
 }
 
-/// A node of this run (signal handling is the caller's: see [`crate::wait`]).
+/// A node of this run (signal handling is the caller's: see [`crate::wait`]). Afterwards the
+/// run's shared-memory files are owner-only (see [`restrict_to_owner`]).
 pub fn node(run: &RunIdentity, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let node_name = NodeName::new(name).map_err(|e| fail("node", format!("bad node name {name}: {e:?}")))?;
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
         .config(&run.iceoryx_config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| fail("node", format!("cannot create node {name}: {e:?}")))
+        .map_err(|e| fail("node", format!("cannot create node {name}: {e:?}")))?;
+    restrict_to_owner(run, Path::new(SHM_DIR)).map_err(|e| fail("node", format!("cannot restrict {SHM_DIR}: {e}")))?;
+    Ok(node)
+}
+
+/// Where iceoryx2 0.10 puts its POSIX shared memory on Linux.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// Removes group and other access from every file of this run in `dir`; returns how many it
+/// changed. iceoryx2 0.10 creates every data segment owner-only (0600) except the 16-byte node
+/// counter `*_node.<version>.global_mgmt`, which it opens to everyone (0666) by design; a run
+/// needs no other user, so the first node of each process closes it (the window between its
+/// creation and this call is the one moment another user could open it). docs/protocol.md.
+pub fn restrict_to_owner(run: &RunIdentity, dir: &Path) -> std::io::Result<usize> {
+    use std::os::unix::fs::PermissionsExt;
+    let prefix = run.resource_prefix();
+    let mut changed = 0;
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(0) };
+    for e in entries.flatten() {
+        if !e.file_name().to_string_lossy().starts_with(&prefix) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        let mode = meta.permissions().mode();
+        if mode & 0o077 != 0 {
+            std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(mode & 0o700))?;
+            changed += 1;
+        }
+    }
+    Ok(changed)
 }
 
 fn service_name(name: &str) -> Result<ServiceName, IpcError> {

@@ -559,6 +559,16 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
+            if let Some(d) = duration {
+                for (c, col) in loaded.config.collisions.iter().enumerate() {
+                    if col.start_s >= d {
+                        eprintln!(
+                            "note: collision[{c}] at {} s is after the end of this {d} s run: it will not happen",
+                            col.start_s
+                        );
+                    }
+                }
+            }
             let opts = supervisor::run::RunOptions {
                 out,
                 duration_s: duration,

@@ -319,17 +319,17 @@ pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Settings, String)>, Swee
             set_key(&mut table, &axis.path, value, &axis.key)?;
             settings.push((axis.key.clone(), raw.clone()));
         }
-        if let Some(d) = opts.duration_s {
-            let run = table.entry("run").or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            if let toml::Value::Table(run) = run {
-                run.insert("duration_s".into(), toml::Value::Float(d));
-            }
-        }
         let label = settings.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ");
         let body = toml::to_string(&table)
             .map_err(|e| SweepError::Io { path: opts.config.clone(), message: format!("cell {index}: {e}") })?;
-        let cell_text =
-            format!("# mrm sweep cell {index} of {}: {label}\n# generated from {}\n\n{body}", total, opts.config.display());
+        let duration_note = match opts.duration_s {
+            Some(d) => format!("\n# run with --duration {d} (run.duration_s below is the base's)"),
+            None => String::new(),
+        };
+        let cell_text = format!(
+            "# mrm sweep cell {index} of {total}: {label}\n# generated from {}{duration_note}\n\n{body}",
+            opts.config.display()
+        );
         let cell_path = opts.out.join(format!("cell-{index:03}")).join("config.toml");
         crate::config::load_str(&cell_text, &cell_path).map_err(|error| SweepError::InvalidCell {
             cell: index,
@@ -412,6 +412,9 @@ pub fn sweep(exe: &Path, opts: &SweepOptions) -> Result<SweepReport, SweepError>
             cmd.arg("run").arg(dir.join("config.toml")).arg("--out").arg(dir.join("run")).arg("-q");
             if opts.in_process {
                 cmd.arg("--in-process");
+            }
+            if let Some(d) = opts.duration_s {
+                cmd.arg("--duration").arg(d.to_string());
             }
             let child = cmd
                 .stdout(Stdio::null())

@@ -528,6 +528,15 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     // Environment.
     for (c, p) in config.collisions.iter().enumerate() {
         p.validate().map_err(|(k, msg)| at(&format!("collision[{c}].{k}"), msg))?;
+        if p.start_s >= config.run.duration_s {
+            return Err(at(
+                &format!("collision[{c}].start_s"),
+                format!(
+                    "starts at {} s, at or after the end of the run (run.duration_s = {} s)",
+                    p.start_s, config.run.duration_s
+                ),
+            ));
+        }
         if model.joint_index(&p.link).is_none() {
             let names: Vec<&str> = model.joints.iter().map(|j| j.name.as_str()).collect();
             return Err(hinted(

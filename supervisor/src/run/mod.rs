@@ -119,6 +119,9 @@ pub fn apply_overrides(loaded: Loaded, opts: &RunOptions) -> Result<Loaded, Conf
     let mut cfg = loaded.config.clone();
     if let Some(d) = opts.duration_s {
         cfg.run.duration_s = d;
+        // A shortened run drops the collisions it no longer reaches (the file's own collisions
+        // must start before its own duration_s).
+        cfg.collisions.retain(|c| c.start_s < d);
     }
     if let Some(m) = opts.mode {
         cfg.run.mode = m;
