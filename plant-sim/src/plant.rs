@@ -298,6 +298,7 @@ impl Plant {
     pub fn new(spec: &PlantSpec) -> Result<Plant, PlantError> {
         let model = &spec.model;
         let n = model.dof();
+        model.check_physical().map_err(|e| err("robot", e))?;
         if spec.joints.len() != n {
             return Err(err("joint", format!("{} joint modules configured for a {n}-DOF robot", spec.joints.len())));
         }
@@ -366,6 +367,14 @@ impl Plant {
         // lambda_max(D^1/2 M^-1 D^1/2), evaluated at the initial pose.
         let h = spec.control_period_s / spec.substeps as f64;
         let m0 = dynamics.mass_matrix(&spec.initial_q_rad).clone();
+        if m0.iter().any(|x| !x.is_finite()) {
+            // Found by supervisor/tests/config_fuzz.rs: a gear ratio of 1e308 passed every
+            // per-key check and gave an infinite reflected inertia.
+            return Err(err(
+                "robot",
+                "mass matrix at the initial pose is not finite: a mass, inertia, length, rotor inertia or gear ratio is                  far too large",
+            ));
+        }
         let m_inv = m0
             .clone()
             .cholesky()

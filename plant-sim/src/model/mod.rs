@@ -348,6 +348,15 @@ pub struct RobotModel {
     pub rotor_model: RotorModel,
 }
 
+/// Largest link mass [`RobotModel::check_physical`] accepts, kg.
+pub const MAX_MASS_KG: f64 = 1e5;
+/// Largest distance of a joint origin, frame or centre of mass from its parent frame, m.
+pub const MAX_LENGTH_M: f64 = 100.0;
+/// Largest inertia tensor entry of a link or rotor, kg m^2.
+pub const MAX_INERTIA_KGM2: f64 = 1e5;
+/// Largest gear ratio.
+pub const MAX_GEAR_RATIO: f64 = 1e5;
+
 impl RobotModel {
     /// Number of moving joints (degrees of freedom).
     pub fn dof(&self) -> usize {
@@ -357,6 +366,69 @@ impl RobotModel {
     /// Index of the joint with this name.
     pub fn joint_index(&self, name: &str) -> Option<usize> {
         self.joints.iter().position(|j| j.name == name)
+    }
+
+    /// Checks that the model is physical: every link's mass properties valid (positive mass,
+    /// positive-definite inertia obeying the triangle inequality), unit finite axes, finite
+    /// rigid placements (orthonormal rotations), non-negative rotor inertias, positive gear
+    /// ratios, finite gravity. Returns the first problem, naming the joint. The loaders refuse
+    /// anything this refuses; the fuzz tests (`tests/urdf_fuzz.rs`) hold them to it.
+    pub fn check_physical(&self) -> Result<(), String> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let rigid = |p: &Pose| {
+            finite(p.rotation.as_slice())
+                && finite(p.translation.as_slice())
+                && (p.rotation.transpose() * p.rotation - Mat3::identity()).abs().max() < 1e-6
+                && (p.rotation.determinant() - 1.0).abs() < 1e-6
+        };
+        if !finite(self.gravity.as_slice()) {
+            return Err(format!("gravity {:?} is not finite", self.gravity));
+        }
+        let plausible = |p: &Pose| p.translation.amax() <= MAX_LENGTH_M;
+        for j in &self.joints {
+            let at = |m: String| format!("joint '{}': {m}", j.name);
+            j.body.validate().map_err(|e| at(format!("link '{}': {e}", j.link_name)))?;
+            // Beyond these the dynamics lose every digit (found by tests/urdf_fuzz.rs: a length
+            // of 9e28 m made the mass matrix singular in floating point).
+            if j.body.mass > MAX_MASS_KG || j.body.com.amax() > MAX_LENGTH_M || j.body.inertia_com.amax() > MAX_INERTIA_KGM2 {
+                return Err(at(format!(
+                    "link '{}': mass {} kg, centre of mass {:?} m or inertia beyond what a manipulator link can be                      (<= {MAX_MASS_KG} kg, {MAX_LENGTH_M} m, {MAX_INERTIA_KGM2} kg m^2)",
+                    j.link_name,
+                    j.body.mass,
+                    j.body.com.as_slice()
+                )));
+            }
+            if !plausible(&j.placement) {
+                return Err(at(format!(
+                    "joint origin {:?} m is more than {MAX_LENGTH_M} m away",
+                    j.placement.translation.as_slice()
+                )));
+            }
+            if j.rotor.inertia_kgm2 > MAX_INERTIA_KGM2 || j.rotor.gear_ratio > MAX_GEAR_RATIO {
+                return Err(at(format!(
+                    "rotor inertia {} kg m^2 or gear ratio {} beyond {MAX_INERTIA_KGM2} kg m^2 / {MAX_GEAR_RATIO}",
+                    j.rotor.inertia_kgm2, j.rotor.gear_ratio
+                )));
+            }
+            if !finite(j.axis.as_slice()) || (j.axis.norm() - 1.0).abs() > 1e-9 {
+                return Err(at(format!("axis {:?} is not a finite unit vector", j.axis)));
+            }
+            if !rigid(&j.placement) {
+                return Err(at("placement is not a finite rigid transform".into()));
+            }
+            if !(j.rotor.inertia_kgm2.is_finite() && j.rotor.inertia_kgm2 >= 0.0) {
+                return Err(at(format!("rotor inertia {} kg m^2", j.rotor.inertia_kgm2)));
+            }
+            if !(j.rotor.gear_ratio.is_finite() && j.rotor.gear_ratio > 0.0) {
+                return Err(at(format!("gear ratio {}", j.rotor.gear_ratio)));
+            }
+        }
+        for f in &self.frames {
+            if !rigid(&f.placement) || !plausible(&f.placement) {
+                return Err(format!("frame '{}': placement is not a finite rigid transform", f.name));
+            }
+        }
+        Ok(())
     }
 
     /// A named fixed frame.

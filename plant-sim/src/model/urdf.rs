@@ -488,14 +488,19 @@ impl<'a, 'input> Reader<'a, 'input> {
         }
         // Chain order must be base to tip: the depth-first walk pushes a joint only once its
         // parent body exists, so indices already increase along the chain.
-        Ok(RobotModel {
+        let model = RobotModel {
             name: robot_name,
             base_link: root.to_string(),
             joints: model_joints,
             frames,
             gravity: Vec3::new(0.0, 0.0, -9.81),
             rotor_model: RotorModel::Armature,
-        })
+        };
+        // Each <inertial> was checked on its own; fixed links merged into their parents can
+        // still make a body that is not physical (e.g. a child mass 1e200 m away: the parallel
+        // axis term swamps the tensor). Found by tests/urdf_fuzz.rs.
+        model.check_physical().map_err(|e| self.structure(robot, format!("after merging fixed links: {e}")))?;
+        Ok(model)
     }
 
     fn joint(&self, node: Node<'a, 'input>, seen: &[JointData<'_, '_>]) -> Result<JointData<'a, 'input>, UrdfError> {
