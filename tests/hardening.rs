@@ -371,14 +371,14 @@ fn a_second_publisher_cannot_take_over_a_live_run_and_its_files_are_owner_only()
     for j in 0..2 {
         let name = RunIdentity::command_service(j);
         let service = ipc::open_pubsub::<JointCommand>(&node, &run, &name, Duration::from_secs(1)).expect("open");
-        let e = ipc::publisher(&service, &name).err().expect("a second command publisher was accepted");
+        let Err(e) = ipc::publisher(&service, &name) else { panic!("a second command publisher was accepted") };
         assert!(e.message.contains("ExceedsMaxSupportedPublishers"), "{e}");
         let qos = PubSubQos { max_publishers: 1, max_subscribers: 2, buffer: 16, history: 0 };
-        let e = ipc::create_pubsub::<JointCommand>(&node, &run, &name, qos).err().expect("re-creating a live service");
+        let Err(e) = ipc::create_pubsub::<JointCommand>(&node, &run, &name, qos) else { panic!("re-creating a live service") };
         assert!(e.message.contains("already exists"), "{e}");
         let name = RunIdentity::measurement_service(j);
         let service = ipc::open_pubsub::<JointMeasurement>(&node, &run, &name, Duration::from_secs(1)).expect("open");
-        let e = ipc::publisher(&service, &name).err().expect("a second measurement publisher was accepted");
+        let Err(e) = ipc::publisher(&service, &name) else { panic!("a second measurement publisher was accepted") };
         assert!(e.message.contains("ExceedsMaxSupportedPublishers"), "{e}");
     }
     drop(node);
