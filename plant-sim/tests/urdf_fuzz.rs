@@ -126,9 +126,17 @@ fn assert_physical(text: &str, q_seed: &[f64]) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+fn seed() -> proptest::test_runner::RngSeed {
+    match std::env::var("PROPTEST_RNG_SEED") {
+        Ok(_) => ProptestConfig::default().rng_seed,
+        Err(_) => proptest::test_runner::RngSeed::Fixed(20_261_213),
+    }
+}
+
 proptest! {
-    // PROPTEST_CASES overrides the case count; failures are printed, not persisted.
-    #![proptest_config(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() })]
+    // PROPTEST_CASES overrides the case count, PROPTEST_RNG_SEED the (otherwise fixed, so that
+    // CI is deterministic) seed; failures are printed, not persisted.
+    #![proptest_config(ProptestConfig { failure_persistence: None, rng_seed: seed(), ..ProptestConfig::default() })]
 
     #[test]
     fn mutated_urdfs_never_panic_and_accepted_ones_are_physical(
