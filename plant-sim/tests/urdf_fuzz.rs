@@ -40,35 +40,26 @@ fn hostile_number() -> impl Strategy<Value = String> {
     ]
 }
 
+#[path = "../../tests/common/line_mutations.rs"]
+mod line_mutations;
+use line_mutations::{LineMutation, apply_line, line_mutation};
+
 #[derive(Debug, Clone)]
 enum Mutation {
     /// Replace the k-th quoted attribute value.
     Value(usize, String),
-    /// Delete line k.
-    DeleteLine(usize),
-    /// Duplicate line k.
-    DuplicateLine(usize),
-    /// Truncate at a fraction of the text.
-    Truncate(f64),
-    /// Swap two lines.
-    SwapLines(usize, usize),
+    /// A line-level mutation.
+    Line(LineMutation),
 }
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     prop_oneof![
         4 => (any::<usize>(), hostile_number()).prop_map(|(k, v)| Mutation::Value(k, v)),
-        2 => any::<usize>().prop_map(Mutation::DeleteLine),
-        1 => any::<usize>().prop_map(Mutation::DuplicateLine),
-        1 => (0.0f64..1.0).prop_map(Mutation::Truncate),
-        1 => (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::SwapLines(a, b)),
+        5 => line_mutation().prop_map(Mutation::Line),
     ]
 }
 
 fn apply(text: &str, m: &Mutation) -> String {
-    let mut lines: Vec<&str> = text.lines().collect();
-    if lines.is_empty() {
-        return text.to_string();
-    }
     match m {
         Mutation::Value(k, v) => {
             let quotes: Vec<usize> = text.match_indices('"').map(|(i, _)| i).collect();
@@ -80,28 +71,7 @@ fn apply(text: &str, m: &Mutation) -> String {
             let (a, b) = (quotes[2 * p], quotes[2 * p + 1]);
             format!("{}\"{}\"{}", &text[..a], v.replace('"', ""), &text[b + 1..])
         }
-        Mutation::DeleteLine(k) => {
-            let i = k % lines.len();
-            lines.remove(i);
-            lines.join("\n")
-        }
-        Mutation::DuplicateLine(k) => {
-            let i = k % lines.len();
-            lines.insert(i, lines[i]);
-            lines.join("\n")
-        }
-        Mutation::Truncate(f) => {
-            let mut cut = (text.len() as f64 * f) as usize;
-            while !text.is_char_boundary(cut) {
-                cut -= 1;
-            }
-            text[..cut].to_string()
-        }
-        Mutation::SwapLines(a, b) => {
-            let (i, j) = (a % lines.len(), b % lines.len());
-            lines.swap(i, j);
-            lines.join("\n")
-        }
+        Mutation::Line(l) => apply_line(text, l),
     }
 }
 

@@ -44,23 +44,22 @@ fn hostile_value() -> impl Strategy<Value = String> {
     ]
 }
 
+#[path = "../../tests/common/line_mutations.rs"]
+mod line_mutations;
+use line_mutations::{LineMutation, apply_line, line_mutation};
+
 #[derive(Debug, Clone)]
 enum Mutation {
     /// Replace the k-th number token.
     Number(usize, String),
-    DeleteLine(usize),
-    DuplicateLine(usize),
-    SwapLines(usize, usize),
-    Truncate(f64),
+    /// A line-level mutation.
+    Line(LineMutation),
 }
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     prop_oneof![
         5 => (any::<usize>(), hostile_value()).prop_map(|(k, v)| Mutation::Number(k, v)),
-        2 => any::<usize>().prop_map(Mutation::DeleteLine),
-        1 => any::<usize>().prop_map(Mutation::DuplicateLine),
-        1 => (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::SwapLines(a, b)),
-        1 => (0.0f64..1.0).prop_map(Mutation::Truncate),
+        5 => line_mutation().prop_map(Mutation::Line),
     ]
 }
 
@@ -93,10 +92,6 @@ fn number_tokens(text: &str) -> Vec<(usize, usize)> {
 }
 
 fn apply(text: &str, m: &Mutation) -> String {
-    let mut lines: Vec<&str> = text.lines().collect();
-    if lines.is_empty() {
-        return text.to_string();
-    }
     match m {
         Mutation::Number(k, v) => {
             let tokens = number_tokens(text);
@@ -106,27 +101,7 @@ fn apply(text: &str, m: &Mutation) -> String {
             let (a, b) = tokens[k % tokens.len()];
             format!("{}{v}{}", &text[..a], &text[b..])
         }
-        Mutation::DeleteLine(k) => {
-            lines.remove(k % lines.len());
-            lines.join("\n")
-        }
-        Mutation::DuplicateLine(k) => {
-            let i = k % lines.len();
-            lines.insert(i, lines[i]);
-            lines.join("\n")
-        }
-        Mutation::SwapLines(a, b) => {
-            let (i, j) = (a % lines.len(), b % lines.len());
-            lines.swap(i, j);
-            lines.join("\n")
-        }
-        Mutation::Truncate(f) => {
-            let mut cut = (text.len() as f64 * f) as usize;
-            while !text.is_char_boundary(cut) {
-                cut -= 1;
-            }
-            text[..cut].to_string()
-        }
+        Mutation::Line(l) => apply_line(text, l),
     }
 }
 

@@ -94,14 +94,7 @@ pub fn draw_faults(seed: u64, index: usize, joints: usize, duration_s: f64) -> V
 }
 
 fn nan_count(dir: &Path) -> u64 {
-    match crate::run::summary::read_run_log(dir) {
-        Ok((records, _)) => records
-            .iter()
-            .flat_map(|r| r.joints.iter())
-            .map(|j| [j.q, j.qd, j.tau_applied].iter().filter(|v| !v.is_finite()).count() as u64)
-            .sum(),
-        Err(_) => 0,
-    }
+    crate::run::summary::read_run_log(dir).map(|(r, _)| crate::run::summary::non_finite_count(&r)).unwrap_or(0)
 }
 
 fn collect(index: usize, dir: PathBuf, faults: Vec<String>, exit_code: Option<i32>) -> CampaignRun {

@@ -341,14 +341,6 @@ pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Settings, String)>, Swee
     Ok(cells)
 }
 
-fn nan_count(records: &[mrm_protocol::record::TickRecord]) -> u64 {
-    records
-        .iter()
-        .flat_map(|r| r.joints.iter())
-        .map(|j| [j.q, j.qd, j.tau_applied].iter().filter(|v| !v.is_finite()).count() as u64)
-        .sum()
-}
-
 fn collect(index: usize, settings: Settings, dir: PathBuf, exit_code: Option<i32>, figures: bool) -> SweepCell {
     let run_dir = dir.join("run");
     let summary: serde_json::Value = std::fs::read_to_string(run_dir.join("summary.json"))
@@ -361,7 +353,8 @@ fn collect(index: usize, settings: Settings, dir: PathBuf, exit_code: Option<i32
         crate::report::write_metrics(&run_dir)
     };
     let (joints, collision_s) = metrics.unwrap_or_default();
-    let nan_count = crate::run::summary::read_run_log(&run_dir).map(|(r, _)| nan_count(&r)).unwrap_or(0);
+    let nan_count =
+        crate::run::summary::read_run_log(&run_dir).map(|(r, _)| crate::run::summary::non_finite_count(&r)).unwrap_or(0);
     let per_joint = |key: &str| -> Vec<u64> {
         summary["joints"].as_array().map(|a| a.iter().map(|j| j[key].as_u64().unwrap_or(0)).collect()).unwrap_or_default()
     };

@@ -116,6 +116,15 @@ pub fn apply_counters(joints: &mut [JointSummary], counters: &[JointCounters], d
     }
 }
 
+/// Non-finite values of q, qd and the applied torque over every tick and joint of a run log.
+pub fn non_finite_count(records: &[TickRecord]) -> u64 {
+    records
+        .iter()
+        .flat_map(|r| r.joints.iter())
+        .map(|j| [j.q, j.qd, j.tau_applied].iter().filter(|v| !v.is_finite()).count() as u64)
+        .sum()
+}
+
 /// Reads the log of a run directory.
 pub fn read_run_log(dir: &Path) -> Result<(Vec<TickRecord>, bool), String> {
     let path = dir.join("ticks.bin");
