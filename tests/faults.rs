@@ -233,9 +233,10 @@ fn realtime_faults_act_on_the_wall_clock() {
     assert_eq!(joint(&s, 1)["restarts"], 1);
     // Realtime: the kill costs the restart delay plus the process start-up, measured.
     let kill_fallback = fault(&s, 0)["fallback_ticks"].as_u64().unwrap();
-    assert!((100..600).contains(&kill_fallback), "{kill_fallback}");
+    // (margins for a loaded CI guest: process start-up under CPU steal has taken 300+ ms)
+    assert!((100..1200).contains(&kill_fallback), "{kill_fallback}");
     let stall_fallback = fault(&s, 1)["fallback_ticks"].as_u64().unwrap();
-    assert!((150..400).contains(&stall_fallback), "{stall_fallback}");
+    assert!((150..700).contains(&stall_fallback), "{stall_fallback}");
     assert_eq!(s["deterministic"], false);
     assert_nothing_left(&out);
 }

@@ -138,3 +138,50 @@ fn sweep_refuses_bad_keys_and_values_before_running_anything() {
         assert!(!out.exists(), "--set {set}: the sweep directory was created");
     }
 }
+
+/// SIGINT stops a sweep: the running cells are stopped cleanly (nothing of theirs left), and
+/// the table of the finished cells is written, marked interrupted (exit 130).
+#[test]
+fn an_interrupted_sweep_keeps_its_finished_cells_and_leaves_nothing() {
+    let _serial = serial();
+    let out = temp_dir("sweep-int").join("s");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let child = std::process::Command::new(mrm())
+        .args([
+            "sweep",
+            cfg.to_str().unwrap(),
+            "--set",
+            "run.seed=1,2,3,4,5,6,7,8",
+            "--set",
+            "run.mode=realtime",
+            "--duration",
+            "1.5",
+            "--out",
+            out.to_str().unwrap(),
+            "-q",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Two cells at a time, 1.5 s each: after ~2.5 s two have finished and two are running.
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("sweep interrupted"), "{err}");
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(report["interrupted"], true);
+    assert_eq!(report["total_cells"], 8);
+    let finished = report["cells"].as_array().unwrap();
+    assert!(finished.len() < 8, "{} cells", finished.len());
+    assert!(std::fs::read_to_string(out.join("sweep.md")).unwrap().contains("interrupted"));
+    // Every cell that started has a run directory, and none left a process or a resource.
+    for i in 0..8 {
+        let run_dir = out.join(format!("cell-{i:03}/run"));
+        if run_dir.join("events.jsonl").exists() {
+            assert_nothing_left(&run_dir);
+        }
+    }
+}

@@ -472,8 +472,13 @@ fn main() -> ExitCode {
                 Ok(report) => {
                     let table = sweep::table(&report);
                     let md = format!(
-                        "# Sweep of {}\n\n{}\n\n{table}",
+                        "# Sweep of {}{}\n\n{}\n\n{table}",
                         config.display(),
+                        if report.interrupted {
+                            format!(" (interrupted: {} of {} cells)", report.cells.len(), report.total_cells)
+                        } else {
+                            String::new()
+                        },
                         sets.iter().map(|s| format!("- `--set {s}`")).collect::<Vec<_>>().join("\n")
                     );
                     let csv = match sweep::csv(&report) {
@@ -495,6 +500,14 @@ fn main() -> ExitCode {
                     }
                     println!("{}", out.display());
                     print!("{table}");
+                    if report.interrupted {
+                        eprintln!(
+                            "sweep interrupted: the table holds the {} finished cells of {}",
+                            report.cells.len(),
+                            report.total_cells
+                        );
+                        return ExitCode::from(130);
+                    }
                     let missing = report.cells.iter().filter(|c| c.joints.is_empty()).count();
                     if missing > 0 {
                         eprintln!("error: {missing} cell(s) left no run log (see their run directories)");
@@ -510,10 +523,7 @@ fn main() -> ExitCode {
                     eprintln!("error: {e}");
                     ExitCode::from(2)
                 }
-                Err(sweep::SweepError::Interrupted(d)) => {
-                    eprintln!("error: sweep interrupted; finished cells are in {}", d.display());
-                    ExitCode::from(130)
-                }
+
                 Err(e) => {
                     eprintln!("error: {e}");
                     ExitCode::from(1)

@@ -23,7 +23,8 @@
 //! # Output
 //! `SWEEP_DIR/cell-NNN/config.toml` (the cell's configuration), `SWEEP_DIR/cell-NNN/run/` (its run
 //! directory, with `metrics.md` and `summary.json`; figures with `--figures`),
-//! `SWEEP_DIR/sweep.{md,csv,json}`.
+//! `SWEEP_DIR/sweep.{md,csv,json}`. SIGINT/SIGTERM stops the running cells like an interrupted
+//! `mrm run` and still writes the table of the finished ones, marked interrupted (exit 130).
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -92,9 +93,6 @@ pub enum SweepError {
         /// What happened.
         message: String,
     },
-    /// The sweep was interrupted (SIGINT/SIGTERM).
-    #[error("sweep interrupted; finished cells are in {0}")]
-    Interrupted(PathBuf),
 }
 
 fn split_top_level(s: &str) -> Vec<String> {
@@ -275,7 +273,12 @@ pub struct SweepReport {
     pub config: PathBuf,
     /// The axis keys.
     pub keys: Vec<String>,
-    /// Every cell.
+    /// Cells of the product.
+    pub total_cells: usize,
+    /// SIGINT/SIGTERM stopped the sweep: `cells` holds the finished ones, the running ones
+    /// were killed.
+    pub interrupted: bool,
+    /// Every finished cell.
     pub cells: Vec<SweepCell>,
 }
 
@@ -377,6 +380,7 @@ fn collect(index: usize, settings: Settings, dir: PathBuf, exit_code: Option<i32
 /// time as `mrm run` processes of `exe`, and collects their metrics.
 pub fn sweep(exe: &Path, opts: &SweepOptions) -> Result<SweepReport, SweepError> {
     let cells = cell_configs(opts)?;
+    let total_cells = cells.len();
     let io = |path: &Path, e: std::io::Error| SweepError::Io { path: path.to_path_buf(), message: e.to_string() };
     for (index, (_, text)) in cells.iter().enumerate() {
         let dir = opts.out.join(format!("cell-{index:03}"));
@@ -429,17 +433,43 @@ pub fn sweep(exe: &Path, opts: &SweepOptions) -> Result<SweepReport, SweepError>
             }
         }
         if mrm_protocol::wait::termination_requested() {
-            for a in &mut active {
-                let _ = a.3.kill();
-                let _ = a.3.wait();
+            // The running cells stop like an interrupted `mrm run` (SIGTERM: children stopped,
+            // resources removed, summary "interrupted"); SIGKILL only if one hangs.
+            for a in &active {
+                // SAFETY: kill(2) on a child we spawned and have not reaped.
+                unsafe { libc::kill(a.3.id() as i32, libc::SIGTERM) };
             }
-            return Err(SweepError::Interrupted(opts.out.clone()));
+            let deadline = std::time::Instant::now() + Duration::from_secs(10);
+            for a in &mut active {
+                while a.3.try_wait().ok().flatten().is_none() && std::time::Instant::now() < deadline {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                if a.3.try_wait().ok().flatten().is_none() {
+                    let _ = a.3.kill();
+                    let _ = a.3.wait();
+                }
+            }
+            bar.finish_and_clear();
+            done.sort_by_key(|c: &SweepCell| c.index);
+            return Ok(SweepReport {
+                config: opts.config.clone(),
+                keys: opts.axes.iter().map(|a| a.key.clone()).collect(),
+                total_cells,
+                interrupted: true,
+                cells: done,
+            });
         }
         std::thread::sleep(Duration::from_millis(20));
     }
     bar.finish_and_clear();
     done.sort_by_key(|c| c.index);
-    Ok(SweepReport { config: opts.config.clone(), keys: opts.axes.iter().map(|a| a.key.clone()).collect(), cells: done })
+    Ok(SweepReport {
+        config: opts.config.clone(),
+        keys: opts.axes.iter().map(|a| a.key.clone()).collect(),
+        total_cells,
+        interrupted: false,
+        cells: done,
+    })
 }
 
 fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
