@@ -254,6 +254,19 @@ fn corpus() -> Vec<Case> {
             vec!["robot.urdf:", "link1"],
         ),
         urdf_case(
+            "urdf_fixed_link_merged_into_an_implausible_body",
+            edit(
+                &edit(
+                    &urdf(),
+                    "<origin xyz=\"0.21 0.0 0.0\" rpy=\"0.0 0.0 0.0\"/>",
+                    "<origin xyz=\"1e150 0.0 0.0\" rpy=\"0.0 0.0 0.0\"/>",
+                ),
+                "  <link name=\"ee_link\"/>",
+                "  <link name=\"ee_link\"><inertial><mass value=\"0.1\"/><inertia ixx=\"1e-4\" iyy=\"1e-4\" izz=\"1e-4\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>",
+            ),
+            vec!["robot.urdf:52:", "merging fixed link 'ee_link'", "joint3"],
+        ),
+        urdf_case(
             "urdf_unsupported_joint_type",
             edit(&urdf(), "<joint name=\"joint2\" type=\"revolute\">", "<joint name=\"joint2\" type=\"prismatic\">"),
             vec!["robot.urdf:22:24", "prismatic"],

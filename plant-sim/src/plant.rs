@@ -372,7 +372,7 @@ impl Plant {
             // per-key check and gave an infinite reflected inertia.
             return Err(err(
                 "robot",
-                "mass matrix at the initial pose is not finite: a mass, inertia, length, rotor inertia or gear ratio is                  far too large",
+                "mass matrix at the initial pose is not finite: a mass, inertia, length, rotor inertia or gear ratio is far too large",
             ));
         }
         let m_inv = m0

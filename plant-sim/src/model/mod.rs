@@ -183,6 +183,23 @@ impl BodyInertia {
         Ok(())
     }
 
+    /// Checks that the magnitudes are those of a manipulator link (mass <= [`MAX_MASS_KG`],
+    /// centre of mass within [`MAX_LENGTH_M`], inertia entries <= [`MAX_INERTIA_KGM2`]). Beyond
+    /// these the dynamics lose every digit: found by `tests/urdf_fuzz.rs`, where a length of
+    /// 9e28 m made the mass matrix singular in floating point.
+    pub fn check_plausible(&self) -> Result<(), String> {
+        if self.mass > MAX_MASS_KG || self.com.amax() > MAX_LENGTH_M || self.inertia_com.amax() > MAX_INERTIA_KGM2 {
+            return Err(format!(
+                "mass {} kg, centre of mass {:?} m or inertia (largest entry {} kg m^2) beyond what a manipulator link \
+                 can be (<= {MAX_MASS_KG} kg, {MAX_LENGTH_M} m, {MAX_INERTIA_KGM2} kg m^2)",
+                self.mass,
+                self.com.as_slice(),
+                self.inertia_com.amax()
+            ));
+        }
+        Ok(())
+    }
+
     /// The same body seen from a parent frame, with `pose` the body frame in that parent.
     pub fn transformed(&self, pose: &Pose) -> BodyInertia {
         BodyInertia {
@@ -388,16 +405,7 @@ impl RobotModel {
         for j in &self.joints {
             let at = |m: String| format!("joint '{}': {m}", j.name);
             j.body.validate().map_err(|e| at(format!("link '{}': {e}", j.link_name)))?;
-            // Beyond these the dynamics lose every digit (found by tests/urdf_fuzz.rs: a length
-            // of 9e28 m made the mass matrix singular in floating point).
-            if j.body.mass > MAX_MASS_KG || j.body.com.amax() > MAX_LENGTH_M || j.body.inertia_com.amax() > MAX_INERTIA_KGM2 {
-                return Err(at(format!(
-                    "link '{}': mass {} kg, centre of mass {:?} m or inertia beyond what a manipulator link can be                      (<= {MAX_MASS_KG} kg, {MAX_LENGTH_M} m, {MAX_INERTIA_KGM2} kg m^2)",
-                    j.link_name,
-                    j.body.mass,
-                    j.body.com.as_slice()
-                )));
-            }
+            j.body.check_plausible().map_err(|e| at(format!("link '{}': {e}", j.link_name)))?;
             if !plausible(&j.placement) {
                 return Err(at(format!(
                     "joint origin {:?} m is more than {MAX_LENGTH_M} m away",

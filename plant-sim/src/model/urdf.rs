@@ -435,7 +435,21 @@ impl<'a, 'input> Reader<'a, 'input> {
                     (Some((inertia, node)), _) => {
                         self.check_physical(link, inertia, *node)?;
                         let placed = inertia.transformed(&pose_in_body);
-                        model_joints[b].body = model_joints[b].body.merged(&placed);
+                        let merged = model_joints[b].body.merged(&placed);
+                        if !is_body_link
+                            && let Err(e) = merged.validate().map_err(|e| e.to_string()).and_then(|()| merged.check_plausible())
+                        {
+                            // The fixed joint that put this link where it is.
+                            let fixed = joints[parent_joint[link]].node;
+                            return Err(self.structure(
+                                fixed,
+                                format!(
+                                    "merging fixed link '{link}' into the body of joint '{}' gives a non-physical body: {e}",
+                                    model_joints[b].name
+                                ),
+                            ));
+                        }
+                        model_joints[b].body = merged;
                     }
                     (None, false) => {}
                 }
