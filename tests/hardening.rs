@@ -334,6 +334,8 @@ fn check(case: &Case, dir: &Path) -> Result<(), String> {
 
 #[test]
 fn every_broken_input_of_the_corpus_is_refused_clearly_and_quickly() {
+    // Not beside the live run of the other test: the 1 s limit is for an unloaded machine.
+    let _serial = serial();
     let corpus = corpus();
     assert!(corpus.len() >= 30, "the corpus has {} cases", corpus.len());
     let mut failures = Vec::new();
@@ -370,9 +372,8 @@ fn a_second_publisher_cannot_take_over_a_live_run_and_its_files_are_owner_only()
     let spec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("spec/plant.json")).unwrap()).unwrap();
     let run = RunIdentity::parse(spec["run_id"].as_str().unwrap()).unwrap();
 
-    // Owner-only files, checked while the run is live (this test process has its own node open
-    // too, so its own files are included).
-    let node = ipc::node(&run, "intruder").expect("the same user may open the run's node");
+    // Owner-only files, checked while the run is live and before this process opens a node of
+    // its own (which would close the node counter itself).
     let files = resources_of(run.id());
     let shm: Vec<_> = files.iter().filter(|f| f.starts_with("/dev/shm")).collect();
     assert!(shm.len() > 10, "{shm:?}");
@@ -380,6 +381,7 @@ fn a_second_publisher_cannot_take_over_a_live_run_and_its_files_are_owner_only()
         let mode = std::fs::metadata(f).map(|m| m.permissions().mode()).unwrap_or(0);
         assert_eq!(mode & 0o077, 0, "{} is accessible to group or others: {:o}", f.display(), mode & 0o777);
     }
+    let node = ipc::node(&run, "intruder").expect("the same user may open the run's node");
 
     for j in 0..2 {
         let name = RunIdentity::command_service(j);
