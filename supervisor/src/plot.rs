@@ -76,7 +76,13 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
     let root = root.titled(title, ("sans-serif", 30)).map_err(|e| e.to_string())?;
     let areas = root.split_evenly((panels.len().max(1), 1));
     for (panel, area) in panels.iter().zip(areas) {
-        let ((x0, x1), (y0, y1)) = bounds(panel);
+        let ((x0, x1), (mut y0, mut y1)) = bounds(panel);
+        // Limits (e.g. the torque limit) are always in view: the margin to them is the point.
+        for (v, _) in marks.limits.iter().filter(|(v, _)| v.is_finite()) {
+            let pad = 0.04 * (y1 - y0);
+            y0 = y0.min(*v - pad);
+            y1 = y1.max(*v + pad);
+        }
         let mut chart = ChartBuilder::on(&area)
             .caption(&panel.title, ("sans-serif", 22))
             .margin(14)
@@ -122,19 +128,24 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
         }
         for (v, label) in &marks.limits {
             if *v >= y0 && *v <= y1 {
-                chart
+                let s = chart
                     .draw_series(DashedLineSeries::new(vec![(x0, *v), (x1, *v)], 8, 6, BLACK.mix(0.6).stroke_width(1)))
-                    .map_err(|e| e.to_string())?
-                    .label(label.clone())
-                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.6)));
+                    .map_err(|e| e.to_string())?;
+                // The lower limit of a +- pair carries no label: one legend entry for both.
+                if !label.is_empty() {
+                    s.label(label.clone()).legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.6)));
+                }
             }
         }
         for (i, s) in panel.series.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
+            // plotters joins thick polylines with miters: a chattering signal (a sign flip every
+            // sample) then grows spikes far outside the plot. Dense series get 1-pixel lines.
+            let width = if s.points.len() > 2000 { 1 } else { 2 };
             chart
                 .draw_series(LineSeries::new(
                     s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()),
-                    color.stroke_width(2),
+                    color.stroke_width(width),
                 ))
                 .map_err(|e| e.to_string())?
                 .label(s.label.clone())
