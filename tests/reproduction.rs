@@ -137,6 +137,14 @@ fn sweep_refuses_bad_keys_and_values_before_running_anything() {
         assert!(err.contains(needle), "--set {set}: {err}");
         assert!(!out.exists(), "--set {set}: the sweep directory was created");
     }
+    // The same key in two --set arguments.
+    let out = temp_dir("sweep-bad").join("s");
+    let o =
+        run(&["sweep", cfg.to_str().unwrap(), "--set", "run.seed=1,2", "--set", "run.seed=3", "--out", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--set run.seed: the key is set twice"), "{err}");
+    assert!(!out.exists());
 }
 
 /// SIGINT stops a sweep: the running cells are stopped cleanly (nothing of theirs left), and

@@ -445,6 +445,10 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
+            if let Some((i, a)) = axes.iter().enumerate().find(|(i, a)| axes[..*i].iter().any(|b| b.key == a.key)) {
+                eprintln!("error: --set {}: the key is set twice (axis {}); list all its values in one --set", a.key, i + 1);
+                return ExitCode::from(2);
+            }
             if let Some(d) = duration
                 && !(d.is_finite() && d > 0.0)
             {
