@@ -44,9 +44,9 @@ fn hostile_value() -> impl Strategy<Value = String> {
     ]
 }
 
-#[path = "../../tests/common/line_mutations.rs"]
-mod line_mutations;
-use line_mutations::{LineMutation, apply_line, line_mutation};
+#[path = "../../tests/common/fuzz_support.rs"]
+mod fuzz_support;
+use fuzz_support::{LineMutation, apply_line, line_mutation};
 
 #[derive(Debug, Clone)]
 enum Mutation {
@@ -152,17 +152,8 @@ fn assert_physical(text: &str, path: &Path) -> Result<(), TestCaseError> {
     Ok(())
 }
 
-fn seed() -> proptest::test_runner::RngSeed {
-    match std::env::var("PROPTEST_RNG_SEED") {
-        Ok(_) => ProptestConfig::default().rng_seed,
-        Err(_) => proptest::test_runner::RngSeed::Fixed(20_261_213),
-    }
-}
-
 proptest! {
-    // PROPTEST_CASES overrides the case count, PROPTEST_RNG_SEED the (otherwise fixed, so that
-    // CI is deterministic) seed; failures are printed, not persisted.
-    #![proptest_config(ProptestConfig { failure_persistence: None, rng_seed: seed(), ..ProptestConfig::default() })]
+    #![proptest_config(fuzz_support::config())]
 
     #[test]
     fn mutated_configs_never_panic_and_accepted_ones_are_physical(

@@ -1,7 +1,18 @@
-//! Line-level mutations of a text file, shared by the loader fuzzers
-//! (`plant-sim/tests/urdf_fuzz.rs`, `supervisor/tests/config_fuzz.rs`).
+//! What the loader fuzzers (`plant-sim/tests/urdf_fuzz.rs`, `supervisor/tests/config_fuzz.rs`)
+//! share: their proptest configuration and line-level mutations of a text file.
 
 use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
+
+/// PROPTEST_CASES overrides the case count, PROPTEST_RNG_SEED the seed (otherwise fixed, so
+/// that CI is deterministic); failures are printed, not persisted.
+pub fn config() -> ProptestConfig {
+    let rng_seed = match std::env::var("PROPTEST_RNG_SEED") {
+        Ok(_) => ProptestConfig::default().rng_seed,
+        Err(_) => RngSeed::Fixed(20_261_213),
+    };
+    ProptestConfig { failure_persistence: None, rng_seed, ..ProptestConfig::default() }
+}
 
 /// Delete, duplicate or swap lines, or truncate the text.
 #[derive(Debug, Clone)]
