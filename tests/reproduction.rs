@@ -188,8 +188,11 @@ fn an_interrupted_sweep_keeps_its_finished_cells_and_leaves_nothing() {
     // Every cell that started has a run directory, and none left a process or a resource.
     for i in 0..8 {
         let run_dir = out.join(format!("cell-{i:03}/run"));
-        if run_dir.join("events.jsonl").exists() {
+        let started = std::fs::read_to_string(run_dir.join("events.jsonl")).is_ok_and(|t| t.contains("run_started"));
+        if started {
             assert_nothing_left(&run_dir);
+        } else {
+            assert!(processes_mentioning(run_dir.to_str().unwrap()).is_empty(), "cell {i} left a process");
         }
     }
 }
