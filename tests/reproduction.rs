@@ -196,3 +196,34 @@ fn an_interrupted_sweep_keeps_its_finished_cells_and_leaves_nothing() {
         }
     }
 }
+
+/// A numeric axis spanning a decade gets its curves (`sweep_<key>.png`); a non-numeric one none.
+#[test]
+fn a_numeric_sweep_axis_gets_its_curves() {
+    let _serial = serial();
+    let out = temp_dir("sweep-curves").join("s");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let o = run(&[
+        "sweep",
+        cfg.to_str().unwrap(),
+        "--set",
+        "joint.controller.r_weight=1000,10,0.1",
+        "--set",
+        "joint.controller.variant=full,robust_only",
+        "--duration",
+        "1",
+        "--in-process",
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(out.join("sweep_joint_controller_r_weight.png")).expect("the r_weight curves");
+    assert!(bytes.len() > 20_000 && bytes[..8] == PNG_MAGIC);
+    let pngs = std::fs::read_dir(&out).unwrap().flatten().filter(|e| e.path().extension().is_some_and(|x| x == "png")).count();
+    assert_eq!(pngs, 1, "only the numeric axis is plotted");
+    // In-process cells: the same sweep machinery, no processes.
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(report["cells"].as_array().unwrap().len(), 6);
+    assert_eq!(summary(&out.join("cell-000/run"))["distributed"], false);
+}

@@ -502,6 +502,14 @@ fn main() -> ExitCode {
                             return ExitCode::from(1);
                         }
                     }
+                    match sweep::plots(&report, &out) {
+                        Ok(figures) => {
+                            for f in figures {
+                                eprintln!("figure: {}", f.display());
+                            }
+                        }
+                        Err(e) => eprintln!("warning: sweep figures: {e}"),
+                    }
                     println!("{}", out.display());
                     print!("{table}");
                     if report.interrupted {

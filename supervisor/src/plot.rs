@@ -163,6 +163,19 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
     root.present().map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// A tick label on a logarithmic axis: plain numbers from 0.01 to 1e5, powers of ten beyond.
+fn log_label(v: f64) -> String {
+    if !(1e-2..1e5).contains(&v) {
+        format!("{v:.0e}")
+    } else if v >= 10.0 {
+        format!("{v:.0}")
+    } else if v >= 1.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
 /// The range of the finite, positive values of `values` (for log axes), padded by `pad` decades.
 fn log_range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -220,8 +233,8 @@ pub fn log_log_figure(path: &Path, title: &str, x_label: &str, panels: &[Panel])
             .configure_mesh()
             .x_desc(x_label)
             .y_desc(&panel.y_label)
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| if *v >= 10.0 { format!("{v:.0}") } else { format!("{v:.1}") })
+            .x_label_formatter(&|v| log_label(*v))
+            .y_label_formatter(&|v| log_label(*v))
             .label_style(("sans-serif", 17))
             .axis_desc_style(("sans-serif", 19))
             .light_line_style(RGBColor(235, 235, 235))

@@ -23,7 +23,8 @@
 //! # Output
 //! `SWEEP_DIR/cell-NNN/config.toml` (the cell's configuration), `SWEEP_DIR/cell-NNN/run/` (its run
 //! directory, with `metrics.md` and `summary.json`; figures with `--figures`),
-//! `SWEEP_DIR/sweep.{md,csv,json}`. SIGINT/SIGTERM stops the running cells like an interrupted
+//! `SWEEP_DIR/sweep.{md,csv,json}`, and for every numeric axis spanning a decade
+//! `SWEEP_DIR/sweep_<key>.png` (RMS error, collision deviation and chattering against it). SIGINT/SIGTERM stops the running cells like an interrupted
 //! `mrm run` and still writes the table of the finished ones, marked interrupted (exit 130).
 
 use std::path::{Path, PathBuf};
@@ -32,6 +33,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 
+use crate::plot::{self, Panel, Series};
 use crate::report::JointMetrics;
 
 /// One `--set KEY=V1,V2,...`.
@@ -519,6 +521,78 @@ fn rows(r: &SweepReport) -> Vec<Row> {
         }
     }
     out
+}
+
+/// Curves of a sweep: for every axis with at least three distinct positive numeric values
+/// spanning a decade or more, `sweep_<key>.png` with the RMS error before the collision, the
+/// peak collision deviation and the chattering index against that axis (log-log), one line per
+/// joint and combination of the other axes. Returns the figures written.
+pub fn plots(r: &SweepReport, dir: &Path) -> Result<Vec<PathBuf>, String> {
+    let mut written = Vec::new();
+    for (a, key) in r.keys.iter().enumerate() {
+        let x_of = |c: &SweepCell| {
+            parse_value(&c.settings[a].1).as_float().or_else(|| parse_value(&c.settings[a].1).as_integer().map(|i| i as f64))
+        };
+        let mut xs: Vec<f64> = r.cells.iter().filter_map(x_of).filter(|x| *x > 0.0).collect();
+        xs.sort_by(f64::total_cmp);
+        xs.dedup();
+        if xs.len() < 3 || xs[xs.len() - 1] < 10.0 * xs[0] {
+            continue;
+        }
+        // One line per (other settings, joint).
+        let mut lines: Vec<(String, usize, Vec<&SweepCell>)> = Vec::new();
+        for c in r.cells.iter().filter(|c| x_of(c).is_some_and(|x| x > 0.0)) {
+            // Axes with one value are the same on every line: not in the labels.
+            let varies = |i: usize| r.cells.iter().any(|d| d.settings[i].1 != r.cells[0].settings[i].1);
+            let others: Vec<String> = c
+                .settings
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != a && varies(*i))
+                .map(|(_, (k, v))| format!("{k}={v}"))
+                .collect();
+            let label = others.join(", ");
+            for j in 0..c.joints.len() {
+                match lines.iter_mut().find(|(l, jj, _)| *l == label && *jj == j) {
+                    Some(line) => line.2.push(c),
+                    None => lines.push((label.clone(), j, vec![c])),
+                }
+            }
+        }
+        let metric = |f: &dyn Fn(&JointMetrics) -> Option<f64>, title: &str, y_label: &str| Panel {
+            title: title.into(),
+            y_label: y_label.into(),
+            series: lines
+                .iter()
+                .map(|(label, j, cells)| Series {
+                    label: match (label.is_empty(), cells.first().and_then(|c| c.joints.get(*j))) {
+                        (true, Some(m)) => m.name.clone(),
+                        (false, Some(m)) => format!("{}, {label}", m.name),
+                        _ => label.clone(),
+                    },
+                    points: cells.iter().filter_map(|c| Some((x_of(c)?, f(c.joints.get(*j)?)?))).collect(),
+                })
+                .collect(),
+        };
+        let panels = vec![
+            metric(&|m| Some(m.rms_e_before_rad * 1e3), "RMS position error before the collision", "RMS e (mrad)"),
+            metric(
+                &|m| m.peak_collision_deviation_rad.map(|d| d * 1e3),
+                "peak deviation from the collision-free run",
+                "deviation (mrad)",
+            ),
+            metric(
+                &|m| Some(m.chattering_index_nm_per_s),
+                "chattering index (torque total variation per second)",
+                "chattering (N m/s)",
+            ),
+        ];
+        let name: String = key.chars().map(|ch| if ch.is_ascii_alphanumeric() || ch == '_' { ch } else { '_' }).collect();
+        let path = dir.join(format!("sweep_{name}.png"));
+        plot::log_log_figure(&path, &format!("{} against {key}", r.config.display()), key, &panels)?;
+        written.push(path);
+    }
+    Ok(written)
 }
 
 /// The combined table (markdown): one row per cell and joint.
