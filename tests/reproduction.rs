@@ -137,6 +137,13 @@ fn sweep_refuses_bad_keys_and_values_before_running_anything() {
         assert!(err.contains(needle), "--set {set}: {err}");
         assert!(!out.exists(), "--set {set}: the sweep directory was created");
     }
+    // A missing or invalid base configuration: its own error, exit 2.
+    let out = temp_dir("sweep-bad").join("s");
+    let o = run(&["sweep", "/nonexistent/base.toml", "--set", "run.seed=1", "--out", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("/nonexistent/base.toml: cannot read configuration"), "{err}");
+    assert!(!out.exists());
     // The same key in two --set arguments.
     let out = temp_dir("sweep-bad").join("s");
     let o =

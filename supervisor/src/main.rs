@@ -530,6 +530,7 @@ fn main() -> ExitCode {
                 Err(
                     e @ (sweep::SweepError::BadSet { .. }
                     | sweep::SweepError::BadKey { .. }
+                    | sweep::SweepError::InvalidBase(_)
                     | sweep::SweepError::InvalidCell { .. }),
                 ) => {
                     eprintln!("error: {e}");

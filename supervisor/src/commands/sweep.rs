@@ -75,6 +75,9 @@ pub enum SweepError {
         /// What is wrong.
         message: String,
     },
+    /// The base configuration itself is invalid.
+    #[error("{0}")]
+    InvalidBase(crate::config::ConfigError),
     /// A cell's configuration is invalid.
     #[error(
         "sweep cell {cell} ({label}) is an invalid configuration (nothing was written; lines are those of the cell's generated config.toml): {error}"
@@ -297,14 +300,8 @@ fn absolutize_urdf(table: &mut toml::Table, config: &Path) {
 
 /// Builds and validates every cell's configuration text (nothing is written).
 pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Settings, String)>, SweepError> {
-    let text = std::fs::read_to_string(&opts.config)
-        .map_err(|e| SweepError::Io { path: opts.config.clone(), message: e.to_string() })?;
     // The base must be valid on its own (its errors name its own lines).
-    crate::config::load_str(&text, &opts.config).map_err(|error| SweepError::InvalidCell {
-        cell: 0,
-        label: "the base configuration".into(),
-        error,
-    })?;
+    let text = crate::config::load(&opts.config).map_err(SweepError::InvalidBase)?.text;
     let base: toml::Table =
         toml::from_str(&text).map_err(|e| SweepError::Io { path: opts.config.clone(), message: e.to_string() })?;
     let total: usize = opts.axes.iter().map(|a| a.values.len()).product();
