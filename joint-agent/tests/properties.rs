@@ -567,28 +567,32 @@ fn p11_the_controller_api_is_local_to_one_joint() {
 // Property 12
 // ---------------------------------------------------------------------------------------
 
+/// The NOTES §4 experiment without collision: both joints with `p` and `variant` on the exact-
+/// rotor 2-DOF plant, from rest, the paper's cosine references, for `seconds`.
+fn paper_two_dof_run(p: ControllerParams, variant: Variant, seconds: f64) -> LoopRun {
+    let refs = [
+        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: 0.5, period_s: 8.0 },
+        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: -0.3, period_s: 8.0 },
+    ];
+    let ctrl = (0..2).map(|_| JointController::new(p, variant)).collect();
+    closed_loop(
+        RotorModel::Exact,
+        FrictionParams::default(),
+        TorqueSensorParams::default(),
+        ctrl,
+        refs,
+        [0.0, 0.0],
+        [0.0, 0.0],
+        seconds,
+    )
+}
+
 /// Cold start: with w(0) = 0 and u2 disabled nothing is learned (model-based s_dot = B u3 + p
 /// = 0); with the robust term on, learning starts.
 #[test]
 fn p12_cold_start_learns_nothing_without_the_robust_term() {
     let p = params(Profile::Paper1khzSafe);
-    let refs = [
-        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: 0.5, period_s: 8.0 },
-        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: -0.3, period_s: 8.0 },
-    ];
-    let run = |variant| {
-        let ctrl = (0..2).map(|_| JointController::new(p, variant)).collect();
-        closed_loop(
-            RotorModel::Exact,
-            FrictionParams::default(),
-            TorqueSensorParams::default(),
-            ctrl,
-            refs,
-            [0.0, 0.0],
-            [0.0, 0.0],
-            3.0,
-        )
-    };
+    let run = |variant| paper_two_dof_run(p, variant, 3.0);
     let adp_only = run(Variant::AdpOnly);
     for o in &adp_only.outputs {
         assert_eq!(o[0].critic_weights, [0.0; 5]);
@@ -606,21 +610,7 @@ fn p12_cold_start_learns_nothing_without_the_robust_term() {
 fn p12b_a_probe_alone_excites_the_critic_from_a_cold_start() {
     let mut p = params(Profile::Paper1khzSafe);
     p.probing_amplitude_nm = 0.002;
-    let refs = [
-        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: 0.5, period_s: 8.0 },
-        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: -0.3, period_s: 8.0 },
-    ];
-    let ctrl = (0..2).map(|_| JointController::new(p, Variant::AdpOnly)).collect();
-    let run = closed_loop(
-        RotorModel::Exact,
-        FrictionParams::default(),
-        TorqueSensorParams::default(),
-        ctrl,
-        refs,
-        [0.0, 0.0],
-        [0.0, 0.0],
-        1.0,
-    );
+    let run = paper_two_dof_run(p, Variant::AdpOnly, 1.0);
     let last = run.outputs.last().unwrap();
     for o in last {
         assert!(o.critic_weights.iter().all(|w| w.is_finite()));
@@ -676,23 +666,8 @@ fn checkpoint_at_500_restored_into_a_fresh_controller_continues_bit_for_bit() {
 /// filtered torque sensors): s -> 0, torque within the motor limit, weights finite.
 #[test]
 fn both_profiles_track_the_paper_reference_on_the_two_dof_plant() {
-    let refs = [
-        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: 0.5, period_s: 8.0 },
-        joint_agent::Reference::Cosine { offset_rad: 0.0, amplitude_rad: -0.3, period_s: 8.0 },
-    ];
     for profile in [Profile::Paper, Profile::Paper1khzSafe] {
-        let p = params(profile);
-        let ctrl = (0..2).map(|_| JointController::new(p, Variant::Full)).collect();
-        let run = closed_loop(
-            RotorModel::Exact,
-            FrictionParams::default(),
-            TorqueSensorParams::default(),
-            ctrl,
-            refs,
-            [0.0, 0.0],
-            [0.0, 0.0],
-            10.0,
-        );
+        let run = paper_two_dof_run(params(profile), Variant::Full, 10.0);
         for i in 0..2 {
             let late: Vec<f64> = run.s[8000..].iter().map(|s| s[i].abs()).collect();
             let mean_s = late.iter().sum::<f64>() / late.len() as f64;
