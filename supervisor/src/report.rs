@@ -193,8 +193,7 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, St
     let names = spec.joint_names.clone();
     let period = spec.plant.control_period_s;
     let t: Vec<f64> = records.iter().map(|r| r.t).collect();
-    let collision_s =
-        spec.plant.collisions.iter().map(|c| c.start_s).fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))));
+    let collision_s = first_collision_s(&spec);
     let mut marks = Marks::default();
     for c in &spec.plant.collisions {
         marks.lines.push((c.start_s, format!("collision {} N on {} (kappa {})", c.peak_n, c.link, c.measured_fraction)));
@@ -319,7 +318,7 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, St
         )?;
         used_reference = Some(ref_dir.clone());
     }
-    let (joints, _) = write_metrics(run_dir)?;
+    let (joints, _) = write_metrics_of(run_dir, &spec, &records)?;
     Ok(ReportOutput { figures, joints, collision_s, reference: used_reference })
 }
 
@@ -338,12 +337,25 @@ pub fn write_metrics(run_dir: &Path) -> Result<(Vec<JointMetrics>, Option<f64>),
     if records.is_empty() {
         return Err(format!("{}: the run log has no ticks", run_dir.display()));
     }
-    let collision_s =
-        spec.plant.collisions.iter().map(|c| c.start_s).fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))));
+    write_metrics_of(run_dir, &spec, &records)
+}
+
+/// The first collision's start, s.
+fn first_collision_s(spec: &plant_sim::runtime::PlantRunSpec) -> Option<f64> {
+    spec.plant.collisions.iter().map(|c| c.start_s).fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))))
+}
+
+/// [`write_metrics`] for a run whose spec and log are already loaded.
+fn write_metrics_of(
+    run_dir: &Path,
+    spec: &plant_sim::runtime::PlantRunSpec,
+    records: &[TickRecord],
+) -> Result<(Vec<JointMetrics>, Option<f64>), String> {
+    let collision_s = first_collision_s(spec);
     let collision_free_dir = run_dir.join("collision_free");
     let collision_free =
         if collision_free_dir.join("ticks.bin").exists() { Some(load_records(&collision_free_dir)?) } else { None };
-    let joints = metrics(&records, &spec.joint_names, spec.plant.control_period_s, collision_s, collision_free.as_deref());
+    let joints = metrics(records, &spec.joint_names, spec.plant.control_period_s, collision_s, collision_free.as_deref());
     let table = metrics_table(&joints, collision_s);
     std::fs::write(run_dir.join("metrics.md"), format!("# Metrics of {}\n\n{table}", run_dir.display()))
         .map_err(|e| e.to_string())?;
