@@ -170,11 +170,66 @@ fn a_lockstep_fault_run_repeated_gives_identical_logs() {
     assert_eq!(summary(&dirs[0])["deterministic"], true);
 }
 
+/// The in-process runner drives the same coordination core and supervisor policy as the
+/// processes: with every fault kind its log is the distributed log, bit for bit.
+#[test]
+fn the_in_process_runner_gives_the_distributed_log_for_every_fault_kind() {
+    let _serial = serial();
+    let faults = [
+        "kill:joint=0@0.3s",
+        "kill:joint=0@1.2s",
+        "stall:joint=1@0.5s..0.6s",
+        "delay:joint=1@0.7s..0.9s,d=3ms,jitter=1ms",
+        "drop:joint=0@0.7s..0.9s,p=0.4",
+        "corrupt:joint=1@1s..1.02s,value=stale_tick",
+    ];
+    for config in ["paper_2dof.toml", "six_dof.toml"] {
+        let mut logs = vec![];
+        for in_process in [false, true] {
+            let out = temp_dir(&format!("inproc-{in_process}"));
+            let mut args = vec!["--duration", "1.5", "--no-reference"];
+            if in_process {
+                args.push("--in-process");
+            }
+            for f in &faults {
+                args.push("--fault");
+                args.push(f);
+            }
+            ok(&run_config(config, &out, &args));
+            let s = summary(&out);
+            assert_eq!(s["deterministic"], true);
+            assert_eq!(joint(&s, 0)["restarts"], 2, "{config}, in process {in_process}: both kills restarted");
+            assert_eq!(fault(&s, 2)["fallback_ticks"], 100, "{config}: the stall withholds 100 ticks");
+            logs.push(std::fs::read(out.join("ticks.bin")).unwrap());
+        }
+        assert!(logs[0] == logs[1], "{config}: in-process and distributed logs differ");
+    }
+    // A kill the policy does not restart ends both runs as failed, with the same message.
+    let mut messages = vec![];
+    for in_process in [false, true] {
+        let out = temp_dir(&format!("inproc-never-{in_process}"));
+        let mut args = vec!["--duration", "1", "--no-reference", "--fault", "kill:joint=1@0.2s", "--restart", "never"];
+        if in_process {
+            args.push("--in-process");
+        }
+        let o = run_config("paper_2dof.toml", &out, &args);
+        assert!(!o.status.success());
+        let s = summary(&out);
+        assert_eq!(s["status"], "failed");
+        let m = s["error"].as_str().unwrap_or_default().lines().next().unwrap_or_default().to_string();
+        messages.push(m);
+    }
+    for m in &messages {
+        assert!(m.starts_with("agent-1 was killed by a planned fault and its restart policy is Never"), "{messages:?}");
+    }
+}
+
 #[test]
 fn warm_restart_resumes_the_controller_and_cold_restart_starts_from_zero_weights() {
     let _serial = serial();
     let warm = temp_dir("warm");
-    let cold_cfg = temp_dir("coldcfg").join("cold.toml");
+    let cold_cfg_scratch = temp_dir("coldcfg");
+    let cold_cfg = cold_cfg_scratch.join("cold.toml");
     let text = std::fs::read_to_string(repo().join("configs/paper_2dof.toml")).unwrap();
     std::fs::write(&cold_cfg, text.replace("[robot.assembly]", "[runtime]\nwarm_restart = false\n\n[robot.assembly]")).unwrap();
     let cold = temp_dir("cold");
@@ -239,6 +294,44 @@ fn realtime_faults_act_on_the_wall_clock() {
     assert!((150..700).contains(&stall_fallback), "{stall_fallback}");
     assert_eq!(s["deterministic"], false);
     assert_nothing_left(&out);
+}
+
+/// Regression (issue: realtime fault isolation): while one joint of the six-joint arm was
+/// stopped, the plant waited for it every tick and its waits overslept by a jiffy, so every
+/// other joint missed 40 to 70 % of its deadlines (900-1400 misses each in 2 s, against ~100
+/// without the fault). The other joints' misses during a 2 s stall must stay within a wide band
+/// of a fault-free run made in the same test: twice its misses plus 10 % of the window's
+/// joint-ticks (a loaded guest moves both runs alike; before the fix the stall cost ~50 %).
+#[test]
+fn a_realtime_stall_of_one_joint_leaves_the_other_joints_alone() {
+    let _serial = serial();
+    let args = |extra: &[&'static str]| {
+        let mut a = vec!["--duration", "3", "--mode", "realtime", "--wait", "spin_then_block", "--no-reference"];
+        a.extend_from_slice(extra);
+        a
+    };
+    let free = temp_dir("rt-free");
+    ok(&run_config("six_dof.toml", &free, &args(&[])));
+    let stalled = temp_dir("rt-stall");
+    ok(&run_config("six_dof.toml", &stalled, &args(&["--fault", "stall:joint=joint5@0.5s..2.5s"])));
+    let misses = |dir: &std::path::Path| -> Vec<u64> {
+        (0..6).map(|j| joint(&summary(dir), j)["deadline_misses"].as_u64().unwrap()).collect()
+    };
+    let (free_misses, stall_misses) = (misses(&free), misses(&stalled));
+    let others = |m: &[u64]| m.iter().enumerate().filter(|(j, _)| *j != 4).map(|(_, v)| v).sum::<u64>();
+    let bound = 2 * others(&free_misses) + 5 * 2000 / 10;
+    assert!(
+        others(&stall_misses) <= bound,
+        "other joints' misses {stall_misses:?} with joint5 stalled, {free_misses:?} without (bound {bound})"
+    );
+    assert!(stall_misses[4] >= 1900, "the stalled joint misses its window: {stall_misses:?}");
+    // The summary reports the same as collateral damage, against the run's own baseline.
+    let s = summary(&stalled);
+    let c = &fault(&s, 0)["collateral"];
+    // The window: the stall's 2 s, plus the ticks until the joint is back if the 2 s watchdog
+    // fired at its very end.
+    assert!((2000..2200).contains(&c["window_ticks"].as_u64().unwrap()), "{c}");
+    assert!(c["extra_misses"].as_f64().unwrap() <= (5 * 2000 / 10) as f64, "{c}");
 }
 
 #[test]

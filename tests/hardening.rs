@@ -429,14 +429,14 @@ fn a_second_publisher_cannot_take_over_a_live_run_and_its_files_are_owner_only()
         let name = RunIdentity::command_service(j);
         let service = ipc::open_pubsub::<JointCommand>(&node, &run, &name, Duration::from_secs(1)).expect("open");
         let Err(e) = ipc::publisher(&service, &name) else { panic!("a second command publisher was accepted") };
-        assert!(e.message.contains("ExceedsMaxSupportedPublishers"), "{e}");
+        assert!(e.to_string().contains("ExceedsMaxSupportedPublishers"), "{e}");
         let qos = PubSubQos { max_publishers: 1, max_subscribers: 2, buffer: 16, history: 0 };
         let Err(e) = ipc::create_pubsub::<JointCommand>(&node, &run, &name, qos) else { panic!("re-creating a live service") };
-        assert!(e.message.contains("already exists"), "{e}");
+        assert!(e.to_string().contains("already exists"), "{e}");
         let name = RunIdentity::measurement_service(j);
         let service = ipc::open_pubsub::<JointMeasurement>(&node, &run, &name, Duration::from_secs(1)).expect("open");
         let Err(e) = ipc::publisher(&service, &name) else { panic!("a second measurement publisher was accepted") };
-        assert!(e.message.contains("ExceedsMaxSupportedPublishers"), "{e}");
+        assert!(e.to_string().contains("ExceedsMaxSupportedPublishers"), "{e}");
     }
     drop(node);
 
@@ -452,4 +452,27 @@ fn a_second_publisher_cannot_take_over_a_live_run_and_its_files_are_owner_only()
         assert_eq!(j["restarts"], 0, "{j}");
     }
     assert_nothing_left(&out);
+}
+
+/// `mrm validate CONFIG | head` and `mrm dynamics ... | head`: a reader that goes away ends the
+/// command quietly (exit 0, no panic), it does not crash it.
+#[test]
+fn a_closed_stdout_ends_a_command_quietly() {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let config = repo().join("configs/six_dof.toml");
+    for args in [vec!["validate", config.to_str().unwrap()], vec!["dynamics", "--config", config.to_str().unwrap()]] {
+        let mut child =
+            Command::new(mrm()).args(&args).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+        // Close our end of stdout before the command writes anything.
+        drop(child.stdout.take());
+        if let Some(mut stdin) = child.stdin.take() {
+            let line = "{\"q\":[0,0,0,0,0,0],\"qd\":[0,0,0,0,0,0],\"tau\":[0,0,0,0,0,0]}\n".repeat(2000);
+            let _ = stdin.write_all(line.as_bytes());
+        }
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "mrm {args:?}: {:?}\n{stderr}", out.status);
+        assert!(!stderr.contains("panicked"), "mrm {args:?}: {stderr}");
+    }
 }

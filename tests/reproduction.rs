@@ -79,7 +79,8 @@ fn the_collision_experiment_runs_distributed_and_its_figures_and_claims_hold() {
 #[test]
 fn sweep_over_the_profiles_shows_the_paper_literal_gains_chatter_at_1khz() {
     let _serial = serial();
-    let out = temp_dir("sweep").join("s");
+    let out_scratch = temp_dir("sweep");
+    let out = out_scratch.join("s");
     let cfg = repo().join("configs/paper_2dof.toml");
     let o = run(&[
         "sweep",
@@ -131,7 +132,8 @@ fn sweep_refuses_bad_keys_and_values_before_running_anything() {
         ("collision.measured_fraction=0.5,1.5", "measured_fraction"),
         ("joint.controller.profile", "expected KEY=V1,V2"),
     ] {
-        let out = temp_dir("sweep-bad").join("s");
+        let out_scratch = temp_dir("sweep-bad");
+        let out = out_scratch.join("s");
         let o = run(&["sweep", cfg.to_str().unwrap(), "--set", set, "--out", out.to_str().unwrap(), "-q"]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "--set {set}: {err}");
@@ -139,14 +141,16 @@ fn sweep_refuses_bad_keys_and_values_before_running_anything() {
         assert!(!out.exists(), "--set {set}: the sweep directory was created");
     }
     // A missing or invalid base configuration: its own error, exit 2.
-    let out = temp_dir("sweep-bad").join("s");
+    let out_scratch = temp_dir("sweep-bad");
+    let out = out_scratch.join("s");
     let o = run(&["sweep", "/nonexistent/base.toml", "--set", "run.seed=1", "--out", out.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("/nonexistent/base.toml: cannot read configuration"), "{err}");
     assert!(!out.exists());
     // The same key in two --set arguments.
-    let out = temp_dir("sweep-bad").join("s");
+    let out_scratch = temp_dir("sweep-bad");
+    let out = out_scratch.join("s");
     let o =
         run(&["sweep", cfg.to_str().unwrap(), "--set", "run.seed=1,2", "--set", "run.seed=3", "--out", out.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -160,7 +164,8 @@ fn sweep_refuses_bad_keys_and_values_before_running_anything() {
 #[test]
 fn an_interrupted_sweep_keeps_its_finished_cells_and_leaves_nothing() {
     let _serial = serial();
-    let out = temp_dir("sweep-int").join("s");
+    let out_scratch = temp_dir("sweep-int");
+    let out = out_scratch.join("s");
     let cfg = repo().join("configs/paper_2dof.toml");
     let child = std::process::Command::new(mrm())
         .args([
@@ -209,7 +214,8 @@ fn an_interrupted_sweep_keeps_its_finished_cells_and_leaves_nothing() {
 #[test]
 fn a_numeric_sweep_axis_gets_its_curves() {
     let _serial = serial();
-    let out = temp_dir("sweep-curves").join("s");
+    let out_scratch = temp_dir("sweep-curves");
+    let out = out_scratch.join("s");
     let cfg = repo().join("configs/paper_2dof.toml");
     let o = run(&[
         "sweep",

@@ -6,6 +6,13 @@
 //! estimator ([`estimator`]). Everything here is local to one joint: no type in this crate can
 //! carry another joint's state.
 //!
+//! - [`controller`]: the controller (eqs. 3-45) and its baselines;
+//! - [`params`]: parameters, profiles, units and their validation;
+//! - [`estimator`]: the encoder velocity estimator;
+//! - [`reference`]: the joint's reference trajectory;
+//! - [`agent`]: the agent core (measurement validation, checkpoint, corrupt faults) and the
+//!   agent process over iceoryx2.
+//!
 //! `docs/controller.md` maps each equation of the paper to the function that implements it
 //! and the test that checks it.
 

@@ -17,6 +17,7 @@
 //!
 //! Every parameter can be overridden by name in `[joint.controller]`; see `docs/config.md`.
 
+use mrm_protocol::InvalidParameter;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -551,7 +552,7 @@ impl ControllerParams {
     }
 
     /// Checks every parameter; returns the offending name and why.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), InvalidParameter> {
         let positive = [
             ("rotor_inertia_kgm2", self.rotor_inertia_kgm2),
             ("gear_ratio", self.gear_ratio),
@@ -569,7 +570,7 @@ impl ControllerParams {
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err((k, format!("must be a finite number > 0, got {v}")));
+                return Err(InvalidParameter::new(k, format!("must be a finite number > 0, got {v}")));
             }
         }
         let non_negative = [
@@ -592,13 +593,13 @@ impl ControllerParams {
         ];
         for (k, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
-                return Err((k, format!("must be a finite number >= 0, got {v}")));
+                return Err(InvalidParameter::new(k, format!("must be a finite number >= 0, got {v}")));
             }
         }
         for (k, arr, strict) in [("eps_fc", self.eps_fc, false), ("rho_fv", self.rho_fv, false), ("eps_fv", self.eps_fv, true)] {
             for (n, v) in arr.iter().enumerate() {
                 if !(v.is_finite() && (*v > 0.0 || (!strict && *v == 0.0))) {
-                    return Err((
+                    return Err(InvalidParameter::new(
                         k,
                         format!("entry {} must be a finite number {} 0, got {v}", n + 1, if strict { ">" } else { ">=" }),
                     ));
@@ -606,16 +607,16 @@ impl ControllerParams {
             }
         }
         if self.rbf_centers_rad_s.iter().any(|v| !v.is_finite()) {
-            return Err(("rbf_centers_rad_s", "entries must be finite".into()));
+            return Err(InvalidParameter::new("rbf_centers_rad_s", "entries must be finite"));
         }
         if self.critic_initial_weights.iter().any(|v| !v.is_finite()) {
-            return Err(("critic_initial_weights", "entries must be finite".into()));
+            return Err(InvalidParameter::new("critic_initial_weights", "entries must be finite"));
         }
         if self.probing_frequencies_hz.iter().any(|f| !(f.is_finite() && *f >= 0.0)) {
-            return Err(("probing_frequencies_hz", "entries must be finite and >= 0".into()));
+            return Err(InvalidParameter::new("probing_frequencies_hz", "entries must be finite and >= 0"));
         }
         if !(self.probing_start_s.is_finite() && self.probing_end_s.is_finite() && self.probing_end_s >= self.probing_start_s) {
-            return Err((
+            return Err(InvalidParameter::new(
                 "probing_end_s",
                 format!("window [{}, {}] s is empty or not finite", self.probing_start_s, self.probing_end_s),
             ));

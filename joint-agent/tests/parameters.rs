@@ -222,7 +222,9 @@ fn validate_refuses_each_bad_value_with_its_key() {
         let mut p = good;
         edit(&mut p);
         match p.validate() {
-            Err((k, message)) => assert_eq!(k, key, "{what}: refused under the wrong key ({message})"),
+            Err(mrm_protocol::InvalidParameter { key: k, message }) => {
+                assert_eq!(k, key, "{what}: refused under the wrong key ({message})")
+            }
             Ok(()) => panic!("{what}: accepted"),
         }
     };
@@ -351,4 +353,3 @@ fn the_saddle_point_exists_exactly_below_the_critical_r() {
     let weak = ControllerParams { r_weight: critical_r * 1.5, gamma_p: p.gamma_p * 1.5, ..p };
     assert!(weak.saddle_point_exists());
 }
-

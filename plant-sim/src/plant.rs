@@ -13,6 +13,7 @@
 //!
 //! [`Plant::step`] does not allocate.
 
+use mrm_protocol::InvalidParameter;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use schemars::JsonSchema;
@@ -325,7 +326,7 @@ impl Plant {
     pub fn new(spec: &PlantSpec) -> Result<Plant, PlantError> {
         let model = &spec.model;
         let n = model.dof();
-        model.check_physical().map_err(|e| err("robot", e))?;
+        model.check_physical().map_err(|e| err("robot", e.to_string()))?;
         if spec.joints.len() != n {
             return Err(err("joint", format!("{} joint modules configured for a {n}-DOF robot", spec.joints.len())));
         }
@@ -344,8 +345,12 @@ impl Plant {
             }
         }
         for (i, j) in spec.joints.iter().enumerate() {
-            j.friction.validate().map_err(|(k, m)| err(format!("joint[{i}].friction.{k}"), m))?;
-            j.torque_sensor.validate().map_err(|(k, m)| err(format!("joint[{i}].torque_sensor.{k}"), m))?;
+            j.friction
+                .validate()
+                .map_err(|InvalidParameter { key: k, message: m }| err(format!("joint[{i}].friction.{k}"), m))?;
+            j.torque_sensor
+                .validate()
+                .map_err(|InvalidParameter { key: k, message: m }| err(format!("joint[{i}].torque_sensor.{k}"), m))?;
             if !(j.motor_torque_limit_nm.is_finite() && j.motor_torque_limit_nm > 0.0) {
                 return Err(err(
                     format!("joint[{i}].motor_torque_limit_nm"),
@@ -362,7 +367,7 @@ impl Plant {
         };
         let mut pulses = Vec::new();
         for (c, p) in spec.collisions.iter().enumerate() {
-            p.validate().map_err(|(k, m)| err(format!("collision[{c}].{k}"), m))?;
+            p.validate().map_err(|InvalidParameter { key: k, message: m }| err(format!("collision[{c}].{k}"), m))?;
             let joint = find(&p.link, format!("collision[{c}].link"))?;
             pulses.push(ResolvedPulse {
                 pulse: p.clone(),
@@ -373,7 +378,7 @@ impl Plant {
         }
         let mut obstacles = Vec::new();
         for (o, ob) in spec.obstacles.iter().enumerate() {
-            ob.validate().map_err(|(k, m)| err(format!("obstacle[{o}].{k}"), m))?;
+            ob.validate().map_err(|InvalidParameter { key: k, message: m }| err(format!("obstacle[{o}].{k}"), m))?;
             let probes = if ob.probes().is_empty() {
                 let mut v: Vec<(usize, Vec3)> = (0..n).map(|k| (k, Vec3::zeros())).collect();
                 v.extend(model.frames.iter().filter_map(|f| f.joint.map(|k| (k, f.placement.translation))));

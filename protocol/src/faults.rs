@@ -86,12 +86,14 @@ impl FaultSpec {
 /// Restart policy of a joint's agent.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum), value(rename_all = "snake_case"))]
 pub enum RestartPolicy {
     /// A dead agent ends the run.
     Never,
     /// Restart an agent that died abnormally (signal or non-zero exit).
     #[default]
     #[serde(alias = "on-failure")]
+    #[cfg_attr(feature = "clap", value(alias = "on-failure"))]
     OnFailure,
     /// Restart an agent whatever the way it exited.
     Always,
@@ -116,6 +118,74 @@ impl RestartSpec {
     /// The delay before restart number `n` (0-based) within the window, s.
     pub fn delay_for(&self, n: u32) -> f64 {
         self.delay_s * self.backoff.powi(n as i32)
+    }
+}
+
+/// What a [`RestartBudget`] decides about one more restart.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RestartDecision {
+    /// Restart after `delay_s` (the policy's delay with its backoff); `number` counts the
+    /// restarts inside the window, this one included.
+    Restart {
+        /// Delay before the restart, s.
+        delay_s: f64,
+        /// Restarts inside the window, this one included.
+        number: u32,
+    },
+    /// The policy does not restart this exit (`never`, or `on_failure` after a clean exit).
+    PolicyForbids,
+    /// `max_restarts` restarts already happened inside `window_s`.
+    LimitExceeded,
+}
+
+/// A joint's restart policy with the restarts it has granted: the one rule for both time
+/// domains. The plant keeps one in simulated seconds (planned kills in lockstep, where the
+/// restart delay is simulated time); the supervisor keeps one in wall seconds (process exits).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RestartBudget {
+    spec: RestartSpec,
+    /// Times of the granted restarts still inside the window, s.
+    granted_at_s: Vec<f64>,
+    total: u32,
+}
+
+impl RestartBudget {
+    /// A budget with no restart granted yet.
+    pub fn new(spec: RestartSpec) -> RestartBudget {
+        RestartBudget { spec, granted_at_s: Vec::with_capacity(spec.max_restarts.min(64) as usize), total: 0 }
+    }
+
+    /// The policy.
+    pub fn spec(&self) -> &RestartSpec {
+        &self.spec
+    }
+
+    /// Asks for a restart at time `now_s` of an agent that exited `abnormally` (a signal or a
+    /// non-zero status). Restarts older than the window are forgotten first; a granted restart
+    /// is counted at `now_s`.
+    pub fn request(&mut self, now_s: f64, abnormal: bool) -> RestartDecision {
+        let allowed = match self.spec.policy {
+            RestartPolicy::Never => false,
+            RestartPolicy::OnFailure => abnormal,
+            RestartPolicy::Always => true,
+        };
+        if !allowed {
+            return RestartDecision::PolicyForbids;
+        }
+        let window = self.spec.window_s;
+        self.granted_at_s.retain(|t| now_s - t < window);
+        let n = self.granted_at_s.len() as u32;
+        if n >= self.spec.max_restarts {
+            return RestartDecision::LimitExceeded;
+        }
+        self.granted_at_s.push(now_s);
+        self.total += 1;
+        RestartDecision::Restart { delay_s: self.spec.delay_for(n), number: n + 1 }
+    }
+
+    /// Restarts granted over the whole run.
+    pub fn total(&self) -> u32 {
+        self.total
     }
 }
 
@@ -159,6 +229,36 @@ mod tests {
         assert_ne!(unit_random(7, 1, 42), unit_random(8, 1, 42));
         let dropped = (0..n).filter(|k| unit_random(3, 0, *k) < 0.2).count() as f64 / n as f64;
         assert!((dropped - 0.2).abs() < 0.01);
+    }
+
+    fn policy(policy: RestartPolicy) -> RestartSpec {
+        RestartSpec { policy, max_restarts: 2, window_s: 10.0, delay_s: 0.1, backoff: 3.0 }
+    }
+
+    #[test]
+    fn the_restart_budget_applies_the_policy_to_the_way_the_agent_exited() {
+        let mut never = RestartBudget::new(policy(RestartPolicy::Never));
+        assert_eq!(never.request(0.0, true), RestartDecision::PolicyForbids);
+        let mut on_failure = RestartBudget::new(policy(RestartPolicy::OnFailure));
+        assert_eq!(on_failure.request(0.0, false), RestartDecision::PolicyForbids);
+        assert_eq!(on_failure.request(0.0, true), RestartDecision::Restart { delay_s: 0.1, number: 1 });
+        let mut always = RestartBudget::new(policy(RestartPolicy::Always));
+        assert_eq!(always.request(0.0, false), RestartDecision::Restart { delay_s: 0.1, number: 1 });
+        assert_eq!(never.total() + on_failure.total() + always.total(), 2);
+    }
+
+    #[test]
+    fn the_restart_budget_backs_off_inside_the_window_and_forgets_restarts_outside_it() {
+        let mut b = RestartBudget::new(policy(RestartPolicy::Always));
+        assert_eq!(b.request(1.0, true), RestartDecision::Restart { delay_s: 0.1, number: 1 });
+        let second = b.request(2.0, true);
+        assert!(matches!(second, RestartDecision::Restart { number: 2, delay_s } if (delay_s - 0.3).abs() < 1e-15));
+        assert_eq!(b.request(10.9, true), RestartDecision::LimitExceeded, "both inside (10.9 - 1.0 < 10)");
+        // At 11.0 the first restart is exactly one window old: forgotten; the second is not.
+        assert!(matches!(b.request(11.0, true), RestartDecision::Restart { number: 2, .. }));
+        assert_eq!(b.total(), 3);
+        assert_eq!(b.request(11.5, true), RestartDecision::LimitExceeded);
+        assert_eq!(b.total(), 3, "a refused restart is not counted");
     }
 
     #[test]

@@ -102,6 +102,15 @@ pub struct LatencyReport {
     /// Realtime: tick start minus its scheduled instant (cyclictest's latency), one sample per
     /// tick. `None` in lockstep.
     pub tick_jitter: Option<Percentiles>,
+    /// Realtime: how long each phase of the plant's tick took, one sample per tick; `None` in
+    /// lockstep. Where a late tick start comes from: a phase that overran, or the plant not
+    /// running (the phases are short and the tick still starts late).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tick_phases: Option<TickPhases>,
+    /// Realtime runs with faults: tick jitter and the round trip of the joints not under the
+    /// fault, per fault window and outside every window (see `summary.json`'s `faults[].collateral`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collateral: Option<CollateralLatency>,
     /// Realtime: total deadline misses over all joints; `None` in lockstep.
     pub deadline_misses: Option<u64>,
     /// Realtime: `deadline_misses / (ticks x joints)`.
@@ -115,6 +124,37 @@ pub struct LatencyReport {
     /// histogram's quantile iteration (for plots).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub round_trip_cdf: Vec<[f64; 2]>,
+}
+
+/// Latency per fault window and outside them (see [`LatencyReport::collateral`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct CollateralLatency {
+    /// The ticks outside every fault window: the run's own baseline.
+    pub outside_faults: WindowLatency,
+    /// Per fault of the plan, in plan order: the ticks of its window (from its start until it
+    /// has ended and its joint is up again).
+    pub fault_windows: Vec<WindowLatency>,
+}
+
+/// Tick jitter and round trip over a set of ticks.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct WindowLatency {
+    /// Lateness of the tick starts.
+    pub tick_jitter: Percentiles,
+    /// Round trip of every joint's commands but the faulted joint's.
+    pub round_trip: Percentiles,
+}
+
+/// The phases of a realtime plant tick (see [`LatencyReport::tick_phases`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct TickPhases {
+    /// Drain the commands of the previous tick, apply them (or fall back), one physics step,
+    /// hand the record to the writer.
+    pub step: Percentiles,
+    /// Publish every joint's measurement and wake its agent.
+    pub publish: Percentiles,
+    /// Collect the answers: until every live joint has answered or the deadline.
+    pub collect: Percentiles,
 }
 
 impl LatencyReport {

@@ -7,14 +7,20 @@
 //! - [`clock`]: CLOCK_MONOTONIC timestamps;
 //! - [`record`]: the per-tick run log record (simulated quantities only);
 //! - [`latency`]: the latency report of a run;
+//! - [`layout`]: the run directory's files;
+//! - [`faults`]: fault plans, restart policies and the restart budget;
 //! - [`rt`]: SCHED_FIFO, locked memory and CPU affinity of a process.
 //!
 //! Byte layouts are documented in `docs/protocol.md`.
 
 pub mod clock;
 pub mod faults;
+pub mod invalid;
+#[cfg(feature = "ipc")]
 pub mod ipc;
 pub mod latency;
+pub mod layout;
+pub mod logging;
 pub mod messages;
 pub mod names;
 pub mod record;
@@ -22,12 +28,14 @@ pub mod reference;
 pub mod rt;
 pub mod wait;
 
+pub use invalid::InvalidParameter;
 pub use messages::*;
 pub use names::RunIdentity;
 
 /// The time domain of a run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum), value(rename_all = "snake_case"))]
 pub enum RunMode {
     /// Deterministic, as fast as possible: the plant is the clock.
     #[default]
@@ -48,9 +56,14 @@ pub fn config_text<T: serde::Serialize + ?Sized>(value: &T) -> String {
     }
 }
 
-/// A fingerprint of this protocol's source (messages, names, record, wait, ipc), fixed at compile
-/// time. Binaries built from different sources never talk to each other: the supervisor starts a
-/// sibling `plant-sim` / `joint-agent` only if it reports the same fingerprint.
+/// Bumped by hand when a format that is not a message layout changes: the service naming
+/// scheme, the run-log record, the spec files (faults, references) the supervisor writes.
+pub const PROTOCOL_REVISION: u32 = 1;
+
+/// A fingerprint of the protocol, fixed at compile time: every message's name, size, alignment
+/// and field offsets, [`PROTOCOL_REVISION`] and the crate version. Binaries with different
+/// fingerprints never talk to each other: the supervisor starts a sibling `plant-sim` /
+/// `joint-agent` only if it reports the same one. Comments and formatting do not change it.
 pub const PROTOCOL_FINGERPRINT: u64 = {
     const fn fnv(mut h: u64, bytes: &[u8]) -> u64 {
         let mut i = 0;
@@ -61,14 +74,87 @@ pub const PROTOCOL_FINGERPRINT: u64 = {
         }
         h
     }
+    const fn number(h: u64, n: usize) -> u64 {
+        fnv(h, &(n as u64).to_le_bytes())
+    }
+    macro_rules! layout {
+        ($h:expr, $t:ty, $($field:ident),+) => {{
+            let mut h = fnv($h, stringify!($t).as_bytes());
+            h = number(h, core::mem::size_of::<$t>());
+            h = number(h, core::mem::align_of::<$t>());
+            $(
+                h = fnv(h, stringify!($field).as_bytes());
+                h = number(h, core::mem::offset_of!($t, $field));
+            )+
+            h
+        }};
+    }
     let mut h = 0xcbf2_9ce4_8422_2325;
-    h = fnv(h, include_str!("messages.rs").as_bytes());
-    h = fnv(h, include_str!("names.rs").as_bytes());
-    h = fnv(h, include_str!("record.rs").as_bytes());
-    h = fnv(h, include_str!("wait.rs").as_bytes());
-    h = fnv(h, include_str!("ipc.rs").as_bytes());
-    h = fnv(h, include_str!("reference.rs").as_bytes());
-    h = fnv(h, include_str!("faults.rs").as_bytes());
+    h = layout!(
+        h,
+        JointMeasurement,
+        tick,
+        sim_time_s,
+        joint,
+        flags,
+        encoder_position_rad,
+        velocity_rad_s,
+        torque_sensor_nm,
+        plant_publish_ns,
+        tick_scheduled_ns
+    );
+    h = layout!(
+        h,
+        ControllerTerms,
+        e,
+        e_dot,
+        s,
+        u1,
+        u2f,
+        u2h,
+        u3,
+        probe,
+        p_hat,
+        s_dot,
+        hji_residual,
+        velocity_rad_s,
+        reference_position_rad,
+        reference_velocity_rad_s
+    );
+    h = layout!(
+        h,
+        ControllerCheckpoint,
+        friction_integral,
+        coupling_u_integral,
+        coupling_v_integral,
+        critic_weights,
+        actor_weights,
+        disturbance_weights,
+        estimator_previous_position_rad,
+        estimator_velocity_rad_s,
+        previous_s,
+        steps,
+        flags,
+        reserved
+    );
+    h = layout!(
+        h,
+        JointCommand,
+        tick,
+        joint,
+        flags,
+        torque_nm,
+        plant_publish_ns,
+        agent_receive_ns,
+        agent_send_ns,
+        terms,
+        checkpoint
+    );
+    h = layout!(h, JointRestore, tick, joint, flags, checkpoint_tick, checkpoint);
+    h = layout!(h, PlantStatus, tick, sim_time_s, state, joints_up, monotonic_ns, deadline_misses, fallback_ticks);
+    h = layout!(h, RunControl, seq, command, joint);
+    h = layout!(h, PlantEvent, tick, monotonic_ns, kind, joint, value);
+    h = number(h, PROTOCOL_REVISION as usize);
     h = fnv(h, env!("CARGO_PKG_VERSION").as_bytes());
     h
 };

@@ -2,6 +2,7 @@
 //! supported targets, with a versioned iceoryx2 type name. `docs/protocol.md` gives the byte
 //! offsets.
 
+#[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
 
 /// `JointMeasurement::flags`: the velocity field is valid (the module reports its velocity).
@@ -9,8 +10,8 @@ pub const MEASUREMENT_HAS_VELOCITY: u32 = 1;
 
 /// What the plant publishes to joint i's agent at each tick: that module's sensors only.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("mrm.JointMeasurement.v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointMeasurement.v1"))]
 pub struct JointMeasurement {
     /// Tick index k (simulated time k T).
     pub tick: u64,
@@ -42,7 +43,8 @@ pub const COMMAND_BAD_MEASUREMENT: u32 = 4;
 
 /// Every internal term of one controller step (for the run log).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 pub struct ControllerTerms {
     /// Position error e, rad.
     pub e: f64,
@@ -81,7 +83,8 @@ pub const CHECKPOINT_HAS_PREVIOUS_S: u32 = 2;
 
 /// The complete evolving state of a joint controller: enough to resume it bit for bit.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 pub struct ControllerCheckpoint {
     /// `int Y s dt` of eq. (25).
     pub friction_integral: [f64; 4],
@@ -111,8 +114,8 @@ pub struct ControllerCheckpoint {
 
 /// What joint i's agent sends back for tick k.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("mrm.JointCommand.v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointCommand.v1"))]
 pub struct JointCommand {
     /// The tick this command answers (`u64::MAX` with `COMMAND_READY`).
     pub tick: u64,
@@ -139,8 +142,8 @@ pub const RESTORE_WARM: u32 = 1;
 
 /// Sent by the plant to a (re)started agent before its first measurement.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("mrm.JointRestore.v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointRestore.v1"))]
 pub struct JointRestore {
     /// The tick of the next measurement.
     pub tick: u64,
@@ -172,8 +175,8 @@ pub mod plant_state {
 
 /// The plant's periodic status for the supervisor (progress, readiness, end).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("mrm.PlantStatus.v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.PlantStatus.v1"))]
 pub struct PlantStatus {
     /// Last completed tick.
     pub tick: u64,
@@ -201,8 +204,8 @@ pub mod control {
 
 /// Supervisor to every process of the run.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("mrm.RunControl.v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.RunControl.v1"))]
 pub struct RunControl {
     /// Increasing sequence number.
     pub seq: u64,
@@ -244,8 +247,8 @@ pub mod event_kind {
 
 /// Something the plant observed, for the run's event log.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("mrm.PlantEvent.v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.PlantEvent.v1"))]
 pub struct PlantEvent {
     /// Tick at which it happened.
     pub tick: u64,

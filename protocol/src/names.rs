@@ -16,9 +16,10 @@
 //! | `mrm/plant/events` | pub-sub `PlantEvent` | plant -> supervisor |
 //! | `mrm/run/control` | pub-sub `RunControl` | supervisor -> everyone |
 
+#[cfg(feature = "ipc")]
 use iceoryx2::config::Config;
-use iceoryx2::prelude::FileName;
-use iceoryx2::prelude::SemanticString;
+#[cfg(feature = "ipc")]
+use iceoryx2::prelude::{FileName, SemanticString};
 
 /// Attribute key every service of a run carries.
 pub const RUN_ID_ATTRIBUTE: &str = "mrm.run_id";
@@ -77,6 +78,7 @@ impl RunIdentity {
     }
 
     /// An iceoryx2 configuration that isolates this run's resources.
+    #[cfg(feature = "ipc")]
     pub fn iceoryx_config(&self) -> Config {
         let mut config = Config::default();
         config.global.prefix = FileName::new(self.resource_prefix().as_bytes()).expect("run prefix is a valid file name");

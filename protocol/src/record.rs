@@ -101,11 +101,28 @@ pub const CSV_HEADER: &str = "tick,t,joint,joint_name,q,qd,qdd,q_des,qd_des,tau_
 e,e_dot,s,u1,u2f,u2h,u3,probe,p_hat,s_dot,hji_residual,\
 wc1,wc2,wc3,wc4,wc5,wa1,wa2,wa3,wa4,wa5,wp1,wp2,wp3,wp4,wp5,status";
 
-/// One `ticks.csv` row. Floats use Rust's shortest round-trip formatting: the CSV is lossless.
-/// `name` is the joint's name (joint names are identifiers: no commas or quotes).
-pub fn csv_row(out: &mut String, tick: u64, t: f64, joint: usize, name: &str, r: &JointRecord) {
+/// Writes one `ticks.csv` row through `w` (`field` is a scratch buffer). Floats use Rust's
+/// shortest round-trip formatting: the CSV is lossless. The csv writer quotes a joint name that
+/// needs it (a comma or a quote in a URDF joint name).
+fn csv_row<W: std::io::Write>(
+    w: &mut csv::Writer<W>,
+    field: &mut String,
+    tick: u64,
+    t: f64,
+    joint: usize,
+    name: &str,
+    r: &JointRecord,
+) -> csv::Result<()> {
     use std::fmt::Write;
-    let _ = write!(out, "{tick},{t},{joint},{name}");
+    let mut put = |w: &mut csv::Writer<W>, v: &dyn std::fmt::Display| {
+        field.clear();
+        let _ = write!(field, "{v}");
+        w.write_field(field.as_bytes())
+    };
+    put(w, &tick)?;
+    put(w, &t)?;
+    put(w, &joint)?;
+    w.write_field(name)?;
     for v in [
         r.q,
         r.qd,
@@ -131,38 +148,57 @@ pub fn csv_row(out: &mut String, tick: u64, t: f64, joint: usize, name: &str, r:
         r.s_dot,
         r.hji_residual,
     ] {
-        let _ = write!(out, ",{v}");
+        put(w, &v)?;
     }
-    for w in r.critic_weights.iter().chain(&r.actor_weights).chain(&r.disturbance_weights) {
-        let _ = write!(out, ",{w}");
+    for v in r.critic_weights.iter().chain(&r.actor_weights).chain(&r.disturbance_weights) {
+        put(w, v)?;
     }
-    let _ = writeln!(out, ",{}", r.status);
+    put(w, &r.status)?;
+    w.write_record(None::<&[u8]>)
 }
 
 /// The JSON header of `ticks.bin`. It holds nothing run-specific (no run id, no time), so the
 /// logs of two runs of the same configuration are comparable byte for byte.
 pub fn log_header(joint_names: &[String], control_period_s: f64) -> String {
-    let names: Vec<String> = joint_names.iter().map(|n| serde_json::to_string(n).expect("a string serialises")).collect();
-    format!("{{\"record\":\"TickRecord v1\",\"control_period_s\":{control_period_s},\"joints\":[{}]}}", names.join(","))
+    let header = LogHeader { record: LOG_RECORD.into(), control_period_s, joints: joint_names.to_vec() };
+    serde_json::to_string(&header).expect("a log header serialises")
+}
+
+/// The record type a v1 log holds.
+pub const LOG_RECORD: &str = "TickRecord v1";
+
+/// The JSON header of `ticks.bin` (see [`log_header`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogHeader {
+    /// The record type and version ([`LOG_RECORD`]).
+    pub record: String,
+    /// The control period, s.
+    pub control_period_s: f64,
+    /// The joint names, chain order (the order of [`TickRecord::joints`]).
+    pub joints: Vec<String>,
+}
+
+impl LogHeader {
+    /// Parses the JSON header [`read_log`] returns.
+    pub fn parse(json: &str) -> Result<LogHeader, LogReadError> {
+        serde_json::from_str(json).map_err(|_| LogReadError::BadHeader)
+    }
 }
 
 /// Writes `ticks.csv` (header and one row per tick and joint) from the records of a log,
 /// atomically (a temporary file renamed into place).
 pub fn write_csv(path: &std::path::Path, records: &[TickRecord], joint_names: &[String]) -> std::io::Result<()> {
-    use std::io::Write;
     let tmp = path.with_extension("csv.tmp");
     {
-        let mut out = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&tmp)?);
-        writeln!(out, "{CSV_HEADER}")?;
-        let mut line = String::with_capacity(8192);
+        let mut w = csv::WriterBuilder::new().buffer_capacity(1 << 20).from_path(&tmp)?;
+        w.write_record(CSV_HEADER.split(','))?;
+        let mut field = String::with_capacity(32);
         for rec in records {
-            line.clear();
             for (j, r) in rec.joints.iter().enumerate() {
-                csv_row(&mut line, rec.tick, rec.t, j, joint_names.get(j).map(String::as_str).unwrap_or(""), r);
+                csv_row(&mut w, &mut field, rec.tick, rec.t, j, joint_names.get(j).map(String::as_str).unwrap_or(""), r)?;
             }
-            out.write_all(line.as_bytes())?;
         }
-        out.flush()?;
+        w.flush()?;
     }
     std::fs::rename(&tmp, path)
 }
@@ -191,33 +227,181 @@ pub enum LogReadError {
     },
 }
 
+/// A run-directory file that could not be read: which file, and why.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {problem}", path.display())]
+pub struct RecordFileError {
+    /// The file.
+    pub path: std::path::PathBuf,
+    /// Why it could not be read.
+    #[source]
+    pub problem: RecordFileProblem,
+}
+
+/// See [`RecordFileError`].
+#[derive(Debug, thiserror::Error)]
+pub enum RecordFileProblem {
+    /// The file could not be read (absent, no permission).
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// A JSON record (`summary.json`, `plant_summary.json`) does not parse as its type.
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    /// `ticks.bin` is not a tick log.
+    #[error("{0}")]
+    Log(#[from] LogReadError),
+}
+
+impl RecordFileError {
+    fn at(path: &std::path::Path, problem: impl Into<RecordFileProblem>) -> RecordFileError {
+        RecordFileError { path: path.to_path_buf(), problem: problem.into() }
+    }
+}
+
+/// Reads a JSON record of a run directory as `T`.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, RecordFileError> {
+    let text = std::fs::read_to_string(path).map_err(|e| RecordFileError::at(path, e))?;
+    serde_json::from_str(&text).map_err(|e| RecordFileError::at(path, e))
+}
+
+/// [`read_log`] of a run directory's `ticks.bin`: its records and whether the last frame was
+/// truncated.
+pub fn read_run_log(run_dir: &std::path::Path) -> Result<(Vec<TickRecord>, bool), RecordFileError> {
+    let path = crate::layout::ticks_bin(run_dir);
+    read_log(&path).map(|(_, records, truncated)| (records, truncated)).map_err(|e| RecordFileError::at(&path, e))
+}
+
+/// Reads a `ticks.bin` one record at a time, in bounded memory (runs of any length): an
+/// iterator of complete records that stops at a truncated last frame ([`LogReader::truncated`]
+/// says whether there was one) or at the first frame that does not decode.
+pub struct LogReader {
+    input: std::io::BufReader<std::fs::File>,
+    header: String,
+    frame: Vec<u8>,
+    index: usize,
+    truncated: bool,
+}
+
+impl LogReader {
+    /// Opens `path` and reads its header.
+    pub fn open(path: &std::path::Path) -> Result<LogReader, LogReadError> {
+        use std::io::BufRead;
+        let mut input = std::io::BufReader::with_capacity(1 << 16, std::fs::File::open(path)?);
+        let mut line = Vec::new();
+        input.read_until(b'\n', &mut line)?;
+        if line.last() != Some(&b'\n') {
+            return Err(LogReadError::BadHeader);
+        }
+        line.pop();
+        let text = std::str::from_utf8(&line).map_err(|_| LogReadError::BadHeader)?;
+        let header = text.strip_prefix("MRMLOG v1 ").ok_or(LogReadError::BadHeader)?.to_string();
+        Ok(LogReader { input, header, frame: Vec::with_capacity(4096), index: 0, truncated: false })
+    }
+
+    /// The JSON header ([`LogHeader::parse`] reads it).
+    pub fn header(&self) -> &str {
+        &self.header
+    }
+
+    /// Whether the log ended in a truncated frame (known once the iterator has ended).
+    pub fn truncated(&self) -> bool {
+        self.truncated
+    }
+
+    /// Reads up to `len` bytes into the frame buffer; returns how many (fewer only at the end).
+    fn read_full(&mut self, len: usize) -> std::io::Result<usize> {
+        use std::io::Read;
+        self.frame.resize(len, 0);
+        let mut got = 0;
+        while got < len {
+            match self.input.read(&mut self.frame[got..len])? {
+                0 => break,
+                k => got += k,
+            }
+        }
+        Ok(got)
+    }
+}
+
+impl Iterator for LogReader {
+    type Item = Result<TickRecord, LogReadError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let got = match self.read_full(4) {
+            Ok(g) => g,
+            Err(e) => return Some(Err(e.into())),
+        };
+        if got < 4 {
+            self.truncated |= got > 0;
+            return None;
+        }
+        let len = u32::from_le_bytes(self.frame[..4].try_into().expect("4 bytes")) as usize;
+        match self.read_full(len) {
+            Ok(g) if g == len => {}
+            Ok(_) => {
+                self.truncated = true;
+                return None;
+            }
+            Err(e) => return Some(Err(e.into())),
+        }
+        let index = self.index;
+        self.index += 1;
+        Some(
+            bincode::serde::decode_from_slice(&self.frame[..len], bincode_config())
+                .map(|(rec, _)| rec)
+                .map_err(|e| LogReadError::BadRecord { index, message: e.to_string() }),
+        )
+    }
+}
+
+/// Writes `ticks.csv` from a `ticks.bin`, one record at a time (bounded memory), atomically.
+/// Returns the number of records.
+pub fn write_csv_from_log(
+    bin: &std::path::Path,
+    csv_path: &std::path::Path,
+    joint_names: &[String],
+) -> Result<u64, RecordFileError> {
+    let tmp = csv_path.with_extension("csv.tmp");
+    let written = write_csv_stream(bin, csv_path, &tmp, joint_names);
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
+}
+
+fn write_csv_stream(
+    bin: &std::path::Path,
+    csv_path: &std::path::Path,
+    tmp: &std::path::Path,
+    joint_names: &[String],
+) -> Result<u64, RecordFileError> {
+    let io = |e: std::io::Error| RecordFileError::at(csv_path, e);
+    let mut reader = LogReader::open(bin).map_err(|e| RecordFileError::at(bin, e))?;
+    let mut count = 0;
+    {
+        let mut w = csv::WriterBuilder::new().buffer_capacity(1 << 20).from_path(tmp).map_err(|e| io(e.into()))?;
+        w.write_record(CSV_HEADER.split(',')).map_err(|e| io(e.into()))?;
+        let mut field = String::with_capacity(32);
+        for rec in reader.by_ref() {
+            let rec = rec.map_err(|e| RecordFileError::at(bin, e))?;
+            for (j, r) in rec.joints.iter().enumerate() {
+                csv_row(&mut w, &mut field, rec.tick, rec.t, j, joint_names.get(j).map(String::as_str).unwrap_or(""), r)
+                    .map_err(|e| io(e.into()))?;
+            }
+            count += 1;
+        }
+        w.flush().map_err(io)?;
+    }
+    std::fs::rename(tmp, csv_path).map_err(io)?;
+    Ok(count)
+}
+
 /// Reads every complete record of a `ticks.bin` (a truncated last frame is ignored) and its
 /// JSON header.
 pub fn read_log(path: &std::path::Path) -> Result<(String, Vec<TickRecord>, bool), LogReadError> {
-    let bytes = std::fs::read(path)?;
-    let nl = bytes.iter().position(|b| *b == b'\n').ok_or(LogReadError::BadHeader)?;
-    let header = std::str::from_utf8(&bytes[..nl]).map_err(|_| LogReadError::BadHeader)?;
-    let json = header.strip_prefix("MRMLOG v1 ").ok_or(LogReadError::BadHeader)?.to_string();
-    let mut pos = nl + 1;
-    let mut records = Vec::new();
-    let mut truncated = false;
-    while pos < bytes.len() {
-        if pos + 4 > bytes.len() {
-            truncated = true;
-            break;
-        }
-        let len = u32::from_le_bytes(bytes[pos..pos + 4].try_into().unwrap()) as usize;
-        if pos + 4 + len > bytes.len() {
-            truncated = true;
-            break;
-        }
-        let (rec, _): (TickRecord, usize) =
-            bincode::serde::decode_from_slice(&bytes[pos + 4..pos + 4 + len], bincode_config())
-                .map_err(|e| LogReadError::BadRecord { index: records.len(), message: e.to_string() })?;
-        records.push(rec);
-        pos += 4 + len;
-    }
-    Ok((json, records, truncated))
+    let mut reader = LogReader::open(path)?;
+    let records = reader.by_ref().collect::<Result<Vec<TickRecord>, LogReadError>>()?;
+    Ok((reader.header().to_string(), records, reader.truncated()))
 }
 
 #[cfg(test)]
@@ -240,7 +424,7 @@ mod tests {
     fn a_truncated_last_frame_is_ignored() {
         let dir = std::env::temp_dir().join(format!("mrm-record-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("ticks.bin");
+        let path = crate::layout::ticks_bin(&dir);
         let mut bytes = format!("MRMLOG v1 {}\n", log_header(&["a".into()], 1e-3)).into_bytes();
         for k in 0..3u64 {
             let rec = TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![JointRecord::default()] };
@@ -252,8 +436,61 @@ mod tests {
         std::fs::write(&path, &bytes).unwrap();
         let (header, records, truncated) = read_log(&path).unwrap();
         assert!(header.contains("\"joints\":[\"a\"]"));
+        let parsed = LogHeader::parse(&header).unwrap();
+        assert_eq!((parsed.record.as_str(), parsed.control_period_s, parsed.joints), (LOG_RECORD, 1e-3, vec!["a".to_string()]));
         assert_eq!(records.len(), 2);
         assert!(truncated);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_csv_has_one_lossless_row_per_joint_and_quotes_names_that_need_it() {
+        let dir = std::env::temp_dir().join(format!("mrm-csv-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = crate::layout::ticks_csv(&dir);
+        let r = JointRecord { q: 0.1 + 0.2, qd: -1e-300, tau_cmd: f64::NAN, status: 5, ..Default::default() };
+        let records = vec![TickRecord { tick: 7, t: 0.007, joints: vec![r, JointRecord::default()] }];
+        write_csv(&path, &records, &["shoulder".into(), "wrist, \"roll\"".into()]).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 3);
+        assert_eq!(lines[0], CSV_HEADER);
+        let cols: Vec<&str> = lines[1].split(',').collect();
+        assert_eq!(cols.len(), CSV_HEADER.split(',').count());
+        assert_eq!(&cols[..8], ["7", "0.007", "0", "shoulder", "0.30000000000000004", &format!("{}", -1e-300), "0", "0"]);
+        assert_eq!(cols[9], "NaN");
+        assert_eq!(*cols.last().unwrap(), "5");
+        assert!(lines[2].starts_with("7,0.007,1,\"wrist, \"\"roll\"\"\",0,"), "{}", lines[2]);
+        assert!(!crate::layout::ticks_csv(&dir).with_extension("csv.tmp").exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_streaming_reader_and_csv_agree_with_the_whole_log_reader() {
+        let dir = std::env::temp_dir().join(format!("mrm-stream-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let bin = crate::layout::ticks_bin(&dir);
+        let names = vec!["a".to_string(), "b".to_string()];
+        let mut bytes = format!("MRMLOG v1 {}\n", log_header(&names, 1e-3)).into_bytes();
+        for k in 0..50u64 {
+            let j = JointRecord { q: k as f64 * 0.1, tau_cmd: f64::INFINITY, status: k as u32, ..Default::default() };
+            let rec = TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![j, JointRecord::default()] };
+            let frame = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+            bytes.extend_from_slice(&(frame.len() as u32).to_le_bytes());
+            bytes.extend_from_slice(&frame);
+        }
+        for cut in [0usize, 3, 10] {
+            std::fs::write(&bin, &bytes[..bytes.len() - cut]).unwrap();
+            let (header, whole, truncated) = read_log(&bin).unwrap();
+            let mut reader = LogReader::open(&bin).unwrap();
+            let streamed: Vec<TickRecord> = reader.by_ref().map(Result::unwrap).collect();
+            assert!(reader.header() == header && streamed == whole && reader.truncated() == truncated, "cut {cut}");
+            assert_eq!((whole.len(), truncated), (50 - usize::from(cut > 0), cut > 0), "cut {cut}");
+            let (a, b) = (dir.join("whole.csv"), dir.join("streamed.csv"));
+            write_csv(&a, &whole, &names).unwrap();
+            assert_eq!(write_csv_from_log(&bin, &b, &names).unwrap(), whole.len() as u64);
+            assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "cut {cut}");
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

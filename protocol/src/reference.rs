@@ -8,6 +8,7 @@
 //! - `kind = "min_jerk"`: rest-to-rest quintic from `from_rad` to `to_rad` over
 //!   `[start_s, start_s + duration_s]`, constant outside.
 
+use crate::InvalidParameter;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -140,10 +141,13 @@ impl Reference {
         }
     }
 
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let finite = |k: &'static str, v: f64| if v.is_finite() { Ok(()) } else { Err((k, format!("must be finite, got {v}"))) };
-        let positive =
-            |k: &'static str, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err((k, format!("must be > 0, got {v}"))) };
+    pub fn validate(&self) -> Result<(), InvalidParameter> {
+        let finite = |k: &'static str, v: f64| {
+            if v.is_finite() { Ok(()) } else { Err(InvalidParameter::new(k, format!("must be finite, got {v}"))) }
+        };
+        let positive = |k: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(InvalidParameter::new(k, format!("must be > 0, got {v}"))) }
+        };
         match *self {
             Reference::Constant { position_rad } => finite("position_rad", position_rad),
             Reference::Cosine { offset_rad, amplitude_rad, period_s } => {

@@ -12,21 +12,26 @@
 //! blocks forever would die on SIGTERM without cleanup.
 
 use std::sync::atomic::{AtomicBool, Ordering};
+#[cfg(feature = "ipc")]
 use std::time::{Duration, Instant};
 
+#[cfg(feature = "ipc")]
 use iceoryx2::port::listener::Listener;
+#[cfg(feature = "ipc")]
 use iceoryx2::prelude::ipc;
 use serde::{Deserialize, Serialize};
 
 /// The wait strategy of a process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum), value(rename_all = "snake_case"))]
 pub enum WaitStrategy {
     /// Block in the listener.
     Block,
     /// Poll with `sched_yield` between polls.
     Yield,
     /// Poll with `sched_yield` for `spin_us`, then block.
+    #[cfg_attr(feature = "clap", value(alias = "spin-then-block"))]
     SpinThenBlock,
 }
 
@@ -41,21 +46,16 @@ pub enum WaitOutcome {
     Terminated,
 }
 
-static TERMINATION_REQUESTED: AtomicBool = AtomicBool::new(false);
+static TERMINATION_REQUESTED: std::sync::LazyLock<std::sync::Arc<AtomicBool>> =
+    std::sync::LazyLock::new(|| std::sync::Arc::new(AtomicBool::new(false)));
 
-extern "C" fn on_termination_signal(_: libc::c_int) {
-    TERMINATION_REQUESTED.store(true, Ordering::SeqCst);
-}
-
-/// Installs SIGINT and SIGTERM handlers that set a flag (see [`termination_requested`]).
+/// Installs SIGINT and SIGTERM handlers (signal-hook) that set a flag (see
+/// [`termination_requested`]).
 pub fn install_termination_handler() {
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-    unsafe {
-        let mut action: libc::sigaction = std::mem::zeroed();
-        action.sa_sigaction = on_termination_signal as *const () as usize;
-        libc::sigemptyset(&mut action.sa_mask);
-        libc::sigaction(libc::SIGINT, &action, std::ptr::null_mut());
-        libc::sigaction(libc::SIGTERM, &action, std::ptr::null_mut());
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(signal, std::sync::Arc::clone(&TERMINATION_REQUESTED)) {
+            eprintln!("warning: cannot handle signal {signal}: {e}");
+        }
     }
 }
 
@@ -83,12 +83,29 @@ pub fn die_with_parent(expected_parent: Option<u32>) {
     }
 }
 
-/// The shortest wait handed to the listener (shorter ones are yielded out).
-const MIN_BLOCK: Duration = Duration::from_micros(20);
+/// Blocks until `listener` has a notification or `timeout` passes, whichever is first, then
+/// consumes what arrived. The wait is `ppoll(2)` on the listener's socket, which sleeps on a
+/// high-resolution timer: iceoryx2's own `timed_wait` sets the socket's `SO_RCVTIMEO`, which
+/// the kernel rounds up to whole jiffies, so a 300 us wait there returned after 2 to 8 ms (the
+/// cause of the realtime plant's late ticks while a peer was silent; docs/faults.md).
+#[cfg(feature = "ipc")]
+fn wait_for_notification(listener: &Listener<ipc::Service>, timeout: Duration) {
+    use iceoryx2::prelude::FileDescriptorBased;
+    // SAFETY: the descriptor belongs to `listener`, which outlives this call.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    let ts = libc::timespec { tv_sec: timeout.as_secs() as libc::time_t, tv_nsec: timeout.subsec_nanos() as libc::c_long };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+    let ready = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if ready > 0 {
+        let _ = listener.try_wait(|_| {});
+    }
+}
 
 /// Waits until `poll()` returns true, following `strategy`, for at most `timeout`.
 ///
 /// `poll` is called first, then after every wake-up; it must drain whatever it receives.
+#[cfg(feature = "ipc")]
 pub fn wait_until<F: FnMut() -> bool>(
     strategy: WaitStrategy,
     spin: Duration,
@@ -132,22 +149,14 @@ pub fn wait_until<F: FnMut() -> bool>(
         if elapsed >= timeout {
             return if poll() { WaitOutcome::Ready } else { WaitOutcome::Timeout };
         }
-        let remaining = (timeout - elapsed).min(slice);
-        if remaining < MIN_BLOCK {
-            // The listener's socket timeout has microsecond resolution and 0 means "forever":
-            // never block for less than that; yield out the last microseconds instead.
-            // SAFETY: sched_yield has no preconditions.
-            unsafe { libc::sched_yield() };
-        } else {
-            let _ = listener.timed_wait(|_| {}, remaining);
-        }
+        wait_for_notification(listener, (timeout - elapsed).min(slice));
         if poll() {
             return WaitOutcome::Ready;
         }
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "ipc"))]
 mod tests {
     use super::*;
     use crate::ipc;
@@ -178,5 +187,57 @@ mod tests {
             done_tx.send(()).unwrap();
         });
         done_rx.recv_timeout(Duration::from_secs(10)).expect("a wait with a tiny timeout blocked for 10 s");
+    }
+
+    /// Regression: iceoryx2's `timed_wait` rounds its timeout up to whole jiffies, so the
+    /// realtime plant's 300 us waits for a silent peer lasted 2 to 8 ms and every other joint
+    /// missed its deadline. A wait ends at its timeout, to a fraction of a millisecond (median of
+    /// 21, for a loaded machine; the jiffy-rounded wait gives at least 2 ms here).
+    #[test]
+    fn a_short_wait_ends_at_its_timeout_not_at_the_next_jiffy() {
+        let run = RunIdentity::unique();
+        let node = ipc::node(&run, "wait-test").unwrap();
+        let service = ipc::create_event(&node, &run, "mrm/test/wake", 2, 2).unwrap();
+        let listener = ipc::listener(&service, "mrm/test/wake").unwrap();
+        let mut took: Vec<Duration> = (0..21)
+            .map(|_| {
+                let start = Instant::now();
+                let outcome = wait_until(WaitStrategy::Block, Duration::ZERO, &listener, Duration::from_micros(300), || false);
+                assert_eq!(outcome, WaitOutcome::Timeout);
+                start.elapsed()
+            })
+            .collect();
+        took.sort();
+        assert!(took[10] < Duration::from_micros(1_500), "median wait {:?} for a 300 us timeout", took[10]);
+    }
+
+    /// A notification ends a blocked wait long before its timeout, and is consumed.
+    #[test]
+    fn a_notification_wakes_a_blocked_wait() {
+        let run = RunIdentity::unique();
+        let node = ipc::node(&run, "wait-test").unwrap();
+        let service = ipc::create_event(&node, &run, "mrm/test/wake", 2, 2).unwrap();
+        let listener = ipc::listener(&service, "mrm/test/wake").unwrap();
+        let flag = std::sync::Arc::new(AtomicBool::new(false));
+        let set = flag.clone();
+        let waker_run = run.clone();
+        let waker = std::thread::spawn(move || {
+            let node = ipc::node(&waker_run, "wait-test-waker").unwrap();
+            let service = ipc::open_event(&node, &waker_run, "mrm/test/wake", Duration::from_secs(1)).unwrap();
+            let notifier = ipc::notifier(&service, "mrm/test/wake").unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+            set.store(true, Ordering::SeqCst);
+            notifier.notify().unwrap();
+        });
+        let start = Instant::now();
+        let outcome =
+            wait_until(WaitStrategy::Block, Duration::ZERO, &listener, Duration::from_secs(5), || flag.load(Ordering::SeqCst));
+        assert_eq!(outcome, WaitOutcome::Ready);
+        assert!(start.elapsed() < Duration::from_secs(1), "woken after {:?}", start.elapsed());
+        waker.join().unwrap();
+        // Consumed: the next wait times out rather than returning at once on a stale wake-up.
+        let start = Instant::now();
+        let _ = wait_until(WaitStrategy::Block, Duration::ZERO, &listener, Duration::from_millis(10), || false);
+        assert!(start.elapsed() >= Duration::from_millis(10));
     }
 }

@@ -7,7 +7,6 @@
 
 use std::fs::File;
 use std::io::Write;
-use std::os::unix::io::AsRawFd;
 use std::path::{Path, PathBuf};
 
 use iceoryx2::node::{Node, NodeState};
@@ -36,9 +35,9 @@ pub struct RunLock {
     path: PathBuf,
 }
 
+/// An exclusive lock on `file` without waiting (`flock` on Linux, via std).
 fn try_lock(file: &File) -> bool {
-    // SAFETY: flock on a file descriptor we own.
-    unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) == 0 }
+    file.try_lock().is_ok()
 }
 
 impl RunLock {

@@ -8,6 +8,19 @@ use plotters::prelude::*;
 
 static FONT: Once = Once::new();
 
+/// What plotters reports: its errors are generic over the drawing backend.
+type DrawError = Box<dyn std::error::Error + Send + Sync>;
+
+/// A figure that could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: cannot draw the figure: {source}", path.display())]
+pub struct PlotError {
+    /// The PNG.
+    pub path: std::path::PathBuf,
+    /// plotters' error (drawing or writing the bitmap).
+    pub source: DrawError,
+}
+
 fn ensure_font() {
     FONT.call_once(|| {
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, include_bytes!("../assets/DejaVuSans.ttf"));
@@ -68,12 +81,16 @@ fn bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
 }
 
 /// Draws `panels` stacked vertically into a PNG at `path`, with a figure title and x label.
-pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &Marks) -> Result<(), String> {
+pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &Marks) -> Result<(), PlotError> {
+    draw_figure(path, title, x_label, panels, marks).map_err(|source| PlotError { path: path.to_path_buf(), source })
+}
+
+fn draw_figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: &Marks) -> Result<(), DrawError> {
     ensure_font();
     let height = 120 + 330 * panels.len() as u32;
     let root = BitMapBackend::new(path, (1400, height)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let root = root.titled(title, ("sans-serif", 30)).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 30))?;
     let areas = root.split_evenly((panels.len().max(1), 1));
     for (panel, area) in panels.iter().zip(areas) {
         let ((x0, x1), (mut y0, mut y1)) = bounds(panel);
@@ -88,8 +105,7 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
             .margin(14)
             .x_label_area_size(48)
             .y_label_area_size(95)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| e.to_string())?;
+            .build_cartesian_2d(x0..x1, y0..y1)?;
         let span = (y1 - y0).abs().max(y0.abs().max(y1.abs()) * 1e-12);
         let y_fmt = move |v: &f64| {
             if span < 1e-2 || y0.abs().max(y1.abs()) >= 1e4 {
@@ -107,13 +123,11 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
             .label_style(("sans-serif", 17))
             .axis_desc_style(("sans-serif", 19))
             .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .draw()?;
         for (k, (a, b, label)) in marks.shaded.iter().filter(|(a, b, _)| *b >= x0 && *a <= x1).enumerate() {
             let (a, b) = (a.max(x0), b.min(x1));
             let s = chart
-                .draw_series(std::iter::once(Rectangle::new([(a, y0), (b, y1)], RGBColor(255, 170, 90).mix(0.25).filled())))
-                .map_err(|e| e.to_string())?;
+                .draw_series(std::iter::once(Rectangle::new([(a, y0), (b, y1)], RGBColor(255, 170, 90).mix(0.25).filled())))?;
             if k == 0 {
                 s.label(label.clone())
                     .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], RGBColor(255, 170, 90).mix(0.5).filled()));
@@ -121,16 +135,14 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
         }
         for (x, label) in marks.lines.iter().filter(|(x, _)| *x >= x0 && *x <= x1) {
             chart
-                .draw_series(DashedLineSeries::new(vec![(*x, y0), (*x, y1)], 10, 5, BLACK.stroke_width(2)))
-                .map_err(|e| e.to_string())?
+                .draw_series(DashedLineSeries::new(vec![(*x, y0), (*x, y1)], 10, 5, BLACK.stroke_width(2)))?
                 .label(label.clone())
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2)));
         }
         for (v, label) in &marks.limits {
             if *v >= y0 && *v <= y1 {
-                let s = chart
-                    .draw_series(DashedLineSeries::new(vec![(x0, *v), (x1, *v)], 8, 6, BLACK.mix(0.6).stroke_width(1)))
-                    .map_err(|e| e.to_string())?;
+                let s =
+                    chart.draw_series(DashedLineSeries::new(vec![(x0, *v), (x1, *v)], 8, 6, BLACK.mix(0.6).stroke_width(1)))?;
                 // The lower limit of a +- pair carries no label: one legend entry for both.
                 if !label.is_empty() {
                     s.label(label.clone()).legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.6)));
@@ -146,8 +158,7 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
                 .draw_series(LineSeries::new(
                     s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()),
                     color.stroke_width(width),
-                ))
-                .map_err(|e| e.to_string())?
+                ))?
                 .label(s.label.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3)));
         }
@@ -157,10 +168,9 @@ pub fn figure(path: &Path, title: &str, x_label: &str, panels: &[Panel], marks: 
             .border_style(BLACK.mix(0.4))
             .label_font(("sans-serif", 17))
             .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .draw()?;
     }
-    root.present().map_err(|e| format!("{}: {e}", path.display()))
+    Ok(root.present()?)
 }
 
 /// A tick label on a logarithmic axis: plain numbers from 0.01 to 1e5, powers of ten beyond.
@@ -196,28 +206,31 @@ fn log_range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
 fn legend_chart<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
     position: SeriesLabelPosition,
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
-    chart
+    Ok(chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK.mix(0.4))
         .label_font(("sans-serif", 17))
         .position(position)
-        .draw()
-        .map_err(|e| e.to_string())
+        .draw()?)
 }
 
 /// Panels with both axes logarithmic (e.g. latency percentiles against rate or joint count).
 /// Non-positive points are skipped.
-pub fn log_log_figure(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<(), String> {
+pub fn log_log_figure(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<(), PlotError> {
+    draw_log_log_figure(path, title, x_label, panels).map_err(|source| PlotError { path: path.to_path_buf(), source })
+}
+
+fn draw_log_log_figure(path: &Path, title: &str, x_label: &str, panels: &[Panel]) -> Result<(), DrawError> {
     ensure_font();
     let height = 120 + 380 * panels.len() as u32;
     let root = BitMapBackend::new(path, (1200, height)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let root = root.titled(title, ("sans-serif", 28)).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 28))?;
     let areas = root.split_evenly((panels.len().max(1), 1));
     let x_all = log_range(panels.iter().flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|p| p.0))), 0.05);
     for (panel, area) in panels.iter().zip(areas) {
@@ -227,8 +240,7 @@ pub fn log_log_figure(path: &Path, title: &str, x_label: &str, panels: &[Panel])
             .margin(14)
             .x_label_area_size(48)
             .y_label_area_size(80)
-            .build_cartesian_2d((x_all.0..x_all.1).log_scale(), (y.0..y.1).log_scale())
-            .map_err(|e| e.to_string())?;
+            .build_cartesian_2d((x_all.0..x_all.1).log_scale(), (y.0..y.1).log_scale())?;
         chart
             .configure_mesh()
             .x_desc(x_label)
@@ -238,31 +250,33 @@ pub fn log_log_figure(path: &Path, title: &str, x_label: &str, panels: &[Panel])
             .label_style(("sans-serif", 17))
             .axis_desc_style(("sans-serif", 19))
             .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .draw()?;
         for (i, s) in panel.series.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
             let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| p.0 > 0.0 && p.1 > 0.0 && p.1.is_finite()).collect();
             chart
-                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-                .map_err(|e| e.to_string())?
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
                 .label(s.label.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3)));
-            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled()))).map_err(|e| e.to_string())?;
+            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled())))?;
         }
         legend_chart(&mut chart, SeriesLabelPosition::UpperLeft)?;
     }
-    root.present().map_err(|e| format!("{}: {e}", path.display()))
+    Ok(root.present()?)
 }
 
 /// A latency distribution: the CDF (fraction of samples <= x, linear) above the complementary
 /// CDF (fraction > x, logarithmic, where the tails show), both against a logarithmic latency
 /// axis. Each series' points are `(latency, fraction <= latency)`.
-pub fn cdf_figure(path: &Path, title: &str, x_label: &str, series: &[Series], marks: &[(f64, String)]) -> Result<(), String> {
+pub fn cdf_figure(path: &Path, title: &str, x_label: &str, series: &[Series], marks: &[(f64, String)]) -> Result<(), PlotError> {
+    draw_cdf_figure(path, title, x_label, series, marks).map_err(|source| PlotError { path: path.to_path_buf(), source })
+}
+
+fn draw_cdf_figure(path: &Path, title: &str, x_label: &str, series: &[Series], marks: &[(f64, String)]) -> Result<(), DrawError> {
     ensure_font();
     let root = BitMapBackend::new(path, (1200, 900)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let root = root.titled(title, ("sans-serif", 26)).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 26))?;
     let (top, bottom) = root.split_vertically(400);
     let x = log_range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).chain(marks.iter().map(|m| m.0)), 0.05);
     let x_fmt = |v: &f64| if *v >= 10.0 { format!("{v:.0}") } else { format!("{v:.1}") };
@@ -272,8 +286,7 @@ pub fn cdf_figure(path: &Path, title: &str, x_label: &str, series: &[Series], ma
             .margin(14)
             .x_label_area_size(44)
             .y_label_area_size(80)
-            .build_cartesian_2d((x.0..x.1).log_scale(), 0.0..1.0)
-            .map_err(|e| e.to_string())?;
+            .build_cartesian_2d((x.0..x.1).log_scale(), 0.0..1.0)?;
         chart
             .configure_mesh()
             .x_desc(x_label)
@@ -282,20 +295,17 @@ pub fn cdf_figure(path: &Path, title: &str, x_label: &str, series: &[Series], ma
             .label_style(("sans-serif", 16))
             .axis_desc_style(("sans-serif", 18))
             .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .draw()?;
         for (i, s) in series.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
             chart
-                .draw_series(LineSeries::new(s.points.iter().copied().filter(|p| p.0 > 0.0), color.stroke_width(2)))
-                .map_err(|e| e.to_string())?
+                .draw_series(LineSeries::new(s.points.iter().copied().filter(|p| p.0 > 0.0), color.stroke_width(2)))?
                 .label(s.label.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3)));
         }
         for (v, label) in marks {
             chart
-                .draw_series(DashedLineSeries::new(vec![(*v, 0.0), (*v, 1.0)], 10, 5, BLACK.stroke_width(2)))
-                .map_err(|e| e.to_string())?
+                .draw_series(DashedLineSeries::new(vec![(*v, 0.0), (*v, 1.0)], 10, 5, BLACK.stroke_width(2)))?
                 .label(label.clone())
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2)));
         }
@@ -307,8 +317,7 @@ pub fn cdf_figure(path: &Path, title: &str, x_label: &str, series: &[Series], ma
         .margin(14)
         .x_label_area_size(44)
         .y_label_area_size(80)
-        .build_cartesian_2d((x.0..x.1).log_scale(), (floor..1.0).log_scale())
-        .map_err(|e| e.to_string())?;
+        .build_cartesian_2d((x.0..x.1).log_scale(), (floor..1.0).log_scale())?;
     chart
         .configure_mesh()
         .x_desc(x_label)
@@ -318,17 +327,14 @@ pub fn cdf_figure(path: &Path, title: &str, x_label: &str, series: &[Series], ma
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
         .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| e.to_string())?;
+        .draw()?;
     for (i, s) in series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         let pts = s.points.iter().filter(|p| p.0 > 0.0 && 1.0 - p.1 >= floor).map(|p| (p.0, 1.0 - p.1));
-        chart.draw_series(LineSeries::new(pts, color.stroke_width(2))).map_err(|e| e.to_string())?;
+        chart.draw_series(LineSeries::new(pts, color.stroke_width(2)))?;
     }
     for (v, _) in marks {
-        chart
-            .draw_series(DashedLineSeries::new(vec![(*v, floor), (*v, 1.0)], 10, 5, BLACK.stroke_width(2)))
-            .map_err(|e| e.to_string())?;
+        chart.draw_series(DashedLineSeries::new(vec![(*v, floor), (*v, 1.0)], 10, 5, BLACK.stroke_width(2)))?;
     }
-    root.present().map_err(|e| format!("{}: {e}", path.display()))
+    Ok(root.present()?)
 }

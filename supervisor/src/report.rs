@@ -89,8 +89,33 @@ fn rms(v: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { 0.0 } else { (s / n as f64).sqrt() }
 }
 
-fn load_records(dir: &Path) -> Result<Vec<TickRecord>, String> {
-    crate::run::summary::read_run_log(dir).map(|(r, _)| r)
+fn load_records(dir: &Path) -> Result<Vec<TickRecord>, ReportError> {
+    Ok(crate::run::summary::read_run_log(dir).map(|(r, _)| r)?)
+}
+
+/// Why a run could not be reported.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The run's spec or log (or its reference's log) could not be read.
+    #[error(transparent)]
+    Record(#[from] mrm_protocol::record::RecordFileError),
+    /// The run log holds no complete tick.
+    #[error("{}: the run log has no ticks", run_dir.display())]
+    EmptyLog {
+        /// The run directory.
+        run_dir: std::path::PathBuf,
+    },
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    /// `metrics.md` could not be written.
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The file-system error.
+        source: std::io::Error,
+    },
 }
 
 /// Per-joint metrics of `records`, with the collision at `tc` and a collision-free reference.
@@ -256,11 +281,11 @@ pub fn metrics_table(m: &[JointMetrics], collision_s: Option<f64>) -> String {
 }
 
 /// Writes the figures, `metrics.md` and the `metrics` section of `summary.json` of a run.
-pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, String> {
+pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, ReportError> {
     let spec = load_spec(run_dir)?;
     let records = load_records(run_dir)?;
     if records.is_empty() {
-        return Err(format!("{}: the run log has no ticks", run_dir.display()));
+        return Err(ReportError::EmptyLog { run_dir: run_dir.to_path_buf() });
     }
     let names = spec.joint_names.clone();
     let period = spec.plant.control_period_s;
@@ -271,18 +296,11 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, St
         marks.lines.push((c.start_s, format!("collision {} N on {} (kappa {})", c.peak_n, c.link, c.measured_fraction)));
     }
     // A kill lasts until the agent is back (its joint_up event), the others their window.
-    let events = crate::run::fault_metrics::read_events(&run_dir.join("events.jsonl"));
+    let events = crate::run::events::read(run_dir);
     for f in &spec.faults.faults {
         let end_tick = if f.kind == mrm_protocol::faults::FaultKind::Kill {
-            events
-                .iter()
-                .find(|e| {
-                    e["source"] == "plant"
-                        && e["kind"] == "joint_up"
-                        && e["joint"].as_u64() == Some(f.joint as u64)
-                        && e["tick"].as_u64().is_some_and(|t| t >= f.start_tick)
-                })
-                .and_then(|e| e["tick"].as_u64())
+            crate::run::fault_metrics::plant_event(&events, crate::run::events::EventKind::JointUp, f.joint, f.start_tick)
+                .and_then(|e| e.tick)
                 .unwrap_or(f.end_tick)
         } else {
             f.end_tick
@@ -302,7 +320,7 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, St
             .collect()
     };
     let mut figures = Vec::new();
-    let mut fig = |name: &str, title: &str, panels: Vec<Panel>, marks: &Marks| -> Result<(), String> {
+    let mut fig = |name: &str, title: &str, panels: Vec<Panel>, marks: &Marks| -> Result<(), ReportError> {
         let p = run_dir.join(name);
         plot::figure(&p, title, "time t (s)", &panels, marks)?;
         figures.push(p);
@@ -390,7 +408,9 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, St
 
     // References: deviations (faults) and collision-free (collision metrics).
     let reference_dir = against.map(Path::to_path_buf).or_else(|| {
-        [run_dir.join("reference"), run_dir.join("collision_free")].into_iter().find(|d| d.join("ticks.bin").exists())
+        [mrm_protocol::layout::reference_dir(run_dir), mrm_protocol::layout::collision_free_dir(run_dir)]
+            .into_iter()
+            .find(|d| mrm_protocol::layout::ticks_bin(d).exists())
     });
     let mut used_reference = None;
     if let Some(ref_dir) = &reference_dir {
@@ -414,20 +434,18 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, St
     Ok(ReportOutput { figures, joints, collision_s, reference: used_reference })
 }
 
-fn load_spec(run_dir: &Path) -> Result<plant_sim::runtime::PlantRunSpec, String> {
-    let spec_path = run_dir.join("spec/plant.json");
-    serde_json::from_str(&std::fs::read_to_string(&spec_path).map_err(|e| format!("{}: {e}", spec_path.display()))?)
-        .map_err(|e| format!("{}: {e}", spec_path.display()))
+fn load_spec(run_dir: &Path) -> Result<plant_sim::runtime::PlantRunSpec, ReportError> {
+    Ok(mrm_protocol::record::read_json(&mrm_protocol::layout::plant_spec(run_dir))?)
 }
 
 /// Computes the metrics of a run (against `RUN_DIR/collision_free/` when present) and writes
 /// `metrics.md` and the `metrics` section of `summary.json`, without figures. Returns the metrics
 /// and the collision instant.
-pub fn write_metrics(run_dir: &Path) -> Result<(Vec<JointMetrics>, Option<f64>), String> {
+pub fn write_metrics(run_dir: &Path) -> Result<(Vec<JointMetrics>, Option<f64>), ReportError> {
     let spec = load_spec(run_dir)?;
     let records = load_records(run_dir)?;
     if records.is_empty() {
-        return Err(format!("{}: the run log has no ticks", run_dir.display()));
+        return Err(ReportError::EmptyLog { run_dir: run_dir.to_path_buf() });
     }
     write_metrics_of(run_dir, &spec, &records)
 }
@@ -442,16 +460,20 @@ fn write_metrics_of(
     run_dir: &Path,
     spec: &plant_sim::runtime::PlantRunSpec,
     records: &[TickRecord],
-) -> Result<(Vec<JointMetrics>, Option<f64>), String> {
+) -> Result<(Vec<JointMetrics>, Option<f64>), ReportError> {
     let collision_s = first_collision_s(spec);
-    let collision_free_dir = run_dir.join("collision_free");
-    let collision_free =
-        if collision_free_dir.join("ticks.bin").exists() { Some(load_records(&collision_free_dir)?) } else { None };
+    let collision_free_dir = mrm_protocol::layout::collision_free_dir(run_dir);
+    let collision_free = if mrm_protocol::layout::ticks_bin(&collision_free_dir).exists() {
+        Some(load_records(&collision_free_dir)?)
+    } else {
+        None
+    };
     let joints = metrics(records, &spec.joint_names, spec.plant.control_period_s, collision_s, collision_free.as_deref());
     let table = metrics_table(&joints, collision_s);
-    std::fs::write(run_dir.join("metrics.md"), format!("# Metrics of {}\n\n{table}", run_dir.display()))
-        .map_err(|e| e.to_string())?;
-    let summary_path = run_dir.join("summary.json");
+    let metrics_path = run_dir.join("metrics.md");
+    std::fs::write(&metrics_path, format!("# Metrics of {}\n\n{table}", run_dir.display()))
+        .map_err(|source| ReportError::Write { path: metrics_path.clone(), source })?;
+    let summary_path = mrm_protocol::layout::summary(run_dir);
     if let Ok(text) = std::fs::read_to_string(&summary_path)
         && let Ok(mut v) = serde_json::from_str::<serde_json::Value>(&text)
     {

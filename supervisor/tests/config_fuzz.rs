@@ -118,7 +118,7 @@ fn assert_physical(text: &str, path: &Path) -> Result<(), TestCaseError> {
     let Ok(loaded) = config::load_str(text, path) else { return Ok(()) };
     let fail = |m: String| Err(TestCaseError::fail(format!("accepted: {m}\n{text}")));
     if let Err(e) = loaded.plant.model.check_physical() {
-        return fail(e);
+        return fail(e.to_string());
     }
     // serde_json writes non-finite floats as null: the plant spec has no optional fields, and
     // only joint limits may be infinite (unlimited).
@@ -140,7 +140,7 @@ fn assert_physical(text: &str, path: &Path) -> Result<(), TestCaseError> {
         }
     }
     for (i, j) in loaded.joints.iter().enumerate() {
-        if let Err((k, m)) = j.params.validate() {
+        if let Err(mrm_protocol::InvalidParameter { key: k, message: m }) = j.params.validate() {
             return fail(format!("joint {i}: controller {k}: {m}"));
         }
     }

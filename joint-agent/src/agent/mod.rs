@@ -5,6 +5,7 @@
 //! bit for bit. [`AgentSpec`] is everything an agent is given: its own module's section of the
 //! configuration and nothing about the other joints.
 
+#[cfg(feature = "process")]
 pub mod process;
 
 use mrm_protocol::faults::{CorruptValue, FaultKind, FaultSpec};

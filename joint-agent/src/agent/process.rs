@@ -57,12 +57,23 @@ impl Responder for Echo {
 }
 
 /// Why the agent stopped.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug)]
 pub enum AgentExit {
     /// Shutdown requested (control message or signal).
     Shutdown,
     /// Communication could not be set up.
-    Setup(IpcError),
+    Setup(AgentSetupError),
+}
+
+/// Why an agent could not join its run.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentSetupError {
+    /// The spec's run id is not a run id.
+    #[error("run: {0}")]
+    RunId(#[from] mrm_protocol::names::RunIdError),
+    /// A node, service or port could not be set up.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
 }
 
 /// Runs an agent until shutdown. `warm` is reported in the ready message.
@@ -73,8 +84,8 @@ pub fn run_agent<R: Responder>(spec: &AgentSpec, responder: &mut R) -> AgentExit
     }
 }
 
-fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), IpcError> {
-    let run = RunIdentity::parse(&spec.run_id).map_err(|e| IpcError { service: "run".into(), message: e.to_string() })?;
+fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSetupError> {
+    let run = RunIdentity::parse(&spec.run_id)?;
     let j = spec.joint;
     let node = ipc::node(&run, &format!("agent-{j}"))?;
     let timeout = Duration::from_secs_f64(spec.startup_timeout_s);
@@ -175,6 +186,7 @@ pub fn main_with_spec(spec_path: &std::path::Path, bare: bool) -> std::process::
             return std::process::ExitCode::from(2);
         }
     };
+    let _span = tracing::info_span!("agent", run = %spec.run_id, joint = spec.joint, name = %spec.name).entered();
     for r in mrm_protocol::rt::apply(&spec.rt, &spec.rt.agent_cpus) {
         tracing::warn!(joint = spec.joint, "real-time request refused: {r}");
         eprintln!("warning: agent {}: real-time request refused: {r}", spec.joint);

@@ -10,7 +10,7 @@ fn main() -> ExitCode {
             if let Some(pid) = std::env::var("MRM_PARENT_PID").ok().and_then(|p| p.parse().ok()) {
                 mrm_protocol::wait::die_with_parent(Some(pid));
             }
-            iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+            mrm_protocol::logging::init();
             plant_sim::runtime::process::main_with_spec(std::path::Path::new(spec))
         }
         [f] if f == "--protocol-fingerprint" => {

@@ -13,7 +13,10 @@
 //! - SI units throughout: m, kg, kg m^2, rad.
 
 pub mod assembly;
+mod problem;
 pub mod urdf;
+
+pub use problem::{JointProblem, ModelProblem};
 
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, Vector3};
 use serde::{Deserialize, Serialize};
@@ -124,6 +127,19 @@ pub const INERTIA_RELATIVE_TOLERANCE: f64 = 1e-3;
 /// Why a set of mass properties is not physical.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum InertiaProblem {
+    /// Magnitudes beyond any manipulator link (see [`BodyInertia::check_plausible`]).
+    #[error(
+        "mass {mass} kg, centre of mass {com:?} m or inertia (largest entry {largest_inertia} kg m^2) beyond what a \
+         manipulator link can be (<= {MAX_MASS_KG} kg, {MAX_LENGTH_M} m, {MAX_INERTIA_KGM2} kg m^2)"
+    )]
+    Implausible {
+        /// Mass, kg.
+        mass: f64,
+        /// Centre of mass, m.
+        com: [f64; 3],
+        /// Largest inertia entry, kg m^2.
+        largest_inertia: f64,
+    },
     /// A value is NaN or infinite.
     #[error("{what} is not finite")]
     NotFinite {
@@ -236,15 +252,13 @@ impl BodyInertia {
     /// centre of mass within [`MAX_LENGTH_M`], inertia entries <= [`MAX_INERTIA_KGM2`]). Beyond
     /// these the dynamics lose every digit: found by `tests/urdf_fuzz.rs`, where a length of
     /// 9e28 m made the mass matrix singular in floating point.
-    pub fn check_plausible(&self) -> Result<(), String> {
+    pub fn check_plausible(&self) -> Result<(), InertiaProblem> {
         if self.mass > MAX_MASS_KG || self.com.amax() > MAX_LENGTH_M || self.inertia_com.amax() > MAX_INERTIA_KGM2 {
-            return Err(format!(
-                "mass {} kg, centre of mass {:?} m or inertia (largest entry {} kg m^2) beyond what a manipulator link \
-                 can be (<= {MAX_MASS_KG} kg, {MAX_LENGTH_M} m, {MAX_INERTIA_KGM2} kg m^2)",
-                self.mass,
-                self.com.as_slice(),
-                self.inertia_com.amax()
-            ));
+            return Err(InertiaProblem::Implausible {
+                mass: self.mass,
+                com: [self.com.x, self.com.y, self.com.z],
+                largest_inertia: self.inertia_com.amax(),
+            });
         }
         Ok(())
     }
@@ -437,7 +451,7 @@ impl RobotModel {
     /// rigid placements (orthonormal rotations), non-negative rotor inertias, positive gear
     /// ratios, finite gravity. Returns the first problem, naming the joint. The loaders refuse
     /// anything this refuses; the fuzz tests (`tests/urdf_fuzz.rs`) hold them to it.
-    pub fn check_physical(&self) -> Result<(), String> {
+    pub fn check_physical(&self) -> Result<(), ModelProblem> {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         let rigid = |p: &Pose| {
             finite(p.rotation.as_slice())
@@ -446,41 +460,37 @@ impl RobotModel {
                 && (p.rotation.determinant() - 1.0).abs() < 1e-6
         };
         if !finite(self.gravity.as_slice()) {
-            return Err(format!("gravity {:?} is not finite", self.gravity));
+            return Err(ModelProblem::Gravity([self.gravity.x, self.gravity.y, self.gravity.z]));
         }
         let plausible = |p: &Pose| p.translation.amax() <= MAX_LENGTH_M;
         for j in &self.joints {
-            let at = |m: String| format!("joint '{}': {m}", j.name);
-            j.body.validate().map_err(|e| at(format!("link '{}': {e}", j.link_name)))?;
-            j.body.check_plausible().map_err(|e| at(format!("link '{}': {e}", j.link_name)))?;
+            let at = |problem: JointProblem| ModelProblem::Joint { joint: j.name.clone(), problem };
+            let link = |source: InertiaProblem| at(JointProblem::Link { link: j.link_name.clone(), source });
+            j.body.validate().map_err(link)?;
+            j.body.check_plausible().map_err(link)?;
             if !plausible(&j.placement) {
-                return Err(at(format!(
-                    "joint origin {:?} m is more than {MAX_LENGTH_M} m away",
-                    j.placement.translation.as_slice()
-                )));
+                let t = j.placement.translation;
+                return Err(at(JointProblem::FarOrigin([t.x, t.y, t.z])));
             }
             if j.rotor.inertia_kgm2 > MAX_INERTIA_KGM2 || j.rotor.gear_ratio > MAX_GEAR_RATIO {
-                return Err(at(format!(
-                    "rotor inertia {} kg m^2 or gear ratio {} beyond {MAX_INERTIA_KGM2} kg m^2 / {MAX_GEAR_RATIO}",
-                    j.rotor.inertia_kgm2, j.rotor.gear_ratio
-                )));
+                return Err(at(JointProblem::HugeRotor { inertia_kgm2: j.rotor.inertia_kgm2, gear_ratio: j.rotor.gear_ratio }));
             }
             if !finite(j.axis.as_slice()) || (j.axis.norm() - 1.0).abs() > 1e-9 {
-                return Err(at(format!("axis {:?} is not a finite unit vector", j.axis)));
+                return Err(at(JointProblem::Axis(j.axis)));
             }
             if !rigid(&j.placement) {
-                return Err(at("placement is not a finite rigid transform".into()));
+                return Err(at(JointProblem::NotRigid));
             }
             if !(j.rotor.inertia_kgm2.is_finite() && j.rotor.inertia_kgm2 >= 0.0) {
-                return Err(at(format!("rotor inertia {} kg m^2", j.rotor.inertia_kgm2)));
+                return Err(at(JointProblem::RotorInertia(j.rotor.inertia_kgm2)));
             }
             if !(j.rotor.gear_ratio.is_finite() && j.rotor.gear_ratio > 0.0) {
-                return Err(at(format!("gear ratio {}", j.rotor.gear_ratio)));
+                return Err(at(JointProblem::GearRatio(j.rotor.gear_ratio)));
             }
         }
         for f in &self.frames {
             if !rigid(&f.placement) || !plausible(&f.placement) {
-                return Err(format!("frame '{}': placement is not a finite rigid transform", f.name));
+                return Err(ModelProblem::Frame(f.name.clone()));
             }
         }
         Ok(())

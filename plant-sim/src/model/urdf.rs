@@ -698,9 +698,7 @@ impl<'a, 'input> Reader<'a, 'input> {
                     self.check_physical(link, inertia, *node)?;
                     let placed = inertia.transformed(&pose_in_body);
                     let merged = model_joints[b].body.merged(&placed);
-                    if !is_body_link
-                        && let Err(e) = merged.validate().map_err(|e| e.to_string()).and_then(|()| merged.check_plausible())
-                    {
+                    if !is_body_link && let Err(e) = merged.validate().and_then(|()| merged.check_plausible()) {
                         // The fixed joint that put this link where it is.
                         let fixed = joints[parent_joint[link]].node;
                         return Err(self.structure(

@@ -37,6 +37,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::model::Vec3;
+use mrm_protocol::InvalidParameter;
 
 /// Frame in which a pulse direction is given.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -207,33 +208,33 @@ impl Obstacle {
     }
 
     /// Checks the geometry and the contact law; returns the offending key and why.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), InvalidParameter> {
         let law = self.law();
         if !law.stiffness.is_finite() || law.stiffness <= 0.0 {
-            return Err(("stiffness_n_per_m", format!("must be > 0, got {}", law.stiffness)));
+            return Err(InvalidParameter::new("stiffness_n_per_m", format!("must be > 0, got {}", law.stiffness)));
         }
         if !law.damping.is_finite() || law.damping < 0.0 {
-            return Err(("damping_n_s_per_m", format!("must be >= 0, got {}", law.damping)));
+            return Err(InvalidParameter::new("damping_n_s_per_m", format!("must be >= 0, got {}", law.damping)));
         }
         if !(0.0..=1.0).contains(&law.measured_fraction) {
-            return Err(("measured_fraction", format!("must be in [0, 1], got {}", law.measured_fraction)));
+            return Err(InvalidParameter::new("measured_fraction", format!("must be in [0, 1], got {}", law.measured_fraction)));
         }
         match self {
             Obstacle::Plane { point_m, normal, .. } => {
                 if point_m.iter().any(|v| !v.is_finite()) {
-                    return Err(("point_m", "must be finite".into()));
+                    return Err(InvalidParameter::new("point_m", "must be finite"));
                 }
                 let n = Vec3::from(*normal);
                 if !n.iter().all(|v| v.is_finite()) || n.norm() < 1e-9 {
-                    return Err(("normal", format!("must be a non-zero finite vector, got {normal:?}")));
+                    return Err(InvalidParameter::new("normal", format!("must be a non-zero finite vector, got {normal:?}")));
                 }
             }
             Obstacle::Sphere { center_m, radius_m, .. } => {
                 if center_m.iter().any(|v| !v.is_finite()) {
-                    return Err(("center_m", "must be finite".into()));
+                    return Err(InvalidParameter::new("center_m", "must be finite"));
                 }
                 if !radius_m.is_finite() || *radius_m <= 0.0 {
-                    return Err(("radius_m", format!("must be > 0, got {radius_m}")));
+                    return Err(InvalidParameter::new("radius_m", format!("must be > 0, got {radius_m}")));
                 }
             }
         }
@@ -243,25 +244,28 @@ impl Obstacle {
 
 impl CollisionPulse {
     /// Checks the pulse; returns the offending key and why.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), InvalidParameter> {
         if self.point_m.iter().any(|v| !v.is_finite()) {
-            return Err(("point_m", "must be finite".into()));
+            return Err(InvalidParameter::new("point_m", "must be finite"));
         }
         let d = Vec3::from(self.direction);
         if !d.iter().all(|v| v.is_finite()) || d.norm() < 1e-9 {
-            return Err(("direction", format!("must be a non-zero finite vector, got {:?}", self.direction)));
+            return Err(InvalidParameter::new(
+                "direction",
+                format!("must be a non-zero finite vector, got {:?}", self.direction),
+            ));
         }
         if !self.peak_n.is_finite() || self.peak_n < 0.0 {
-            return Err(("peak_n", format!("must be a finite number >= 0, got {}", self.peak_n)));
+            return Err(InvalidParameter::new("peak_n", format!("must be a finite number >= 0, got {}", self.peak_n)));
         }
         if !self.start_s.is_finite() || self.start_s < 0.0 {
-            return Err(("start_s", format!("must be >= 0, got {}", self.start_s)));
+            return Err(InvalidParameter::new("start_s", format!("must be >= 0, got {}", self.start_s)));
         }
         if !self.duration_s.is_finite() || self.duration_s <= 0.0 {
-            return Err(("duration_s", format!("must be > 0, got {}", self.duration_s)));
+            return Err(InvalidParameter::new("duration_s", format!("must be > 0, got {}", self.duration_s)));
         }
         if !(0.0..=1.0).contains(&self.measured_fraction) {
-            return Err(("measured_fraction", format!("must be in [0, 1], got {}", self.measured_fraction)));
+            return Err(InvalidParameter::new("measured_fraction", format!("must be in [0, 1], got {}", self.measured_fraction)));
         }
         Ok(())
     }

@@ -29,6 +29,7 @@
 //! | `coulomb_variation_period_s` | 20.0 | s |
 //! | `regularization_velocity_rad_s` | 0.01 | rad/s |
 
+use mrm_protocol::InvalidParameter;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -118,7 +119,7 @@ impl FrictionParams {
     }
 
     /// Checks every parameter; returns the offending key and why.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), InvalidParameter> {
         let non_negative = [
             ("viscous_nm_s_per_rad", self.viscous_nm_s_per_rad),
             ("coulomb_nm", self.coulomb_nm),
@@ -130,11 +131,11 @@ impl FrictionParams {
         ];
         for (k, v) in non_negative {
             if !v.is_finite() || v < 0.0 {
-                return Err((k, format!("must be a finite number >= 0, got {v}")));
+                return Err(InvalidParameter::new(k, format!("must be a finite number >= 0, got {v}")));
             }
         }
         if self.coulomb_variation > 1.0 {
-            return Err((
+            return Err(InvalidParameter::new(
                 "coulomb_variation",
                 format!("must be <= 1 (a fraction of coulomb_nm), got {}", self.coulomb_variation),
             ));
@@ -144,7 +145,7 @@ impl FrictionParams {
             ("coulomb_variation_period_s", self.coulomb_variation_period_s),
         ] {
             if !v.is_finite() || v <= 0.0 {
-                return Err((k, format!("must be a finite number > 0, got {v}")));
+                return Err(InvalidParameter::new(k, format!("must be a finite number > 0, got {v}")));
             }
         }
         Ok(())
@@ -216,6 +217,9 @@ mod tests {
         // The Coulomb variation: f_c a_c (sin(pi/2) - sin(3 pi/2)) tanh 2 between t = T/4 and 3T/4.
         let dc = f.torque_nm(q, 0.02, 2.5) - f.torque_nm(q, 0.02, 7.5);
         assert!((dc - 0.035 * 0.1 * 2.0 * 2.0_f64.tanh()).abs() < 1e-15, "{dc}");
+        // ... and at T/8 (sin = 1/sqrt 2: a product, not a quotient, of a_c and the sine).
+        let d8 = f.torque_nm(q, 0.02, 1.25) - f.torque_nm(q, 0.02, 0.0);
+        assert!((d8 - 0.035 * 0.1 * std::f64::consts::FRAC_1_SQRT_2 * 2.0_f64.tanh()).abs() < 1e-15, "{d8}");
         // The stiffness rate: gamma (f_b + (f_s + f_c (1 + a_c) + a_p) / eps) / inertia.
         let slope = 0.014 + (0.045 + 0.035 * 1.1 + 0.0003) / 0.01;
         assert!((f.max_slope_nm_s_per_rad() - slope).abs() < 1e-12);

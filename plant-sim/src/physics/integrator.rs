@@ -154,4 +154,23 @@ mod tests {
         let exact = 1.0 - (-w * 50.0 * dt).exp();
         assert!((z[0] - exact).abs() < 1e-6, "{} vs {exact}", z[0]);
     }
+    #[test]
+    fn a_time_dependent_force_is_evaluated_at_each_stage_time() {
+        // qdd = cos t from t0 = 0.3 with q(t0) = 1 - cos t0, qd(t0) = sin t0: q = 1 - cos t. A
+        // stage evaluated at the wrong time (t0 + h instead of t0 + h/2, ...) breaks the order.
+        let run = |dt: f64| {
+            let mut rk = Rk4::new(1);
+            let t0 = 0.3;
+            let (mut q, mut qd) = ([1.0 - f64::cos(t0)], [f64::sin(t0)]);
+            let steps = (1.0 / dt).round() as usize;
+            for k in 0..steps {
+                rk.step(t0 + k as f64 * dt, &mut q, &mut qd, dt, |t, _, _, a| a[0] = t.cos());
+            }
+            ((q[0] - (1.0 - f64::cos(t0 + 1.0))).abs(), (qd[0] - f64::sin(t0 + 1.0)).abs())
+        };
+        let (e1, e2) = (run(0.02), run(0.01));
+        assert!(e1.0 < 1e-8 && e1.1 < 1e-8, "{e1:?}");
+        let order = (e1.1 / e2.1).log2();
+        assert!((order - 4.0).abs() < 0.3, "observed order {order} ({e1:?} {e2:?})");
+    }
 }

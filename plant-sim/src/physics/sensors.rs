@@ -28,6 +28,7 @@
 //! | `counts_per_rev` | 0 | counts (0 = ideal, unquantised) |
 //! | `velocity` | `"ideal"` | `ideal` or `none` |
 
+use mrm_protocol::InvalidParameter;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -60,18 +61,27 @@ impl TorqueSensorParams {
         TorqueSensorParams { cutoff_hz: 0.0, delay_samples: 0, noise_std_nm: 0.0, bias_nm: 0.0 };
 
     /// Checks the parameters; returns the offending key and why.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), InvalidParameter> {
         if !self.cutoff_hz.is_finite() || self.cutoff_hz < 0.0 {
-            return Err(("cutoff_hz", format!("must be a finite number >= 0 (0 = no filter), got {}", self.cutoff_hz)));
+            return Err(InvalidParameter::new(
+                "cutoff_hz",
+                format!("must be a finite number >= 0 (0 = no filter), got {}", self.cutoff_hz),
+            ));
         }
         if !self.noise_std_nm.is_finite() || self.noise_std_nm < 0.0 {
-            return Err(("noise_std_nm", format!("must be a finite number >= 0, got {}", self.noise_std_nm)));
+            return Err(InvalidParameter::new(
+                "noise_std_nm",
+                format!("must be a finite number >= 0, got {}", self.noise_std_nm),
+            ));
         }
         if !self.bias_nm.is_finite() {
-            return Err(("bias_nm", format!("must be finite, got {}", self.bias_nm)));
+            return Err(InvalidParameter::new("bias_nm", format!("must be finite, got {}", self.bias_nm)));
         }
         if self.delay_samples > 1000 {
-            return Err(("delay_samples", format!("{} samples is more than the supported 1000", self.delay_samples)));
+            return Err(InvalidParameter::new(
+                "delay_samples",
+                format!("{} samples is more than the supported 1000", self.delay_samples),
+            ));
         }
         Ok(())
     }

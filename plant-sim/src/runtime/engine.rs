@@ -187,9 +187,89 @@ impl TickEngine {
         Ok(())
     }
 
+    /// A command of joint `j` for the current tick as the slot the engine consumes: the
+    /// command if valid, else why it was rejected.
+    pub fn classify(&self, j: usize, cmd: &JointCommand) -> Slot {
+        self.classify_at(j, cmd, self.plant.tick())
+    }
+
+    /// [`TickEngine::classify`] against the tick the command must answer.
+    pub fn classify_at(&self, j: usize, cmd: &JointCommand, tick: u64) -> Slot {
+        match self.validate_at(j, cmd, tick) {
+            Ok(()) => Slot::Command(*cmd),
+            Err(r) => Slot::Rejected(r),
+        }
+    }
+
     /// Events since the last call.
     pub fn drain_events(&mut self) -> std::vec::Drain<'_, EngineEvent> {
         self.events.drain(..)
+    }
+
+    /// The command of joint `j`'s slot, if it is one; counts and flags the others.
+    fn admit(&mut self, j: usize, tick: u64, slot: Slot, st: &mut u32) -> Option<JointCommand> {
+        match slot {
+            Slot::Command(c) => Some(c),
+            Slot::Rejected(reason) => {
+                *st |= status::REJECTED;
+                self.counters[j].rejected += 1;
+                let value = match reason {
+                    RejectReason::Absurd(v) => v,
+                    _ => f64::NAN,
+                };
+                self.events.push(EngineEvent { tick, kind: event_kind::COMMAND_REJECTED, joint: j as i32, value });
+                None
+            }
+            Slot::Missing => {
+                self.counters[j].missing += 1;
+                None
+            }
+            Slot::Down => {
+                *st |= status::AGENT_DOWN;
+                self.counters[j].down += 1;
+                None
+            }
+        }
+    }
+
+    /// Joint `j` applies command `c`: ends a fallback streak; returns the torque.
+    fn apply(&mut self, j: usize, tick: u64, c: JointCommand, st: &mut u32) -> f64 {
+        if self.streak[j] > 0 {
+            self.events.push(EngineEvent { tick, kind: event_kind::FALLBACK_END, joint: j as i32, value: self.streak[j] as f64 });
+        }
+        self.streak[j] = 0;
+        self.last_good[j] = c;
+        self.has_good[j] = true;
+        self.counters[j].applied += 1;
+        *st |= status::COMMAND_APPLIED;
+        c.torque_nm
+    }
+
+    /// Joint `j` has no good command: hold the last one for `hold_ticks`, then the safe action.
+    fn fall_back(&mut self, j: usize, tick: u64, qd_now: f64, st: &mut u32) -> f64 {
+        self.streak[j] += 1;
+        self.counters[j].fallback_ticks += 1;
+        if self.streak[j] == 1 {
+            self.events.push(EngineEvent { tick, kind: event_kind::FALLBACK_START, joint: j as i32, value: 1.0 });
+        }
+        if self.streak[j] <= self.fallback.hold_ticks && self.has_good[j] {
+            *st |= status::FALLBACK_HOLD;
+            return self.last_good[j].torque_nm;
+        }
+        if self.streak[j] == self.fallback.hold_ticks + 1 {
+            self.events.push(EngineEvent {
+                tick,
+                kind: event_kind::FALLBACK_SAFE_ACTION,
+                joint: j as i32,
+                value: self.streak[j] as f64,
+            });
+        }
+        *st |= status::FALLBACK_SAFE;
+        self.counters[j].safe_action_ticks += 1;
+        match self.fallback.safe_action {
+            SafeAction::Brake => -self.fallback.brake_gain_nm_s_per_rad * qd_now,
+            SafeAction::Zero => 0.0,
+        }
     }
 
     /// Consumes one tick: `slots[j]` is what arrived for joint j. Returns the tick's record
@@ -206,73 +286,10 @@ impl TickEngine {
             let qd_now = self.plant.qd()[j];
             let reference = self.references[j].sample(t);
             let mut st = 0u32;
-            let good = match slots[j] {
-                Slot::Command(c) => Some(c),
-                Slot::Rejected(reason) => {
-                    st |= status::REJECTED;
-                    self.counters[j].rejected += 1;
-                    let value = match reason {
-                        RejectReason::Absurd(v) => v,
-                        _ => f64::NAN,
-                    };
-                    self.events.push(EngineEvent { tick, kind: event_kind::COMMAND_REJECTED, joint: j as i32, value });
-                    None
-                }
-                Slot::Missing => {
-                    self.counters[j].missing += 1;
-                    None
-                }
-                Slot::Down => {
-                    st |= status::AGENT_DOWN;
-                    self.counters[j].down += 1;
-                    None
-                }
-            };
+            let good = self.admit(j, tick, slots[j], &mut st);
             let (torque, cmd_torque, source) = match good {
-                Some(c) => {
-                    if self.streak[j] > 0 {
-                        self.events.push(EngineEvent {
-                            tick,
-                            kind: event_kind::FALLBACK_END,
-                            joint: j as i32,
-                            value: self.streak[j] as f64,
-                        });
-                    }
-                    self.streak[j] = 0;
-                    self.last_good[j] = c;
-                    self.has_good[j] = true;
-                    self.counters[j].applied += 1;
-                    st |= status::COMMAND_APPLIED;
-                    (c.torque_nm, c.torque_nm, Some(c))
-                }
-                None => {
-                    self.streak[j] += 1;
-                    self.counters[j].fallback_ticks += 1;
-                    if self.streak[j] == 1 {
-                        self.events.push(EngineEvent { tick, kind: event_kind::FALLBACK_START, joint: j as i32, value: 1.0 });
-                    }
-                    let hold = self.streak[j] <= self.fallback.hold_ticks && self.has_good[j];
-                    let torque = if hold {
-                        st |= status::FALLBACK_HOLD;
-                        self.last_good[j].torque_nm
-                    } else {
-                        if self.streak[j] == self.fallback.hold_ticks + 1 {
-                            self.events.push(EngineEvent {
-                                tick,
-                                kind: event_kind::FALLBACK_SAFE_ACTION,
-                                joint: j as i32,
-                                value: self.streak[j] as f64,
-                            });
-                        }
-                        st |= status::FALLBACK_SAFE;
-                        self.counters[j].safe_action_ticks += 1;
-                        match self.fallback.safe_action {
-                            SafeAction::Brake => -self.fallback.brake_gain_nm_s_per_rad * qd_now,
-                            SafeAction::Zero => 0.0,
-                        }
-                    };
-                    (torque, f64::NAN, None)
-                }
+                Some(c) => (self.apply(j, tick, c, &mut st), c.torque_nm, Some(c)),
+                None => (self.fall_back(j, tick, qd_now, &mut st), f64::NAN, None),
             };
             let limit = self.plant.motor_torque_limits()[j];
             let applied = torque.clamp(-limit, limit);

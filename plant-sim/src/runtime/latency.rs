@@ -109,6 +109,45 @@ pub struct LatencyHistograms {
     over_period: Vec<u64>,
     tick_jitter: Histogram<u64>,
     tick_jitter_recorded: bool,
+    /// Realtime tick phases, in [`TickPhase`] order.
+    phases: [Histogram<u64>; 3],
+    /// The fault window the ticks are in: (fault index, faulted joint); see [`Self::set_window`].
+    window: Option<(usize, usize)>,
+    /// Per fault window, and outside every window: tick jitter and the other joints' round trip.
+    windows: Vec<WindowHistograms>,
+    baseline: WindowHistograms,
+}
+
+/// Tick jitter and round trip over a set of ticks (a fault's window, or the rest of the run).
+#[derive(Clone, Debug)]
+struct WindowHistograms {
+    tick_jitter: Histogram<u64>,
+    /// Every joint's round trip but the faulted one's.
+    round_trip: Histogram<u64>,
+}
+
+impl WindowHistograms {
+    fn new() -> WindowHistograms {
+        WindowHistograms { tick_jitter: histogram(), round_trip: histogram() }
+    }
+
+    fn report(&self) -> mrm_protocol::latency::WindowLatency {
+        mrm_protocol::latency::WindowLatency {
+            tick_jitter: percentiles(&self.tick_jitter),
+            round_trip: percentiles(&self.round_trip),
+        }
+    }
+}
+
+/// A phase of the realtime plant tick ([`mrm_protocol::latency::TickPhases`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TickPhase {
+    /// Drain, apply, physics step, record.
+    Step = 0,
+    /// Publish the measurements and wake the agents.
+    Publish = 1,
+    /// Wait for the answers.
+    Collect = 2,
 }
 
 impl LatencyHistograms {
@@ -122,6 +161,31 @@ impl LatencyHistograms {
             over_period: vec![0; joints],
             tick_jitter: histogram(),
             tick_jitter_recorded: false,
+            phases: [histogram(), histogram(), histogram()],
+            window: None,
+            windows: Vec::new(),
+            baseline: WindowHistograms::new(),
+        }
+    }
+
+    /// Also keeps the tick jitter and the round trip per fault window (`faults` windows) and
+    /// outside them, for the collateral damage of each fault.
+    pub fn with_fault_windows(mut self, faults: usize) -> LatencyHistograms {
+        self.windows = (0..faults).map(|_| WindowHistograms::new()).collect();
+        self
+    }
+
+    /// The ticks from now on are in the window of fault `i` on joint `joint` (`None`: outside
+    /// every window).
+    #[inline]
+    pub fn set_window(&mut self, window: Option<(usize, usize)>) {
+        self.window = window;
+    }
+
+    fn window_mut(&mut self) -> &mut WindowHistograms {
+        match self.window {
+            Some((i, _)) if i < self.windows.len() => &mut self.windows[i],
+            _ => &mut self.baseline,
         }
     }
 
@@ -146,6 +210,9 @@ impl LatencyHistograms {
         if round_trip > self.period_ns {
             self.over_period[j] += 1;
         }
+        if self.window.is_none_or(|(_, faulted)| faulted != j) {
+            self.window_mut().round_trip.saturating_record(round_trip.max(1));
+        }
     }
 
     /// Records a realtime tick that was scheduled at `scheduled_ns` and started at `started_ns`.
@@ -155,7 +222,17 @@ impl LatencyHistograms {
             return;
         }
         self.tick_jitter_recorded = true;
-        self.tick_jitter.saturating_record(started_ns.saturating_sub(scheduled_ns).max(1));
+        let late = started_ns.saturating_sub(scheduled_ns).max(1);
+        self.tick_jitter.saturating_record(late);
+        self.window_mut().tick_jitter.saturating_record(late);
+    }
+
+    /// Records that `phase` of a realtime tick took `ns`.
+    #[inline]
+    pub fn record_phase(&mut self, phase: TickPhase, ns: u64) {
+        if self.enabled {
+            self.phases[phase as usize].saturating_record(ns.max(1));
+        }
     }
 
     /// The hop histograms of joint `j`.
@@ -205,6 +282,17 @@ impl LatencyHistograms {
             all_joints: all.percentiles(),
             per_joint,
             tick_jitter: self.tick_jitter_recorded.then(|| percentiles(&self.tick_jitter)),
+            tick_phases: self.tick_jitter_recorded.then(|| mrm_protocol::latency::TickPhases {
+                step: percentiles(&self.phases[TickPhase::Step as usize]),
+                publish: percentiles(&self.phases[TickPhase::Publish as usize]),
+                collect: percentiles(&self.phases[TickPhase::Collect as usize]),
+            }),
+            collateral: (self.tick_jitter_recorded && !self.windows.is_empty()).then(|| {
+                mrm_protocol::latency::CollateralLatency {
+                    outside_faults: self.baseline.report(),
+                    fault_windows: self.windows.iter().map(WindowHistograms::report).collect(),
+                }
+            }),
             deadline_misses,
             deadline_miss_fraction: deadline_misses.map(|m| if slots == 0 { 0.0 } else { m as f64 / slots as f64 }),
             cpu_steal_percent: run.cpu_steal_percent,
@@ -234,6 +322,9 @@ impl LatencyHistograms {
             if self.tick_jitter_recorded {
                 log.write_histogram(&self.tick_jitter, std::time::Duration::ZERO, duration, Tag::new("tick_jitter"))
                     .map_err(err)?;
+                for (name, h) in ["tick_phase.step", "tick_phase.publish", "tick_phase.collect"].iter().zip(&self.phases) {
+                    log.write_histogram(h, std::time::Duration::ZERO, duration, Tag::new(name)).map_err(err)?;
+                }
             }
         }
         let tmp = path.with_extension("tmp");
@@ -333,7 +424,7 @@ mod tests {
         h.record_tick_start(100, 5_100);
         let dir = std::env::temp_dir().join(format!("mrm-hlog-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("latency.hlog");
+        let p = mrm_protocol::layout::latency_hlog(&dir);
         h.write_interval_log(&p, 1.0).unwrap();
         let bytes = std::fs::read(&p).unwrap();
         let tags: Vec<String> = hdrhistogram::serialization::interval_log::IntervalLogIterator::new(&bytes)
@@ -342,8 +433,10 @@ mod tests {
                 _ => None,
             })
             .collect();
-        assert_eq!(tags.len(), 9, "{tags:?}");
+        // 2 joints x 4 hops, the tick jitter and the three tick phases.
+        assert_eq!(tags.len(), 12, "{tags:?}");
         assert!(tags.contains(&"joint1.round_trip".to_string()) && tags.contains(&"tick_jitter".to_string()));
+        assert!(tags.contains(&"tick_phase.collect".to_string()));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

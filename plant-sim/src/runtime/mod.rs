@@ -1,10 +1,29 @@
-//! The plant as a process of a run: the deterministic tick engine ([`engine`]), the run log
-//! writer ([`recorder`]) and the iceoryx2 loop for both time domains ([`process`]).
+//! The plant as a process of a run:
+//!
+//! - [`engine`]: the deterministic tick engine (fallback, validation, one physics step, the
+//!   tick's log record);
+//! - [`coordination`]: the pure coordination core (presence, fault schedule, drop/delay shims,
+//!   watchdog, restarts), shared with the supervisor's in-process runner;
+//! - [`recorder`]: the run log writer thread;
+//! - [`latency`]: per-hop latency histograms;
+//! - [`process`]: the thin iceoryx2 shell driving both for either time domain, over
+//!   `ports` and a tick core (physics or bare transport), failing with a
+//!   [`process_error::PlantProcessError`];
+//! - [`plant_summary`]: what the plant reports at the end.
 
+pub mod coordination;
 pub mod engine;
 pub mod latency;
+pub mod plant_summary;
+#[cfg(feature = "process")]
+mod ports;
+#[cfg(feature = "process")]
 pub mod process;
+#[cfg(feature = "process")]
+mod process_error;
 pub mod recorder;
+#[cfg(feature = "process")]
+mod tick_core;
 
 use std::path::PathBuf;
 

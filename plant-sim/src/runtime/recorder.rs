@@ -37,7 +37,7 @@ const CAPACITY: usize = 1 << 14;
 impl Recorder {
     /// Creates the files (the header now) and starts the writer thread.
     pub fn spawn(dir: &Path, header_json: &str, joints: usize) -> std::io::Result<Recorder> {
-        let mut bin = BufWriter::with_capacity(1 << 20, File::create(dir.join("ticks.bin"))?);
+        let mut bin = BufWriter::with_capacity(1 << 20, File::create(mrm_protocol::layout::ticks_bin(dir))?);
         writeln!(bin, "MRMLOG v1 {header_json}")?;
         bin.flush()?;
         let (full_tx, full_rx) = bounded::<TickRecord>(CAPACITY);

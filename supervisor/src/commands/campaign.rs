@@ -2,10 +2,14 @@
 //! faults (kind, joint, time and parameters drawn from S and the run index), run as separate
 //! `mrm run` processes in parallel up to the core count, then one table: runs completed, NaN
 //! count, ticks logged vs expected, and detection / restart / recovery statistics.
+//!
+//! `--mode realtime` runs them on the wall clock, one at a time by default (parallel realtime
+//! runs on a small machine would disturb each other), and adds each fault's collateral damage:
+//! the deadline misses of the joints not under the fault beyond the run's own fault-free rate,
+//! and the plant's tick jitter p99 during the fault against the rest of the run.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::Duration;
+use std::process::Command;
 
 use mrm_protocol::faults::unit_random;
 use serde::Serialize;
@@ -37,11 +41,17 @@ pub struct CampaignRun {
     pub recovery_s: Vec<Option<f64>>,
     /// Ticks in fallback over all joints.
     pub fallback_ticks: u64,
+    /// Realtime, per fault: the other joints' deadline misses beyond the baseline rate.
+    pub collateral_extra_misses: Vec<f64>,
+    /// Realtime, per fault: tick jitter p99 in its window over p99 outside every window.
+    pub collateral_jitter_ratio: Vec<f64>,
 }
 
 /// The campaign's result.
 #[derive(Debug, Clone, Serialize)]
 pub struct CampaignReport {
+    /// SIGINT/SIGTERM stopped the campaign: `runs` holds the finished ones.
+    pub interrupted: bool,
     /// Every run.
     pub runs: Vec<CampaignRun>,
     /// Runs that completed.
@@ -102,30 +112,53 @@ pub fn draw_faults(seed: u64, index: usize, names: &[String], duration_s: f64) -
 }
 
 fn nan_count(dir: &Path) -> u64 {
-    crate::run::summary::read_run_log(dir).map(|(r, _)| crate::run::summary::non_finite_count(&r)).unwrap_or(0)
+    crate::run::summary::non_finite_in_log(dir)
 }
 
 fn collect(index: usize, dir: PathBuf, faults: Vec<String>, exit_code: Option<i32>) -> CampaignRun {
-    let summary: serde_json::Value =
-        std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
-    let fm = summary["faults"].as_array().cloned().unwrap_or_default();
+    let summary = crate::run::summary::Summary::read(&dir).ok();
+    let metrics = summary.as_ref().and_then(|s| s.faults.clone()).unwrap_or_default();
     CampaignRun {
         index,
         faults,
         exit_code,
-        status: summary["status"].as_str().unwrap_or("no summary").into(),
-        ticks: summary["ticks"].as_u64().unwrap_or(0),
-        ticks_planned: summary["ticks_planned"].as_u64().unwrap_or(0),
+        status: summary.as_ref().map_or("no summary".into(), |s| s.status.to_string()),
+        ticks: summary.as_ref().map_or(0, |s| s.ticks),
+        ticks_planned: summary.as_ref().map_or(0, |s| s.ticks_planned),
         nan_count: nan_count(&dir),
-        detection_ms: fm.iter().filter_map(|f| f["detection_delay_ms"].as_f64()).collect(),
-        restart_ms: fm.iter().filter_map(|f| f["restart_ms"].as_f64()).collect(),
-        recovery_s: fm.iter().map(|f| f["recovery_time_s"].as_f64()).collect(),
-        fallback_ticks: summary["joints"]
-            .as_array()
-            .map(|a| a.iter().filter_map(|j| j["fallback_ticks"].as_u64()).sum())
-            .unwrap_or(0),
+        detection_ms: metrics.iter().filter_map(|f| f.detection_delay_ms).collect(),
+        restart_ms: metrics.iter().filter_map(|f| f.restart_ms).collect(),
+        recovery_s: metrics.iter().map(|f| f.recovery_time_s).collect(),
+        fallback_ticks: summary.as_ref().map_or(0, |s| s.joints.iter().map(|j| j.fallback_ticks).sum()),
+        collateral_extra_misses: metrics.iter().filter_map(|f| f.collateral.as_ref().map(|c| c.extra_misses)).collect(),
+        collateral_jitter_ratio: metrics
+            .iter()
+            .filter_map(|f| {
+                let c = f.collateral.as_ref()?;
+                Some(c.tick_jitter_p99_us? / c.baseline_tick_jitter_p99_us.filter(|b| *b > 0.0)?)
+            })
+            .collect(),
         dir,
     }
+}
+
+/// Why a campaign could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum CampaignError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// The campaign directory could not be created.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The directory.
+        path: std::path::PathBuf,
+        /// The file-system error.
+        source: std::io::Error,
+    },
+    /// A run could not be started.
+    #[error(transparent)]
+    Start(#[from] super::pool::StartError),
 }
 
 /// Runs the campaign.
@@ -135,58 +168,43 @@ pub fn campaign(
     runs: usize,
     seed: u64,
     duration: Option<f64>,
+    mode: Option<mrm_protocol::RunMode>,
     out: &Path,
-    jobs: usize,
+    parallel: usize,
     progress: bool,
-) -> Result<CampaignReport, String> {
-    let loaded = crate::config::load(config).map_err(|e| e.to_string())?;
+) -> Result<CampaignReport, CampaignError> {
+    let loaded = crate::config::load(config)?;
     let names: Vec<String> = loaded.model().joints.iter().map(|j| j.name.clone()).collect();
     let duration_s = duration.unwrap_or(loaded.config.run.duration_s);
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(|source| CampaignError::Io { path: out.to_path_buf(), source })?;
     let bar = if progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         indicatif::ProgressBar::new(runs as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut pending: Vec<usize> = (0..runs).rev().collect();
-    let mut active: Vec<(usize, PathBuf, Vec<String>, Child)> = Vec::new();
-    let mut done: Vec<CampaignRun> = Vec::new();
-    while !pending.is_empty() || !active.is_empty() {
-        while active.len() < jobs.max(1)
-            && let Some(i) = pending.pop()
-        {
-            let dir = out.join(format!("run-{i:03}"));
-            let faults = draw_faults(seed, i, &names, duration_s);
-            let mut cmd = Command::new(exe);
-            cmd.arg("run").arg(config).arg("--out").arg(&dir).arg("-q").arg("--duration").arg(duration_s.to_string());
-            for f in &faults {
-                cmd.arg("--fault").arg(f);
-            }
-            let child =
-                cmd.stdout(Stdio::null()).stderr(Stdio::null()).spawn().map_err(|e| format!("cannot start run {i}: {e}"))?;
-            active.push((i, dir, faults, child));
+    let mut jobs = Vec::with_capacity(runs);
+    for i in 0..runs {
+        let dir = out.join(format!("run-{i:03}"));
+        let faults = draw_faults(seed, i, &names, duration_s);
+        let mut cmd = Command::new(exe);
+        cmd.arg("run").arg(config).arg("--out").arg(&dir).arg("-q").arg("--duration").arg(duration_s.to_string());
+        if let Some(m) = mode {
+            cmd.arg("--mode").arg(mrm_protocol::config_text(&m));
         }
-        let mut k = 0;
-        while k < active.len() {
-            if let Ok(Some(status)) = active[k].3.try_wait() {
-                let (i, dir, faults, _) = active.swap_remove(k);
-                done.push(collect(i, dir, faults, status.code()));
-                bar.inc(1);
-            } else {
-                k += 1;
-            }
+        for f in &faults {
+            cmd.arg("--fault").arg(f);
         }
-        if mrm_protocol::wait::termination_requested() {
-            for a in &mut active {
-                let _ = a.3.kill();
-            }
-            return Err("campaign interrupted".into());
-        }
-        std::thread::sleep(Duration::from_millis(20));
+        jobs.push(((i, dir, faults), cmd));
     }
+    let mut done: Vec<CampaignRun> = Vec::new();
+    let end = super::pool::run(jobs, parallel, |(i, dir, faults), code| {
+        done.push(collect(i, dir, faults, code));
+        bar.inc(1);
+    })?;
     bar.finish_and_clear();
     done.sort_by_key(|r| r.index);
     Ok(CampaignReport {
+        interrupted: end == super::pool::PoolEnd::Interrupted,
         completed: done.iter().filter(|r| r.status == "completed").count(),
         nan_count: done.iter().map(|r| r.nan_count).sum(),
         ticks_logged: done.iter().map(|r| r.ticks).sum(),
@@ -227,6 +245,17 @@ pub fn table(r: &CampaignReport) -> String {
         "| ticks in fallback (all runs, all joints) | {} |\n",
         r.runs.iter().map(|x| x.fallback_ticks).sum::<u64>()
     ));
+    let extra: Vec<f64> = r.runs.iter().flat_map(|x| x.collateral_extra_misses.clone()).collect();
+    if !extra.is_empty() {
+        s.push_str(&format!(
+            "| collateral deadline misses per fault (other joints, beyond the run's fault-free rate) | {} |\n",
+            stats(extra)
+        ));
+        s.push_str(&format!(
+            "| tick jitter p99 during a fault / outside faults | {} |\n",
+            stats(r.runs.iter().flat_map(|x| x.collateral_jitter_ratio.clone()).collect())
+        ));
+    }
     let failed: Vec<String> =
         r.runs.iter().filter(|x| x.status != "completed").map(|x| format!("run-{:03} ({})", x.index, x.status)).collect();
     if !failed.is_empty() {

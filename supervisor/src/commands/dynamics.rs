@@ -131,12 +131,18 @@ pub fn run(model: RobotModel, input: impl BufRead, mut output: impl Write) -> Re
             kinetic_energy: dynamics.kinetic_energy(&q, &qd),
             potential_energy: dynamics.potential_energy(&q),
         };
-        serde_json::to_writer(&mut output, &out).map_err(|e| InputError {
-            line: line_no,
-            field: "line".into(),
-            message: e.to_string(),
-        })?;
-        writeln!(output).map_err(|e| InputError { line: line_no, field: "line".into(), message: e.to_string() })?;
+        let written = serde_json::to_writer(&mut output, &out).map_err(std::io::Error::from).and_then(|()| writeln!(output));
+        match written {
+            // The reader went away (`mrm dynamics ... | head`): stop quietly.
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+            Err(e) => return Err(InputError { line: line_no, field: "output".into(), message: e.to_string() }),
+            Ok(()) => {}
+        }
     }
-    Ok(())
+    match output.flush() {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(InputError { line: 0, field: "output".into(), message: e.to_string() })
+        }
+        _ => Ok(()),
+    }
 }

@@ -4,5 +4,6 @@ pub mod bench;
 pub mod campaign;
 pub mod dynamics;
 pub mod init;
+pub mod pool;
 pub mod sweep;
 pub mod validate;

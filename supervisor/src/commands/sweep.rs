@@ -28,8 +28,7 @@
 //! `mrm run` and still writes the table of the finished ones, marked interrupted (exit 130).
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::Duration;
+use std::process::Command;
 
 use serde::Serialize;
 
@@ -58,14 +57,35 @@ pub enum SweepError {
         /// The configuration error (names the key and the line of the cell's configuration).
         error: crate::config::ConfigError,
     },
-    /// Reading the configuration or writing the sweep directory failed.
-    #[error("{path}: {message}")]
+    /// Writing the sweep directory failed.
+    #[error("{}: {source}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// What happened.
-        message: String,
+        /// The file-system error.
+        source: std::io::Error,
     },
+    /// The base configuration's TOML could not be read back as a table.
+    #[error("{}: {source}", path.display())]
+    BaseToml {
+        /// The base configuration.
+        path: PathBuf,
+        /// The TOML error.
+        source: toml::de::Error,
+    },
+    /// A cell's table could not be written as TOML.
+    #[error("{}: cell {cell}: {source}", path.display())]
+    CellToml {
+        /// The base configuration.
+        path: PathBuf,
+        /// Cell index.
+        cell: usize,
+        /// The TOML error.
+        source: toml::ser::Error,
+    },
+    /// A cell's run could not be started.
+    #[error(transparent)]
+    Start(#[from] super::pool::StartError),
 }
 
 /// `(key, value as written)` of every axis of one cell.
@@ -152,8 +172,7 @@ pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Settings, String)>, Swee
     let loaded = crate::config::load(&opts.config).map_err(SweepError::InvalidBase)?;
     let joint_names: Vec<String> = loaded.model().joints.iter().map(|j| j.name.clone()).collect();
     let text = loaded.text;
-    let base: toml::Table =
-        toml::from_str(&text).map_err(|e| SweepError::Io { path: opts.config.clone(), message: e.to_string() })?;
+    let base: toml::Table = toml::from_str(&text).map_err(|source| SweepError::BaseToml { path: opts.config.clone(), source })?;
     let total: usize = opts.axes.iter().map(|a| a.values.len()).product();
     let mut cells = Vec::with_capacity(total);
     for index in 0..total {
@@ -172,8 +191,8 @@ pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Settings, String)>, Swee
             settings.push((axis.key.clone(), raw.clone()));
         }
         let label = settings.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ");
-        let body = toml::to_string(&table)
-            .map_err(|e| SweepError::Io { path: opts.config.clone(), message: format!("cell {index}: {e}") })?;
+        let body =
+            toml::to_string(&table).map_err(|source| SweepError::CellToml { path: opts.config.clone(), cell: index, source })?;
         let duration_note = match opts.duration_s {
             Some(d) => format!("\n# run with --duration {d} (run.duration_s below is the base's)"),
             None => String::new(),
@@ -195,29 +214,25 @@ pub fn cell_configs(opts: &SweepOptions) -> Result<Vec<(Settings, String)>, Swee
 
 fn collect(index: usize, settings: Settings, dir: PathBuf, exit_code: Option<i32>, figures: bool) -> SweepCell {
     let run_dir = dir.join("run");
-    let summary: serde_json::Value = std::fs::read_to_string(run_dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_default();
+    let summary = crate::run::summary::Summary::read(&run_dir).ok();
     let metrics = if figures {
         crate::report::report(&run_dir, None).map(|o| (o.joints, o.collision_s))
     } else {
         crate::report::write_metrics(&run_dir)
     };
     let (joints, collision_s) = metrics.unwrap_or_default();
-    let nan_count =
-        crate::run::summary::read_run_log(&run_dir).map(|(r, _)| crate::run::summary::non_finite_count(&r)).unwrap_or(0);
-    let per_joint = |key: &str| -> Vec<u64> {
-        summary["joints"].as_array().map(|a| a.iter().map(|j| j[key].as_u64().unwrap_or(0)).collect()).unwrap_or_default()
+    let nan_count = crate::run::summary::non_finite_in_log(&run_dir);
+    let per_joint = |of: fn(&crate::run::summary::JointSummary) -> u64| -> Vec<u64> {
+        summary.as_ref().map(|s| s.joints.iter().map(of).collect()).unwrap_or_default()
     };
     SweepCell {
-        fallback_ticks: per_joint("fallback_ticks"),
-        rejected_commands: per_joint("rejected_commands"),
+        fallback_ticks: per_joint(|j| j.fallback_ticks),
+        rejected_commands: per_joint(|j| j.rejected_commands),
         index,
         settings,
         exit_code,
-        status: summary["status"].as_str().unwrap_or("no summary").into(),
-        error: summary["error"].as_str().map(String::from),
+        status: summary.as_ref().map_or("no summary".into(), |s| s.status.to_string()),
+        error: summary.as_ref().and_then(|s| s.error.clone()),
         collision_s,
         joints,
         nan_count,
@@ -230,11 +245,11 @@ fn collect(index: usize, settings: Settings, dir: PathBuf, exit_code: Option<i32
 pub fn sweep(exe: &Path, opts: &SweepOptions) -> Result<SweepReport, SweepError> {
     let cells = cell_configs(opts)?;
     let total_cells = cells.len();
-    let io = |path: &Path, e: std::io::Error| SweepError::Io { path: path.to_path_buf(), message: e.to_string() };
+    let io = |path: &Path, source: std::io::Error| SweepError::Io { path: path.to_path_buf(), source };
     for (index, (_, text)) in cells.iter().enumerate() {
         let dir = opts.out.join(format!("cell-{index:03}"));
         std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
-        std::fs::write(dir.join("config.toml"), text).map_err(|e| io(&dir, e))?;
+        std::fs::write(mrm_protocol::layout::config(&dir), text).map_err(|e| io(&dir, e))?;
     }
     let bar = if opts.progress && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         let b = indicatif::ProgressBar::new(cells.len() as u64);
@@ -246,77 +261,33 @@ pub fn sweep(exe: &Path, opts: &SweepOptions) -> Result<SweepReport, SweepError>
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut pending: Vec<(usize, Settings)> = cells.into_iter().enumerate().map(|(i, (s, _))| (i, s)).rev().collect();
-    let mut active: Vec<(usize, Settings, PathBuf, Child)> = Vec::new();
-    let mut done = Vec::new();
-    while !pending.is_empty() || !active.is_empty() {
-        while active.len() < opts.jobs.max(1)
-            && let Some((i, settings)) = pending.pop()
-        {
-            let dir = opts.out.join(format!("cell-{i:03}"));
-            let mut cmd = Command::new(exe);
-            cmd.arg("run").arg(dir.join("config.toml")).arg("--out").arg(dir.join("run")).arg("-q");
-            if opts.in_process {
-                cmd.arg("--in-process");
-            }
-            if let Some(d) = opts.duration_s {
-                cmd.arg("--duration").arg(d.to_string());
-            }
-            let child = cmd
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .map_err(|e| SweepError::Io { path: exe.to_path_buf(), message: format!("cannot start cell {i}: {e}") })?;
-            active.push((i, settings, dir, child));
+    let mut jobs = Vec::with_capacity(cells.len());
+    for (i, (settings, _)) in cells.into_iter().enumerate() {
+        let dir = opts.out.join(format!("cell-{i:03}"));
+        let mut cmd = Command::new(exe);
+        cmd.arg("run").arg(mrm_protocol::layout::config(&dir)).arg("--out").arg(dir.join("run")).arg("-q");
+        if opts.in_process {
+            cmd.arg("--in-process");
         }
-        let mut k = 0;
-        while k < active.len() {
-            if let Ok(Some(status)) = active[k].3.try_wait() {
-                let (i, settings, dir, _) = active.swap_remove(k);
-                let cell = collect(i, settings, dir, status.code(), opts.figures);
-                bar.set_message(format!("last: cell {i} {}", cell.status));
-                done.push(cell);
-                bar.inc(1);
-            } else {
-                k += 1;
-            }
+        if let Some(d) = opts.duration_s {
+            cmd.arg("--duration").arg(d.to_string());
         }
-        if mrm_protocol::wait::termination_requested() {
-            // The running cells stop like an interrupted `mrm run` (SIGTERM: children stopped,
-            // resources removed, summary "interrupted"); SIGKILL only if one hangs.
-            for a in &active {
-                // SAFETY: kill(2) on a child we spawned and have not reaped.
-                unsafe { libc::kill(a.3.id() as i32, libc::SIGTERM) };
-            }
-            let deadline = std::time::Instant::now() + Duration::from_secs(10);
-            for a in &mut active {
-                while a.3.try_wait().ok().flatten().is_none() && std::time::Instant::now() < deadline {
-                    std::thread::sleep(Duration::from_millis(20));
-                }
-                if a.3.try_wait().ok().flatten().is_none() {
-                    let _ = a.3.kill();
-                    let _ = a.3.wait();
-                }
-            }
-            bar.finish_and_clear();
-            done.sort_by_key(|c: &SweepCell| c.index);
-            return Ok(SweepReport {
-                config: opts.config.clone(),
-                keys: opts.axes.iter().map(|a| a.key.clone()).collect(),
-                total_cells,
-                interrupted: true,
-                cells: done,
-            });
-        }
-        std::thread::sleep(Duration::from_millis(20));
+        jobs.push(((i, settings, dir), cmd));
     }
+    let mut done = Vec::new();
+    let end = super::pool::run(jobs, opts.jobs, |(i, settings, dir), code| {
+        let cell = collect(i, settings, dir, code, opts.figures);
+        bar.set_message(format!("last: cell {i} {}", cell.status));
+        done.push(cell);
+        bar.inc(1);
+    })?;
     bar.finish_and_clear();
     done.sort_by_key(|c| c.index);
     Ok(SweepReport {
         config: opts.config.clone(),
         keys: opts.axes.iter().map(|a| a.key.clone()).collect(),
         total_cells,
-        interrupted: false,
+        interrupted: end == super::pool::PoolEnd::Interrupted,
         cells: done,
     })
 }
@@ -378,7 +349,7 @@ fn rows(r: &SweepReport) -> Vec<Row> {
 /// spanning a decade or more, `sweep_<key>.png` with the RMS error before the collision, the
 /// peak collision deviation and the chattering index against that axis (log-log), one line per
 /// joint and combination of the other axes. Returns the figures written.
-pub fn plots(r: &SweepReport, dir: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn plots(r: &SweepReport, dir: &Path) -> Result<Vec<PathBuf>, crate::plot::PlotError> {
     let mut written = Vec::new();
     for (a, key) in r.keys.iter().enumerate() {
         let x_of = |c: &SweepCell| {
@@ -462,7 +433,7 @@ pub fn table(r: &SweepReport) -> String {
 }
 
 /// The combined table as CSV, full precision.
-pub fn csv(r: &SweepReport) -> Result<String, String> {
+pub fn csv(r: &SweepReport) -> Result<String, csv::Error> {
     let mut w = csv::Writer::from_writer(Vec::new());
     let mut header: Vec<String> = r.keys.clone();
     header.extend(
@@ -495,7 +466,7 @@ pub fn csv(r: &SweepReport) -> Result<String, String> {
         ]
         .map(String::from),
     );
-    w.write_record(&header).map_err(|e| e.to_string())?;
+    w.write_record(&header)?;
     let f = |v: Option<f64>| v.map(|x| format!("{x:e}")).unwrap_or_default();
     for c in &r.cells {
         let values: Vec<String> = c.settings.iter().map(|(_, v)| v.clone()).collect();
@@ -528,8 +499,9 @@ pub fn csv(r: &SweepReport) -> Result<String, String> {
             rec.push(count(&c.rejected_commands));
             rec.push(c.nan_count.to_string());
             rec.push(c.error.clone().unwrap_or_default());
-            w.write_record(&rec).map_err(|e| e.to_string())?;
+            w.write_record(&rec)?;
         }
     }
-    String::from_utf8(w.into_inner().map_err(|e| e.to_string())?).map_err(|e| e.to_string())
+    let bytes = w.into_inner().map_err(|e| csv::Error::from(e.into_error()))?;
+    Ok(String::from_utf8(bytes).expect("the table's fields are UTF-8 strings"))
 }

@@ -121,9 +121,30 @@ impl Default for RestartConfig {
     }
 }
 
+/// A `--fault` SPEC that does not parse: the spec and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("--fault `{spec}`: {reason}")]
+pub struct FaultSpecError {
+    /// The SPEC as given.
+    pub spec: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+/// A time in a fault SPEC that is not one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+enum BadTime {
+    #[error("`{0}` has no unit: write `{t}s` or `{t}ms`", t = .0.trim())]
+    NoUnit(String),
+    #[error("`{0}` is not a time (e.g. 6s, 3.5s, 250ms)")]
+    NotATime(String),
+    #[error("`{0}` must be a finite time >= 0")]
+    Negative(String),
+}
+
 /// A time or duration with its unit (`6s`, `3.5s`, `250ms`, `800us`). A bare number is
 /// refused: `d=3` reads as 3 s here and as 3 ms in `delay_ms = 3`, so the unit is required.
-fn parse_time(text: &str) -> Result<f64, String> {
+fn parse_time(text: &str) -> Result<f64, BadTime> {
     let t = text.trim();
     let (num, scale) = if let Some(v) = t.strip_suffix("ms") {
         (v, 1e-3)
@@ -132,20 +153,21 @@ fn parse_time(text: &str) -> Result<f64, String> {
     } else if let Some(v) = t.strip_suffix('s') {
         (v, 1.0)
     } else if t.parse::<f64>().is_ok() {
-        return Err(format!("`{text}` has no unit: write `{t}s` or `{t}ms`"));
+        return Err(BadTime::NoUnit(text.to_string()));
     } else {
-        return Err(format!("`{text}` is not a time (e.g. 6s, 3.5s, 250ms)"));
+        return Err(BadTime::NotATime(text.to_string()));
     };
-    let v: f64 = num.trim().parse().map_err(|_| format!("`{text}` is not a time (e.g. 6s, 3.5s, 250ms)"))?;
+    let v: f64 = num.trim().parse().map_err(|_| BadTime::NotATime(text.to_string()))?;
     if !v.is_finite() || v < 0.0 {
-        return Err(format!("`{text}` must be a finite time >= 0"));
+        return Err(BadTime::Negative(text.to_string()));
     }
     Ok(v * scale)
 }
 
 /// Parses one `--fault` SPEC.
-pub fn parse_fault_spec(spec: &str) -> Result<FaultConfig, String> {
-    let fail = |m: String| format!("--fault `{spec}`: {m}");
+pub fn parse_fault_spec(spec: &str) -> Result<FaultConfig, FaultSpecError> {
+    let fail = |reason: String| FaultSpecError { spec: spec.to_string(), reason };
+    let bad_time = |e: BadTime| fail(e.to_string());
     let (kind_text, rest) =
         spec.split_once(':').ok_or_else(|| fail("expected KIND:joint=J@WHEN (e.g. kill:joint=1@6s)".into()))?;
     let kind = match kind_text.trim() {
@@ -182,16 +204,16 @@ pub fn parse_fault_spec(spec: &str) -> Result<FaultConfig, String> {
     };
     match when.split_once("..") {
         Some((a, b)) => {
-            f.start_s = Some(parse_time(a).map_err(fail)?);
-            f.end_s = Some(parse_time(b).map_err(fail)?);
+            f.start_s = Some(parse_time(a).map_err(bad_time)?);
+            f.end_s = Some(parse_time(b).map_err(bad_time)?);
         }
-        None => f.at_s = Some(parse_time(when).map_err(fail)?),
+        None => f.at_s = Some(parse_time(when).map_err(bad_time)?),
     }
     for kv in parts {
         let (k, v) = kv.split_once('=').ok_or_else(|| fail(format!("expected KEY=VALUE, got `{kv}`")))?;
         match k.trim() {
-            "d" => f.delay_ms = Some(parse_time(v).map_err(fail)? * 1e3),
-            "jitter" => f.jitter_ms = Some(parse_time(v).map_err(fail)? * 1e3),
+            "d" => f.delay_ms = Some(parse_time(v).map_err(bad_time)? * 1e3),
+            "jitter" => f.jitter_ms = Some(parse_time(v).map_err(bad_time)? * 1e3),
             "p" => f.probability = Some(v.trim().parse().map_err(|_| fail(format!("p=`{v}` is not a number")))?),
             "value" => {
                 f.value = Some(match v.trim() {
@@ -242,6 +264,7 @@ mod tests {
             ("kill:joint=1@6", "no unit"),
         ] {
             let e = parse_fault_spec(spec).unwrap_err();
+            let e = e.to_string();
             assert!(e.contains(needle) && e.contains(spec), "{spec}: {e}");
         }
     }

@@ -10,6 +10,7 @@ pub mod faults;
 pub mod locate;
 pub mod set;
 
+use mrm_protocol::InvalidParameter;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -417,8 +418,10 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
                 return Err(at(&key(k), format!("must be a finite number > 0, got {v}")));
             }
         }
-        m.friction.validate().map_err(|(k, msg)| at(&key(&format!("friction.{k}")), msg))?;
-        m.torque_sensor.validate().map_err(|(k, msg)| at(&key(&format!("torque_sensor.{k}")), msg))?;
+        m.friction.validate().map_err(|InvalidParameter { key: k, message: msg }| at(&key(&format!("friction.{k}")), msg))?;
+        m.torque_sensor
+            .validate()
+            .map_err(|InvalidParameter { key: k, message: msg }| at(&key(&format!("torque_sensor.{k}")), msg))?;
     }
     let module_of = |i: usize, j: &JointConfig| -> Result<&ModuleType, ConfigError> {
         config.modules.get(&j.module).ok_or_else(|| {
@@ -535,7 +538,9 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     // Per joint: reference and controller.
     let mut joints = Vec::with_capacity(n);
     for (i, j) in config.joints.iter().enumerate() {
-        j.reference.validate().map_err(|(k, msg)| at(&format!("joint[{i}].reference.{k}"), msg))?;
+        j.reference
+            .validate()
+            .map_err(|InvalidParameter { key: k, message: msg }| at(&format!("joint[{i}].reference.{k}"), msg))?;
         let limits = model.joints[i].limits;
         let (lo, hi) = j.reference.position_range();
         if lo < limits.lower_rad - 1e-9 || hi > limits.upper_rad + 1e-9 {
@@ -555,7 +560,7 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
         };
         let mut params = ControllerParams::for_module(j.controller.profile, module);
         j.controller.apply_overrides(&mut params);
-        params.validate().map_err(|(k, msg)| at(&format!("joint[{i}].controller.{k}"), msg))?;
+        params.validate().map_err(|InvalidParameter { key: k, message: msg }| at(&format!("joint[{i}].controller.{k}"), msg))?;
         joints.push(JointSetup {
             name: model.joints[i].name.clone(),
             params,
@@ -566,7 +571,7 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
 
     // Environment.
     for (c, p) in config.collisions.iter().enumerate() {
-        p.validate().map_err(|(k, msg)| at(&format!("collision[{c}].{k}"), msg))?;
+        p.validate().map_err(|InvalidParameter { key: k, message: msg }| at(&format!("collision[{c}].{k}"), msg))?;
         if p.start_s >= config.run.duration_s {
             return Err(at(
                 &format!("collision[{c}].start_s"),

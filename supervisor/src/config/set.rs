@@ -39,6 +39,15 @@ pub enum SetError {
     },
 }
 
+/// A `--set` key path that does not parse.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+enum BadKeyPath {
+    #[error("bad selector in {0:?} (expected name[0] or name[NAME])")]
+    Selector(String),
+    #[error("bad key segment {0:?}")]
+    Segment(String),
+}
+
 /// One `--set KEY=V1,V2,...` (`mrm run` takes exactly one value).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SetAxis {
@@ -109,27 +118,25 @@ fn is_name(s: &str) -> bool {
     !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
 }
 
-fn parse_path(key: &str) -> Result<Vec<KeySegment>, String> {
+fn parse_path(key: &str) -> Result<Vec<KeySegment>, BadKeyPath> {
     key.split('.')
         .map(|seg| {
             let (name, index) = match seg.split_once('[') {
                 None => (seg, None),
                 Some((name, rest)) => {
-                    let inner = rest
-                        .strip_suffix(']')
-                        .ok_or_else(|| format!("bad selector in {seg:?} (expected name[0] or name[NAME])"))?;
+                    let inner = rest.strip_suffix(']').ok_or_else(|| BadKeyPath::Selector(seg.to_string()))?;
                     let sel = match inner.parse::<usize>() {
                         Ok(i) => Selector::Index(i),
                         Err(_) if is_name(inner) && !inner.starts_with(|c: char| c.is_ascii_digit() || c == '-') => {
                             Selector::Name(inner.to_string())
                         }
-                        Err(_) => return Err(format!("bad selector in {seg:?} (expected name[0] or name[NAME])")),
+                        Err(_) => return Err(BadKeyPath::Selector(seg.to_string())),
                     };
                     (name, Some(sel))
                 }
             };
             if !is_name(name) {
-                return Err(format!("bad key segment {seg:?}"));
+                return Err(BadKeyPath::Segment(seg.to_string()));
             }
             Ok(KeySegment { name: name.into(), index })
         })
@@ -142,7 +149,7 @@ impl SetAxis {
         let bad = |message: String| SetError::BadSet { arg: arg.into(), message };
         let (key, values) = arg.split_once('=').ok_or_else(|| bad("expected KEY=V1,V2,...".into()))?;
         let key = key.trim();
-        let path = parse_path(key).map_err(bad)?;
+        let path = parse_path(key).map_err(|e| bad(e.to_string()))?;
         let values: Vec<(String, toml::Value)> =
             split_top_level(values).into_iter().map(|v| (v.clone(), parse_value(&v))).collect();
         if values.iter().any(|(v, _)| v.is_empty()) {
@@ -160,7 +167,7 @@ impl SetAxis {
         if value.is_empty() {
             return Err(bad("empty value".into()));
         }
-        let path = parse_path(key).map_err(bad)?;
+        let path = parse_path(key).map_err(|e| bad(e.to_string()))?;
         Ok(SetAxis { key: key.into(), path, values: vec![(value.to_string(), parse_value(value))] })
     }
 }

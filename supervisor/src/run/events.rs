@@ -10,19 +10,114 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use mrm_protocol::{PlantEvent, clock, event_kind};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+/// Who wrote an event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventSource {
+    /// The supervisor itself.
+    Supervisor,
+    /// The plant (sent over `mrm/plant/events`, or the in-process runner's engine).
+    Plant,
+}
+
+/// What happened (docs/faults.md, "The event log"); serialised as the snake_case name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    // The plant's.
+    /// A joint's fallback starts (a missing or rejected command).
+    FallbackStart,
+    /// It ends.
+    FallbackEnd,
+    /// A command was rejected (`value`: the reason code).
+    CommandRejected,
+    /// A joint's agent was declared down (`value`: silence, ms).
+    JointDown,
+    /// It is served again (`value`: 0 cold, 1 warm, 2 recovered).
+    JointUp,
+    /// The fallback hold ended: safe action.
+    FallbackSafeAction,
+    /// A realtime tick started more than a period late (`value`: us).
+    TickLate,
+    /// A planned fault starts (`value`: its id).
+    FaultStart,
+    /// It ends.
+    FaultEnd,
+    /// The plant asks for an agent's SIGKILL.
+    KillRequested,
+    /// ... SIGSTOP.
+    StopRequested,
+    /// ... SIGCONT.
+    ContinueRequested,
+    /// Lockstep: the plant waits for a killed agent's restart.
+    AwaitingRestart,
+    // The supervisor's.
+    /// The run starts.
+    RunStarted,
+    /// A child process started.
+    ProcessStarted,
+    /// Plant and agents ready.
+    AllReady,
+    /// What the kernel granted a process (`detail`: JSON).
+    RtState,
+    /// A child's memory at the end.
+    ProcessMemory,
+    /// A signal sent to an agent.
+    SignalSent,
+    /// An agent died by a planned kill.
+    ProcessKilled,
+    /// A child died unplanned.
+    ProcessDied,
+    /// An agent was started again.
+    ProcessRestarted,
+    /// The restart limit stopped the run.
+    RestartLimitExceeded,
+    /// SIGINT/SIGTERM.
+    Interrupted,
+    /// A child exited at the end.
+    ProcessExited,
+    /// The run ended (`detail`: its status).
+    RunFinished,
+    /// A kind this version does not know (reading a newer log).
+    #[serde(other)]
+    Unknown,
+}
+
+impl EventKind {
+    /// The kind of a plant event code (`mrm_protocol::event_kind`).
+    pub fn of_plant(code: u32) -> EventKind {
+        match code {
+            event_kind::FALLBACK_START => EventKind::FallbackStart,
+            event_kind::FALLBACK_END => EventKind::FallbackEnd,
+            event_kind::COMMAND_REJECTED => EventKind::CommandRejected,
+            event_kind::JOINT_DOWN => EventKind::JointDown,
+            event_kind::JOINT_UP => EventKind::JointUp,
+            event_kind::FALLBACK_SAFE_ACTION => EventKind::FallbackSafeAction,
+            event_kind::TICK_LATE => EventKind::TickLate,
+            event_kind::FAULT_START => EventKind::FaultStart,
+            event_kind::FAULT_END => EventKind::FaultEnd,
+            event_kind::ACTION_KILL => EventKind::KillRequested,
+            event_kind::ACTION_STOP => EventKind::StopRequested,
+            event_kind::ACTION_CONT => EventKind::ContinueRequested,
+            event_kind::AWAITING_RESTART => EventKind::AwaitingRestart,
+            _ => EventKind::Unknown,
+        }
+    }
+}
 
 /// One event.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     /// RFC 3339 UTC.
     pub wall_time: String,
     /// CLOCK_MONOTONIC, ns.
     pub monotonic_ns: u64,
-    /// `supervisor` or `plant`.
-    pub source: &'static str,
+    /// Who wrote it.
+    pub source: EventSource,
     /// What happened.
-    pub kind: String,
+    pub kind: EventKind,
     /// Tick, when known.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tick: Option<u64>,
@@ -47,12 +142,12 @@ fn rfc3339(wall_ns: u64) -> String {
 
 impl Event {
     /// A supervisor event now.
-    pub fn supervisor(kind: &str) -> Event {
+    pub fn supervisor(kind: EventKind) -> Event {
         Event {
             wall_time: rfc3339(clock::wall_ns()),
             monotonic_ns: clock::monotonic_ns(),
-            source: "supervisor",
-            kind: kind.into(),
+            source: EventSource::Supervisor,
+            kind,
             tick: None,
             joint: None,
             value: None,
@@ -88,27 +183,11 @@ impl Event {
     pub fn from_plant(e: &PlantEvent) -> Event {
         let now_mono = clock::monotonic_ns();
         let wall = clock::wall_ns().saturating_sub(now_mono.saturating_sub(e.monotonic_ns));
-        let kind = match e.kind {
-            event_kind::FALLBACK_START => "fallback_start",
-            event_kind::FALLBACK_END => "fallback_end",
-            event_kind::COMMAND_REJECTED => "command_rejected",
-            event_kind::JOINT_DOWN => "joint_down",
-            event_kind::JOINT_UP => "joint_up",
-            event_kind::FALLBACK_SAFE_ACTION => "fallback_safe_action",
-            event_kind::TICK_LATE => "tick_late",
-            event_kind::FAULT_START => "fault_start",
-            event_kind::FAULT_END => "fault_end",
-            event_kind::ACTION_KILL => "kill_requested",
-            event_kind::ACTION_STOP => "stop_requested",
-            event_kind::ACTION_CONT => "continue_requested",
-            event_kind::AWAITING_RESTART => "awaiting_restart",
-            _ => "unknown",
-        };
         Event {
             wall_time: rfc3339(wall),
             monotonic_ns: e.monotonic_ns,
-            source: "plant",
-            kind: kind.into(),
+            source: EventSource::Plant,
+            kind: EventKind::of_plant(e.kind),
             tick: Some(e.tick),
             joint: (e.joint >= 0).then_some(e.joint as usize),
             value: e.value.is_finite().then_some(e.value),
@@ -128,7 +207,7 @@ pub struct EventLog {
 impl EventLog {
     /// Creates `events.jsonl` in `dir`.
     pub fn create(dir: &Path) -> std::io::Result<EventLog> {
-        Ok(EventLog { out: BufWriter::new(File::create(dir.join("events.jsonl"))?), count: 0 })
+        Ok(EventLog { out: BufWriter::new(File::create(mrm_protocol::layout::events(dir))?), count: 0 })
     }
 
     /// Appends one event and flushes.
@@ -138,5 +217,36 @@ impl EventLog {
             let _ = self.out.flush();
             self.count += 1;
         }
+    }
+}
+
+/// Reads `events.jsonl` of a run directory (lines that do not parse, such as a last line cut by
+/// a crash, are skipped).
+pub fn read(dir: &Path) -> Vec<Event> {
+    std::fs::read_to_string(mrm_protocol::layout::events(dir))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn events_are_written_with_their_snake_case_kind_and_read_back_as_written() {
+        let e = Event::supervisor(EventKind::RestartLimitExceeded).joint(2).tick(7).value(1.5).detail("x");
+        let line = serde_json::to_string(&e).unwrap();
+        assert!(
+            line.contains(r#""source":"supervisor","kind":"restart_limit_exceeded","tick":7,"joint":2,"value":1.5,"detail":"x""#),
+            "{line}"
+        );
+        assert_eq!(serde_json::from_str::<Event>(&line).unwrap(), e);
+        let p = Event::from_plant(&PlantEvent { tick: 3, monotonic_ns: 0, kind: event_kind::ACTION_KILL, joint: 1, value: 0.0 });
+        assert_eq!((p.source, p.kind), (EventSource::Plant, EventKind::KillRequested));
+        assert!(serde_json::to_string(&p).unwrap().contains(r#""kind":"kill_requested""#));
+        let newer = line.replace("restart_limit_exceeded", "something_new");
+        assert_eq!(serde_json::from_str::<Event>(&newer).unwrap().kind, EventKind::Unknown);
     }
 }

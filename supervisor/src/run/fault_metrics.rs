@@ -11,6 +11,8 @@ use mrm_protocol::faults::{FaultKind, FaultPlan};
 use mrm_protocol::record::{TickRecord, status};
 use serde::{Deserialize, Serialize};
 
+use super::events::{Event, EventKind, EventSource};
+
 /// The metrics of one fault.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct FaultMetrics {
@@ -40,14 +42,72 @@ pub struct FaultMetrics {
     pub peak_deviation_joint: Option<usize>,
     /// From the end of the fault until the deviation stays below 10 % of its peak, s.
     pub recovery_time_s: Option<f64>,
+    /// Realtime: what the fault did to the joints not under it, against the run's own ticks
+    /// outside every fault window.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collateral: Option<Collateral>,
 }
 
-fn event_of<'a>(events: &'a [serde_json::Value], kind: &str, joint: usize, from_tick: u64) -> Option<&'a serde_json::Value> {
+/// Collateral damage of a realtime fault: the other joints' deadline misses and the plant's
+/// tick jitter during the fault's window (from its start until it has ended and its joint is up
+/// again), beside the same quantities outside every fault window of the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Collateral {
+    /// Ticks of the window.
+    pub window_ticks: u64,
+    /// Deadline misses of the joints not under the fault, over the window.
+    pub other_joint_misses: u64,
+    /// What the run's miss rate outside the fault windows predicts for as many joint-ticks.
+    pub expected_misses: f64,
+    /// `other_joint_misses - expected_misses`: the damage (about 0 when the fault stays local).
+    pub extra_misses: f64,
+    /// Tick jitter p99 over the window, us.
+    pub tick_jitter_p99_us: Option<f64>,
+    /// Tick jitter p99 outside every fault window, us.
+    pub baseline_tick_jitter_p99_us: Option<f64>,
+    /// Round trip p99 of the other joints over the window, us.
+    pub round_trip_p99_us: Option<f64>,
+    /// Round trip p99 outside every fault window, us.
+    pub baseline_round_trip_p99_us: Option<f64>,
+}
+
+/// The collateral damage of fault `i` (plan order) from the plant's miss ledgers and the
+/// latency windows.
+pub fn collateral(
+    i: usize,
+    faulted_joint: usize,
+    plant: &plant_sim::runtime::process::PlantCollateral,
+    latency: Option<&mrm_protocol::latency::CollateralLatency>,
+) -> Option<Collateral> {
+    let window = plant.fault_windows.get(i)?;
+    let n = window.misses.len();
+    let outside = &plant.outside_faults;
+    let rate = if outside.ticks == 0 || n == 0 {
+        0.0
+    } else {
+        outside.misses.iter().sum::<u64>() as f64 / (outside.ticks as f64 * n as f64)
+    };
+    let other_joint_misses: u64 = window.misses.iter().enumerate().filter(|(j, _)| *j != faulted_joint).map(|(_, m)| m).sum();
+    let expected_misses = rate * window.ticks as f64 * n.saturating_sub(1) as f64;
+    let p99 = |p: &mrm_protocol::latency::Percentiles| (p.count > 0).then_some(p.p99_us);
+    let w = latency.and_then(|l| l.fault_windows.get(i));
+    let base = latency.map(|l| &l.outside_faults);
+    Some(Collateral {
+        window_ticks: window.ticks,
+        other_joint_misses,
+        expected_misses,
+        extra_misses: other_joint_misses as f64 - expected_misses,
+        tick_jitter_p99_us: w.and_then(|w| p99(&w.tick_jitter)),
+        baseline_tick_jitter_p99_us: base.and_then(|b| p99(&b.tick_jitter)),
+        round_trip_p99_us: w.and_then(|w| p99(&w.round_trip)),
+        baseline_round_trip_p99_us: base.and_then(|b| p99(&b.round_trip)),
+    })
+}
+
+/// The first plant event of `kind` about `joint` at or after `from_tick`.
+pub fn plant_event(events: &[Event], kind: EventKind, joint: usize, from_tick: u64) -> Option<&Event> {
     events.iter().find(|e| {
-        e["source"] == "plant"
-            && e["kind"] == kind
-            && e["joint"].as_u64() == Some(joint as u64)
-            && e["tick"].as_u64().is_some_and(|t| t >= from_tick)
+        e.source == EventSource::Plant && e.kind == kind && e.joint == Some(joint) && e.tick.is_some_and(|t| t >= from_tick)
     })
 }
 
@@ -56,30 +116,25 @@ pub fn compute(
     plan: &FaultPlan,
     names: &[String],
     period: f64,
-    events: &[serde_json::Value],
+    events: &[Event],
     records: &[TickRecord],
     reference: Option<&[TickRecord]>,
 ) -> Vec<FaultMetrics> {
     let mut out = Vec::new();
     for f in &plan.faults {
-        let start_event = events
+        let start_mono = events
             .iter()
-            .find(|e| e["source"] == "plant" && e["kind"] == "fault_start" && e["value"].as_f64() == Some(f.id as f64));
-        let start_mono = start_event.and_then(|e| e["monotonic_ns"].as_u64());
-        let detection = ["fallback_start", "command_rejected", "joint_down"]
-            .iter()
-            .filter_map(|k| event_of(events, k, f.joint, f.start_tick))
-            .min_by_key(|e| e["tick"].as_u64().unwrap_or(u64::MAX));
-        let detection_delay_ticks = detection.and_then(|e| e["tick"].as_u64()).map(|t| t - f.start_tick);
-        let detection_delay_ms = match (detection.and_then(|e| e["monotonic_ns"].as_u64()), start_mono) {
-            (Some(d), Some(s)) => Some(d.saturating_sub(s) as f64 / 1e6),
-            _ => None,
-        };
+            .find(|e| e.source == EventSource::Plant && e.kind == EventKind::FaultStart && e.value == Some(f.id as f64))
+            .map(|e| e.monotonic_ns);
+        let detection = [EventKind::FallbackStart, EventKind::CommandRejected, EventKind::JointDown]
+            .into_iter()
+            .filter_map(|k| plant_event(events, k, f.joint, f.start_tick))
+            .min_by_key(|e| e.tick.unwrap_or(u64::MAX));
+        let detection_delay_ticks = detection.and_then(|e| e.tick).map(|t| t - f.start_tick);
+        let since_start_ms = |e: &Event| start_mono.map(|s| e.monotonic_ns.saturating_sub(s) as f64 / 1e6);
+        let detection_delay_ms = detection.and_then(since_start_ms);
         let restart_ms = if f.kind == FaultKind::Kill {
-            match (event_of(events, "joint_up", f.joint, f.start_tick).and_then(|e| e["monotonic_ns"].as_u64()), start_mono) {
-                (Some(u), Some(s)) => Some(u.saturating_sub(s) as f64 / 1e6),
-                _ => None,
-            }
+            plant_event(events, EventKind::JointUp, f.joint, f.start_tick).and_then(since_start_ms)
         } else {
             None
         };
@@ -142,15 +197,11 @@ pub fn compute(
             detection_delay_ms,
             restart_ms,
             fallback_ticks,
+            collateral: None,
             peak_deviation_rad: peak,
             peak_deviation_joint: peak_joint,
             recovery_time_s: recovery,
         });
     }
     out
-}
-
-/// Reads `events.jsonl`.
-pub fn read_events(path: &std::path::Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path).unwrap_or_default().lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
 }

@@ -6,32 +6,30 @@
 //! (the per-tick log, simulated quantities only), `events.jsonl`, `plant_summary.json`,
 //! `summary.json`, and `logs/` (each child's output).
 
+mod distributed;
+pub mod failure;
+pub use failure::RunFailure;
 pub mod events;
 pub mod fault_metrics;
+mod in_process;
+pub mod policy;
 pub mod spawn;
 pub mod summary;
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::ipc;
-use joint_agent::agent::{AgentCore, AgentSpec};
+use joint_agent::agent::AgentSpec;
+use mrm_protocol::RunMode;
 use mrm_protocol::faults::RestartPolicy;
-use mrm_protocol::ipc as mipc;
 use mrm_protocol::names::RunIdentity;
-use mrm_protocol::wait::{self, WaitStrategy};
-use mrm_protocol::{PlantEvent, PlantStatus, RunControl, RunMode, control, event_kind, plant_state};
+use mrm_protocol::wait::WaitStrategy;
 use plant_sim::runtime::PlantRunSpec;
-use plant_sim::runtime::engine::{Slot, TickEngine};
 use plant_sim::runtime::process::{PlantSummary, write_atomic};
-use plant_sim::runtime::recorder::Recorder;
 
 use crate::clean::{self, RunLock};
 use crate::config::{self, ConfigError, Loaded};
-use events::{Event, EventLog};
-use spawn::RunChild;
+use events::{Event, EventKind, EventLog};
 use summary::Summary;
 
 /// Command-line overrides and options of a run.
@@ -73,18 +71,18 @@ pub struct RunOptions {
 }
 
 /// How a run ended.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Debug)]
 pub enum RunExit {
     /// All ticks done.
     Completed,
     /// Stopped by an error.
-    Failed(String),
+    Failed(RunFailure),
     /// Stopped by SIGINT/SIGTERM.
     Interrupted,
 }
 
 /// The result of a run.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct RunOutcome {
     /// The run directory.
     pub dir: PathBuf,
@@ -143,7 +141,7 @@ pub fn apply_overrides(loaded: Loaded, opts: &RunOptions) -> Result<Loaded, Conf
     }
     for spec in &opts.faults {
         let f = config::parse_fault_spec(spec)
-            .map_err(|m| ConfigError::invalid(&loaded.path, &loaded.text, None, "--fault", m, None))?;
+            .map_err(|m| ConfigError::invalid(&loaded.path, &loaded.text, None, "--fault", m.to_string(), None))?;
         cfg.faults.push(f);
     }
     if let Some(p) = opts.restart {
@@ -183,8 +181,8 @@ fn create_run_dir(opts: &RunOptions, name: &str) -> Result<PathBuf, RunSetupErro
             d
         }
     };
-    std::fs::create_dir_all(dir.join("spec")).map_err(|e| dir_error(&dir, e))?;
-    std::fs::create_dir_all(dir.join("logs")).map_err(|e| dir_error(&dir, e))?;
+    std::fs::create_dir_all(mrm_protocol::layout::spec_dir(&dir)).map_err(|e| dir_error(&dir, e))?;
+    std::fs::create_dir_all(mrm_protocol::layout::logs_dir(&dir)).map_err(|e| dir_error(&dir, e))?;
     Ok(dir)
 }
 
@@ -266,7 +264,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     }
     let resolved = toml::to_string(&resolved_config).map_err(|e| dir_error(&dir, format!("cannot write config.toml: {e}")))?;
     std::fs::write(
-        dir.join("config.toml"),
+        mrm_protocol::layout::config(&dir),
         format!("# Resolved configuration of this run (from {}).\n{resolved}", loaded.path.display()),
     )
     .map_err(|e| dir_error(&dir, e))?;
@@ -276,7 +274,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     let _ = clean::clean(false);
     let specs = specs(&loaded, &run, &dir, opts.bare_transport);
     let write_json = |name: &str, v: &dyn erased::Json| -> Result<PathBuf, RunSetupError> {
-        let p = dir.join("spec").join(name);
+        let p = mrm_protocol::layout::spec_dir(&dir).join(name);
         std::fs::write(&p, v.json()).map_err(|e| dir_error(&p, e))?;
         Ok(p)
     };
@@ -286,7 +284,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         agent_spec_paths.push(write_json(&format!("joint_{}.json", a.joint), a)?);
     }
     let mut log = EventLog::create(&dir).map_err(|e| dir_error(&dir, e))?;
-    log.write(&Event::supervisor("run_started").detail(format!(
+    log.write(&Event::supervisor(EventKind::RunStarted).detail(format!(
         "run {} of {} ({} mode, {})",
         run,
         loaded.config.name,
@@ -294,12 +292,13 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         if opts.in_process { "in-process" } else { "distributed" }
     )));
     let started = Instant::now();
-    let (exit, plant_summary, restarts) = if opts.in_process {
-        let (e, p) = in_process(&specs, &dir, &mut log, opts.progress);
-        (e, p, vec![0; specs.agents.len()])
+    let (exit, plant_summary, restarts, rt_states) = if opts.in_process {
+        let (exit, plant, restarts) = in_process::run(&specs, &dir, &mut log, opts.progress);
+        (exit, plant, restarts, vec![])
     } else {
         let exe = opts.exe.clone().unwrap_or_else(|| std::env::current_exe().expect("current executable"));
-        distributed(&run, &specs, &exe, &plant_spec_path, &agent_spec_paths, &dir, &mut log, opts.progress)
+        let d = distributed::run(&run, &specs, &exe, &plant_spec_path, &agent_spec_paths, &dir, &mut log, opts.progress);
+        (d.exit, d.plant, d.restarts, d.rt_states)
     };
     let wall = started.elapsed().as_secs_f64();
     let mut summary = summarize(&loaded, &run, &specs, &dir, &exit, plant_summary.as_ref(), wall, !opts.in_process);
@@ -311,7 +310,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     if !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport {
         let reference = if opts.no_reference { None } else { reference_run(&specs, &dir) };
         let (records, _) = summary::read_run_log(&dir).unwrap_or_default();
-        let events = fault_metrics::read_events(&dir.join("events.jsonl"));
+        let events = events::read(&dir);
         let metrics = fault_metrics::compute(
             &specs.plant.faults,
             &specs.plant.joint_names,
@@ -335,13 +334,19 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         latency.round_trip_cdf.clear();
         summary.latency = Some(latency);
     }
+    if let (Some(faults), Some(plant)) = (summary.faults.as_mut(), plant_summary.as_ref().and_then(|p| p.collateral.as_ref())) {
+        let windows = summary.latency.as_ref().and_then(|l| l.collateral.as_ref());
+        for (i, f) in faults.iter_mut().enumerate() {
+            f.collateral = fault_metrics::collateral(i, f.joint, plant, windows);
+        }
+    }
     if !opts.in_process {
-        summary.rt = Some(rt_section(&specs, &dir, plant_summary.as_ref()));
+        summary.rt = Some(rt_section(&specs, rt_states, plant_summary.as_ref()));
     }
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
-        let _ = write_atomic(&dir.join("summary.json"), text.as_bytes());
+        let _ = write_atomic(&mrm_protocol::layout::summary(&dir), text.as_bytes());
     }
-    log.write(&Event::supervisor("run_finished").detail(summary.status.to_string()));
+    log.write(&Event::supervisor(EventKind::RunFinished).detail(summary.status.to_string()));
     drop(lock);
     clean::remove_run_resources(&run);
     Ok(RunOutcome { dir, summary, exit })
@@ -349,24 +354,13 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
 
 /// The plant's `latency.json` of a run directory.
 pub fn read_latency(dir: &Path) -> Option<mrm_protocol::latency::LatencyReport> {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("latency.json")).ok()?).ok()
+    serde_json::from_str(&std::fs::read_to_string(mrm_protocol::layout::latency(dir)).ok()?).ok()
 }
 
 /// The `rt` section of the summary: what was asked (`runtime.rt`), what the kernel reported for
-/// each process once all were ready (`rt_state` events), and what the plant was refused.
-fn rt_section(specs: &Specs, dir: &Path, plant: Option<&PlantSummary>) -> summary::RtSection {
-    let events = fault_metrics::read_events(&dir.join("events.jsonl"));
-    let processes = events
-        .iter()
-        .filter(|e| e["kind"] == "rt_state")
-        .filter_map(|e| serde_json::from_str::<serde_json::Value>(e["detail"].as_str()?).ok())
-        .filter_map(|d| {
-            Some(summary::RtProcess {
-                process: d["process"].as_str()?.to_string(),
-                state: serde_json::from_value(d["state"].clone()).ok()?,
-            })
-        })
-        .collect();
+/// each process once all were ready (`processes`, observed by the supervisor), and what the
+/// plant was refused.
+fn rt_section(specs: &Specs, processes: Vec<summary::RtProcess>, plant: Option<&PlantSummary>) -> summary::RtSection {
     summary::RtSection {
         requested: specs.plant.rt.clone(),
         processes,
@@ -377,12 +371,12 @@ fn rt_section(specs: &Specs, dir: &Path, plant: Option<&PlantSummary>) -> summar
 /// The fault-free reference of a run with faults: the same config and seed, in-process (which
 /// gives the same log as a distributed lockstep run), in `DIR/reference/`.
 fn reference_run(specs: &Specs, dir: &Path) -> Option<Vec<mrm_protocol::record::TickRecord>> {
-    variant_run(specs, &dir.join("reference"), false)
+    variant_run(specs, &mrm_protocol::layout::reference_dir(dir), false)
 }
 
 /// The collision-free (and fault-free) twin of a run with collisions, in `DIR/collision_free/`.
 fn collision_free_run(specs: &Specs, dir: &Path) -> Option<Vec<mrm_protocol::record::TickRecord>> {
-    variant_run(specs, &dir.join("collision_free"), true)
+    variant_run(specs, &mrm_protocol::layout::collision_free_dir(dir), true)
 }
 
 fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Option<Vec<mrm_protocol::record::TickRecord>> {
@@ -405,12 +399,12 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Optio
         .collect();
     let ref_specs = Specs { plant, agents };
     let mut log = EventLog::create(&ref_dir).ok()?;
-    let (exit, _) = in_process(&ref_specs, &ref_dir, &mut log, false);
-    if exit != RunExit::Completed {
+    let (exit, _, _) = in_process::run(&ref_specs, &ref_dir, &mut log, false);
+    if !matches!(exit, RunExit::Completed) {
         return None;
     }
     let (records, _) = summary::read_run_log(&ref_dir).ok()?;
-    let _ = mrm_protocol::record::write_csv(&ref_dir.join("ticks.csv"), &records, &specs.plant.joint_names);
+    let _ = mrm_protocol::record::write_csv(&mrm_protocol::layout::ticks_csv(&ref_dir), &records, &specs.plant.joint_names);
     Some(records)
 }
 
@@ -444,22 +438,38 @@ fn summarize(
     distributed: bool,
 ) -> Summary {
     let names: Vec<String> = specs.plant.joint_names.clone();
-    let (records, truncated, log_error) = match summary::read_run_log(dir) {
-        Ok((r, t)) => (r, t, None),
-        Err(e) => (Vec::new(), false, if specs.plant.bare_transport { None } else { Some(e) }),
+    let limits: Vec<_> = specs.plant.plant.model.joints.iter().map(|j| j.limits).collect();
+    // Both passes over the log read it one record at a time: memory does not grow with the run.
+    let bin = mrm_protocol::layout::ticks_bin(dir);
+    let mut metrics = summary::JointMetrics::new(&names, &limits);
+    let (truncated, log_error) = match mrm_protocol::record::LogReader::open(&bin) {
+        Ok(mut reader) => {
+            let mut error = None;
+            for rec in reader.by_ref() {
+                match rec {
+                    Ok(r) => metrics.add(&r),
+                    Err(e) => {
+                        error = Some(format!("{}: {e}", bin.display()));
+                        break;
+                    }
+                }
+            }
+            (reader.truncated(), error)
+        }
+        Err(e) => (false, if specs.plant.bare_transport { None } else { Some(format!("{}: {e}", bin.display())) }),
     };
     if !specs.plant.bare_transport
-        && let Err(e) = mrm_protocol::record::write_csv(&dir.join("ticks.csv"), &records, &names)
+        && let Err(e) = mrm_protocol::record::write_csv_from_log(&bin, &mrm_protocol::layout::ticks_csv(dir), &names)
     {
         tracing::error!("cannot write ticks.csv: {e}");
     }
-    let limits: Vec<_> = specs.plant.plant.model.joints.iter().map(|j| j.limits).collect();
-    let mut joints = summary::joint_metrics(&records, &names, &limits);
+    let logged = metrics.ticks();
+    let mut joints = metrics.finish();
     if let Some(p) = plant {
         summary::apply_counters(&mut joints, &p.joints, &p.deadline_misses);
     }
     // The bare transport writes no log: its tick count is the plant's.
-    let ticks = if specs.plant.bare_transport { plant.map(|p| p.ticks).unwrap_or(0) } else { records.len() as u64 };
+    let ticks = if specs.plant.bare_transport { plant.map(|p| p.ticks).unwrap_or(0) } else { logged };
     let period = specs.plant.plant.control_period_s;
     let sim = ticks as f64 * period;
     let loop_wall = plant.map(|p| p.wall_s).filter(|w| *w > 0.0).unwrap_or(wall);
@@ -467,7 +477,7 @@ fn summarize(
     let planned_ok = plant.map(|p| p.deterministic).unwrap_or(false);
     let (status, error) = match exit {
         RunExit::Completed => (summary::RunStatus::Completed, log_error),
-        RunExit::Failed(e) => (summary::RunStatus::Failed, Some(e.clone())),
+        RunExit::Failed(e) => (summary::RunStatus::Failed, Some(e.to_string())),
         RunExit::Interrupted => (summary::RunStatus::Interrupted, Some("interrupted by a signal".into())),
     };
     let deterministic = matches!(exit, RunExit::Completed) && planned_ok && misses == 0;
@@ -505,507 +515,6 @@ fn progress_bar(enabled: bool, ticks: u64) -> indicatif::ProgressBar {
     bar
 }
 
-fn in_process(specs: &Specs, dir: &Path, log: &mut EventLog, progress: bool) -> (RunExit, Option<PlantSummary>) {
-    let p = &specs.plant;
-    let mut summary = PlantSummary { ticks_planned: p.ticks, deterministic: true, ..Default::default() };
-    let mut engine = match TickEngine::new(&p.plant, &p.references, p.fallback, p.reject_above_limit_factor) {
-        Ok(e) => e,
-        Err(e) => return (RunExit::Failed(e.to_string()), None),
-    };
-    let header = mrm_protocol::record::log_header(&p.joint_names, p.plant.control_period_s);
-    let recorder = match Recorder::spawn(dir, &header, engine.dof()) {
-        Ok(r) => r,
-        Err(e) => return (RunExit::Failed(format!("cannot write the run log: {e}")), None),
-    };
-    let mut cores: Vec<AgentCore> = specs.agents.iter().map(AgentCore::new).collect();
-    let n = engine.dof();
-    let mut slots = vec![Slot::Missing; n];
-    let bar = progress_bar(progress, p.ticks);
-    let start = Instant::now();
-    let mut exit = RunExit::Completed;
-    for k in 0..p.ticks {
-        for j in 0..n {
-            let m = engine.measurement(j, 0, 0);
-            let cmd = cores[j].command(&m, 0);
-            slots[j] = match engine.validate(j, &cmd) {
-                Ok(()) => Slot::Command(cmd),
-                Err(r) => Slot::Rejected(r),
-            };
-        }
-        let rec = engine.step(&slots);
-        recorder.record(rec);
-        for e in engine.drain_events() {
-            log.write(&Event::from_plant(&PlantEvent {
-                tick: e.tick,
-                monotonic_ns: mrm_protocol::clock::monotonic_ns(),
-                kind: e.kind,
-                joint: e.joint,
-                value: e.value,
-            }));
-        }
-        if k.is_multiple_of(256) {
-            bar.set_position(k);
-            let wall = start.elapsed().as_secs_f64();
-            bar.set_message(format!(
-                "t = {:.2} s, RTF {:.1}x",
-                k as f64 * p.plant.control_period_s,
-                k as f64 * p.plant.control_period_s / wall.max(1e-9)
-            ));
-            if wait::termination_requested() {
-                exit = RunExit::Interrupted;
-                break;
-            }
-        }
-    }
-    bar.finish_and_clear();
-    summary.wall_s = start.elapsed().as_secs_f64();
-    summary.ticks = engine.tick();
-    summary.joints = engine.counters().to_vec();
-    summary.deadline_misses = vec![0; n];
-    summary.state = if exit == RunExit::Completed { "finished".into() } else { "stopped".into() };
-    match recorder.finish() {
-        Ok(s) => summary.records = s.records,
-        Err(e) => exit = RunExit::Failed(format!("run log: {e}")),
-    }
-    if let Ok(text) = serde_json::to_string_pretty(&summary) {
-        let _ = write_atomic(&dir.join("plant_summary.json"), text.as_bytes());
-    }
-    (exit, Some(summary))
-}
-
-struct SupervisorPorts {
-    status: Subscriber<ipc::Service, PlantStatus, ()>,
-    events: Subscriber<ipc::Service, PlantEvent, ()>,
-    control: Publisher<ipc::Service, RunControl, ()>,
-    seq: u64,
-}
-
-impl SupervisorPorts {
-    fn shutdown(&mut self) {
-        self.seq += 1;
-        mipc::send(&self.control, RunControl { seq: self.seq, command: control::SHUTDOWN, joint: -1 });
-    }
-}
-
-fn failure_with_log(child: &RunChild, what: &str) -> String {
-    let tail = child.log_tail(8);
-    if tail.is_empty() { format!("{} {what}", child.name) } else { format!("{} {what}; its last output:\n{tail}", child.name) }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn distributed(
-    run: &RunIdentity,
-    specs: &Specs,
-    exe: &Path,
-    plant_spec: &Path,
-    agent_specs: &[PathBuf],
-    dir: &Path,
-    log: &mut EventLog,
-    progress: bool,
-) -> (RunExit, Option<PlantSummary>, Vec<u32>) {
-    let startup = Duration::from_secs_f64(specs.plant.startup_timeout_s);
-    let mut children: Vec<RunChild> = Vec::new();
-    // Agents run the small `joint-agent` binary when it sits next to `mrm` (less memory per
-    // process), else `mrm agent`; the plant runs `plant-sim` likewise.
-    let sibling = |bin: &str| exe.parent().map(|d| d.join(bin)).filter(|p| p.is_file() && same_protocol(p));
-    let agent_exe = sibling("joint-agent");
-    let plant_exe = sibling("plant-sim");
-    let spawn = |name: &str, args: &[&str], log: &mut EventLog| -> Result<RunChild, String> {
-        let (program, mut full): (&Path, Vec<&str>) = match (name == "plant", &plant_exe, &agent_exe) {
-            (true, Some(p), _) | (false, _, Some(p)) => (p.as_path(), vec![]),
-            (true, None, _) => (exe, vec!["plant"]),
-            (false, _, None) => (exe, vec!["agent"]),
-        };
-        full.extend_from_slice(args);
-        let c = RunChild::spawn(name, program, &full, &dir.join("logs").join(format!("{name}.log")), None)
-            .map_err(|e| format!("cannot start {name}: {e}"))?;
-        log.write(&Event::supervisor("process_started").detail(format!(
-            "{name} pid {} ({} {})",
-            c.pid(),
-            program.display(),
-            full.join(" ")
-        )));
-        Ok(c)
-    };
-    let plant_spec_s = plant_spec.to_string_lossy().to_string();
-    match spawn("plant", &["--spec", plant_spec_s.as_str()], log) {
-        Ok(c) => children.push(c),
-        Err(e) => return (RunExit::Failed(e), None, vec![0; agent_specs.len()]),
-    }
-    let supervised = supervise(run, specs, &mut children, agent_specs, &spawn, log, progress, startup);
-    // Stop everything that still runs (a stopped process must be continued to act on SIGTERM).
-    for c in &mut children {
-        if c.poll().is_none() {
-            c.signal(libc::SIGCONT);
-            c.signal(libc::SIGTERM);
-        }
-    }
-    for c in &mut children {
-        let s = c.stop(Duration::from_secs(5));
-        log.write(&Event::supervisor("process_exited").detail(format!("{} {}", c.name, spawn::describe(s))));
-    }
-    let plant_summary: Option<PlantSummary> = std::fs::read_to_string(dir.join("plant_summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .map(plant_summary_from_json);
-    (supervised.exit, plant_summary, supervised.restarts)
-}
-
-fn plant_summary_from_json(v: serde_json::Value) -> PlantSummary {
-    let joints = v["joints"]
-        .as_array()
-        .map(|a| a.iter().filter_map(|j| serde_json::from_value(j.clone()).ok()).collect())
-        .unwrap_or_default();
-    PlantSummary {
-        state: v["state"].as_str().unwrap_or("").into(),
-        error: v["error"].as_str().map(String::from),
-        ticks: v["ticks"].as_u64().unwrap_or(0),
-        ticks_planned: v["ticks_planned"].as_u64().unwrap_or(0),
-        wall_s: v["wall_s"].as_f64().unwrap_or(0.0),
-        deterministic: v["deterministic"].as_bool().unwrap_or(false),
-        joints,
-        deadline_misses: v["deadline_misses"]
-            .as_array()
-            .map(|a| a.iter().filter_map(|x| x.as_u64()).collect())
-            .unwrap_or_default(),
-        max_tick_late_us: v["max_tick_late_us"].as_f64().unwrap_or(0.0),
-        ticks_late: v["ticks_late"].as_u64().unwrap_or(0),
-        records: v["records"].as_u64().unwrap_or(0),
-        cpu_steal_percent: v["cpu_steal_percent"].as_f64(),
-        rt_refused: v["rt_refused"]
-            .as_array()
-            .map(|a| a.iter().filter_map(|x| x.as_str().map(String::from)).collect())
-            .unwrap_or_default(),
-    }
-}
-
-type SpawnFn<'a> = dyn Fn(&str, &[&str], &mut EventLog) -> Result<RunChild, String> + 'a;
-
-/// What the supervisor tracks of each agent.
-#[derive(Default)]
-struct AgentWatch {
-    /// The plant asked for this agent's death (planned kill): its exit is expected.
-    planned_kill: bool,
-    /// SIGSTOPped by a stall fault.
-    stopped: bool,
-    /// Wall times of its restarts (for the policy's window).
-    restarts: Vec<Instant>,
-    /// When to start it again.
-    respawn_at: Option<Instant>,
-}
-
-/// The outcome of supervising, and how often each joint's agent was restarted.
-struct Supervised {
-    exit: RunExit,
-    restarts: Vec<u32>,
-}
-
-#[allow(clippy::too_many_arguments)]
-fn supervise(
-    run: &RunIdentity,
-    specs: &Specs,
-    children: &mut Vec<RunChild>,
-    agent_specs: &[PathBuf],
-    spawn: &SpawnFn<'_>,
-    log: &mut EventLog,
-    progress: bool,
-    startup: Duration,
-) -> Supervised {
-    let n = agent_specs.len();
-    let mut watch: Vec<AgentWatch> = (0..n).map(|_| AgentWatch::default()).collect();
-    let restarts = |w: &[AgentWatch]| w.iter().map(|a| a.restarts.len() as u32).collect::<Vec<u32>>();
-    let node = match mipc::node(run, "supervisor") {
-        Ok(n) => n,
-        Err(e) => return Supervised { exit: RunExit::Failed(e.to_string()), restarts: vec![0; n] },
-    };
-    // The plant creates every service; wait for it (or for its death).
-    let deadline = Instant::now() + startup;
-    let status_service = loop {
-        if let Some(s) = children[0].poll() {
-            return Supervised {
-                exit: RunExit::Failed(failure_with_log(
-                    &children[0],
-                    &format!("exited during start-up ({})", spawn::describe(s)),
-                )),
-                restarts: vec![0; n],
-            };
-        }
-        match mipc::open_pubsub::<PlantStatus>(&node, run, RunIdentity::STATUS_SERVICE, Duration::from_millis(50)) {
-            Ok(s) => break s,
-            Err(e) if Instant::now() > deadline => {
-                return Supervised {
-                    exit: RunExit::Failed(format!("the plant did not come up within {startup:?}: {e}")),
-                    restarts: vec![0; n],
-                };
-            }
-            Err(_) => {}
-        }
-    };
-    let open = || -> Result<SupervisorPorts, mipc::IpcError> {
-        let events = mipc::open_pubsub::<PlantEvent>(&node, run, RunIdentity::EVENTS_SERVICE, startup)?;
-        let control = mipc::open_pubsub::<RunControl>(&node, run, RunIdentity::CONTROL_SERVICE, startup)?;
-        Ok(SupervisorPorts {
-            status: mipc::subscriber(&status_service, RunIdentity::STATUS_SERVICE)?,
-            events: mipc::subscriber(&events, RunIdentity::EVENTS_SERVICE)?,
-            control: mipc::publisher(&control, RunIdentity::CONTROL_SERVICE)?,
-            seq: 0,
-        })
-    };
-    let mut ports = match open() {
-        Ok(p) => p,
-        Err(e) => return Supervised { exit: RunExit::Failed(e.to_string()), restarts: vec![0; n] },
-    };
-    let agent_args = |i: usize| -> Vec<String> {
-        let mut a = vec!["--spec".to_string(), agent_specs[i].to_string_lossy().to_string()];
-        if specs.plant.bare_transport {
-            a.push("--bare".into());
-        }
-        a
-    };
-    for i in 0..n {
-        let args = agent_args(i);
-        let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        match spawn(&format!("agent-{i}"), &args, log) {
-            Ok(c) => children.push(c),
-            Err(e) => {
-                ports.shutdown();
-                return Supervised { exit: RunExit::Failed(e), restarts: vec![0; n] };
-            }
-        }
-    }
-    let lockstep = specs.plant.mode == RunMode::Lockstep;
-    let bar = progress_bar(progress, specs.plant.ticks);
-    let started = Instant::now();
-    let mut ready = false;
-    let mut last = PlantStatus::default();
-    let fail = |ports: &mut SupervisorPorts, watch: &[AgentWatch], bar: &indicatif::ProgressBar, message: String| {
-        bar.finish_and_clear();
-        ports.shutdown();
-        Supervised { exit: RunExit::Failed(message), restarts: restarts(watch) }
-    };
-    loop {
-        while let Ok(Some(s)) = ports.status.receive() {
-            last = *s.payload();
-        }
-        // Plant events: into the log, and the signals the plant asks for.
-        while let Ok(Some(sample)) = ports.events.receive() {
-            let e = *sample.payload();
-            log.write(&Event::from_plant(&e));
-            let j = e.joint;
-            if j < 0 || j as usize >= n {
-                continue;
-            }
-            let j = j as usize;
-            let child = &children[1 + j];
-            match e.kind {
-                event_kind::ACTION_KILL => {
-                    watch[j].planned_kill = true;
-                    if watch[j].stopped {
-                        child.signal(libc::SIGCONT);
-                        watch[j].stopped = false;
-                    }
-                    child.signal(libc::SIGKILL);
-                    log.write(
-                        &Event::supervisor("signal_sent")
-                            .joint(j)
-                            .tick(e.tick)
-                            .detail(format!("SIGKILL to {} (fault {})", child.name, e.value)),
-                    );
-                }
-                event_kind::ACTION_STOP => {
-                    child.signal(libc::SIGSTOP);
-                    watch[j].stopped = true;
-                    log.write(
-                        &Event::supervisor("signal_sent")
-                            .joint(j)
-                            .tick(e.tick)
-                            .detail(format!("SIGSTOP to {} (fault {})", child.name, e.value)),
-                    );
-                }
-                event_kind::ACTION_CONT => {
-                    child.signal(libc::SIGCONT);
-                    watch[j].stopped = false;
-                    log.write(
-                        &Event::supervisor("signal_sent")
-                            .joint(j)
-                            .tick(e.tick)
-                            .detail(format!("SIGCONT to {} (fault {})", child.name, e.value)),
-                    );
-                }
-                _ => {}
-            }
-        }
-        if !ready && last.state >= plant_state::READY {
-            ready = true;
-            log.write(
-                &Event::supervisor("all_ready")
-                    .detail(format!("plant and {n} agents ready after {:.0} ms", started.elapsed().as_secs_f64() * 1e3)),
-            );
-            // What the kernel granted each process (runtime.rt), observed from outside.
-            for c in children.iter() {
-                if let Some(state) = mrm_protocol::rt::observe(c.pid()) {
-                    let detail = serde_json::json!({ "process": c.name, "state": state }).to_string();
-                    log.write(&Event::supervisor("rt_state").detail(detail));
-                }
-            }
-        }
-        match last.state {
-            plant_state::FINISHED => {
-                bar.finish_and_clear();
-                for c in children.iter() {
-                    if let Some((rss, pss)) = memory_kb(c.pid()) {
-                        log.write(
-                            &Event::supervisor("process_memory")
-                                .detail(format!("{} rss_kb {rss} pss_kb {pss}", c.name))
-                                .value(rss as f64),
-                        );
-                    }
-                }
-                ports.shutdown();
-                while let Ok(Some(e)) = ports.events.receive() {
-                    log.write(&Event::from_plant(e.payload()));
-                }
-                return Supervised { exit: RunExit::Completed, restarts: restarts(&watch) };
-            }
-            plant_state::FAILED => {
-                let m = failure_with_log(&children[0], "reported a failure");
-                return fail(&mut ports, &watch, &bar, m);
-            }
-            plant_state::STOPPED => {
-                bar.finish_and_clear();
-                ports.shutdown();
-                let exit = if wait::termination_requested() {
-                    RunExit::Interrupted
-                } else {
-                    RunExit::Failed("the plant stopped early".into())
-                };
-                return Supervised { exit, restarts: restarts(&watch) };
-            }
-            _ => {}
-        }
-        if let Some(s) = children[0].poll() {
-            let m = failure_with_log(
-                &children[0],
-                &format!("exited unexpectedly ({}); the run log holds what it flushed", spawn::describe(s)),
-            );
-            log.write(&Event::supervisor("process_died").detail(format!("plant {}", spawn::describe(s))));
-            return fail(&mut ports, &watch, &bar, m);
-        }
-        // Agents: deaths (planned or not), restart policies, respawns.
-        for j in 0..n {
-            let child = &mut children[1 + j];
-            if watch[j].respawn_at.is_none()
-                && let Some(s) = child.poll()
-            {
-                let planned = std::mem::take(&mut watch[j].planned_kill);
-                watch[j].stopped = false;
-                log.write(&Event::supervisor(if planned { "process_killed" } else { "process_died" }).joint(j).detail(format!(
-                    "{} {}",
-                    child.name,
-                    spawn::describe(s)
-                )));
-                if !planned {
-                    ports.seq += 1;
-                    mipc::send(&ports.control, RunControl { seq: ports.seq, command: control::JOINT_DIED, joint: j as i32 });
-                }
-                let policy = specs.plant.faults.restart.get(j).copied();
-                let abnormal = !s.success();
-                let why = if planned {
-                    "was killed by a planned fault".to_string()
-                } else {
-                    format!("exited unexpectedly ({})", spawn::describe(s))
-                };
-                let Some(r) = policy else {
-                    let m = failure_with_log(child, &why);
-                    return fail(&mut ports, &watch, &bar, m);
-                };
-                let restart = match r.policy {
-                    RestartPolicy::Never => false,
-                    RestartPolicy::OnFailure => abnormal,
-                    RestartPolicy::Always => true,
-                };
-                if !restart {
-                    let m = failure_with_log(child, &format!("{why} and its restart policy is {:?}", r.policy));
-                    return fail(&mut ports, &watch, &bar, m);
-                }
-                let window = Duration::from_secs_f64(r.window_s);
-                watch[j].restarts.retain(|t| t.elapsed() < window);
-                if watch[j].restarts.len() as u32 >= r.max_restarts {
-                    let m = format!(
-                        "{} {why}: restart limit exceeded ({} restarts within {} s); stopping the run",
-                        child.name, r.max_restarts, r.window_s
-                    );
-                    log.write(&Event::supervisor("restart_limit_exceeded").joint(j).detail(m.clone()));
-                    return fail(&mut ports, &watch, &bar, m);
-                }
-                // Lockstep: the plant holds the joint down for the restart delay in simulated
-                // time, so the agent may come back at once; realtime: wait the delay for real.
-                let delay = if lockstep { 0.0 } else { r.delay_for(watch[j].restarts.len() as u32) };
-                watch[j].restarts.push(Instant::now());
-                watch[j].respawn_at = Some(Instant::now() + Duration::from_secs_f64(delay));
-            }
-            if let Some(at) = watch[j].respawn_at
-                && Instant::now() >= at
-            {
-                watch[j].respawn_at = None;
-                let args = agent_args(j);
-                let args: Vec<&str> = args.iter().map(String::as_str).collect();
-                match spawn(&format!("agent-{j}"), &args, log) {
-                    Ok(c) => {
-                        log.write(&Event::supervisor("process_restarted").joint(j).detail(format!(
-                            "agent-{j} restart {} pid {}",
-                            watch[j].restarts.len(),
-                            c.pid()
-                        )));
-                        children[1 + j] = c;
-                    }
-                    Err(e) => return fail(&mut ports, &watch, &bar, e),
-                }
-            }
-        }
-        if wait::termination_requested() {
-            bar.finish_and_clear();
-            log.write(&Event::supervisor("interrupted"));
-            for (j, w) in watch.iter().enumerate() {
-                if w.stopped {
-                    children[1 + j].signal(libc::SIGCONT);
-                }
-            }
-            ports.shutdown();
-            // Let the plant flush its log before the children are stopped.
-            let t = Instant::now();
-            while t.elapsed() < Duration::from_secs(5) && children[0].poll().is_none() {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            return Supervised { exit: RunExit::Interrupted, restarts: restarts(&watch) };
-        }
-        if !ready && started.elapsed() > startup + Duration::from_secs(1) {
-            let m = format!("the agents did not all report ready within {startup:?} (joints up: {:#b})", last.joints_up);
-            return fail(&mut ports, &watch, &bar, m);
-        }
-        if ready {
-            bar.set_position(last.tick);
-            let wall = started.elapsed().as_secs_f64();
-            bar.set_message(format!("t = {:.2} s, RTF {:.1}x", last.sim_time_s, last.sim_time_s / wall.max(1e-9)));
-        }
-        std::thread::sleep(Duration::from_millis(if ready { 5 } else { 2 }));
-    }
-}
-
-/// Whether a sibling binary was built from the same protocol sources as this one.
-fn same_protocol(binary: &Path) -> bool {
-    let mine = format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT);
-    let same = std::process::Command::new(binary)
-        .arg("--protocol-fingerprint")
-        .output()
-        .map(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == mine)
-        .unwrap_or(false);
-    if !same {
-        tracing::warn!("{} was built from other sources; using this executable's built-in role instead", binary.display());
-    }
-    same
-}
-
 /// Resident and proportional set sizes of a process, kB (from /proc).
 pub fn memory_kb(pid: u32) -> Option<(u64, u64)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
@@ -1019,5 +528,5 @@ pub fn memory_kb(pid: u32) -> Option<(u64, u64)> {
 
 /// `Path` of the bundled run log of a directory.
 pub fn log_path(dir: &Path) -> PathBuf {
-    dir.join("ticks.bin")
+    mrm_protocol::layout::ticks_bin(dir)
 }

@@ -29,8 +29,10 @@ impl RunChild {
         let err = out.try_clone()?;
         let mut cmd = Command::new(exe);
         cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err).env("MRM_PARENT_PID", std::process::id().to_string());
-        // SAFETY: only async-signal-safe calls (setpgid, prctl, sched_setaffinity) between fork
-        // and exec; the CPU set is built before the fork.
+        // Its own process group: a terminal's Ctrl-C reaches only the supervisor.
+        cmd.process_group(0);
+        // SAFETY: only async-signal-safe calls (prctl, sched_setaffinity) between fork and exec;
+        // the CPU set is built before the fork.
         let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
         let pin = match cpus {
             Some(list) if !list.is_empty() => {
@@ -43,7 +45,6 @@ impl RunChild {
         };
         unsafe {
             cmd.pre_exec(move || {
-                libc::setpgid(0, 0);
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0);
                 if pin {
                     libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);

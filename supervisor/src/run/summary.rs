@@ -1,8 +1,6 @@
 //! `summary.json`: what a run did, computed from the run log and the plant's counters.
 
-use std::path::Path;
-
-use mrm_protocol::record::{TickRecord, read_log, status};
+use mrm_protocol::record::{RecordFileError, TickRecord, status};
 use plant_sim::model::JointLimits;
 use plant_sim::runtime::engine::JointCounters;
 use serde::{Deserialize, Serialize};
@@ -136,6 +134,13 @@ pub struct Summary {
     pub rt: Option<RtSection>,
 }
 
+impl Summary {
+    /// Reads `summary.json` of a run directory.
+    pub fn read(run_dir: &std::path::Path) -> Result<Summary, RecordFileError> {
+        mrm_protocol::record::read_json(&mrm_protocol::layout::summary(run_dir))
+    }
+}
+
 /// The JSON Schema of `summary.json`.
 pub fn json_schema() -> serde_json::Value {
     serde_json::to_value(schemars::schema_for!(Summary)).expect("schema serialises")
@@ -143,36 +148,74 @@ pub fn json_schema() -> serde_json::Value {
 
 /// Per-joint metrics of a set of records; `limits` per joint (absent limits are infinite).
 pub fn joint_metrics(records: &[TickRecord], names: &[String], limits: &[JointLimits]) -> Vec<JointSummary> {
-    let n = names.len();
-    let mut out: Vec<JointSummary> = names.iter().map(|name| JointSummary { name: name.clone(), ..Default::default() }).collect();
-    let mut sq_err = vec![0.0; n];
-    let mut sq_tau = vec![0.0; n];
+    let mut acc = JointMetrics::new(names, limits);
     for rec in records {
+        acc.add(rec);
+    }
+    acc.finish()
+}
+
+/// [`joint_metrics`] one record at a time, for logs read in bounded memory.
+pub struct JointMetrics<'a> {
+    limits: &'a [JointLimits],
+    out: Vec<JointSummary>,
+    sq_err: Vec<f64>,
+    sq_tau: Vec<f64>,
+    count: u64,
+}
+
+impl<'a> JointMetrics<'a> {
+    /// No record yet.
+    pub fn new(names: &[String], limits: &'a [JointLimits]) -> JointMetrics<'a> {
+        let n = names.len();
+        JointMetrics {
+            limits,
+            out: names.iter().map(|name| JointSummary { name: name.clone(), ..Default::default() }).collect(),
+            sq_err: vec![0.0; n],
+            sq_tau: vec![0.0; n],
+            count: 0,
+        }
+    }
+
+    /// Adds one tick.
+    pub fn add(&mut self, rec: &TickRecord) {
+        self.count += 1;
+        let n = self.out.len();
         for (j, r) in rec.joints.iter().enumerate().take(n) {
+            let out = &mut self.out[j];
             let e = r.q - r.q_des;
-            sq_err[j] += e * e;
-            sq_tau[j] += r.tau_applied * r.tau_applied;
-            out[j].max_abs_error_rad = out[j].max_abs_error_rad.max(e.abs());
-            out[j].peak_torque_nm = out[j].peak_torque_nm.max(r.tau_applied.abs());
+            self.sq_err[j] += e * e;
+            self.sq_tau[j] += r.tau_applied * r.tau_applied;
+            out.max_abs_error_rad = out.max_abs_error_rad.max(e.abs());
+            out.peak_torque_nm = out.peak_torque_nm.max(r.tau_applied.abs());
             if r.status & status::SATURATED != 0 {
-                out[j].saturated_ticks += 1;
+                out.saturated_ticks += 1;
             }
-            if let Some(l) = limits.get(j) {
+            if let Some(l) = self.limits.get(j) {
                 if r.q < l.lower_rad || r.q > l.upper_rad {
-                    out[j].ticks_beyond_position_limit += 1;
+                    out.ticks_beyond_position_limit += 1;
                 }
                 if r.qd.abs() > l.velocity_rad_s {
-                    out[j].ticks_beyond_velocity_limit += 1;
+                    out.ticks_beyond_velocity_limit += 1;
                 }
             }
         }
     }
-    let count = records.len().max(1) as f64;
-    for j in 0..n {
-        out[j].rms_error_rad = (sq_err[j] / count).sqrt();
-        out[j].rms_torque_nm = (sq_tau[j] / count).sqrt();
+
+    /// Ticks added.
+    pub fn ticks(&self) -> u64 {
+        self.count
     }
-    out
+
+    /// The metrics.
+    pub fn finish(mut self) -> Vec<JointSummary> {
+        let count = self.count.max(1) as f64;
+        for (j, out) in self.out.iter_mut().enumerate() {
+            out.rms_error_rad = (self.sq_err[j] / count).sqrt();
+            out.rms_torque_nm = (self.sq_tau[j] / count).sqrt();
+        }
+        self.out
+    }
 }
 
 /// Fills the counters the plant kept.
@@ -189,20 +232,16 @@ pub fn apply_counters(joints: &mut [JointSummary], counters: &[JointCounters], d
     }
 }
 
-/// Non-finite values of q, qd and the applied torque over every tick and joint of a run log.
-pub fn non_finite_count(records: &[TickRecord]) -> u64 {
-    records
-        .iter()
-        .flat_map(|r| r.joints.iter())
-        .map(|j| [j.q, j.qd, j.tau_applied].iter().filter(|v| !v.is_finite()).count() as u64)
-        .sum()
+fn non_finite_in(r: &TickRecord) -> u64 {
+    r.joints.iter().map(|j| [j.q, j.qd, j.tau_applied].iter().filter(|v| !v.is_finite()).count() as u64).sum()
 }
 
-/// Reads the log of a run directory.
-pub fn read_run_log(dir: &Path) -> Result<(Vec<TickRecord>, bool), String> {
-    let path = dir.join("ticks.bin");
-    match read_log(&path) {
-        Ok((_, records, truncated)) => Ok((records, truncated)),
-        Err(e) => Err(format!("{}: {e}", path.display())),
-    }
+/// Non-finite values of q, qd and the applied torque over every tick and joint of the log of run
+/// directory `dir`, read one record at a time (0 when there is no readable log; the records
+/// before an undecodable frame count).
+pub fn non_finite_in_log(dir: &std::path::Path) -> u64 {
+    let Ok(reader) = mrm_protocol::record::LogReader::open(&mrm_protocol::layout::ticks_bin(dir)) else { return 0 };
+    reader.map_while(Result::ok).map(|r| non_finite_in(&r)).sum()
 }
+
+pub use mrm_protocol::record::read_run_log;

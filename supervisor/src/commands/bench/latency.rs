@@ -25,7 +25,7 @@ use mrm_protocol::wait::WaitStrategy;
 use plant_sim::runtime::process::wait_name;
 use serde::{Deserialize, Serialize};
 
-use super::{median, synthetic_config_substeps};
+use super::{BenchError, median, synthetic_config_substeps};
 use crate::config;
 use crate::plot::{self, Panel, Series};
 use crate::run::{self, RunOptions};
@@ -40,9 +40,14 @@ pub enum Rate {
     BackToBack,
 }
 
+/// A `--rates` value that is not a rate.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}`: a rate is a number of Hz in (0, 100000] (e.g. 1000, 2k) or `max` (back-to-back)")]
+pub struct BadRate(pub String);
+
 impl Rate {
     /// Parses `500`, `1000`, `2k`, `4khz`, `max` or `back-to-back`.
-    pub fn parse(s: &str) -> Result<Rate, String> {
+    pub fn parse(s: &str) -> Result<Rate, BadRate> {
         let t = s.trim().to_ascii_lowercase();
         if matches!(t.as_str(), "max" | "b2b" | "back-to-back" | "back_to_back") {
             return Ok(Rate::BackToBack);
@@ -54,7 +59,7 @@ impl Rate {
         };
         match num.parse::<f64>() {
             Ok(v) if v.is_finite() && v > 0.0 && v * scale <= 100_000.0 => Ok(Rate::Hz(v * scale)),
-            _ => Err(format!("`{s}`: a rate is a number of Hz in (0, 100000] (e.g. 1000, 2k) or `max` (back-to-back)")),
+            _ => Err(BadRate(s.to_string())),
         }
     }
 
@@ -284,8 +289,8 @@ fn run_once(
     opts: &LatencyBenchOptions,
     bare: bool,
     timestamps: bool,
-) -> Result<(LatencyReport, Option<serde_json::Value>, f64), String> {
-    let loaded = config::load(cell.config).map_err(|e| e.to_string())?;
+) -> Result<(LatencyReport, Option<serde_json::Value>, f64), BenchError> {
+    let loaded = config::load(cell.config)?;
     let out = root.join(format!("run-{}-{}", if bare { "bare" } else { "full" }, mrm_protocol::clock::monotonic_ns()));
     let (mode, rate_hz, duration_s) = match cell.rate {
         Rate::Hz(h) => (RunMode::Realtime, h, opts.duration_s),
@@ -304,30 +309,30 @@ fn run_once(
         progress: false,
         ..Default::default()
     };
-    let outcome = run::run(loaded, &run_opts).map_err(|e| e.to_string())?;
-    let result = match &outcome.exit {
+    let outcome = run::run(loaded, &run_opts)?;
+    let result = match outcome.exit {
         run::RunExit::Completed => run::read_latency(&out)
             .map(|l| {
                 let tps = outcome.summary.ticks_planned as f64 / outcome.summary.wall_s.max(1e-9);
                 (l, outcome.summary.rt.as_ref().and_then(|r| serde_json::to_value(r).ok()), tps)
             })
-            .ok_or_else(|| format!("{}: no latency.json", out.display())),
-        other => Err(format!("{}: run ended {other:?}", out.display())),
+            .ok_or_else(|| BenchError::NoLatency { run_dir: out.clone() }),
+        other => Err(BenchError::run_ended(&out, other)),
     };
     let _ = std::fs::remove_dir_all(&out);
     result
 }
 
 /// Runs the sweep. `progress` gets a line per run.
-pub fn latency(opts: &LatencyBenchOptions, progress: &mut dyn FnMut(&str)) -> Result<LatencyBenchReport, String> {
+pub fn latency(opts: &LatencyBenchOptions, progress: &mut dyn FnMut(&str)) -> Result<LatencyBenchReport, BenchError> {
     if opts.joints.is_empty() || opts.rates.is_empty() || opts.waits.is_empty() {
-        return Err("nothing to measure: --joints, --rates and --wait need at least one value each".into());
+        return Err(BenchError::Argument("nothing to measure: --joints, --rates and --wait need at least one value each".into()));
     }
     if let Some(&n) = opts.joints.iter().find(|n| **n == 0 || **n > 32) {
-        return Err(format!("--joints {n}: between 1 and 32 joints"));
+        return Err(BenchError::Argument(format!("--joints {n}: between 1 and 32 joints")));
     }
     let root: PathBuf = std::env::temp_dir().join(format!("mrm-bench-latency-{}", std::process::id()));
-    std::fs::create_dir_all(&root).map_err(|e| format!("{}: {e}", root.display()))?;
+    std::fs::create_dir_all(&root).map_err(BenchError::io(&root))?;
     let result = sweep(opts, &root, progress);
     let _ = std::fs::remove_dir_all(&root);
     let report = result?;
@@ -337,7 +342,7 @@ pub fn latency(opts: &LatencyBenchOptions, progress: &mut dyn FnMut(&str)) -> Re
     Ok(report)
 }
 
-fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)) -> Result<LatencyBenchReport, String> {
+fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)) -> Result<LatencyBenchReport, BenchError> {
     let mut cells = Vec::new();
     let mut rt_granted = None;
     let mut timestamp_cost = Vec::new();
@@ -351,7 +356,7 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
                 _ => 1,
             };
             let cfg = root.join(format!("bench_{n}dof_{substeps}sub.toml"));
-            std::fs::write(&cfg, synthetic_config_substeps(n, 1000, substeps)).map_err(|e| format!("{}: {e}", cfg.display()))?;
+            std::fs::write(&cfg, synthetic_config_substeps(n, 1000, substeps)).map_err(BenchError::io(&cfg))?;
             for &wait in &opts.waits {
                 done += 1;
                 progress(&format!("[{done}/{total}] {n} joints, {}, {}", rate.label(), wait_name(wait)));
@@ -397,7 +402,7 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
             let wait = WaitStrategy::SpinThenBlock;
             progress(&format!("{n} joints: cost of timestamping ({} runs each way)", opts.timestamp_cost_repeats));
             let cfg = root.join(format!("bench_{n}dof_1sub.toml"));
-            std::fs::write(&cfg, synthetic_config_substeps(n, 1000, 1)).map_err(|e| format!("{}: {e}", cfg.display()))?;
+            std::fs::write(&cfg, synthetic_config_substeps(n, 1000, 1)).map_err(BenchError::io(&cfg))?;
             let cell = Cell { config: &cfg, rate: Rate::BackToBack, wait };
             let mut with = Vec::new();
             let mut without = Vec::new();
@@ -511,8 +516,9 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
 
 /// The figures of a report: a CDF per cell (full and bare), and per wait strategy the round-trip
 /// p50 and p99 against the rate and against the joint count.
-pub fn plots(r: &LatencyBenchReport, dir: &Path) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(dir.join("cdf")).map_err(|e| format!("{}: {e}", dir.display()))?;
+pub fn plots(r: &LatencyBenchReport, dir: &Path) -> Result<Vec<PathBuf>, crate::plot::PlotError> {
+    let cdf_dir = dir.join("cdf");
+    std::fs::create_dir_all(&cdf_dir).map_err(|e| crate::plot::PlotError { path: cdf_dir.clone(), source: e.into() })?;
     let mut written = Vec::new();
     for c in &r.cells {
         let mut series = Vec::new();

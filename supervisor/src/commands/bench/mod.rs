@@ -11,6 +11,67 @@ pub mod throughput;
 
 pub use throughput::{ThroughputReport, throughput, throughput_table};
 
+use std::path::PathBuf;
+
+/// Why a benchmark could not finish.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// An argument makes the benchmark empty or impossible.
+    #[error("{0}")]
+    Argument(String),
+    /// A benchmark configuration (a given file or a synthetic chain) did not load.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// A benchmark run could not start.
+    #[error(transparent)]
+    Setup(#[from] crate::run::RunSetupError),
+    /// A benchmark run failed.
+    #[error("{}: {failure}", run_dir.display())]
+    RunFailed {
+        /// The run's directory (removed afterwards).
+        run_dir: PathBuf,
+        /// Why it failed.
+        failure: crate::run::RunFailure,
+    },
+    /// A benchmark run was interrupted (SIGINT/SIGTERM).
+    #[error("{}: interrupted", run_dir.display())]
+    Interrupted {
+        /// The run's directory.
+        run_dir: PathBuf,
+    },
+    /// A run completed but wrote no `latency.json`.
+    #[error("{}: no latency.json", run_dir.display())]
+    NoLatency {
+        /// The run's directory.
+        run_dir: PathBuf,
+    },
+    /// A scratch file or directory could not be written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The file-system error.
+        source: std::io::Error,
+    },
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+}
+
+impl BenchError {
+    fn io(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> BenchError + '_ {
+        move |source| BenchError::Io { path: path.to_path_buf(), source }
+    }
+
+    /// The error of a run that did not complete.
+    fn run_ended(run_dir: &std::path::Path, exit: crate::run::RunExit) -> BenchError {
+        match exit {
+            crate::run::RunExit::Failed(failure) => BenchError::RunFailed { run_dir: run_dir.to_path_buf(), failure },
+            _ => BenchError::Interrupted { run_dir: run_dir.to_path_buf() },
+        }
+    }
+}
+
 /// A synthetic n-joint configuration for benchmarks (TOML text), one RK4 step per 1 ms tick.
 pub fn synthetic_config(n: usize, ticks: u64) -> String {
     synthetic_config_substeps(n, ticks, 1)

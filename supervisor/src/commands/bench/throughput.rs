@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use mrm_protocol::wait::WaitStrategy;
 use serde::Serialize;
 
-use super::{median, synthetic_config};
+use super::{BenchError, median, synthetic_config};
 use crate::config;
 use crate::run::{self, RunOptions};
 
@@ -62,22 +62,22 @@ fn measure(
     bare: bool,
     in_process: bool,
     repeats: usize,
-) -> Result<Measurement, String> {
+) -> Result<Measurement, BenchError> {
     let mut rates = Vec::new();
     let mut rss: Option<u64> = None;
     let mut pss: Option<u64> = None;
     for r in 0..repeats {
-        let loaded = config::load(config_path).map_err(|e| e.to_string())?;
+        let loaded = config::load(config_path)?;
         let out = root.join(format!("run-{}-{r}-{}", if bare { "bare" } else { "full" }, mrm_protocol::clock::monotonic_ns()));
         let opts =
             RunOptions { out: Some(out.clone()), wait, in_process, bare_transport: bare, progress: false, ..Default::default() };
-        let outcome = run::run(loaded, &opts).map_err(|e| e.to_string())?;
-        if outcome.exit != run::RunExit::Completed {
-            return Err(format!("{}: {:?}", out.display(), outcome.exit));
+        let outcome = run::run(loaded, &opts)?;
+        if !matches!(outcome.exit, run::RunExit::Completed) {
+            return Err(BenchError::run_ended(&out, outcome.exit));
         }
         let ticks = outcome.summary.ticks_planned as f64;
         rates.push(ticks / outcome.summary.wall_s.max(1e-9));
-        if let Ok(text) = std::fs::read_to_string(out.join("events.jsonl")) {
+        if let Ok(text) = std::fs::read_to_string(mrm_protocol::layout::events(&out)) {
             for line in text.lines().filter(|l| l.contains("process_memory") && l.contains("agent-")) {
                 if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
                     let d = v["detail"].as_str().unwrap_or("");
@@ -104,14 +104,14 @@ pub fn throughput(
     ticks: u64,
     repeats: usize,
     progress: &mut dyn FnMut(&str),
-) -> Result<ThroughputReport, String> {
+) -> Result<ThroughputReport, BenchError> {
     let root: PathBuf = std::env::temp_dir().join(format!("mrm-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&root).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&root).map_err(BenchError::io(&root))?;
     let mut cells = Vec::new();
     let mut in_process = Vec::new();
     for &n in joints {
         let cfg = root.join(format!("bench_{n}dof.toml"));
-        std::fs::write(&cfg, synthetic_config(n, ticks)).map_err(|e| e.to_string())?;
+        std::fs::write(&cfg, synthetic_config(n, ticks)).map_err(BenchError::io(&cfg))?;
         progress(&format!("{n} joints: in-process"));
         in_process.push((n, measure(&cfg, &root, None, false, true, repeats)?));
         for &w in waits {

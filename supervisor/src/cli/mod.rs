@@ -1,5 +1,13 @@
 //! The `mrm` command line: every subcommand and flag (clap). `main` parses with [`Cli`] and
-//! dispatches; tests parse the invocations the docs show with it.
+//! hands it to [`dispatch`], which runs one function per subcommand ([`subcommands`]); each
+//! ends in `Ok` or a [`CliError`] carrying its exit code ([`exit`]). Tests parse the
+//! invocations the docs show with [`Cli`].
+
+pub mod exit;
+pub mod subcommands;
+
+pub use exit::CliError;
+pub use subcommands::dispatch;
 
 use std::path::PathBuf;
 
@@ -84,13 +92,13 @@ pub enum Command {
         duration: Option<f64>,
         /// Override `run.mode`.
         #[arg(long, value_enum)]
-        mode: Option<ModeArg>,
+        mode: Option<mrm_protocol::RunMode>,
         /// Override `run.seed`.
         #[arg(long)]
         seed: Option<u64>,
         /// Override `runtime.wait`.
         #[arg(long, value_enum)]
-        wait: Option<WaitArg>,
+        wait: Option<mrm_protocol::wait::WaitStrategy>,
         /// Run the plant and the controllers in this process, without IPC.
         #[arg(long)]
         in_process: bool,
@@ -101,7 +109,7 @@ pub enum Command {
         faults: Vec<String>,
         /// Override the restart policy of every joint.
         #[arg(long, value_enum)]
-        restart: Option<RestartArg>,
+        restart: Option<mrm_protocol::faults::RestartPolicy>,
         /// Change one configuration value for this run, `KEY=VALUE` (repeatable; the keys of
         /// `mrm sweep`: `joint[elbow].controller.r_weight=100`, `run.seed=7`; docs/config.md).
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -143,6 +151,10 @@ pub enum Command {
         /// Override `run.duration_s` of every run, s.
         #[arg(long)]
         duration: Option<f64>,
+        /// Override `run.mode` of every run; `realtime` adds each fault's collateral damage to
+        /// the table and runs one at a time unless `--jobs` says otherwise.
+        #[arg(long, value_enum)]
+        mode: Option<mrm_protocol::RunMode>,
         /// Campaign directory (default `runs/<timestamp>-campaign-<name>/`).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -222,7 +234,7 @@ pub enum BenchCommand {
         joints: Vec<usize>,
         /// Wait strategies.
         #[arg(long, value_delimiter = ',', value_enum, default_values = ["block", "yield", "spin_then_block"])]
-        wait: Vec<WaitArg>,
+        wait: Vec<mrm_protocol::wait::WaitStrategy>,
         /// Ticks per run.
         #[arg(long, default_value_t = 20000)]
         ticks: u64,
@@ -244,7 +256,7 @@ pub enum BenchCommand {
         rates: Vec<String>,
         /// Wait strategies.
         #[arg(long, value_delimiter = ',', value_enum, default_values = ["block", "yield", "spin_then_block"])]
-        wait: Vec<WaitArg>,
+        wait: Vec<mrm_protocol::wait::WaitStrategy>,
         /// Length of each realtime cell, s.
         #[arg(long, default_value_t = 2.0)]
         duration: f64,
@@ -272,42 +284,4 @@ pub enum BenchCommand {
         #[arg(long)]
         no_plots: bool,
     },
-}
-
-/// The protocol's wait strategy of a `--wait` value.
-pub fn wait_of(w: WaitArg) -> mrm_protocol::wait::WaitStrategy {
-    match w {
-        WaitArg::Block => mrm_protocol::wait::WaitStrategy::Block,
-        WaitArg::Yield => mrm_protocol::wait::WaitStrategy::Yield,
-        WaitArg::SpinThenBlock => mrm_protocol::wait::WaitStrategy::SpinThenBlock,
-    }
-}
-
-// Value names are the config file's (snake_case); the kebab-case spellings are accepted too.
-#[derive(Clone, Copy, clap::ValueEnum)]
-#[value(rename_all = "snake_case")]
-/// `--restart` values.
-pub enum RestartArg {
-    Never,
-    #[value(alias = "on-failure")]
-    OnFailure,
-    Always,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-#[value(rename_all = "snake_case")]
-/// `--mode` values.
-pub enum ModeArg {
-    Lockstep,
-    Realtime,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-#[value(rename_all = "snake_case")]
-/// `--wait` values.
-pub enum WaitArg {
-    Block,
-    Yield,
-    #[value(alias = "spin-then-block")]
-    SpinThenBlock,
 }

@@ -1,0 +1,577 @@
+//! The coordination core of a run: who is answering, which fault acts at which tick, what a
+//! joint's command goes through on its way to the plant, when a silent joint is declared down
+//! and when a restarted one is served again.
+//!
+//! Pure: no I/O, no clock, no process. Time comes in as arguments (`now_ns`, monotonic), and
+//! what the shells must do goes out as [`Notice`]s (events for the log and the supervisor) and
+//! as return values. Three shells drive the same [`Coordinator`]: the plant's lockstep and
+//! realtime loops over iceoryx2 (`runtime::process`) and the supervisor's in-process runner.
+//!
+//! Per joint, [`Presence`] is the state machine:
+//!
+//! ```text
+//!            start()                 watchdog / agent died / unplanned READY
+//!   Down ─────────────▶ Up ───────────────────────────────────────────────▶ Down
+//!    ▲  READY + restore()│ ▲  stall ends (lockstep)          current answer │
+//!    └───────────────────┘ │                        (hung agent recovered) ▼
+//!                          └──────────── Stalled ◀── stall starts          Up
+//!   Up ── kill (lockstep) ──▶ Killed { resume_at } ── resume tick + READY ──▶ Up
+//! ```
+//!
+//! Allocation: everything is sized at construction ([`Coordinator::new`]); the per-tick calls
+//! allocate nothing while the notice queue stays within its capacity.
+
+pub mod shims;
+
+use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, RestartBudget, RestartDecision};
+use mrm_protocol::{COMMAND_READY, JointCommand, RunMode, event_kind};
+
+use super::engine::Slot;
+use shims::{DelayLine, Delayed, Transit};
+
+/// Where a joint's agent stands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Presence {
+    /// Answering every tick.
+    Up,
+    /// Planned stall (lockstep): no measurements, fallback until the window ends.
+    Stalled,
+    /// Planned kill (lockstep): down; at `resume_at` the plant waits for the restarted agent
+    /// (`None`: the restart policy does not bring it back).
+    Killed {
+        /// Tick at which the restarted agent is served again.
+        resume_at: Option<u64>,
+    },
+    /// Unplanned: watchdog or death. Resumes on a READY (restart) or a current answer (recovery).
+    Down,
+}
+
+/// Something the shell reports: an event of the run log (and, for the `ACTION_*` kinds, a
+/// signal the supervisor sends). `value` is kind-specific as in `mrm_protocol::event_kind`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Notice {
+    /// One of `mrm_protocol::event_kind`.
+    pub kind: u32,
+    /// Joint, or -1 for the run.
+    pub joint: i32,
+    /// Kind-specific value.
+    pub value: f64,
+}
+
+/// What a command (or a READY) that arrived for a joint means.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Arrival {
+    /// A READY announcement: the agent (re)started.
+    Ready,
+    /// From an agent the plant does not listen to now (stalled, killed, or answering an old
+    /// tick while down): ignored.
+    Ignored,
+    /// A command to use.
+    Accepted,
+}
+
+/// Whether a joint's agent must be served a restore at this tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RestoreDue {
+    /// Nothing to do.
+    No,
+    /// Its restarted agent is ready: send the restore now.
+    Now,
+    /// A planned kill's resume tick, and the restarted agent is not ready yet: wait for it.
+    AwaitAgent,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Edge {
+    Start,
+    End,
+}
+
+/// Per-joint state.
+#[derive(Clone, Debug)]
+struct JointState {
+    presence: Presence,
+    /// A READY arrived since the agent went away.
+    ready: bool,
+    /// Lockstep: nothing more is awaited from this joint at this tick.
+    answered: bool,
+    delay: DelayLine,
+    /// Planned kills (lockstep), in simulated seconds.
+    restarts: Option<RestartBudget>,
+    /// Realtime: the tick of the last applied command.
+    last_applied_tick: Option<u64>,
+    /// Realtime: the newest tick a command was received for.
+    received_tick: Option<u64>,
+    /// When the agent was last heard of, ns.
+    last_seen_ns: u64,
+    deadline_misses: u64,
+}
+
+/// See the module documentation.
+#[derive(Clone, Debug)]
+pub struct Coordinator {
+    mode: RunMode,
+    period_s: f64,
+    seed: u64,
+    faults: Vec<FaultSpec>,
+    /// (tick, fault index, edge), sorted: the schedule, consumed in order.
+    edges: Vec<(u64, usize, Edge)>,
+    next_edge: usize,
+    joints: Vec<JointState>,
+    /// What each joint contributes to the tick being assembled (lockstep), or to the tick
+    /// being stepped (realtime); the engine consumes it as is.
+    slots: Vec<Slot>,
+    deterministic: bool,
+    notices: Vec<Notice>,
+    /// The fault whose window the current tick is in (realtime collateral accounting).
+    disturbing: Option<usize>,
+    /// Whether the joint of that fault has been seen not up since it started (a kill's window
+    /// lasts until the restarted agent is back).
+    window_left_up: bool,
+    /// Per fault, the ticks of its window and every joint's deadline misses in it.
+    windows: Vec<MissLedger>,
+    /// The same outside every fault window: the run's own fault-free baseline.
+    baseline: MissLedger,
+}
+
+/// Realtime deadline misses over a set of ticks (a fault's window, or the ticks outside every
+/// window): the raw counts behind `summary.json`'s collateral damage.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+pub struct MissLedger {
+    /// Ticks counted.
+    pub ticks: u64,
+    /// Deadline misses per joint over those ticks.
+    pub misses: Vec<u64>,
+}
+
+impl Coordinator {
+    /// The coordination of `n` joints under `plan`, every joint down until [`Coordinator::start`].
+    pub fn new(n: usize, mode: RunMode, period_s: f64, seed: u64, plan: &FaultPlan) -> Coordinator {
+        let mut edges: Vec<(u64, usize, Edge)> = plan
+            .faults
+            .iter()
+            .enumerate()
+            .flat_map(|(i, f)| [(f.start_tick, i, Edge::Start), (f.end_tick, i, Edge::End)])
+            .collect();
+        edges.sort();
+        let joints = (0..n)
+            .map(|j| JointState {
+                presence: Presence::Down,
+                ready: false,
+                answered: false,
+                delay: DelayLine::default(),
+                restarts: plan.restart.get(j).copied().map(RestartBudget::new),
+                last_applied_tick: None,
+                received_tick: None,
+                last_seen_ns: 0,
+                deadline_misses: 0,
+            })
+            .collect();
+        Coordinator {
+            mode,
+            period_s,
+            seed,
+            faults: plan.faults.clone(),
+            edges,
+            next_edge: 0,
+            joints,
+            slots: vec![Slot::Missing; n],
+            deterministic: true,
+            notices: Vec::with_capacity(16 * n + 64),
+            disturbing: None,
+            window_left_up: false,
+            windows: vec![MissLedger { ticks: 0, misses: vec![0; n] }; plan.faults.len()],
+            baseline: MissLedger { ticks: 0, misses: vec![0; n] },
+        }
+    }
+
+    /// The fault whose window tick being run is in: from its start until it has ended and its
+    /// joint is up again (a killed agent's window lasts until its restart is restored), or until
+    /// the next fault starts. `None` outside every window.
+    pub fn disturbing(&self) -> Option<usize> {
+        self.disturbing
+    }
+
+    /// The faulted joint of fault `i`.
+    pub fn fault_joint(&self, i: usize) -> usize {
+        self.faults[i].joint
+    }
+
+    /// Realtime deadline misses per fault window (plan order) and outside every window.
+    pub fn miss_ledgers(&self) -> (&[MissLedger], &MissLedger) {
+        (&self.windows, &self.baseline)
+    }
+
+    fn update_disturbing(&mut self, k: u64) {
+        if let Some(i) = self.disturbing {
+            let f = self.faults[i];
+            let up = self.joints[f.joint].presence == Presence::Up;
+            self.window_left_up |= !up;
+            let back = up && (f.kind != FaultKind::Kill || self.window_left_up);
+            if k >= f.end_tick && back {
+                self.disturbing = None;
+            }
+        }
+    }
+
+    /// Joints.
+    pub fn joints(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Where joint `j`'s agent stands.
+    pub fn presence(&self, j: usize) -> Presence {
+        self.joints[j].presence
+    }
+
+    /// Whether a READY arrived from joint `j` since its agent went away.
+    pub fn is_ready(&self, j: usize) -> bool {
+        self.joints[j].ready
+    }
+
+    /// Whether every joint has announced READY.
+    pub fn all_ready(&self) -> bool {
+        self.joints.iter().all(|s| s.ready)
+    }
+
+    /// Whether nothing unplanned happened (no watchdog trip, no unexpected death or restart).
+    pub fn deterministic(&self) -> bool {
+        self.deterministic
+    }
+
+    /// Realtime deadline misses per joint so far.
+    pub fn deadline_misses(&self) -> impl Iterator<Item = u64> + '_ {
+        self.joints.iter().map(|s| s.deadline_misses)
+    }
+
+    /// Bit j set when joint j (< 32) is up.
+    pub fn joints_up_mask(&self) -> u32 {
+        self.joints.iter().enumerate().filter(|(j, s)| s.presence == Presence::Up && *j < 32).fold(0, |m, (j, _)| m | 1 << j)
+    }
+
+    /// The notices since the last call, in order.
+    pub fn drain_notices(&mut self) -> std::vec::Drain<'_, Notice> {
+        self.notices.drain(..)
+    }
+
+    fn notice(&mut self, kind: u32, joint: usize, value: f64) {
+        self.notices.push(Notice { kind, joint: joint as i32, value });
+    }
+
+    /// Whether the plant publishes joint `j`'s measurements.
+    pub fn receives_measurements(&self, j: usize) -> bool {
+        matches!(self.joints[j].presence, Presence::Up | Presence::Down)
+    }
+
+    /// A READY from joint `j` during start-up.
+    pub fn ready_at_startup(&mut self, j: usize) {
+        self.joints[j].ready = true;
+    }
+
+    /// Every agent reported ready: all joints are up, heard of at `now_ns`.
+    pub fn start(&mut self, now_ns: u64) {
+        for s in &mut self.joints {
+            s.presence = Presence::Up;
+            s.ready = false;
+            s.last_seen_ns = now_ns;
+        }
+    }
+
+    /// Starts and ends the planned faults of tick `k` (call once per tick, in order): notices
+    /// for the log, `ACTION_*` notices for the supervisor's signals, and (lockstep) the planned
+    /// presence of the joint. A kill consults the joint's restart budget in simulated time.
+    pub fn begin_tick(&mut self, k: u64, now_ns: u64) {
+        let lockstep = self.mode == RunMode::Lockstep;
+        while let Some(&(tick, i, edge)) = self.edges.get(self.next_edge) {
+            if tick > k {
+                break;
+            }
+            self.next_edge += 1;
+            let f = self.faults[i];
+            let j = f.joint;
+            match edge {
+                Edge::Start => {
+                    self.disturbing = Some(i);
+                    self.window_left_up = false;
+                    self.notice(event_kind::FAULT_START, j, f.id as f64);
+                    match f.kind {
+                        FaultKind::Kill => {
+                            self.notice(event_kind::ACTION_KILL, j, f.id as f64);
+                            if lockstep {
+                                self.plan_restart(j, k);
+                            }
+                        }
+                        FaultKind::Stall => {
+                            self.notice(event_kind::ACTION_STOP, j, f.id as f64);
+                            if lockstep && self.joints[j].presence == Presence::Up {
+                                self.joints[j].presence = Presence::Stalled;
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                Edge::End => {
+                    self.notice(event_kind::FAULT_END, j, f.id as f64);
+                    if f.kind == FaultKind::Stall {
+                        self.notice(event_kind::ACTION_CONT, j, f.id as f64);
+                        let s = &mut self.joints[j];
+                        if s.presence == Presence::Stalled {
+                            s.presence = Presence::Up;
+                            s.last_seen_ns = now_ns;
+                        }
+                    }
+                }
+            }
+        }
+        self.update_disturbing(k);
+    }
+
+    /// A planned kill at tick `k` (lockstep): the joint is down until the restart delay has
+    /// passed in simulated time, if its budget grants a restart.
+    fn plan_restart(&mut self, j: usize, k: u64) {
+        let period = self.period_s;
+        let s = &mut self.joints[j];
+        s.ready = false;
+        let resume_at = s.restarts.as_mut().and_then(|b| match b.request(k as f64 * period, true) {
+            RestartDecision::Restart { delay_s, .. } => Some(k + ((delay_s / period).round() as u64).max(1)),
+            RestartDecision::PolicyForbids | RestartDecision::LimitExceeded => None,
+        });
+        s.presence = Presence::Killed { resume_at };
+    }
+
+    /// Whether joint `j` must be served a restore at tick `k`: an unplanned restart as soon as
+    /// its agent is ready; a planned kill exactly at its resume tick.
+    pub fn restore_due(&self, j: usize, k: u64) -> RestoreDue {
+        let s = &self.joints[j];
+        match s.presence {
+            Presence::Down if s.ready => RestoreDue::Now,
+            Presence::Killed { resume_at: Some(at) } if at == k => {
+                if s.ready {
+                    RestoreDue::Now
+                } else {
+                    RestoreDue::AwaitAgent
+                }
+            }
+            _ => RestoreDue::No,
+        }
+    }
+
+    /// The shell sent joint `j`'s restore (`warm`: with its checkpoint): the joint is up.
+    pub fn restored(&mut self, j: usize, warm: bool, now_ns: u64) {
+        let s = &mut self.joints[j];
+        s.presence = Presence::Up;
+        s.ready = false;
+        s.last_seen_ns = now_ns;
+        s.delay.clear();
+        self.notice(event_kind::JOINT_UP, j, if warm { 1.0 } else { 0.0 });
+        self.mark_back(j);
+    }
+
+    /// Joint `j` is back after being away. A realtime kill leaves the joint "up" until its new
+    /// agent announces itself: coming back is what ends its fault window.
+    fn mark_back(&mut self, j: usize) {
+        if self.disturbing.is_some_and(|i| self.faults[i].joint == j) {
+            self.window_left_up = true;
+        }
+    }
+
+    /// The shell waited for the restarted agent of a planned kill and it did not come (the
+    /// supervisor's policy or a failed start): the joint stays down for the rest of the run.
+    pub fn restart_missed(&mut self, j: usize) {
+        self.joints[j].presence = Presence::Killed { resume_at: None };
+        self.deterministic = false;
+    }
+
+    /// The supervisor reports that joint `j`'s agent died (an unplanned exit).
+    pub fn agent_died(&mut self, j: usize) {
+        let s = &mut self.joints[j];
+        if !matches!(s.presence, Presence::Killed { .. }) {
+            s.presence = Presence::Down;
+            s.ready = false;
+            self.deterministic = false;
+            self.notice(event_kind::JOINT_DOWN, j, 0.0);
+        }
+    }
+
+    /// Something arrived from joint `j` while the plant assembles tick `tick` (lockstep) or
+    /// collects answers to it (realtime), at `now_ns`.
+    pub fn arrival(&mut self, j: usize, cmd: &JointCommand, tick: u64, now_ns: u64) -> Arrival {
+        let s = &mut self.joints[j];
+        s.last_seen_ns = now_ns;
+        if cmd.flags & COMMAND_READY != 0 {
+            s.ready = true;
+            if s.presence == Presence::Up {
+                // Restarted behind our back: it has not seen this tick's measurement.
+                s.presence = Presence::Down;
+                self.deterministic = false;
+            }
+            return Arrival::Ready;
+        }
+        match s.presence {
+            Presence::Up => Arrival::Accepted,
+            Presence::Down if cmd.tick >= tick.saturating_sub(1) => {
+                // A hung agent answering again: recovered.
+                s.presence = Presence::Up;
+                self.notice(event_kind::JOINT_UP, j, 2.0);
+                self.mark_back(j);
+                Arrival::Accepted
+            }
+            _ => Arrival::Ignored,
+        }
+    }
+
+    // ---- lockstep ----
+
+    /// Lockstep: tick `k` is being assembled. Joints not up contribute their fallback (missing,
+    /// or down); up joints are awaited.
+    pub fn begin_lockstep_tick(&mut self) {
+        for (s, slot) in self.joints.iter_mut().zip(&mut self.slots) {
+            *slot = if s.presence == Presence::Down { Slot::Down } else { Slot::Missing };
+            s.answered = s.presence != Presence::Up;
+        }
+    }
+
+    /// Lockstep: whether joint `j`'s command queue must be read (an awaited answer, or a
+    /// joint that is not up and may announce READY or recover).
+    pub fn needs_reading(&self, j: usize) -> bool {
+        let s = &self.joints[j];
+        !s.answered || s.presence != Presence::Up
+    }
+
+    /// Lockstep: whether the first answer of joint `j` to this tick is still awaited.
+    pub fn awaits_answer(&self, j: usize) -> bool {
+        !self.joints[j].answered
+    }
+
+    /// Lockstep: joint `j`'s first accepted answer to tick `k`, validated by the engine into
+    /// `slot`, goes through the drop and delay shims (deterministic in ticks).
+    pub fn answer_lockstep(&mut self, j: usize, k: u64, slot: Slot) {
+        let s = &mut self.joints[j];
+        if s.answered {
+            return;
+        }
+        s.answered = true;
+        self.slots[j] = match shims::transit(&self.faults, self.seed, j, k) {
+            Transit::Dropped => Slot::Missing,
+            transit => match slot {
+                Slot::Command(cmd) => match transit {
+                    Transit::Delayed(d) => {
+                        s.delay.push(Delayed { due_tick: k + (d / self.period_s).round() as u64, due_ns: 0, cmd });
+                        s.delay.take_newest(|e| e.due_tick <= k).map(Slot::Command).unwrap_or(Slot::Missing)
+                    }
+                    _ => {
+                        // After a delay window the newest command (this one) supersedes the queue.
+                        s.delay.clear();
+                        slot
+                    }
+                },
+                other => other,
+            },
+        };
+    }
+
+    /// Lockstep: whether every up joint has answered.
+    pub fn all_answered(&self) -> bool {
+        self.joints.iter().all(|s| s.answered || s.presence != Presence::Up)
+    }
+
+    /// Lockstep: the watchdog fired after `silent_ms` without every answer: each up joint that
+    /// has not answered is declared down (one `JOINT_DOWN` notice each, value `silent_ms`).
+    pub fn watchdog_lockstep(&mut self, silent_ms: f64) {
+        for j in 0..self.joints.len() {
+            let s = &mut self.joints[j];
+            if s.presence == Presence::Up && !s.answered {
+                s.presence = Presence::Down;
+                self.slots[j] = Slot::Down;
+                self.deterministic = false;
+                self.notice(event_kind::JOINT_DOWN, j, silent_ms);
+            }
+        }
+    }
+
+    /// What each joint contributes to the tick (the engine's input).
+    pub fn slots(&self) -> &[Slot] {
+        &self.slots
+    }
+
+    // ---- realtime ----
+
+    /// Realtime: whether the plant waits for joint `j`'s answer to tick `k`: the joint is up, has
+    /// not answered `k` yet, and answered `k - 1` (or has not answered anything yet). A joint
+    /// that missed the previous tick is already in fallback: waiting for it would hold every
+    /// other joint's tick for a peer that is most likely stalled, dead or restarting (its
+    /// answer is still taken whenever it arrives). The watchdog declares it down later.
+    pub fn realtime_awaits(&self, j: usize, k: u64) -> bool {
+        let s = &self.joints[j];
+        s.presence == Presence::Up && s.received_tick.is_none_or(|t| t < k && t + 1 >= k)
+    }
+
+    /// Realtime: whether no joint is awaited for tick `k` ([`Coordinator::realtime_awaits`]).
+    pub fn realtime_all_received(&self, k: u64) -> bool {
+        (0..self.joints.len()).all(|j| !self.realtime_awaits(j, k))
+    }
+
+    /// Realtime: an accepted command of joint `j` arrived at `now_ns`; the shims decide when
+    /// it becomes available (`delay + jitter` after its arrival) or whether it is lost.
+    pub fn offer_realtime(&mut self, j: usize, cmd: JointCommand, now_ns: u64) {
+        let s = &mut self.joints[j];
+        s.received_tick = Some(s.received_tick.map_or(cmd.tick, |t| t.max(cmd.tick)));
+        let due_ns = match shims::transit(&self.faults, self.seed, j, cmd.tick) {
+            Transit::Dropped => return,
+            Transit::Delayed(d) => now_ns + (d * 1e9) as u64,
+            Transit::Pass => now_ns,
+        };
+        s.delay.push(Delayed { due_tick: cmd.tick, due_ns, cmd });
+    }
+
+    /// Realtime: the newest command of joint `j` available at `now_ns` and newer than the last
+    /// applied one, to be applied over tick `prev`; counts a deadline miss unless it answers
+    /// `prev` itself. The shell validates it against its own tick and calls
+    /// [`Coordinator::set_realtime_slot`].
+    pub fn pick_realtime(&mut self, j: usize, prev: u64, now_ns: u64) -> Option<JointCommand> {
+        let s = &mut self.joints[j];
+        let last = s.last_applied_tick;
+        let newest = s.delay.take_newest(|e| e.due_ns <= now_ns && last.is_none_or(|l| e.cmd.tick > l));
+        if let Some(cmd) = newest {
+            s.last_applied_tick = Some(cmd.tick);
+        }
+        let missed = newest.is_none_or(|c| c.tick != prev);
+        if missed {
+            s.deadline_misses += 1;
+        }
+        let ledger = match self.disturbing {
+            Some(i) => &mut self.windows[i],
+            None => &mut self.baseline,
+        };
+        if j == 0 {
+            ledger.ticks += 1;
+        }
+        if missed {
+            ledger.misses[j] += 1;
+        }
+        newest
+    }
+
+    /// Realtime: the realtime watchdog for an up joint `j` at `now_ns`: silent longer than
+    /// `watchdog_ns` means down (a `JOINT_DOWN` notice with the silence in ms). Returns whether
+    /// it fired.
+    pub fn watchdog_realtime(&mut self, j: usize, now_ns: u64, watchdog_ns: u64) -> bool {
+        let s = &mut self.joints[j];
+        let silent = now_ns.saturating_sub(s.last_seen_ns);
+        if s.presence != Presence::Up || silent <= watchdog_ns {
+            return false;
+        }
+        s.presence = Presence::Down;
+        self.deterministic = false;
+        self.notice(event_kind::JOINT_DOWN, j, silent as f64 / 1e6);
+        true
+    }
+
+    /// Realtime: what joint `j` contributes to the tick being stepped.
+    pub fn set_realtime_slot(&mut self, j: usize, slot: Slot) {
+        self.slots[j] = slot;
+    }
+}
+
+#[cfg(test)]
+mod tests;

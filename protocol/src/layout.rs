@@ -1,0 +1,107 @@
+//! The run directory's layout: every file a run writes, named in one place.
+//!
+//! ```text
+//! RUN/
+//!   config.toml          resolved configuration
+//!   spec/plant.json      what the plant process was given
+//!   spec/joint_J.json    what agent J was given
+//!   ticks.bin            per-tick log (bincode frames, `record`)
+//!   ticks.csv            the same as text
+//!   events.jsonl         one event per line
+//!   plant_summary.json   the plant's end-of-run report
+//!   summary.json         the run's summary
+//!   latency.json         latency percentiles and CDF
+//!   latency.hlog         HdrHistogram interval log
+//!   logs/NAME.log        each child process's output
+//!   reference/           the fault-free reference run (runs with faults)
+//!   collision_free/      the collision-free run (runs with collisions)
+//! ```
+//! docs/outputs.md documents each file's content.
+
+use std::path::{Path, PathBuf};
+
+/// `config.toml`.
+pub const CONFIG: &str = "config.toml";
+/// `spec/`.
+pub const SPEC_DIR: &str = "spec";
+/// `ticks.bin`.
+pub const TICKS_BIN: &str = "ticks.bin";
+/// `ticks.csv`.
+pub const TICKS_CSV: &str = "ticks.csv";
+/// `events.jsonl`.
+pub const EVENTS: &str = "events.jsonl";
+/// `plant_summary.json`.
+pub const PLANT_SUMMARY: &str = "plant_summary.json";
+/// `summary.json`.
+pub const SUMMARY: &str = "summary.json";
+/// `latency.json`.
+pub const LATENCY: &str = "latency.json";
+/// `latency.hlog`.
+pub const LATENCY_HLOG: &str = "latency.hlog";
+/// `logs/`.
+pub const LOGS_DIR: &str = "logs";
+/// `reference/`.
+pub const REFERENCE_DIR: &str = "reference";
+/// `collision_free/`.
+pub const COLLISION_FREE_DIR: &str = "collision_free";
+
+/// `RUN/config.toml`.
+pub fn config(run: &Path) -> PathBuf {
+    run.join(CONFIG)
+}
+/// `RUN/spec/`.
+pub fn spec_dir(run: &Path) -> PathBuf {
+    run.join(SPEC_DIR)
+}
+/// `RUN/spec/plant.json`.
+pub fn plant_spec(run: &Path) -> PathBuf {
+    spec_dir(run).join("plant.json")
+}
+/// `RUN/spec/joint_J.json`.
+pub fn agent_spec(run: &Path, joint: usize) -> PathBuf {
+    spec_dir(run).join(format!("joint_{joint}.json"))
+}
+/// `RUN/ticks.bin`.
+pub fn ticks_bin(run: &Path) -> PathBuf {
+    run.join(TICKS_BIN)
+}
+/// `RUN/ticks.csv`.
+pub fn ticks_csv(run: &Path) -> PathBuf {
+    run.join(TICKS_CSV)
+}
+/// `RUN/events.jsonl`.
+pub fn events(run: &Path) -> PathBuf {
+    run.join(EVENTS)
+}
+/// `RUN/plant_summary.json`.
+pub fn plant_summary(run: &Path) -> PathBuf {
+    run.join(PLANT_SUMMARY)
+}
+/// `RUN/summary.json`.
+pub fn summary(run: &Path) -> PathBuf {
+    run.join(SUMMARY)
+}
+/// `RUN/latency.json`.
+pub fn latency(run: &Path) -> PathBuf {
+    run.join(LATENCY)
+}
+/// `RUN/latency.hlog`.
+pub fn latency_hlog(run: &Path) -> PathBuf {
+    run.join(LATENCY_HLOG)
+}
+/// `RUN/logs/`.
+pub fn logs_dir(run: &Path) -> PathBuf {
+    run.join(LOGS_DIR)
+}
+/// `RUN/logs/NAME.log`.
+pub fn child_log(run: &Path, name: &str) -> PathBuf {
+    logs_dir(run).join(format!("{name}.log"))
+}
+/// `RUN/reference/`.
+pub fn reference_dir(run: &Path) -> PathBuf {
+    run.join(REFERENCE_DIR)
+}
+/// `RUN/collision_free/`.
+pub fn collision_free_dir(run: &Path) -> PathBuf {
+    run.join(COLLISION_FREE_DIR)
+}

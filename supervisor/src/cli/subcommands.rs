@@ -1,0 +1,455 @@
+//! One function per subcommand; [`dispatch`] picks it. Each returns `Ok(())` or a
+//! [`CliError`] that carries its exit code.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use plant_sim::model::{Rotor, RotorModel};
+use plant_sim::runtime::process::write_atomic;
+
+use super::exit::{CliError, print, println};
+use super::{BenchCommand, Cli, Command};
+use crate::commands;
+use crate::config;
+
+fn chrono_stamp() -> String {
+    chrono::Utc::now().format("%Y%m%d-%H%M%S").to_string()
+}
+
+fn child_setup() {
+    if let Some(pid) = std::env::var("MRM_PARENT_PID").ok().and_then(|p| p.parse().ok()) {
+        mrm_protocol::wait::die_with_parent(Some(pid));
+    }
+}
+
+/// `runs/<timestamp>-<label>` unless the user named a directory.
+fn default_out(out: Option<PathBuf>, label: &str) -> PathBuf {
+    out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{label}", chrono_stamp())))
+}
+
+fn stem(path: &Path) -> String {
+    path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default()
+}
+
+fn jobs_or_cores(jobs: Option<usize>) -> usize {
+    jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1)
+}
+
+fn write_file(path: &Path, text: &str) -> Result<(), CliError> {
+    write_atomic(path, text.as_bytes()).map_err(|e| CliError::failed(format!("{}: {e}", path.display())))
+}
+
+fn current_exe() -> Result<PathBuf, CliError> {
+    std::env::current_exe().map_err(|e| CliError::failed(format!("cannot locate the mrm executable: {e}")))
+}
+
+/// Runs the parsed command line; the process exit code.
+pub fn dispatch(cli: Cli) -> ExitCode {
+    let result = match cli.command {
+        Command::Plant { spec } => {
+            child_setup();
+            return plant_sim::runtime::process::main_with_spec(&spec);
+        }
+        Command::Agent { spec, bare } => {
+            child_setup();
+            return joint_agent::agent::process::main_with_spec(&spec, bare);
+        }
+        Command::Validate { config } => validate(&config),
+        Command::Init { urdf, out, catalogue, locks, margin, duration } => init(urdf, out, catalogue, &locks, margin, duration),
+        Command::Dynamics { urdf, locks, rotor_inertia, gear_ratio, config } => {
+            dynamics(urdf, &locks, rotor_inertia, gear_ratio, config)
+        }
+        Command::Schema { summary } => {
+            let schema = if summary { crate::run::summary::json_schema() } else { config::json_schema() };
+            println(serde_json::to_string_pretty(&schema).expect("schema"));
+            Ok(())
+        }
+        Command::Run { .. } => run(cli.command),
+        Command::Report { run_dir, against } => report(&run_dir, against.as_deref()),
+        Command::Campaign { config, runs, seed, duration, mode, out, jobs, quiet } => {
+            campaign(&config, runs, seed, duration, mode, out, jobs, quiet)
+        }
+        Command::Sweep { .. } => sweep(cli.command),
+        Command::Bench { bench } => bench_command(bench),
+        Command::Clean { dry_run } => {
+            clean(dry_run);
+            Ok(())
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => e.report(),
+    }
+}
+
+fn validate(config: &Path) -> Result<(), CliError> {
+    let loaded = config::load(config).map_err(CliError::input)?;
+    print(commands::validate::describe(&loaded));
+    println("\nOK");
+    Ok(())
+}
+
+fn parse_locks(locks: &[String]) -> Result<std::collections::BTreeMap<String, f64>, CliError> {
+    locks.iter().map(|l| commands::init::parse_lock(l).map_err(CliError::input)).collect()
+}
+
+fn init(
+    urdf: PathBuf,
+    out: Option<PathBuf>,
+    catalogue: Option<PathBuf>,
+    locks: &[String],
+    margin: f64,
+    duration: f64,
+) -> Result<(), CliError> {
+    use commands::init;
+    let locks = parse_locks(locks)?;
+    let out = out.unwrap_or_else(|| {
+        PathBuf::from(format!("{}.toml", urdf.file_stem().map(|s| s.to_string_lossy()).unwrap_or("robot".into())))
+    });
+    let opts = init::InitOptions { urdf, out, catalogue, locks, margin, duration_s: duration };
+    let report = init::init(&opts).map_err(|e| match e {
+        init::InitError::Io { .. } => CliError::failed(e),
+        _ => CliError::input(e),
+    })?;
+    println(report.out.display());
+    for (k, v, why) in &report.locked {
+        eprintln!("  locked {k} = {v} ({why})");
+    }
+    for c in &report.joints {
+        eprintln!(
+            "  {:<24} load {:>8.2} N m -> {:<12} (holds {:.1} N m); q0 {:.3} rad, swing {:.3} rad",
+            c.name,
+            c.load_nm,
+            c.module,
+            c.capacity_nm,
+            c.q0_rad,
+            2.0 * c.amplitude_rad
+        );
+    }
+    eprintln!("  plant: {} RK4 substeps per tick; run it: mrm run {}", report.substeps, report.out.display());
+    Ok(())
+}
+
+fn dynamics(
+    urdf: Option<PathBuf>,
+    locks: &[String],
+    rotor_inertia: Option<f64>,
+    gear_ratio: Option<f64>,
+    config: Option<PathBuf>,
+) -> Result<(), CliError> {
+    let mut options = plant_sim::model::urdf::UrdfOptions::default();
+    options.locked_joints.extend(parse_locks(locks)?);
+    let model = match (urdf, config) {
+        (Some(urdf), _) => {
+            let m = plant_sim::model::urdf::load_urdf_with(&urdf, &options).map_err(CliError::input)?;
+            match (rotor_inertia, gear_ratio) {
+                (Some(i), Some(g)) => {
+                    if !(i.is_finite() && i >= 0.0 && g.is_finite() && g > 0.0) {
+                        return Err(CliError::input("--rotor-inertia must be >= 0 and --gear-ratio > 0"));
+                    }
+                    m.with_uniform_rotor(Rotor { inertia_kgm2: i, gear_ratio: g }).with_rotor_model(RotorModel::Armature)
+                }
+                _ => m.with_rotor_model(RotorModel::None),
+            }
+        }
+        (None, Some(config)) => config::load(&config).map_err(CliError::input)?.plant.model,
+        (None, None) => unreachable!("clap requires one of --urdf and --config"),
+    };
+    let stdin = std::io::stdin().lock();
+    let stdout = std::io::BufWriter::new(std::io::stdout().lock());
+    commands::dynamics::run(model, stdin, stdout).map_err(CliError::input)
+}
+
+fn report(run_dir: &Path, against: Option<&Path>) -> Result<(), CliError> {
+    let out = crate::report::report(run_dir, against).map_err(CliError::input)?;
+    for f in &out.figures {
+        println(f.display());
+    }
+    println(run_dir.join("metrics.md").display());
+    print(crate::report::metrics_table(&out.joints, out.collision_s));
+    Ok(())
+}
+
+fn clean(dry_run: bool) {
+    let report = crate::clean::clean(dry_run);
+    for r in &report.live_runs {
+        println(format_args!("live run {r}: left alone"));
+    }
+    for r in &report.dead_runs {
+        println(format_args!("{} run {r}", if dry_run { "would clean dead" } else { "cleaned dead" }));
+    }
+    for f in &report.files {
+        println(format_args!("  {} {f}", if dry_run { "would remove" } else { "removed" }));
+    }
+    if report.dead_runs.is_empty() && report.live_runs.is_empty() {
+        println("nothing to clean");
+    }
+}
+
+fn campaign(
+    config: &Path,
+    runs: usize,
+    seed: u64,
+    duration: Option<f64>,
+    mode: Option<mrm_protocol::RunMode>,
+    out: Option<PathBuf>,
+    jobs: Option<usize>,
+    quiet: bool,
+) -> Result<(), CliError> {
+    mrm_protocol::wait::install_termination_handler();
+    let out = default_out(out, &format!("campaign-{}", stem(config)));
+    let exe = current_exe()?;
+    // Realtime runs side by side on a small machine would measure each other.
+    let parallel = if mode == Some(mrm_protocol::RunMode::Realtime) { jobs.unwrap_or(1) } else { jobs_or_cores(jobs) };
+    let report = commands::campaign::campaign(&exe, config, runs, seed, duration, mode, &out, parallel, !quiet)
+        .map_err(CliError::input)?;
+    let table = commands::campaign::table(&report);
+    write_file(&out.join("campaign.md"), &format!("# Campaign of {} ({runs} runs, seed {seed})\n\n{table}", config.display()))?;
+    write_file(&out.join("campaign.json"), &serde_json::to_string_pretty(&report).unwrap_or_default())?;
+    println(out.display());
+    print(&table);
+    if report.interrupted {
+        return Err(CliError::Interrupted(format!(
+            "campaign interrupted: the table holds the {} finished runs of {runs}",
+            report.runs.len()
+        )));
+    }
+    if report.completed == report.runs.len() && report.nan_count == 0 { Ok(()) } else { Err(CliError::Reported(1)) }
+}
+
+fn sweep(command: Command) -> Result<(), CliError> {
+    use commands::sweep::{self, SetAxis, SweepError, SweepOptions};
+    let Command::Sweep { config, sets, duration, out, jobs, in_process, figures, quiet } = command else { unreachable!() };
+    mrm_protocol::wait::install_termination_handler();
+    let axes = sets.iter().map(|s| SetAxis::parse(s)).collect::<Result<Vec<SetAxis>, _>>().map_err(CliError::input)?;
+    if let Some((i, a)) = axes.iter().enumerate().find(|(i, a)| axes[..*i].iter().any(|b| b.key == a.key)) {
+        return Err(CliError::input(format!(
+            "--set {}: the key is set twice (axis {}); list all its values in one --set",
+            a.key,
+            i + 1
+        )));
+    }
+    if let Some(d) = duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(CliError::input(format!("--duration {d}: must be > 0 s")));
+    }
+    let out = default_out(out, &format!("sweep-{}", stem(&config)));
+    if std::fs::read_dir(&out).is_ok_and(|mut d| d.next().is_some()) {
+        return Err(CliError::input(format!("{}: the sweep directory exists and is not empty", out.display())));
+    }
+    let opts = SweepOptions {
+        config: config.clone(),
+        axes,
+        duration_s: duration,
+        out: out.clone(),
+        jobs: jobs_or_cores(jobs),
+        in_process,
+        figures,
+        progress: !quiet,
+    };
+    let report = sweep::sweep(&current_exe()?, &opts).map_err(|e| match e {
+        SweepError::Set(_) | SweepError::InvalidBase(_) | SweepError::InvalidCell { .. } => CliError::input(e),
+        _ => CliError::failed(e),
+    })?;
+    let table = sweep::table(&report);
+    let md = format!(
+        "# Sweep of {}{}\n\n{}\n\n{table}",
+        config.display(),
+        if report.interrupted {
+            format!(" (interrupted: {} of {} cells)", report.cells.len(), report.total_cells)
+        } else {
+            String::new()
+        },
+        sets.iter().map(|s| format!("- `--set {s}`")).collect::<Vec<_>>().join("\n")
+    );
+    let csv = sweep::csv(&report).map_err(|e| CliError::failed(format!("sweep.csv: {e}")))?;
+    write_file(&out.join("sweep.md"), &md)?;
+    write_file(&out.join("sweep.csv"), &csv)?;
+    write_file(&out.join("sweep.json"), &serde_json::to_string_pretty(&report).unwrap_or_default())?;
+    match sweep::plots(&report, &out) {
+        Ok(figures) => {
+            for f in figures {
+                eprintln!("figure: {}", f.display());
+            }
+        }
+        Err(e) => eprintln!("warning: sweep figures: {e}"),
+    }
+    println(out.display());
+    print(&table);
+    if report.interrupted {
+        return Err(CliError::Interrupted(format!(
+            "sweep interrupted: the table holds the {} finished cells of {}",
+            report.cells.len(),
+            report.total_cells
+        )));
+    }
+    let missing = report.cells.iter().filter(|c| c.joints.is_empty()).count();
+    if missing > 0 {
+        return Err(CliError::failed(format!("{missing} cell(s) left no run log (see their run directories)")));
+    }
+    Ok(())
+}
+
+/// `--set KEY=VALUE ...` applied to the loaded configuration.
+fn apply_sets(loaded: config::Loaded, config: &Path, sets: &[String]) -> Result<config::Loaded, CliError> {
+    if sets.is_empty() {
+        return Ok(loaded);
+    }
+    let joined = sets.iter().map(|s| format!("--set {s}")).collect::<Vec<_>>().join(" ");
+    let axes: Vec<_> =
+        sets.iter().map(|s| config::set::SetAxis::parse_single(s)).collect::<Result<_, _>>().map_err(CliError::input)?;
+    let names: Vec<String> = loaded.model().joints.iter().map(|j| j.name.clone()).collect();
+    let picks: Vec<_> = axes.iter().map(|a| (a, 0)).collect();
+    let text = config::set::apply(&loaded.text, config, &picks, &names).map_err(CliError::input)?;
+    config::load_str(&format!("# {} with {joined}\n\n{text}", config.display()), config)
+        .map_err(|e| CliError::input(format!("with {joined}: {e}")))
+}
+
+fn run(command: Command) -> Result<(), CliError> {
+    let Command::Run {
+        config,
+        out,
+        duration,
+        mode,
+        seed,
+        wait,
+        in_process,
+        faults,
+        restart,
+        sets,
+        no_reference,
+        rt,
+        no_timestamps,
+        quiet,
+    } = command
+    else {
+        unreachable!()
+    };
+    mrm_protocol::wait::install_termination_handler();
+    let loaded = apply_sets(config::load(&config).map_err(CliError::input)?, &config, &sets)?;
+    if let Some(d) = duration {
+        for (c, col) in loaded.config.collisions.iter().enumerate() {
+            if col.start_s >= d {
+                eprintln!("note: collision[{c}] at {} s is after the end of this {d} s run: it will not happen", col.start_s);
+            }
+        }
+    }
+    let opts = crate::run::RunOptions {
+        out,
+        duration_s: duration,
+        mode,
+        seed,
+        wait,
+        in_process,
+        progress: !quiet,
+        faults,
+        restart,
+        no_reference,
+        rt,
+        timestamps: no_timestamps.then_some(false),
+        ..Default::default()
+    };
+    let outcome = crate::run::run(loaded, &opts).map_err(|e| match e {
+        crate::run::RunSetupError::Config(_) => CliError::input(e),
+        _ => CliError::failed(e),
+    })?;
+    let s = &outcome.summary;
+    println(outcome.dir.display());
+    eprintln!(
+        "{}: {} ticks ({:.2} s simulated) in {:.2} s wall (RTF {:.1}x), {} mode, {}",
+        s.status,
+        s.ticks,
+        s.sim_duration_s,
+        s.wall_s,
+        s.realtime_factor,
+        mrm_protocol::config_text(&s.mode),
+        if s.deterministic { "deterministic" } else { "not deterministic" }
+    );
+    for j in &s.joints {
+        let beyond = if j.ticks_beyond_position_limit + j.ticks_beyond_velocity_limit > 0 {
+            format!(
+                ", beyond limits {} ticks (position) {} (velocity)",
+                j.ticks_beyond_position_limit, j.ticks_beyond_velocity_limit
+            )
+        } else {
+            String::new()
+        };
+        eprintln!(
+            "  {:<16} rms error {:.3e} rad, max {:.3e} rad, peak torque {:.4} N m, deadline misses {}, fallback ticks {}{beyond}",
+            j.name, j.rms_error_rad, j.max_abs_error_rad, j.peak_torque_nm, j.deadline_misses, j.fallback_ticks
+        );
+    }
+    if let Some(l) = crate::run::read_latency(&outcome.dir) {
+        eprintln!("  latency: {}", l.one_line());
+    }
+    match outcome.exit {
+        crate::run::RunExit::Completed => Ok(()),
+        crate::run::RunExit::Failed(e) => Err(CliError::failed(e)),
+        crate::run::RunExit::Interrupted => Err(CliError::Interrupted(String::new())),
+    }
+}
+
+fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
+    mrm_protocol::wait::install_termination_handler();
+    match bench {
+        BenchCommand::Throughput { joints, wait, ticks, repeats, json } => {
+            let waits = wait;
+            let mut progress = |m: &str| eprintln!("bench: {m}");
+            let report =
+                commands::bench::throughput(&joints, &waits, ticks, repeats.max(1), &mut progress).map_err(CliError::failed)?;
+            print(commands::bench::throughput_table(&report));
+            if let Some(path) = json {
+                write_file(&path, &serde_json::to_string_pretty(&report).expect("report"))?;
+            }
+            Ok(())
+        }
+        BenchCommand::Latency {
+            joints,
+            rates,
+            wait,
+            duration,
+            ticks,
+            repeats,
+            timestamp_cost_repeats,
+            rt,
+            out,
+            json,
+            no_plots,
+        } => {
+            use commands::bench::latency::{self, LatencyBenchOptions, Rate};
+            let rates = rates.iter().map(|r| Rate::parse(r)).collect::<Result<Vec<Rate>, _>>();
+            let rates = rates.map_err(|e| CliError::input(format!("--rates {e}")))?;
+            if !(duration.is_finite() && duration > 0.0) || ticks == 0 {
+                return Err(CliError::input("--duration and --ticks must be > 0"));
+            }
+            if let Some(n) = joints.iter().find(|n| **n == 0 || **n > 32) {
+                return Err(CliError::input(format!("--joints {n}: between 1 and 32 joints")));
+            }
+            let out = default_out(out, "bench-latency");
+            std::fs::create_dir_all(&out).map_err(|e| CliError::failed(format!("{}: {e}", out.display())))?;
+            let opts = LatencyBenchOptions {
+                joints,
+                rates,
+                waits: wait,
+                duration_s: duration,
+                back_to_back_ticks: ticks,
+                repeats: repeats.max(1),
+                timestamp_cost_repeats,
+                rt,
+                plots_dir: (!no_plots).then(|| out.clone()),
+            };
+            let mut progress = |m: &str| eprintln!("bench: {m}");
+            let report = latency::latency(&opts, &mut progress).map_err(CliError::failed)?;
+            let table = latency::latency_table(&report);
+            print(&table);
+            let text = serde_json::to_string_pretty(&report).expect("report");
+            for path in std::iter::once(out.join("latency_bench.json")).chain(json) {
+                write_file(&path, &text)?;
+            }
+            write_file(&out.join("latency_bench.md"), &table)?;
+            eprintln!("bench: report in {}", out.display());
+            Ok(())
+        }
+    }
+}

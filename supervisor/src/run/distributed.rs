@@ -1,0 +1,400 @@
+//! The distributed run: a plant process and one agent process per joint over iceoryx2. This
+//! shell spawns, watches and signals the processes; what to do on each plant event and each
+//! agent exit is the [policy](super::policy)'s.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitStatus;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::ipc;
+use mrm_protocol::ipc as mipc;
+use mrm_protocol::names::RunIdentity;
+use mrm_protocol::wait;
+use mrm_protocol::{PlantEvent, PlantStatus, RunControl, control, plant_state};
+use plant_sim::runtime::process::PlantSummary;
+
+use super::RunFailure;
+use super::events::{Event, EventKind, EventLog};
+use super::policy::{ExitAction, SupervisorPolicy};
+use super::spawn::{self, RunChild};
+use super::{RunExit, Specs, progress_bar};
+use mrm_protocol::layout;
+
+/// What the distributed run hands back: how it ended, the plant's summary and each joint's
+/// restarts.
+pub(super) struct Distributed {
+    pub exit: RunExit,
+    pub plant: Option<PlantSummary>,
+    pub restarts: Vec<u32>,
+    /// What the kernel granted each process (`runtime.rt`) once all were ready.
+    pub rt_states: Vec<super::summary::RtProcess>,
+}
+
+/// Runs the plant and the agents as processes and supervises them to the end.
+pub(super) fn run(
+    run: &RunIdentity,
+    specs: &Specs,
+    exe: &Path,
+    plant_spec: &Path,
+    agent_specs: &[PathBuf],
+    dir: &Path,
+    log: &mut EventLog,
+    progress: bool,
+) -> Distributed {
+    let mut sup = Supervisor {
+        run,
+        specs,
+        dir,
+        agent_specs,
+        plant_exe: sibling(exe, "plant-sim"),
+        agent_exe: sibling(exe, "joint-agent"),
+        exe,
+        children: Vec::new(),
+        policy: SupervisorPolicy::new(&specs.plant.faults, agent_specs.len(), specs.plant.mode),
+        log,
+        started: Instant::now(),
+        rt_states: Vec::new(),
+    };
+    let plant_spec = plant_spec.to_string_lossy().to_string();
+    let exit = match sup.spawn("plant", &["--spec", plant_spec.as_str()]) {
+        Ok(c) => {
+            sup.children.push(c);
+            sup.supervise(progress)
+        }
+        Err(e) => RunExit::Failed(e),
+    };
+    sup.stop_all();
+    let plant = PlantSummary::read(&layout::plant_summary(dir)).ok();
+    Distributed { exit, plant, restarts: sup.policy.restarts(), rt_states: sup.rt_states }
+}
+
+/// Agents run the small `joint-agent` binary when it sits next to `mrm` (less memory per
+/// process), else `mrm agent`; the plant runs `plant-sim` likewise.
+fn sibling(exe: &Path, bin: &str) -> Option<PathBuf> {
+    exe.parent().map(|d| d.join(bin)).filter(|p| p.is_file() && same_protocol(p))
+}
+
+/// Whether a sibling binary was built from the same protocol sources as this one.
+fn same_protocol(binary: &Path) -> bool {
+    let mine = format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT);
+    let same = std::process::Command::new(binary)
+        .arg("--protocol-fingerprint")
+        .output()
+        .map(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == mine)
+        .unwrap_or(false);
+    if !same {
+        tracing::warn!("{} was built from other sources; using this executable's built-in role instead", binary.display());
+    }
+    same
+}
+
+struct SupervisorPorts {
+    status: Subscriber<ipc::Service, PlantStatus, ()>,
+    events: Subscriber<ipc::Service, PlantEvent, ()>,
+    control: Publisher<ipc::Service, RunControl, ()>,
+    seq: u64,
+}
+
+impl SupervisorPorts {
+    fn send(&mut self, command: u32, joint: i32) {
+        self.seq += 1;
+        mipc::send(&self.control, RunControl { seq: self.seq, command, joint });
+    }
+    fn shutdown(&mut self) {
+        self.send(control::SHUTDOWN, -1);
+    }
+}
+
+struct Supervisor<'a> {
+    run: &'a RunIdentity,
+    specs: &'a Specs,
+    dir: &'a Path,
+    agent_specs: &'a [PathBuf],
+    exe: &'a Path,
+    plant_exe: Option<PathBuf>,
+    agent_exe: Option<PathBuf>,
+    /// The plant first, then agent j at `1 + j`.
+    children: Vec<RunChild>,
+    policy: SupervisorPolicy,
+    log: &'a mut EventLog,
+    started: Instant,
+    rt_states: Vec<super::summary::RtProcess>,
+}
+
+fn failure_with_log(child: &RunChild, what: impl Into<String>) -> RunFailure {
+    RunFailure::Process { process: child.name.clone(), what: what.into(), log_tail: child.log_tail(8) }
+}
+
+impl Supervisor<'_> {
+    fn spawn(&mut self, name: &str, args: &[&str]) -> Result<RunChild, RunFailure> {
+        let (program, mut full): (&Path, Vec<&str>) = match (name == "plant", &self.plant_exe, &self.agent_exe) {
+            (true, Some(p), _) | (false, _, Some(p)) => (p.as_path(), vec![]),
+            (true, None, _) => (self.exe, vec!["plant"]),
+            (false, _, None) => (self.exe, vec!["agent"]),
+        };
+        full.extend_from_slice(args);
+        let c = RunChild::spawn(name, program, &full, &layout::child_log(self.dir, name), None)
+            .map_err(|source| RunFailure::Spawn { process: name.to_string(), source })?;
+        self.log.write(&Event::supervisor(EventKind::ProcessStarted).detail(format!(
+            "{name} pid {} ({} {})",
+            c.pid(),
+            program.display(),
+            full.join(" ")
+        )));
+        Ok(c)
+    }
+
+    fn spawn_agent(&mut self, j: usize) -> Result<RunChild, RunFailure> {
+        let spec = self.agent_specs[j].to_string_lossy().to_string();
+        let mut args = vec!["--spec", spec.as_str()];
+        if self.specs.plant.bare_transport {
+            args.push("--bare");
+        }
+        self.spawn(&format!("agent-{j}"), &args)
+    }
+
+    fn agents(&self) -> usize {
+        self.agent_specs.len()
+    }
+
+    /// Waits for the plant's services, opens the supervisor's ports and starts the agents.
+    fn connect(&mut self, node: &iceoryx2::node::Node<ipc::Service>) -> Result<SupervisorPorts, RunFailure> {
+        let startup = Duration::from_secs_f64(self.specs.plant.startup_timeout_s);
+        let run = self.run;
+        // The plant creates every service; wait for it (or for its death).
+        let deadline = Instant::now() + startup;
+        let status_service = loop {
+            if let Some(s) = self.children[0].poll() {
+                return Err(failure_with_log(&self.children[0], format!("exited during start-up ({})", spawn::describe(s))));
+            }
+            match mipc::open_pubsub::<PlantStatus>(node, run, RunIdentity::STATUS_SERVICE, Duration::from_millis(50)) {
+                Ok(s) => break s,
+                Err(source) if Instant::now() > deadline => return Err(RunFailure::PlantNotUp { after: startup, source }),
+                Err(_) => {}
+            }
+        };
+        let open = || -> Result<SupervisorPorts, mipc::IpcError> {
+            let events = mipc::open_pubsub::<PlantEvent>(node, run, RunIdentity::EVENTS_SERVICE, startup)?;
+            let control = mipc::open_pubsub::<RunControl>(node, run, RunIdentity::CONTROL_SERVICE, startup)?;
+            Ok(SupervisorPorts {
+                status: mipc::subscriber(&status_service, RunIdentity::STATUS_SERVICE)?,
+                events: mipc::subscriber(&events, RunIdentity::EVENTS_SERVICE)?,
+                control: mipc::publisher(&control, RunIdentity::CONTROL_SERVICE)?,
+                seq: 0,
+            })
+        };
+        let mut ports = open()?;
+        for j in 0..self.agents() {
+            match self.spawn_agent(j) {
+                Ok(c) => self.children.push(c),
+                Err(e) => {
+                    ports.shutdown();
+                    return Err(e);
+                }
+            }
+        }
+        Ok(ports)
+    }
+
+    fn supervise(&mut self, progress: bool) -> RunExit {
+        let node = match mipc::node(self.run, "supervisor") {
+            Ok(n) => n,
+            Err(e) => return RunExit::Failed(e.into()),
+        };
+        let mut ports = match self.connect(&node) {
+            Ok(p) => p,
+            Err(e) => return RunExit::Failed(e),
+        };
+        let startup = Duration::from_secs_f64(self.specs.plant.startup_timeout_s);
+        let bar = progress_bar(progress, self.specs.plant.ticks);
+        self.started = Instant::now();
+        let mut ready = false;
+        let mut last = PlantStatus::default();
+        let exit = loop {
+            while let Ok(Some(s)) = ports.status.receive() {
+                last = *s.payload();
+            }
+            self.handle_plant_events(&mut ports);
+            if !ready && last.state >= plant_state::READY {
+                ready = true;
+                self.all_ready();
+            }
+            if let Some(exit) = self.plant_outcome(&mut ports, last.state) {
+                break exit;
+            }
+            if let Err(m) = self.watch_agents(&mut ports) {
+                break RunExit::Failed(m);
+            }
+            if wait::termination_requested() {
+                bar.finish_and_clear();
+                self.interrupt(&mut ports);
+                return RunExit::Interrupted;
+            }
+            if !ready && self.started.elapsed() > startup + Duration::from_secs(1) {
+                break RunExit::Failed(RunFailure::AgentsNotReady { after: startup, joints_up: last.joints_up as u64 });
+            }
+            if ready {
+                bar.set_position(last.tick);
+                let wall = self.started.elapsed().as_secs_f64();
+                bar.set_message(format!("t = {:.2} s, RTF {:.1}x", last.sim_time_s, last.sim_time_s / wall.max(1e-9)));
+            }
+            std::thread::sleep(Duration::from_millis(if ready { 5 } else { 2 }));
+        };
+        bar.finish_and_clear();
+        if !matches!(exit, RunExit::Completed) {
+            ports.shutdown();
+        }
+        exit
+    }
+
+    /// Plant events go into the log; the signals they ask for are sent.
+    fn handle_plant_events(&mut self, ports: &mut SupervisorPorts) {
+        while let Ok(Some(sample)) = ports.events.receive() {
+            let e = *sample.payload();
+            self.log.write(&Event::from_plant(&e));
+            let Some(request) = self.policy.on_plant_event(e.kind, e.joint) else { continue };
+            let child = &self.children[1 + request.joint];
+            if request.continue_first {
+                child.signal(libc::SIGCONT);
+            }
+            child.signal(request.signal.number());
+            self.log.write(&Event::supervisor(EventKind::SignalSent).joint(request.joint).tick(e.tick).detail(format!(
+                "{} to {} (fault {})",
+                request.signal.name(),
+                child.name,
+                e.value
+            )));
+        }
+    }
+
+    fn all_ready(&mut self) {
+        self.log.write(&Event::supervisor(EventKind::AllReady).detail(format!(
+            "plant and {} agents ready after {:.0} ms",
+            self.agents(),
+            self.started.elapsed().as_secs_f64() * 1e3
+        )));
+        // What the kernel granted each process (runtime.rt), observed from outside.
+        for c in &self.children {
+            if let Some(state) = mrm_protocol::rt::observe(c.pid()) {
+                let detail = serde_json::json!({ "process": c.name, "state": state }).to_string();
+                self.log.write(&Event::supervisor(EventKind::RtState).detail(detail));
+                self.rt_states.push(super::summary::RtProcess { process: c.name.clone(), state });
+            }
+        }
+    }
+
+    /// The run's end as the plant reports it, or its death.
+    fn plant_outcome(&mut self, ports: &mut SupervisorPorts, state: u32) -> Option<RunExit> {
+        match state {
+            plant_state::FINISHED => {
+                for c in &self.children {
+                    if let Some((rss, pss)) = super::memory_kb(c.pid()) {
+                        self.log.write(
+                            &Event::supervisor(EventKind::ProcessMemory)
+                                .detail(format!("{} rss_kb {rss} pss_kb {pss}", c.name))
+                                .value(rss as f64),
+                        );
+                    }
+                }
+                ports.shutdown();
+                while let Ok(Some(e)) = ports.events.receive() {
+                    self.log.write(&Event::from_plant(e.payload()));
+                }
+                return Some(RunExit::Completed);
+            }
+            plant_state::FAILED => return Some(RunExit::Failed(failure_with_log(&self.children[0], "reported a failure"))),
+            plant_state::STOPPED => {
+                return Some(if wait::termination_requested() {
+                    RunExit::Interrupted
+                } else {
+                    RunExit::Failed(RunFailure::PlantStoppedEarly)
+                });
+            }
+            _ => {}
+        }
+        let s = self.children[0].poll()?;
+        let m = failure_with_log(
+            &self.children[0],
+            format!("exited unexpectedly ({}); the run log holds what it flushed", spawn::describe(s)),
+        );
+        self.log.write(&Event::supervisor(EventKind::ProcessDied).detail(format!("plant {}", spawn::describe(s))));
+        Some(RunExit::Failed(m))
+    }
+
+    /// Agents: deaths (planned or not), restart policies, respawns.
+    fn watch_agents(&mut self, ports: &mut SupervisorPorts) -> Result<(), RunFailure> {
+        for j in 0..self.agents() {
+            if !self.policy.awaits_respawn(j)
+                && let Some(status) = self.children[1 + j].poll()
+            {
+                self.agent_exited(ports, j, status)?;
+            }
+            if self.policy.take_respawn_due(j, self.started.elapsed().as_secs_f64()) {
+                let c = self.spawn_agent(j)?;
+                let restarts = self.policy.restarts()[j];
+                self.log.write(
+                    &Event::supervisor(EventKind::ProcessRestarted)
+                        .joint(j)
+                        .detail(format!("agent-{j} restart {restarts} pid {}", c.pid())),
+                );
+                self.children[1 + j] = c;
+            }
+        }
+        Ok(())
+    }
+
+    fn agent_exited(&mut self, ports: &mut SupervisorPorts, j: usize, status: ExitStatus) -> Result<(), RunFailure> {
+        let verdict = self.policy.on_agent_exit(j, !status.success(), self.started.elapsed().as_secs_f64());
+        let child = &self.children[1 + j];
+        let kind = if verdict.planned { EventKind::ProcessKilled } else { EventKind::ProcessDied };
+        self.log.write(&Event::supervisor(kind).joint(j).detail(format!("{} {}", child.name, spawn::describe(status))));
+        if verdict.notify_plant {
+            ports.send(control::JOINT_DIED, j as i32);
+        }
+        let why = if verdict.planned {
+            "was killed by a planned fault".to_string()
+        } else {
+            format!("exited unexpectedly ({})", spawn::describe(status))
+        };
+        match verdict.action {
+            ExitAction::Respawn { .. } => Ok(()),
+            ExitAction::FailUnsupervised => Err(failure_with_log(child, why)),
+            ExitAction::FailPolicy(p) => Err(failure_with_log(child, format!("{why} and its restart policy is {p:?}"))),
+            ExitAction::FailLimit { max_restarts, window_s } => {
+                let failure = RunFailure::RestartLimit { process: child.name.clone(), what: why, max_restarts, window_s };
+                self.log.write(&Event::supervisor(EventKind::RestartLimitExceeded).joint(j).detail(failure.to_string()));
+                Err(failure)
+            }
+        }
+    }
+
+    /// SIGINT/SIGTERM: continue stopped agents, ask the plant to stop and let it flush its log.
+    fn interrupt(&mut self, ports: &mut SupervisorPorts) {
+        self.log.write(&Event::supervisor(EventKind::Interrupted));
+        for j in self.policy.stopped() {
+            self.children[1 + j].signal(libc::SIGCONT);
+        }
+        ports.shutdown();
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(5) && self.children[0].poll().is_none() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Stops everything that still runs (a stopped process must be continued to act on
+    /// SIGTERM) and logs each exit.
+    fn stop_all(&mut self) {
+        for c in &mut self.children {
+            if c.poll().is_none() {
+                c.signal(libc::SIGCONT);
+                c.signal(libc::SIGTERM);
+            }
+        }
+        for c in &mut self.children {
+            let s = c.stop(Duration::from_secs(5));
+            self.log.write(&Event::supervisor(EventKind::ProcessExited).detail(format!("{} {}", c.name, spawn::describe(s))));
+        }
+    }
+}
