@@ -104,7 +104,7 @@ wc1,wc2,wc3,wc4,wc5,wa1,wa2,wa3,wa4,wa5,wp1,wp2,wp3,wp4,wp5,status";
 /// Writes one `ticks.csv` row through `w` (`field` is a scratch buffer). Floats use Rust's
 /// shortest round-trip formatting: the CSV is lossless. The csv writer quotes a joint name that
 /// needs it (a comma or a quote in a URDF joint name).
-fn csv_row<W: std::io::Write>(
+pub fn csv_row<W: std::io::Write>(
     w: &mut csv::Writer<W>,
     field: &mut String,
     tick: u64,
@@ -253,7 +253,8 @@ pub enum RecordFileProblem {
 }
 
 impl RecordFileError {
-    fn at(path: &std::path::Path, problem: impl Into<RecordFileProblem>) -> RecordFileError {
+    /// The error `problem` about the file `path`.
+    pub fn at(path: &std::path::Path, problem: impl Into<RecordFileProblem>) -> RecordFileError {
         RecordFileError { path: path.to_path_buf(), problem: problem.into() }
     }
 }
@@ -351,6 +352,45 @@ impl Iterator for LogReader {
                 .map(|(rec, _)| rec)
                 .map_err(|e| LogReadError::BadRecord { index, message: e.to_string() }),
         )
+    }
+}
+
+/// A run log read beside a reference log (the fault-free or collision-free run of the same
+/// config and seed), tick by tick, in bounded memory: each item is a record of the run and the
+/// reference's record of the same index, `None` once the reference has ended (or when there is
+/// none). Ends with the run log.
+pub struct PairedLog {
+    run: LogReader,
+    reference: Option<LogReader>,
+}
+
+impl PairedLog {
+    /// Opens the run log `run` and, when given, the reference log `reference`.
+    pub fn open(run: &std::path::Path, reference: Option<&std::path::Path>) -> Result<PairedLog, RecordFileError> {
+        let open = |p: &std::path::Path| LogReader::open(p).map_err(|e| RecordFileError::at(p, e));
+        Ok(PairedLog { run: open(run)?, reference: reference.map(open).transpose()? })
+    }
+
+    /// The run log's reader (its header, and whether it ended in a truncated frame).
+    pub fn run(&self) -> &LogReader {
+        &self.run
+    }
+}
+
+impl Iterator for PairedLog {
+    type Item = Result<(TickRecord, Option<TickRecord>), LogReadError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let rec = match self.run.next()? {
+            Ok(r) => r,
+            Err(e) => return Some(Err(e)),
+        };
+        let reference = match self.reference.as_mut().and_then(Iterator::next) {
+            None => None,
+            Some(Ok(r)) => Some(r),
+            Some(Err(e)) => return Some(Err(e)),
+        };
+        Some(Ok((rec, reference)))
     }
 }
 

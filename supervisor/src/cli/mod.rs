@@ -138,6 +138,26 @@ pub enum Command {
         #[arg(long)]
         against: Option<PathBuf>,
     },
+    /// The tick log of a run as CSV or MCAP (Foxglove, PlotJuggler), cut to a window and joints.
+    Export {
+        /// The run directory.
+        run_dir: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum)]
+        format: crate::commands::export::ExportFormat,
+        /// First simulated time kept, s.
+        #[arg(long = "from", value_name = "S")]
+        from_s: Option<f64>,
+        /// Last simulated time kept, s.
+        #[arg(long = "to", value_name = "S")]
+        to_s: Option<f64>,
+        /// Joints kept, by name (comma-separated; default all).
+        #[arg(long, value_delimiter = ',')]
+        joints: Vec<String>,
+        /// Output file (default RUN_DIR/ticks.csv, RUN_DIR/export.csv for a cut, RUN_DIR/run.mcap).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// N runs with random faults drawn from a seed, in parallel, and one table.
     Campaign {
         /// Configuration file (TOML).

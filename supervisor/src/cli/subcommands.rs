@@ -66,6 +66,9 @@ pub fn dispatch(cli: Cli) -> ExitCode {
         }
         Command::Run { .. } => run(cli.command),
         Command::Report { run_dir, against } => report(&run_dir, against.as_deref()),
+        Command::Export { run_dir, format, from_s, to_s, joints, out } => {
+            export(crate::commands::export::ExportRequest { run_dir, format, from_s, to_s, joints, out })
+        }
         Command::Campaign { config, runs, seed, duration, mode, out, jobs, quiet } => {
             campaign(&config, runs, seed, duration, mode, out, jobs, quiet)
         }
@@ -166,7 +169,19 @@ fn report(run_dir: &Path, against: Option<&Path>) -> Result<(), CliError> {
         println(f.display());
     }
     println(run_dir.join("metrics.md").display());
+    println(format_args!("log: {}", out.log));
     print(crate::report::metrics_table(&out.joints, out.collision_s));
+    Ok(())
+}
+
+fn export(req: crate::commands::export::ExportRequest) -> Result<(), CliError> {
+    let out = crate::commands::export::export(&req).map_err(CliError::input)?;
+    println(out.path.display());
+    let mut end = format!("log: {} ticks, to t = {:.3} s", out.log_ticks, out.log_last_t_s);
+    if out.log_truncated {
+        end.push_str("; the last frame is incomplete (the writer stopped mid-frame: killed or out of disk), exported to the last complete one");
+    }
+    println(format_args!("{end}; {} ticks exported", out.ticks));
     Ok(())
 }
 

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod campaign;
 pub mod dynamics;
+pub mod export;
 pub mod init;
 pub mod pool;
 pub mod sweep;

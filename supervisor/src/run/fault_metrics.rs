@@ -111,17 +111,98 @@ pub fn plant_event(events: &[Event], kind: EventKind, joint: usize, from_tick: u
     })
 }
 
-/// Computes the metrics of every fault of `plan`.
+/// Computes the metrics of every fault of `plan` from the run log `run_log` and, when there is
+/// one, the reference run's log, in two streaming passes (memory does not grow with the run).
 pub fn compute(
     plan: &FaultPlan,
     names: &[String],
     period: f64,
     events: &[Event],
-    records: &[TickRecord],
-    reference: Option<&[TickRecord]>,
+    run_log: &std::path::Path,
+    reference_log: Option<&std::path::Path>,
+) -> Result<Vec<FaultMetrics>, mrm_protocol::record::RecordFileError> {
+    let pass = || -> Result<_, mrm_protocol::record::RecordFileError> {
+        let log = mrm_protocol::record::PairedLog::open(run_log, reference_log)?;
+        // A record that does not decode ends the log, as a truncated frame does.
+        Ok(log.map_while(Result::ok))
+    };
+    let first = pass()?;
+    let second = pass()?;
+    Ok(compute_from(plan, names, period, events, first, second))
+}
+
+/// Per-fault accumulator of [`compute_from`].
+#[derive(Default, Clone)]
+struct Window {
+    fallback_ticks: u64,
+    /// Peak deviation and its joint, once a tick of the window had a reference.
+    peak: Option<(f64, usize)>,
+    /// Last tick after the fault's end whose deviation is above 10 % of the peak.
+    last_above: Option<u64>,
+}
+
+/// Largest `|q - q_ref|` over the joints of one tick, and its joint.
+fn deviation(rec: &TickRecord, reference: &TickRecord) -> (f64, usize) {
+    rec.joints
+        .iter()
+        .zip(&reference.joints)
+        .map(|(x, y)| (x.q - y.q).abs())
+        .enumerate()
+        .fold((0.0, 0), |best, (j, d)| if d > best.0 { (d, j) } else { best })
+}
+
+/// [`compute`] over two passes of (run record, reference record) pairs, tick 0 first: the first
+/// finds each window's peak deviation, the second the last tick above 10 % of it.
+pub fn compute_from(
+    plan: &FaultPlan,
+    names: &[String],
+    period: f64,
+    events: &[Event],
+    first_pass: impl Iterator<Item = (TickRecord, Option<TickRecord>)>,
+    second_pass: impl Iterator<Item = (TickRecord, Option<TickRecord>)>,
 ) -> Vec<FaultMetrics> {
+    // Each fault is analysed up to the next fault's start (then clipped to the logs).
+    let next_start: Vec<u64> = plan
+        .faults
+        .iter()
+        .map(|f| plan.faults.iter().filter(|o| o.start_tick > f.start_tick).map(|o| o.start_tick).min().unwrap_or(u64::MAX))
+        .collect();
+    let mut windows = vec![Window::default(); plan.faults.len()];
+    let (mut ticks, mut reference_ticks) = (0u64, 0u64);
+    for (k, (rec, reference)) in first_pass.enumerate() {
+        let k = k as u64;
+        ticks = k + 1;
+        reference_ticks += u64::from(reference.is_some());
+        for ((f, w), &b) in plan.faults.iter().zip(&mut windows).zip(&next_start) {
+            if k < f.start_tick || k >= b {
+                continue;
+            }
+            if rec.joints.get(f.joint).is_some_and(|j| j.status & (status::FALLBACK_HOLD | status::FALLBACK_SAFE) != 0) {
+                w.fallback_ticks += 1;
+            }
+            if let Some(reference) = &reference {
+                let d = deviation(&rec, reference);
+                if w.peak.is_none_or(|p| d.0 > p.0) {
+                    w.peak = Some(d);
+                }
+            }
+        }
+    }
+    for (k, (rec, reference)) in second_pass.enumerate() {
+        let k = k as u64;
+        let Some(reference) = &reference else { continue };
+        for ((f, w), &b) in plan.faults.iter().zip(&mut windows).zip(&next_start) {
+            let Some((p, _)) = w.peak else { continue };
+            if k < f.end_tick.max(f.start_tick) || k >= b {
+                continue;
+            }
+            if deviation(&rec, reference).0 > (0.1 * p).max(1e-9) {
+                w.last_above = Some(k);
+            }
+        }
+    }
     let mut out = Vec::new();
-    for f in &plan.faults {
+    for ((f, w), &next) in plan.faults.iter().zip(&windows).zip(&next_start) {
         let start_mono = events
             .iter()
             .find(|e| e.source == EventSource::Plant && e.kind == EventKind::FaultStart && e.value == Some(f.id as f64))
@@ -138,54 +219,16 @@ pub fn compute(
         } else {
             None
         };
-        let window_end = plan
-            .faults
-            .iter()
-            .filter(|o| o.start_tick > f.start_tick)
-            .map(|o| o.start_tick)
-            .min()
-            .unwrap_or(u64::MAX)
-            .min(records.len() as u64);
-        let (a, b) = (f.start_tick as usize, window_end as usize);
-        let fallback_ticks = if a < b {
-            records[a..b]
-                .iter()
-                .filter(|r| {
-                    r.joints.get(f.joint).is_some_and(|j| j.status & (status::FALLBACK_HOLD | status::FALLBACK_SAFE) != 0)
-                })
-                .count() as u64
-        } else {
-            0
-        };
-        let (mut peak, mut peak_joint, mut recovery) = (None, None, None);
-        if let Some(reference) = reference {
-            let b = b.min(reference.len());
-            if a < b {
-                let dev: Vec<(f64, usize)> = (a..b)
-                    .map(|k| {
-                        records[k]
-                            .joints
-                            .iter()
-                            .zip(&reference[k].joints)
-                            .map(|(x, y)| (x.q - y.q).abs())
-                            .enumerate()
-                            .fold((0.0, 0), |best, (j, d)| if d > best.0 { (d, j) } else { best })
-                    })
-                    .collect();
-                let (p, pj) = dev.iter().copied().fold((0.0, 0), |best, d| if d.0 > best.0 { d } else { best });
-                peak = Some(p);
-                peak_joint = Some(pj);
-                let threshold = (0.1 * p).max(1e-9);
-                let end = (f.end_tick as usize).clamp(a, b);
-                // Last tick after the fault's end still above the threshold.
-                let last_above = (end..b).rev().find(|k| dev[k - a].0 > threshold);
-                recovery = match last_above {
-                    None => Some(0.0),
-                    Some(k) if k + 1 < b => Some((k + 1 - end) as f64 * period),
-                    Some(_) => None,
-                };
+        // The window, clipped to the run log and then to the reference.
+        let b_ref = next.min(ticks).min(reference_ticks);
+        let recovery = w.peak.map(|_| {
+            let end = f.end_tick.clamp(f.start_tick, b_ref);
+            match w.last_above {
+                None => Some(0.0),
+                Some(k) if k + 1 < b_ref => Some((k + 1 - end) as f64 * period),
+                Some(_) => None,
             }
-        }
+        });
         out.push(FaultMetrics {
             id: f.id,
             kind: f.kind,
@@ -196,12 +239,85 @@ pub fn compute(
             detection_delay_ticks,
             detection_delay_ms,
             restart_ms,
-            fallback_ticks,
+            fallback_ticks: w.fallback_ticks,
             collateral: None,
-            peak_deviation_rad: peak,
-            peak_deviation_joint: peak_joint,
-            recovery_time_s: recovery,
+            peak_deviation_rad: w.peak.map(|p| p.0),
+            peak_deviation_joint: w.peak.map(|p| p.1),
+            recovery_time_s: recovery.flatten(),
         });
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mrm_protocol::faults::{CorruptValue, FaultSpec};
+    use mrm_protocol::record::JointRecord;
+
+    fn fault(id: usize, joint: usize, start_tick: u64, end_tick: u64) -> FaultSpec {
+        FaultSpec {
+            id,
+            kind: FaultKind::Stall,
+            joint,
+            start_tick,
+            end_tick,
+            delay_s: 0.0,
+            jitter_s: 0.0,
+            probability: 0.0,
+            value: CorruptValue::Nan,
+        }
+    }
+
+    /// Two joints, 100 ticks at 1 ms. Joint 0 is in fallback over ticks 12..30; joint 1 leaves
+    /// the reference by up to 2 rad at tick 30 and comes back linearly by tick 50.
+    fn logs() -> Vec<(TickRecord, Option<TickRecord>)> {
+        (0..100u64)
+            .map(|k| {
+                let dev = if (30..50).contains(&k) { 2.0 * (1.0 - (k - 30) as f64 / 20.0) } else { 0.0 };
+                let fallback = if (12..30).contains(&k) { status::FALLBACK_HOLD } else { 0 };
+                let reference = TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![JointRecord::default(); 2] };
+                let mut run = reference.clone();
+                run.joints[0].status = fallback;
+                run.joints[1].q = dev;
+                (run, Some(reference))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_fault_window_counts_its_fallback_ticks_and_the_deviation_recovery() {
+        let plan = FaultPlan { faults: vec![fault(0, 0, 10, 20)], restart: vec![] };
+        let m = &compute_from(&plan, &["a".into(), "b".into()], 1e-3, &[], logs().into_iter(), logs().into_iter())[0];
+        assert_eq!(m.fallback_ticks, 18);
+        assert_eq!(m.peak_deviation_rad, Some(2.0));
+        assert_eq!(m.peak_deviation_joint, Some(1));
+        // Above 0.2 rad through tick 47 (0.3 rad), below from tick 48: 28 ticks after the end.
+        let recovery = m.recovery_time_s.unwrap();
+        assert!((recovery - 0.028).abs() < 1e-12, "{recovery}");
+    }
+
+    #[test]
+    fn each_fault_is_analysed_up_to_the_next_faults_start() {
+        // A second fault at tick 25 cuts the first window: 13 fallback ticks, no deviation yet.
+        let plan = FaultPlan { faults: vec![fault(0, 0, 10, 20), fault(1, 1, 25, 26)], restart: vec![] };
+        let m = compute_from(&plan, &["a".into(), "b".into()], 1e-3, &[], logs().into_iter(), logs().into_iter());
+        assert_eq!(m[0].fallback_ticks, 13);
+        assert_eq!(m[0].peak_deviation_rad, Some(0.0));
+        assert_eq!(m[0].recovery_time_s, Some(0.0));
+        assert_eq!(m[1].peak_deviation_rad, Some(2.0));
+    }
+
+    #[test]
+    fn a_deviation_still_large_at_the_end_of_the_log_has_no_recovery_time() {
+        let plan = FaultPlan { faults: vec![fault(0, 0, 10, 20)], restart: vec![] };
+        let cut = || logs().into_iter().take(40);
+        let m = &compute_from(&plan, &["a".into(), "b".into()], 1e-3, &[], cut(), cut())[0];
+        assert_eq!(m.peak_deviation_rad, Some(2.0));
+        assert_eq!(m.recovery_time_s, None);
+        // Without a reference: no deviation at all.
+        let bare = || logs().into_iter().map(|(r, _)| (r, None));
+        let m = &compute_from(&plan, &["a".into(), "b".into()], 1e-3, &[], bare(), bare())[0];
+        assert_eq!((m.peak_deviation_rad, m.recovery_time_s), (None, None));
+    }
 }

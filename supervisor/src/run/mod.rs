@@ -309,16 +309,19 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     }
     if !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport {
         let reference = if opts.no_reference { None } else { reference_run(&specs, &dir) };
-        let (records, _) = summary::read_run_log(&dir).unwrap_or_default();
         let events = events::read(&dir);
         let metrics = fault_metrics::compute(
             &specs.plant.faults,
             &specs.plant.joint_names,
             specs.plant.plant.control_period_s,
             &events,
-            &records,
+            &mrm_protocol::layout::ticks_bin(&dir),
             reference.as_deref(),
-        );
+        )
+        .unwrap_or_else(|e| {
+            tracing::error!("fault metrics: {e}");
+            Vec::new()
+        });
         summary.faults = Some(metrics);
         summary.reference_run = Some(if reference.is_some() { "reference/".into() } else { "none".into() });
     }
@@ -343,6 +346,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     if !opts.in_process {
         summary.rt = Some(rt_section(&specs, rt_states, plant_summary.as_ref()));
     }
+    summary.resources = Some(summary::Resources::measure(wall, started.elapsed().as_secs_f64() - wall));
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
         let _ = write_atomic(&mrm_protocol::layout::summary(&dir), text.as_bytes());
     }
@@ -369,17 +373,18 @@ fn rt_section(specs: &Specs, processes: Vec<summary::RtProcess>, plant: Option<&
 }
 
 /// The fault-free reference of a run with faults: the same config and seed, in-process (which
-/// gives the same log as a distributed lockstep run), in `DIR/reference/`.
-fn reference_run(specs: &Specs, dir: &Path) -> Option<Vec<mrm_protocol::record::TickRecord>> {
+/// gives the same log as a distributed lockstep run), in `DIR/reference/`. Returns its log.
+fn reference_run(specs: &Specs, dir: &Path) -> Option<std::path::PathBuf> {
     variant_run(specs, &mrm_protocol::layout::reference_dir(dir), false)
 }
 
 /// The collision-free (and fault-free) twin of a run with collisions, in `DIR/collision_free/`.
-fn collision_free_run(specs: &Specs, dir: &Path) -> Option<Vec<mrm_protocol::record::TickRecord>> {
+fn collision_free_run(specs: &Specs, dir: &Path) -> Option<std::path::PathBuf> {
     variant_run(specs, &mrm_protocol::layout::collision_free_dir(dir), true)
 }
 
-fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Option<Vec<mrm_protocol::record::TickRecord>> {
+/// Runs the variant in `ref_dir` and writes its CSV (streamed); returns its `ticks.bin`.
+fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Option<std::path::PathBuf> {
     let ref_dir = ref_dir.to_path_buf();
     std::fs::create_dir_all(&ref_dir).ok()?;
     let mut plant = specs.plant.clone();
@@ -403,9 +408,9 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Optio
     if !matches!(exit, RunExit::Completed) {
         return None;
     }
-    let (records, _) = summary::read_run_log(&ref_dir).ok()?;
-    let _ = mrm_protocol::record::write_csv(&mrm_protocol::layout::ticks_csv(&ref_dir), &records, &specs.plant.joint_names);
-    Some(records)
+    let bin = mrm_protocol::layout::ticks_bin(&ref_dir);
+    let _ = mrm_protocol::record::write_csv_from_log(&bin, &mrm_protocol::layout::ticks_csv(&ref_dir), &specs.plant.joint_names);
+    Some(bin)
 }
 
 mod erased {

@@ -132,6 +132,47 @@ pub struct Summary {
     /// Distributed runs: scheduling requested and granted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rt: Option<RtSection>,
+    /// Memory and post-processing cost of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resources: Option<Resources>,
+}
+
+/// What a run cost beyond its ticks: peak memory of its processes and the time spent after the
+/// plant had ended (summary, CSV, fault metrics, reference runs).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct Resources {
+    /// Peak resident set of the supervisor (`VmHWM`), kB. It includes the in-process
+    /// reference runs and, in-process, the whole run.
+    pub supervisor_peak_rss_kb: u64,
+    /// Peak resident set of the largest child process (plant or agent, restarts included), kB;
+    /// 0 in-process.
+    pub largest_child_peak_rss_kb: u64,
+    /// Wall time from the end of the plant's loop to the summary, s.
+    pub post_processing_s: f64,
+    /// `post_processing_s` over the whole wall time of the run.
+    pub post_processing_fraction: f64,
+}
+
+impl Resources {
+    /// Measures the calling process (the supervisor) and its reaped children.
+    pub fn measure(loop_wall_s: f64, post_processing_s: f64) -> Resources {
+        let own = std::fs::read_to_string("/proc/self/status")
+            .ok()
+            .and_then(|s| s.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.split_whitespace().next()?.parse().ok()))
+            .unwrap_or(0);
+        // SAFETY: getrusage writes into the zeroed struct it is given and has no other effect.
+        let children = unsafe {
+            let mut usage: libc::rusage = std::mem::zeroed();
+            if libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) == 0 { usage.ru_maxrss.max(0) as u64 } else { 0 }
+        };
+        let total = loop_wall_s + post_processing_s;
+        Resources {
+            supervisor_peak_rss_kb: own,
+            largest_child_peak_rss_kb: children,
+            post_processing_s,
+            post_processing_fraction: if total > 0.0 { post_processing_s / total } else { 0.0 },
+        }
+    }
 }
 
 impl Summary {
@@ -244,4 +285,3 @@ pub fn non_finite_in_log(dir: &std::path::Path) -> u64 {
     reader.map_while(Result::ok).map(|r| non_finite_in(&r)).sum()
 }
 
-pub use mrm_protocol::record::read_run_log;

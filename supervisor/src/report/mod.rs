@@ -1,0 +1,421 @@
+//! `mrm report RUN_DIR [--against REF_DIR]`: figures and metrics of a run.
+//!
+//! Writes into RUN_DIR:
+//! - `fig1a_position_error.png`, `fig1b_velocity_error.png` (the paper's Fig. 1, all joints),
+//!   `fig2a_control_torque.png`, `fig2b_critic_weights.png` (Fig. 2), and `hji_residual.png`;
+//!   collision instants marked, fault windows shaded;
+//! - `deviation.png` when a reference run is available (`--against`, else `RUN_DIR/reference/`
+//!   for runs with faults, else `RUN_DIR/collision_free/` for runs with collisions);
+//! - `metrics.md`, and the same numbers in `summary.json` under `metrics`.
+//!
+//! Metrics per joint: peak |e| and |e_dot| after the (first) collision, the peak deviation from the
+//! collision-free run and the time until it stays below 10 % of that peak, RMS e before and after
+//! the collision, peak and RMS torque, the chattering index (total variation of the torque per
+//! second), the critic weights at the end and their drift over the last 2 s, and the RMS of the
+//! HJI residual over the first and the last second; the peak velocity deviation from the
+//! collision-free run, when it first falls and when it stays below 10 % of its peak; the RMS of
+//! each control term (u1, u2f, u2h, u3); the critic weight w_c1 at every tenth of the run.
+
+mod decimate;
+mod metrics;
+
+use std::path::{Path, PathBuf};
+
+use mrm_protocol::record::{JointRecord, PairedLog, TickRecord};
+use serde::Serialize;
+
+pub use self::decimate::Decimated;
+pub use self::metrics::{JointMetrics, compute_records as metrics_of_records, metrics_table};
+use crate::plot::{self, Marks, Panel, Series};
+
+/// What the report found.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReportOutput {
+    /// Figures written.
+    pub figures: Vec<PathBuf>,
+    /// Metrics per joint.
+    pub joints: Vec<JointMetrics>,
+    /// The collision instant used, s.
+    pub collision_s: Option<f64>,
+    /// The reference used for deviations.
+    pub reference: Option<PathBuf>,
+    /// How far the run log goes and how it ends.
+    pub log: LogExtent,
+}
+
+/// Why a run could not be reported.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The run's spec or log (or its reference's log) could not be read.
+    #[error(transparent)]
+    Record(#[from] mrm_protocol::record::RecordFileError),
+    /// The run log holds no complete tick.
+    #[error("{}: the run log has no ticks", run_dir.display())]
+    EmptyLog {
+        /// The run directory.
+        run_dir: std::path::PathBuf,
+    },
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    /// `metrics.md` could not be written.
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The file-system error.
+        source: std::io::Error,
+    },
+}
+
+/// How far a run log goes, and how it ends: `mrm report` and `mrm export` say so, since a run
+/// that was killed or ran out of disk leaves a log readable up to its last complete frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct LogExtent {
+    /// Complete records (ticks) in the log.
+    pub ticks: u64,
+    /// Simulated time of the last complete record, s.
+    pub last_t_s: f64,
+    /// The log ends in a partly written frame (the writer was killed or the disk was full).
+    pub truncated: bool,
+}
+
+impl std::fmt::Display for LogExtent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ticks, to t = {:.3} s", self.ticks, self.last_t_s)?;
+        if self.truncated {
+            write!(f, "; the last frame is incomplete (the writer stopped mid-frame: killed or out of disk), the log is read to the last complete one")?;
+        }
+        Ok(())
+    }
+}
+
+/// One value per joint and tick that the figures draw.
+type Extract = fn(&JointRecord) -> f64;
+
+/// The curves of the figures, in this order: e, e_dot, tau, u1, u2f, u2h, u3, friction, w_c1..5.
+const CURVES: [Extract; 13] = [
+    |r| r.q - r.q_des,
+    |r| r.qd - r.qd_des,
+    |r| r.tau_applied,
+    |r| r.u1,
+    |r| r.u2f,
+    |r| r.u2h,
+    |r| r.u3,
+    |r| r.friction,
+    |r| r.critic_weights[0],
+    |r| r.critic_weights[1],
+    |r| r.critic_weights[2],
+    |r| r.critic_weights[3],
+    |r| r.critic_weights[4],
+];
+const TERM_LABELS: [&str; 5] =
+    ["u1 model compensation (eq. 18)", "u2f friction robust (eq. 23)", "u2h coupling robust (eq. 29)", "u3 ADP (eq. 43)", "true friction"];
+
+/// Opens the run log beside a reference log, mapping errors to the file they concern.
+fn open_pair(run_dir: &Path, reference_dir: Option<&Path>) -> Result<PairedLog, ReportError> {
+    let reference = reference_dir.map(mrm_protocol::layout::ticks_bin);
+    Ok(PairedLog::open(&mrm_protocol::layout::ticks_bin(run_dir), reference.as_deref())?)
+}
+
+/// Drains a paired log, stopping at a record that does not decode (an error) and returning
+/// every pair to `each`.
+fn each_pair(
+    mut log: PairedLog,
+    run_dir: &Path,
+    mut each: impl FnMut(TickRecord, Option<TickRecord>),
+) -> Result<PairedLog, ReportError> {
+    for item in log.by_ref() {
+        let (rec, reference) = item.map_err(|e| {
+            mrm_protocol::record::RecordFileError::at(&mrm_protocol::layout::ticks_bin(run_dir), e)
+        })?;
+        each(rec, reference);
+    }
+    Ok(log)
+}
+
+/// The metrics of a run against `RUN_DIR/collision_free/` when present (two passes), with how
+/// far its log goes.
+fn run_metrics(
+    run_dir: &Path,
+    spec: &plant_sim::runtime::PlantRunSpec,
+) -> Result<(Vec<JointMetrics>, LogExtent), ReportError> {
+    let collision_free_dir = mrm_protocol::layout::collision_free_dir(run_dir);
+    let free = mrm_protocol::layout::ticks_bin(&collision_free_dir).exists().then_some(collision_free_dir.as_path());
+    let (mut error, mut error_second) = (None, None);
+    let (mut truncated, mut truncated_second) = (false, false);
+    let (mut last_t, mut last_t_second) = (0.0, 0.0);
+    let first = StreamPass::new(open_pair(run_dir, free), run_dir, &mut error, &mut truncated, &mut last_t);
+    let second =
+        StreamPass::new(open_pair(run_dir, free), run_dir, &mut error_second, &mut truncated_second, &mut last_t_second);
+    let (joints, ticks) =
+        metrics::compute(&spec.joint_names, spec.plant.control_period_s, first_collision_s(spec), first, second);
+    if let Some(e) = error.or(error_second) {
+        return Err(e);
+    }
+    Ok((joints, LogExtent { ticks, last_t_s: last_t, truncated }))
+}
+
+/// A pass over a paired log as an iterator of pairs, which records on its way out the first
+/// error, whether the log was truncated and the last record's time.
+struct StreamPass<'a> {
+    log: Option<PairedLog>,
+    run_dir: &'a Path,
+    error: &'a mut Option<ReportError>,
+    truncated: &'a mut bool,
+    last_t: &'a mut f64,
+}
+
+impl<'a> StreamPass<'a> {
+    fn new(
+        log: Result<PairedLog, ReportError>,
+        run_dir: &'a Path,
+        error: &'a mut Option<ReportError>,
+        truncated: &'a mut bool,
+        last_t: &'a mut f64,
+    ) -> StreamPass<'a> {
+        let log = match log {
+            Ok(l) => Some(l),
+            Err(e) => {
+                *error = Some(e);
+                None
+            }
+        };
+        StreamPass { log, run_dir, error, truncated, last_t }
+    }
+}
+
+impl Iterator for StreamPass<'_> {
+    type Item = (TickRecord, Option<TickRecord>);
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let log = self.log.as_mut()?;
+        match log.next() {
+            Some(Ok(pair)) => {
+                *self.last_t = pair.0.t;
+                Some(pair)
+            }
+            Some(Err(e)) => {
+                *self.error =
+                    Some(mrm_protocol::record::RecordFileError::at(&mrm_protocol::layout::ticks_bin(self.run_dir), e).into());
+                self.log = None;
+                None
+            }
+            None => {
+                *self.truncated = log.run().truncated();
+                self.log = None;
+                None
+            }
+        }
+    }
+}
+
+/// Writes the figures, `metrics.md` and the `metrics` section of `summary.json` of a run. The
+/// log is streamed (three passes: two for the metrics, one for the decimated curves), so a run
+/// of any length is reported in bounded memory.
+pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, ReportError> {
+    let spec = load_spec(run_dir)?;
+    let (joints, log) = run_metrics(run_dir, &spec)?;
+    if log.ticks == 0 {
+        return Err(ReportError::EmptyLog { run_dir: run_dir.to_path_buf() });
+    }
+    let names = spec.joint_names.clone();
+    let n = names.len();
+    let period = spec.plant.control_period_s;
+    let collision_s = first_collision_s(&spec);
+    let mut marks = Marks::default();
+    for c in &spec.plant.collisions {
+        marks.lines.push((c.start_s, format!("collision {} N on {} (kappa {})", c.peak_n, c.link, c.measured_fraction)));
+    }
+    // A kill lasts until the agent is back (its joint_up event), the others their window.
+    let events = crate::run::events::read(run_dir);
+    for f in &spec.faults.faults {
+        let end_tick = if f.kind == mrm_protocol::faults::FaultKind::Kill {
+            crate::run::fault_metrics::plant_event(&events, crate::run::events::EventKind::JointUp, f.joint, f.start_tick)
+                .and_then(|e| e.tick)
+                .unwrap_or(f.end_tick)
+        } else {
+            f.end_tick
+        };
+        marks.shaded.push((
+            f.start_tick as f64 * period,
+            end_tick.max(f.start_tick + 1) as f64 * period,
+            "fault windows (kill: until the agent is back)".into(),
+        ));
+    }
+    // References: deviations (faults) and collision-free (collision metrics).
+    let reference_dir = against.map(Path::to_path_buf).or_else(|| {
+        [mrm_protocol::layout::reference_dir(run_dir), mrm_protocol::layout::collision_free_dir(run_dir)]
+            .into_iter()
+            .find(|d| mrm_protocol::layout::ticks_bin(d).exists())
+    });
+    // One pass for every curve, each decimated to a bounded number of points.
+    let total = log.ticks as usize;
+    let window = (0.1 / period).round().max(1.0) as usize;
+    let new_curves = |count: usize| -> Vec<Decimated> { (0..n).map(|_| Decimated::new(count, decimate::BUCKETS)).collect() };
+    let mut curves: Vec<Vec<Decimated>> = CURVES.iter().map(|_| new_curves(total)).collect();
+    let mut deviation = new_curves(total);
+    let mut hji = new_curves(total.div_ceil(window));
+    let mut hji_window: Vec<metrics::Rms> = vec![metrics::Rms::default(); n];
+    let (mut window_t, mut in_window, mut compared) = (0.0, 0, false);
+    let close_window = |hji: &mut [Decimated], hji_window: &mut [metrics::Rms], t: f64| {
+        for (d, w) in hji.iter_mut().zip(hji_window.iter_mut()) {
+            d.push(t, w.value());
+            *w = metrics::Rms::default();
+        }
+    };
+    let plot_log = open_pair(run_dir, reference_dir.as_deref())?;
+    each_pair(plot_log, run_dir, |rec, reference| {
+        for (j, r) in rec.joints.iter().enumerate().take(n) {
+            for (curve, f) in curves.iter_mut().zip(CURVES) {
+                curve[j].push(rec.t, f(r));
+            }
+            if let Some(y) = reference.as_ref().and_then(|x| x.joints.get(j)) {
+                deviation[j].push(rec.t, r.q - y.q);
+                compared = true;
+            }
+            hji_window[j].add(r.hji_residual);
+        }
+        if in_window == 0 {
+            window_t = rec.t;
+        }
+        in_window += 1;
+        if in_window == window {
+            close_window(&mut hji, &mut hji_window, window_t);
+            in_window = 0;
+        }
+    })?;
+    if in_window > 0 {
+        close_window(&mut hji, &mut hji_window, window_t);
+    }
+    let mut curves: Vec<Vec<Vec<(f64, f64)>>> =
+        curves.into_iter().map(|c| c.into_iter().map(Decimated::finish).collect()).collect();
+    let mut take = |curve: usize, j: usize| std::mem::take(&mut curves[curve][j]);
+    let per_joint = |curve: usize, take: &mut dyn FnMut(usize, usize) -> Vec<(f64, f64)>| -> Vec<Series> {
+        (0..n).map(|j| Series { label: names[j].clone(), points: take(curve, j) }).collect()
+    };
+    let mut figures = Vec::new();
+    let mut fig = |name: &str, title: &str, panels: Vec<Panel>, marks: &Marks| -> Result<(), ReportError> {
+        let p = run_dir.join(name);
+        plot::figure(&p, title, "time t (s)", &panels, marks)?;
+        figures.push(p);
+        Ok(())
+    };
+    fig(
+        "fig1a_position_error.png",
+        "Fig. 1(a): position tracking error",
+        vec![Panel {
+            title: "e = q - q_d, every joint".into(),
+            y_label: "position error (rad)".into(),
+            series: per_joint(0, &mut take),
+        }],
+        &marks,
+    )?;
+    fig(
+        "fig1b_velocity_error.png",
+        "Fig. 1(b): velocity tracking error",
+        vec![Panel {
+            title: "e_dot = qd - qd_d, every joint".into(),
+            y_label: "velocity error (rad/s)".into(),
+            series: per_joint(1, &mut take),
+        }],
+        &marks,
+    )?;
+    let limit = spec.plant.joints.iter().map(|j| j.motor_torque_limit_nm).fold(0.0, f64::max);
+    let mut torque_marks = Marks { shaded: marks.shaded.clone(), lines: marks.lines.clone(), limits: vec![] };
+    torque_marks.limits = vec![(limit, format!("motor limit +-{limit} N m")), (-limit, String::new())];
+    fig(
+        "fig2a_control_torque.png",
+        "Fig. 2(a): control torque",
+        vec![Panel {
+            title: "applied motor torque tau (motor side), every joint".into(),
+            y_label: "torque (N m)".into(),
+            series: per_joint(2, &mut take),
+        }],
+        &torque_marks,
+    )?;
+    let term_panels: Vec<Panel> = (0..n)
+        .map(|j| Panel {
+            title: format!("controller terms of {} and the true friction (motor side)", names[j]),
+            y_label: "torque (N m)".into(),
+            series: TERM_LABELS
+                .iter()
+                .enumerate()
+                .map(|(i, label)| Series { label: (*label).into(), points: take(3 + i, j) })
+                .collect(),
+        })
+        .collect();
+    fig("controller_terms.png", "Controller terms", term_panels, &marks)?;
+    let weight_panels: Vec<Panel> = (0..n)
+        .map(|j| Panel {
+            title: format!("critic weights w_c of {}", names[j]),
+            y_label: "weight".into(),
+            series: (0..5).map(|k| Series { label: format!("w_c{}", k + 1), points: take(8 + k, j) }).collect(),
+        })
+        .collect();
+    fig("fig2b_critic_weights.png", "Fig. 2(b): critic NN weights", weight_panels, &marks)?;
+    let hji: Vec<Series> =
+        hji.into_iter().zip(&names).map(|(d, name)| Series { label: name.clone(), points: d.finish() }).collect();
+    fig(
+        "hji_residual.png",
+        "HJI residual (RMS over 0.1 s windows)",
+        vec![Panel { title: "e_c of eq. (38)".into(), y_label: "RMS residual".into(), series: hji }],
+        &marks,
+    )?;
+    let mut used_reference = None;
+    if let Some(ref_dir) = reference_dir.filter(|_| compared) {
+        let dev: Vec<Series> =
+            deviation.into_iter().zip(&names).map(|(d, name)| Series { label: name.clone(), points: d.finish() }).collect();
+        fig(
+            "deviation.png",
+            &format!("deviation from the reference run ({})", ref_dir.display()),
+            vec![Panel { title: "q - q_reference, every joint".into(), y_label: "deviation (rad)".into(), series: dev }],
+            &marks,
+        )?;
+        used_reference = Some(ref_dir);
+    }
+    write_metrics_files(run_dir, &joints, collision_s)?;
+    Ok(ReportOutput { figures, joints, collision_s, reference: used_reference, log })
+}
+
+fn load_spec(run_dir: &Path) -> Result<plant_sim::runtime::PlantRunSpec, ReportError> {
+    Ok(mrm_protocol::record::read_json(&mrm_protocol::layout::plant_spec(run_dir))?)
+}
+
+/// Computes the metrics of a run (against `RUN_DIR/collision_free/` when present) and writes
+/// `metrics.md` and the `metrics` section of `summary.json`, without figures. Returns the metrics
+/// and the collision instant.
+pub fn write_metrics(run_dir: &Path) -> Result<(Vec<JointMetrics>, Option<f64>), ReportError> {
+    let spec = load_spec(run_dir)?;
+    let (joints, log) = run_metrics(run_dir, &spec)?;
+    if log.ticks == 0 {
+        return Err(ReportError::EmptyLog { run_dir: run_dir.to_path_buf() });
+    }
+    let collision_s = first_collision_s(&spec);
+    write_metrics_files(run_dir, &joints, collision_s)?;
+    Ok((joints, collision_s))
+}
+
+/// The first collision's start, s.
+fn first_collision_s(spec: &plant_sim::runtime::PlantRunSpec) -> Option<f64> {
+    spec.plant.collisions.iter().map(|c| c.start_s).fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))))
+}
+
+/// Writes `metrics.md` and the `metrics` section of `summary.json`.
+fn write_metrics_files(run_dir: &Path, joints: &[JointMetrics], collision_s: Option<f64>) -> Result<(), ReportError> {
+    let table = metrics_table(joints, collision_s);
+    let metrics_path = run_dir.join("metrics.md");
+    std::fs::write(&metrics_path, format!("# Metrics of {}\n\n{table}", run_dir.display()))
+        .map_err(|source| ReportError::Write { path: metrics_path.clone(), source })?;
+    let summary_path = mrm_protocol::layout::summary(run_dir);
+    if let Ok(text) = std::fs::read_to_string(&summary_path)
+        && let Ok(mut v) = serde_json::from_str::<serde_json::Value>(&text)
+    {
+        v["metrics"] = serde_json::json!({ "collision_s": collision_s, "joints": joints });
+        let _ = plant_sim::runtime::process::write_atomic(
+            &summary_path,
+            serde_json::to_string_pretty(&v).unwrap_or_default().as_bytes(),
+        );
+    }
+    Ok(())
+}
