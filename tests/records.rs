@@ -74,3 +74,201 @@ fn memory_does_not_grow_with_the_length_of_a_run() {
         assert!((*l as f64) <= 1.2 * *s as f64, "{what}: peak RSS {l} kB at 120 s against {s} kB at 20 s");
     }
 }
+
+/// A time in [lo, hi) ms that differs from run to run (a "random tick"), printed for a rerun.
+fn random_ms(lo: u64, hi: u64) -> u64 {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos() as u64;
+    let ms = lo + nanos % (hi - lo);
+    eprintln!("killing after {ms} ms");
+    ms
+}
+
+/// `mrm export` and `mrm report` read a log cut short and say where it ends; the CSV export
+/// has one row per joint of every complete record. Returns the ticks the export found.
+fn assert_readable_to_its_last_frame(dir: &Path) -> u64 {
+    let (_, records, truncated) = mrm_protocol::record::read_log(&dir.join("ticks.bin")).expect("the log reads");
+    assert!(!records.is_empty());
+    assert!(records.iter().enumerate().all(|(k, r)| r.tick == k as u64), "every complete frame, in order");
+    let csv = dir.join("cut.csv");
+    let o = run(&["export", dir.to_str().unwrap(), "--format", "csv", "--out", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(said.contains(&format!("log: {} ticks", records.len())), "{said}");
+    assert_eq!(said.contains("the last frame is incomplete"), truncated, "{said}");
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    assert_eq!(rows, records.len() * records[0].joints.len());
+    let o = run(&["report", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("log: {} ticks", records.len())));
+    records.len() as u64
+}
+
+/// Every line of events.jsonl is a whole event (a crash of one process does not tear the
+/// event log the supervisor writes).
+fn assert_events_whole(dir: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
+    text.lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("torn event line {l:?}: {e}"))).collect()
+}
+
+/// The plant SIGKILLed at a random tick: the supervisor says so (failed, exit 1), and the log
+/// reads up to the last frame the plant completed.
+#[test]
+fn a_plant_killed_at_a_random_tick_leaves_a_log_readable_to_its_last_frame() {
+    let _serial = serial();
+    let dir = temp_dir("kill-plant");
+    let cfg = repo().join("configs/six_dof.toml");
+    let mut child = std::process::Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--set", "run.duration_s=60"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&dir, "all_ready", std::time::Duration::from_secs(20)));
+    std::thread::sleep(std::time::Duration::from_millis(random_ms(200, 1500)));
+    let plant = child_pid(&dir, "plant").expect("plant pid");
+    unsafe { libc::kill(plant as i32, libc::SIGKILL) };
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(1));
+    let s = summary(&dir);
+    assert_eq!(s["status"], "failed");
+    assert!(s["error"].as_str().unwrap().contains("plant"), "{}", s["error"]);
+    let ticks = assert_readable_to_its_last_frame(&dir);
+    assert_eq!(s["ticks"].as_u64(), Some(ticks));
+    assert_events_whole(&dir);
+    assert_nothing_left(&dir);
+}
+
+/// The supervisor SIGKILLed mid-run: its children follow it, the stand-in summary says
+/// `running` (the real one was never written), and the log reads up to its last frame.
+#[test]
+fn a_supervisor_killed_mid_run_leaves_a_stand_in_summary_and_a_readable_log() {
+    let _serial = serial();
+    let dir = temp_dir("kill-supervisor");
+    let cfg = repo().join("configs/six_dof.toml");
+    let mut child = std::process::Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--set", "run.duration_s=60"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&dir, "all_ready", std::time::Duration::from_secs(20)));
+    std::thread::sleep(std::time::Duration::from_millis(random_ms(200, 1500)));
+    unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
+    let _ = child.wait();
+    // The plant and the agents die with their parent (PR_SET_PDEATHSIG).
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    while !processes_mentioning(dir.to_str().unwrap()).is_empty() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert_eq!(summary(&dir)["status"], "running");
+    assert_readable_to_its_last_frame(&dir);
+    assert_events_whole(&dir);
+    // What the dead supervisor left in shared memory goes with the next `mrm clean`.
+    let _ = run(&["clean"]);
+    assert_nothing_left(&dir);
+}
+
+/// A disk that fills up mid-run (a 12 MiB tmpfs; the log needs 37 MB): the run goes on without
+/// its log, the final records still fit (the space reserve), summary.json says disk_full, and
+/// the log reads up to its last complete frame. Needs the right to mount (root); skipped with a
+/// message otherwise.
+#[test]
+fn a_full_disk_leaves_a_log_readable_to_its_last_frame_and_a_summary_that_says_so() {
+    let _serial = serial();
+    let mount = temp_dir("full-disk");
+    let ok = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=12m", "tmpfs", mount.to_str().unwrap()])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if !ok {
+        eprintln!("skipped: cannot mount a small tmpfs here (needs root)");
+        return;
+    }
+    struct Unmount<'a>(&'a Path);
+    impl Drop for Unmount<'_> {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount").arg(self.0).status();
+        }
+    }
+    let _unmount = Unmount(&mount);
+    let dir = mount.join("run");
+    let o = run_config("six_dof.toml", &dir, &["--set", "run.duration_s=20"]);
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&dir);
+    assert_eq!(s["status"], "disk_full");
+    let error = s["error"].as_str().unwrap();
+    assert!(error.contains("No space left on device") && error.contains("ticks.bin"), "{error}");
+    let events = assert_events_whole(&dir);
+    assert_eq!(events.last().unwrap()["kind"], "run_finished");
+    assert!(!dir.join(".space_reserve").exists());
+    // Read it where there is room: a copy of the run beside the full disk.
+    let copy = temp_dir("full-disk-copy");
+    for e in std::fs::read_dir(&dir).unwrap().flatten() {
+        if e.path().is_file() {
+            std::fs::copy(e.path(), copy.join(e.file_name())).unwrap();
+        }
+    }
+    std::fs::create_dir_all(copy.join("spec")).unwrap();
+    for e in std::fs::read_dir(dir.join("spec")).unwrap().flatten() {
+        std::fs::copy(e.path(), copy.join("spec").join(e.file_name())).unwrap();
+    }
+    let ticks = assert_readable_to_its_last_frame(&copy);
+    assert!(ticks > 1000 && ticks < 20_000, "{ticks} ticks before the disk filled up");
+    assert_eq!(s["ticks"].as_u64(), Some(ticks));
+}
+
+fn python_has_mcap() -> bool {
+    std::process::Command::new("python3")
+        .args(["-c", "import mcap, numpy"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+/// `mrm export --format mcap` read back by the Python `mcap` package: every value of every
+/// joint channel and of /plant equals ticks.bin (decoded with numpy), NaN as null, on a run
+/// with dropped commands (NaN commands) and a stall (fallback). Skipped (with a note) without
+/// the packages, unless MRM_REQUIRE_PYTHON=1.
+#[test]
+fn an_mcap_export_holds_every_value_of_the_log() {
+    let _serial = serial();
+    let dir = temp_dir("mcap");
+    let o = run_config(
+        "six_dof.toml",
+        &dir,
+        &["--set", "run.duration_s=2", "--fault", "drop:joint=joint3@0.5s..1s,p=0.5", "--no-reference"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&["export", dir.to_str().unwrap(), "--format", "mcap"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.join("run.mcap").exists() && !dir.join("run.mcap.tmp").exists());
+    // The CSV export of the whole run is ticks.csv, byte for byte.
+    let csv = dir.join("again.csv");
+    let o = run(&["export", dir.to_str().unwrap(), "--format", "csv", "--out", csv.to_str().unwrap()]);
+    assert!(o.status.success());
+    assert!(std::fs::read(&csv).unwrap() == std::fs::read(dir.join("ticks.csv")).unwrap());
+    // A cut: 0.5..0.502 s of two joints is 3 ticks x 2 rows.
+    let o = run(&["export", dir.to_str().unwrap(), "--format", "csv", "--from", "0.5", "--to", "0.502", "--joints", "joint2,joint6"]);
+    assert!(o.status.success());
+    let cut = std::fs::read_to_string(dir.join("export.csv")).unwrap();
+    let rows: Vec<&str> = cut.lines().skip(1).collect();
+    assert_eq!(rows.len(), 6, "{cut}");
+    assert!(rows[0].starts_with("500,0.5,1,joint2,") && rows[1].starts_with("500,0.5,5,joint6,"), "{cut}");
+    let o = run(&["export", dir.to_str().unwrap(), "--format", "csv", "--joints", "elbow"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no joint named \"elbow\""));
+    if !python_has_mcap() {
+        assert!(std::env::var("MRM_REQUIRE_PYTHON").is_err(), "MRM_REQUIRE_PYTHON is set but `import mcap, numpy` fails");
+        eprintln!("skipped the readback: python3 with the mcap and numpy packages is not installed (pip install mcap numpy)");
+        return;
+    }
+    let script = repo().join("examples/python/read_mcap.py");
+    let o = std::process::Command::new("python3").arg(script).arg(&*dir).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
+    for j in 1..=6 {
+        assert!(out.contains(&format!("/joint/joint{j}: 2000 messages")), "{out}");
+    }
+    assert!(out.contains("/plant: 2000 messages") && out.contains("ok: "), "{out}");
+}

@@ -38,6 +38,10 @@ pub const SUMMARY: &str = "summary.json";
 pub const LATENCY: &str = "latency.json";
 /// `latency.hlog`.
 pub const LATENCY_HLOG: &str = "latency.hlog";
+/// Space held back for the run's final records (see [`space_reserve`]).
+pub const SPACE_RESERVE: &str = ".space_reserve";
+/// Bytes of [`SPACE_RESERVE`].
+pub const SPACE_RESERVE_BYTES: usize = 2 << 20;
 /// `logs/`.
 pub const LOGS_DIR: &str = "logs";
 /// `reference/`.
@@ -84,6 +88,13 @@ pub fn summary(run: &Path) -> PathBuf {
 /// `RUN/latency.json`.
 pub fn latency(run: &Path) -> PathBuf {
     run.join(LATENCY)
+}
+/// `RUN/.space_reserve`: 2 MiB the supervisor writes at the start of a run and deletes when the
+/// disk fills up (the plant's log writer deletes it at its first failed write) or at the end, so
+/// that the final records (plant_summary.json, latency.json, summary.json, the last events)
+/// still fit on a full disk.
+pub fn space_reserve(run: &Path) -> PathBuf {
+    run.join(SPACE_RESERVE)
 }
 /// `RUN/latency.hlog`.
 pub fn latency_hlog(run: &Path) -> PathBuf {

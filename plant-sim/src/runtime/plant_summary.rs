@@ -37,6 +37,9 @@ pub struct PlantSummary {
     pub state: PlantState,
     /// Why it failed, if it did.
     pub error: Option<String>,
+    /// The run log could not be written because the disk was full.
+    #[serde(default)]
+    pub log_storage_full: bool,
     /// Ticks completed.
     pub ticks: u64,
     /// Ticks planned.

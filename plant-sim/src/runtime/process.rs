@@ -531,6 +531,7 @@ fn finish<C: TickCore>(runner: Runner<'_, C>, mut summary: PlantSummary) -> Plan
         Ok(records) => summary.records = records,
         Err(e) => {
             summary.state = PlantState::Failed;
+            summary.log_storage_full = e.kind() == std::io::ErrorKind::StorageFull;
             summary.error = Some(format!("run log: {e}"));
         }
     }

@@ -45,11 +45,13 @@ impl Recorder {
         for _ in 0..256 {
             let _ = empty_tx.try_send(TickRecord { tick: 0, t: 0.0, joints: vec![Default::default(); joints] });
         }
+        let reserve = mrm_protocol::layout::space_reserve(dir);
         let handle = std::thread::Builder::new().name("recorder".into()).spawn(move || -> std::io::Result<RecorderStats> {
             let mut stats = RecorderStats::default();
             let mut frame = Vec::with_capacity(4096);
             let config = record::bincode_config();
             let mut bin_bytes = 0u64;
+            let mut failed: Option<std::io::Error> = None;
             // Batches: wake every 2 ms and drain what is queued. A blocking recv would park the
             // thread whenever the queue empties, and every tick's send would then pay a futex
             // wake-up on the control loop.
@@ -62,22 +64,39 @@ impl Recorder {
                     }
                     Err(crossbeam_channel::TryRecvError::Disconnected) => break,
                 };
-                frame.clear();
-                frame.extend_from_slice(&[0u8; 4]);
-                bincode::serde::encode_into_std_write(&rec, &mut frame, config)
-                    .map_err(|e| std::io::Error::other(e.to_string()))?;
-                let len = (frame.len() - 4) as u32;
-                frame[..4].copy_from_slice(&len.to_le_bytes());
-                bin.write_all(&frame)?;
-                bin_bytes += frame.len() as u64;
-                stats.records += 1;
-                if stats.records.is_multiple_of(1000) {
-                    bin.flush()?;
+                // After a failed write the records are only recycled: the control loop goes on
+                // as before, and the log keeps what it had.
+                if failed.is_none() {
+                    frame.clear();
+                    frame.extend_from_slice(&[0u8; 4]);
+                    bincode::serde::encode_into_std_write(&rec, &mut frame, config)
+                        .map_err(|e| std::io::Error::other(e.to_string()))?;
+                    let len = (frame.len() - 4) as u32;
+                    frame[..4].copy_from_slice(&len.to_le_bytes());
+                    let written = bin.write_all(&frame).and_then(|()| {
+                        if (stats.records + 1).is_multiple_of(1000) { bin.flush() } else { Ok(()) }
+                    });
+                    match written {
+                        Ok(()) => {
+                            bin_bytes += frame.len() as u64;
+                            stats.records += 1;
+                        }
+                        Err(e) => {
+                            // Free the reserve so that the run's final records still fit.
+                            let _ = std::fs::remove_file(&reserve);
+                            failed = Some(e);
+                        }
+                    }
                 }
                 let _ = empty_tx.try_send(rec);
             }
-            bin.flush()?;
-            bin.get_ref().sync_data()?;
+            if let Some(e) = failed {
+                return Err(log_failure(e, stats.records));
+            }
+            bin.flush().and_then(|()| bin.get_ref().sync_data()).map_err(|e| {
+                let _ = std::fs::remove_file(&reserve);
+                log_failure(e, stats.records)
+            })?;
             stats.bin_bytes = bin_bytes;
             Ok(stats)
         })?;
@@ -107,6 +126,12 @@ impl Recorder {
             None => Ok(RecorderStats::default()),
         }
     }
+}
+
+/// The error of a failed log write, with how many ticks the log holds (of its kind, so that a
+/// full disk stays recognisable: [`std::io::ErrorKind::StorageFull`]).
+fn log_failure(e: std::io::Error, records: u64) -> std::io::Error {
+    std::io::Error::new(e.kind(), format!("ticks.bin: {e}; the log holds the first {records} ticks (at most)"))
 }
 
 impl Drop for Recorder {

@@ -304,7 +304,15 @@ impl Supervisor<'_> {
                 }
                 return Some(RunExit::Completed);
             }
-            plant_state::FAILED => return Some(RunExit::Failed(failure_with_log(&self.children[0], "reported a failure"))),
+            plant_state::FAILED => {
+                // The plant wrote why in its summary before it reported the state.
+                let why = mrm_protocol::record::read_json::<PlantSummary>(&layout::plant_summary(self.dir))
+                    .ok()
+                    .and_then(|p| p.error)
+                    .map(|e| format!("reported a failure: {e}"))
+                    .unwrap_or_else(|| "reported a failure".into());
+                return Some(RunExit::Failed(failure_with_log(&self.children[0], why)));
+            }
             plant_state::STOPPED => {
                 return Some(if wait::termination_requested() {
                     RunExit::Interrupted

@@ -125,7 +125,12 @@ pub(super) fn run(specs: &Specs, dir: &Path, log: &mut EventLog, progress: bool)
     };
     match recorder.finish() {
         Ok(s) => summary.records = s.records,
-        Err(e) => exit = RunExit::Failed(RunFailure::RunLog(e)),
+        Err(e) => {
+            summary.log_storage_full = e.kind() == std::io::ErrorKind::StorageFull;
+            summary.state = PlantState::Failed;
+            summary.error = Some(format!("run log: {e}"));
+            exit = RunExit::Failed(RunFailure::RunLog(e));
+        }
     }
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
         let _ = write_atomic(&layout::plant_summary(dir), text.as_bytes());

@@ -284,6 +284,24 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         agent_spec_paths.push(write_json(&format!("joint_{}.json", a.joint), a)?);
     }
     let mut log = EventLog::create(&dir).map_err(|e| dir_error(&dir, e))?;
+    // Crash safety: space held back for the final records, and a stand-in summary that says
+    // `running` until the real one replaces it (still there, it means the supervisor died).
+    std::fs::write(mrm_protocol::layout::space_reserve(&dir), vec![0u8; mrm_protocol::layout::SPACE_RESERVE_BYTES])
+        .map_err(|e| dir_error(&mrm_protocol::layout::space_reserve(&dir), e))?;
+    let stand_in = Summary {
+        run_id: run.id().to_string(),
+        name: loaded.config.name.clone(),
+        status: summary::RunStatus::Running,
+        mode: specs.plant.mode,
+        distributed: !opts.in_process,
+        seed: loaded.config.run.seed,
+        ticks_planned: specs.plant.ticks,
+        ..Default::default()
+    };
+    if let Ok(text) = serde_json::to_string_pretty(&stand_in) {
+        write_atomic(&mrm_protocol::layout::summary(&dir), text.as_bytes())
+            .map_err(|e| dir_error(&mrm_protocol::layout::summary(&dir), e))?;
+    }
     log.write(&Event::supervisor(EventKind::RunStarted).detail(format!(
         "run {} of {} ({} mode, {})",
         run,
@@ -347,6 +365,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         summary.rt = Some(rt_section(&specs, rt_states, plant_summary.as_ref()));
     }
     summary.resources = Some(summary::Resources::measure(wall, started.elapsed().as_secs_f64() - wall));
+    let _ = std::fs::remove_file(mrm_protocol::layout::space_reserve(&dir));
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
         let _ = write_atomic(&mrm_protocol::layout::summary(&dir), text.as_bytes());
     }
@@ -482,6 +501,7 @@ fn summarize(
     let planned_ok = plant.map(|p| p.deterministic).unwrap_or(false);
     let (status, error) = match exit {
         RunExit::Completed => (summary::RunStatus::Completed, log_error),
+        RunExit::Failed(e) if plant.is_some_and(|p| p.log_storage_full) => (summary::RunStatus::DiskFull, Some(e.to_string())),
         RunExit::Failed(e) => (summary::RunStatus::Failed, Some(e.to_string())),
         RunExit::Interrupted => (summary::RunStatus::Interrupted, Some("interrupted by a signal".into())),
     };

@@ -49,6 +49,11 @@ pub enum RunStatus {
     Failed,
     /// A signal (SIGINT, SIGTERM) stopped it.
     Interrupted,
+    /// The disk filled up: the log holds the ticks before (`ticks`), the run itself went on.
+    DiskFull,
+    /// The run has not finished: the stand-in `summary.json` written at its start. Still there
+    /// after the run, it means the supervisor died (SIGKILL, a crash) before writing the real one.
+    Running,
 }
 
 impl std::fmt::Display for RunStatus {
