@@ -281,6 +281,8 @@ pub struct LogReader {
     frame: Vec<u8>,
     index: usize,
     truncated: bool,
+    /// Following a log being written: `Some(done)` waits for more bytes until `done` is set.
+    follow: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl LogReader {
@@ -296,7 +298,33 @@ impl LogReader {
         line.pop();
         let text = std::str::from_utf8(&line).map_err(|_| LogReadError::BadHeader)?;
         let header = text.strip_prefix("MRMLOG v1 ").ok_or(LogReadError::BadHeader)?.to_string();
-        Ok(LogReader { input, header, frame: Vec::with_capacity(4096), index: 0, truncated: false })
+        Ok(LogReader { input, header, frame: Vec::with_capacity(4096), index: 0, truncated: false, follow: None })
+    }
+
+    /// Follows the log at `path` while its writer runs (`tail -f`): waits for the file and its
+    /// header, and at the end of what is written waits for more, until `done` is set; then reads
+    /// what is left and ends as [`LogReader::open`]'s reader does. Returns `None` when `done` is
+    /// set before a header was written.
+    pub fn follow(
+        path: &std::path::Path,
+        done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) -> Option<Result<LogReader, LogReadError>> {
+        use std::sync::atomic::Ordering;
+        loop {
+            let finished = done.load(Ordering::Acquire);
+            let header_written =
+                std::fs::read(path).ok().is_some_and(|b| b.contains(&b'\n'));
+            if header_written {
+                return Some(LogReader::open(path).map(|mut r| {
+                    r.follow = Some(done);
+                    r
+                }));
+            }
+            if finished {
+                return None;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
     }
 
     /// The JSON header ([`LogHeader::parse`] reads it).
@@ -314,9 +342,21 @@ impl LogReader {
         use std::io::Read;
         self.frame.resize(len, 0);
         let mut got = 0;
+        // Following: at the end of what is written, wait for more until the writer is done,
+        // then take one last look.
+        let mut last_look = false;
         while got < len {
             match self.input.read(&mut self.frame[got..len])? {
-                0 => break,
+                0 => match &self.follow {
+                    Some(done) if !last_look => {
+                        if done.load(std::sync::atomic::Ordering::Acquire) {
+                            last_look = true;
+                        } else {
+                            std::thread::sleep(std::time::Duration::from_millis(5));
+                        }
+                    }
+                    _ => break,
+                },
                 k => got += k,
             }
         }
@@ -401,8 +441,21 @@ pub fn write_csv_from_log(
     csv_path: &std::path::Path,
     joint_names: &[String],
 ) -> Result<u64, RecordFileError> {
+    let reader = LogReader::open(bin).map_err(|e| RecordFileError::at(bin, e))?;
+    write_csv_from_reader(reader, bin, csv_path, joint_names)
+}
+
+/// [`write_csv_from_log`] from a reader of the log `bin` (a following one writes the CSV while
+/// the run goes on): the CSV appears, renamed into place, once the reader has ended; on an error
+/// no partial file is left.
+pub fn write_csv_from_reader(
+    reader: LogReader,
+    bin: &std::path::Path,
+    csv_path: &std::path::Path,
+    joint_names: &[String],
+) -> Result<u64, RecordFileError> {
     let tmp = csv_path.with_extension("csv.tmp");
-    let written = write_csv_stream(bin, csv_path, &tmp, joint_names);
+    let written = write_csv_stream(reader, bin, csv_path, &tmp, joint_names);
     if written.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
@@ -410,13 +463,13 @@ pub fn write_csv_from_log(
 }
 
 fn write_csv_stream(
+    mut reader: LogReader,
     bin: &std::path::Path,
     csv_path: &std::path::Path,
     tmp: &std::path::Path,
     joint_names: &[String],
 ) -> Result<u64, RecordFileError> {
     let io = |e: std::io::Error| RecordFileError::at(csv_path, e);
-    let mut reader = LogReader::open(bin).map_err(|e| RecordFileError::at(bin, e))?;
     let mut count = 0;
     {
         let mut w = csv::WriterBuilder::new().buffer_capacity(1 << 20).from_path(tmp).map_err(|e| io(e.into()))?;
@@ -447,6 +500,53 @@ pub fn read_log(path: &std::path::Path) -> Result<(String, Vec<TickRecord>, bool
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A log written in odd-sized pieces while it is followed: the follower gets every record,
+    /// waits at each gap, and ends (truncated when the writer left half a frame) once told the
+    /// writer is done.
+    #[test]
+    fn a_followed_log_gives_every_record_written_while_it_is_read() {
+        use std::io::Write;
+        for half_frame in [false, true] {
+            let dir = std::env::temp_dir().join(format!("mrm-follow-{}-{half_frame}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join("ticks.bin");
+            let _ = std::fs::remove_file(&path);
+            let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let follower = {
+                let (path, done) = (path.clone(), done.clone());
+                std::thread::spawn(move || {
+                    let mut r = LogReader::follow(&path, done).unwrap().unwrap();
+                    let ticks: Vec<u64> = r.by_ref().map(|x| x.unwrap().tick).collect();
+                    (ticks, r.truncated())
+                })
+            };
+            let mut bytes = format!("MRMLOG v1 {}\n", log_header(&["a".into()], 1e-3)).into_bytes();
+            for tick in 0..50u64 {
+                let rec = TickRecord { tick, t: tick as f64 * 1e-3, joints: vec![JointRecord::default()] };
+                let body = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+                bytes.extend_from_slice(&(body.len() as u32).to_le_bytes());
+                bytes.extend_from_slice(&body);
+            }
+            if half_frame {
+                bytes.extend_from_slice(&[200, 1, 0, 0, 7, 7]);
+            }
+            let mut file = std::fs::File::create(&path).unwrap();
+            for piece in bytes.chunks(997) {
+                file.write_all(piece).unwrap();
+                file.flush().unwrap();
+                std::thread::sleep(std::time::Duration::from_millis(3));
+            }
+            done.store(true, std::sync::atomic::Ordering::Release);
+            let (ticks, truncated) = follower.join().unwrap();
+            assert_eq!(ticks, (0..50).collect::<Vec<u64>>());
+            assert_eq!(truncated, half_frame);
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        // Done before anything was written: no reader.
+        let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+        assert!(LogReader::follow(std::path::Path::new("/nonexistent/ticks.bin"), done).is_none());
+    }
 
     #[test]
     fn a_record_frame_has_the_documented_fixed_size() {

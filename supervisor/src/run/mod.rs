@@ -6,6 +6,7 @@
 //! (the per-tick log, simulated quantities only), `events.jsonl`, `plant_summary.json`,
 //! `summary.json`, and `logs/` (each child's output).
 
+mod csv_beside;
 mod distributed;
 pub mod failure;
 pub use failure::RunFailure;
@@ -310,6 +311,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         if opts.in_process { "in-process" } else { "distributed" }
     )));
     let started = Instant::now();
+    let csv = (!specs.plant.bare_transport).then(|| csv_beside::CsvBeside::start(&dir, specs.plant.joint_names.clone()));
     let (exit, plant_summary, restarts, rt_states) = if opts.in_process {
         let (exit, plant, restarts) = in_process::run(&specs, &dir, &mut log, opts.progress);
         (exit, plant, restarts, vec![])
@@ -319,6 +321,9 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         (d.exit, d.plant, d.restarts, d.rt_states)
     };
     let wall = started.elapsed().as_secs_f64();
+    if let Some(Err(e)) = csv.and_then(csv_beside::CsvBeside::finish) {
+        tracing::error!("cannot write ticks.csv: {e}");
+    }
     let mut summary = summarize(&loaded, &run, &specs, &dir, &exit, plant_summary.as_ref(), wall, !opts.in_process);
     for (j, r) in restarts.iter().enumerate() {
         if let Some(js) = summary.joints.get_mut(j) {
@@ -423,13 +428,13 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Optio
         .collect();
     let ref_specs = Specs { plant, agents };
     let mut log = EventLog::create(&ref_dir).ok()?;
+    let csv = csv_beside::CsvBeside::start(&ref_dir, specs.plant.joint_names.clone());
     let (exit, _, _) = in_process::run(&ref_specs, &ref_dir, &mut log, false);
+    let _ = csv.finish();
     if !matches!(exit, RunExit::Completed) {
         return None;
     }
-    let bin = mrm_protocol::layout::ticks_bin(&ref_dir);
-    let _ = mrm_protocol::record::write_csv_from_log(&bin, &mrm_protocol::layout::ticks_csv(&ref_dir), &specs.plant.joint_names);
-    Some(bin)
+    Some(mrm_protocol::layout::ticks_bin(&ref_dir))
 }
 
 mod erased {
@@ -482,11 +487,6 @@ fn summarize(
         }
         Err(e) => (false, if specs.plant.bare_transport { None } else { Some(format!("{}: {e}", bin.display())) }),
     };
-    if !specs.plant.bare_transport
-        && let Err(e) = mrm_protocol::record::write_csv_from_log(&bin, &mrm_protocol::layout::ticks_csv(dir), &names)
-    {
-        tracing::error!("cannot write ticks.csv: {e}");
-    }
     let logged = metrics.ticks();
     let mut joints = metrics.finish();
     if let Some(p) = plant {

@@ -1,0 +1,70 @@
+//! `ticks.csv` written beside the run: a thread follows `ticks.bin` while the plant writes it
+//! and formats the CSV as the ticks come, so that little is left to do when the run ends.
+//!
+//! Formatting ~40 floats per joint and tick costs about as much as a lockstep tick; done after
+//! the run it added 35-40 % to the wall time of a six_dof run. The thread runs under
+//! `SCHED_IDLE`: it takes only CPU time nothing else wants, so it never competes with the
+//! plant or the agents (a realtime run's deadlines stay theirs), and it catches up once the
+//! run has ended. The lossless record stays `ticks.bin`; `mrm export` rewrites the CSV (or a
+//! cut of it) on demand.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+
+use mrm_protocol::record::{LogReader, RecordFileError};
+
+/// See the module docs.
+pub struct CsvBeside {
+    done: Arc<AtomicBool>,
+    handle: Option<JoinHandle<Option<Result<u64, RecordFileError>>>>,
+}
+
+impl CsvBeside {
+    /// Starts following `RUN_DIR/ticks.bin` (which may not exist yet) into `RUN_DIR/ticks.csv`.
+    pub fn start(dir: &Path, joint_names: Vec<String>) -> CsvBeside {
+        let done = Arc::new(AtomicBool::new(false));
+        let bin: PathBuf = mrm_protocol::layout::ticks_bin(dir);
+        let csv = mrm_protocol::layout::ticks_csv(dir);
+        let follow = done.clone();
+        let handle = std::thread::Builder::new()
+            .name("ticks-csv".into())
+            .spawn(move || {
+                idle_priority();
+                let reader = match LogReader::follow(&bin, follow)? {
+                    Ok(r) => r,
+                    Err(e) => return Some(Err(RecordFileError::at(&bin, e))),
+                };
+                Some(mrm_protocol::record::write_csv_from_reader(reader, &bin, &csv, &joint_names))
+            })
+            .ok();
+        CsvBeside { done, handle }
+    }
+
+    /// Tells the thread that the log is complete and waits for the CSV: the records written, or
+    /// why the CSV could not be written (`None`: there was no log).
+    pub fn finish(mut self) -> Option<Result<u64, RecordFileError>> {
+        self.done.store(true, Ordering::Release);
+        self.handle.take()?.join().ok()?
+    }
+}
+
+impl Drop for CsvBeside {
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::Release);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Puts the calling thread under `SCHED_IDLE` (best effort: where it is refused, the thread
+/// keeps the normal policy).
+fn idle_priority() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: changes the calling thread's policy (pid 0) with a valid parameter.
+    unsafe {
+        libc::sched_setscheduler(0, libc::SCHED_IDLE, &param);
+    }
+}
