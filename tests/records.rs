@@ -242,7 +242,7 @@ fn an_mcap_export_holds_every_value_of_the_log() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = run(&["export", dir.to_str().unwrap(), "--format", "mcap"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(dir.join("run.mcap").exists() && !dir.join("run.mcap.tmp").exists());
+    assert!(dir.join("ticks.mcap").exists() && !dir.join("ticks.mcap.tmp").exists());
     // The CSV export of the whole run is ticks.csv, byte for byte.
     let csv = dir.join("again.csv");
     let o = run(&["export", dir.to_str().unwrap(), "--format", "csv", "--out", csv.to_str().unwrap()]);

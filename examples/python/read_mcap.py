@@ -3,7 +3,7 @@
 check it value by value against the run's ticks.bin (decoded by read_ticks.py, with numpy).
 
     pip install mcap numpy
-    python3 examples/python/read_mcap.py RUN_DIR [RUN_DIR/run.mcap]
+    python3 examples/python/read_mcap.py RUN_DIR [RUN_DIR/ticks.mcap]
 
 Prints the channels and their message counts, then `ok: N values match ticks.bin`, or the
 first mismatch (exit 1). Non-finite values of ticks.bin (NaN when no command came) are null in
@@ -35,7 +35,7 @@ def main(argv):
         print(__doc__.strip().splitlines()[3], file=sys.stderr)
         return 2
     run_dir = argv[1]
-    path = argv[2] if len(argv) > 2 else os.path.join(run_dir, "run.mcap")
+    path = argv[2] if len(argv) > 2 else os.path.join(run_dir, "ticks.mcap")
     ticks, names = read_ticks(os.path.join(run_dir, "ticks.bin"))
     index = {int(t): k for k, t in enumerate(ticks["tick"])}
     counts, checked, events = {}, 0, 0

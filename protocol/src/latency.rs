@@ -111,6 +111,10 @@ pub struct LatencyReport {
     /// fault, per fault window and outside every window (see `summary.json`'s `faults[].collateral`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub collateral: Option<CollateralLatency>,
+    /// Realtime: the run in consecutive intervals of `runtime.latency_interval_s` (the last
+    /// one shorter): deadline misses, tick jitter and round trip of each, for a soak's drift.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub intervals: Vec<IntervalLatency>,
     /// Realtime: total deadline misses over all joints; `None` in lockstep.
     pub deadline_misses: Option<u64>,
     /// Realtime: `deadline_misses / (ticks x joints)`.
@@ -134,6 +138,21 @@ pub struct CollateralLatency {
     /// Per fault of the plan, in plan order: the ticks of its window (from its start until it
     /// has ended and its joint is up again).
     pub fault_windows: Vec<WindowLatency>,
+}
+
+/// One interval of a realtime run (see [`LatencyReport::intervals`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct IntervalLatency {
+    /// First tick of the interval.
+    pub start_tick: u64,
+    /// First tick after it.
+    pub end_tick: u64,
+    /// Deadline misses of every joint over the interval.
+    pub deadline_misses: u64,
+    /// Lateness of the tick starts.
+    pub tick_jitter: Percentiles,
+    /// Round trip of every joint's commands.
+    pub round_trip: Percentiles,
 }
 
 /// Tick jitter and round trip over a set of ticks.

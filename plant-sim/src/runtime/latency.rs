@@ -116,6 +116,19 @@ pub struct LatencyHistograms {
     /// Per fault window, and outside every window: tick jitter and the other joints' round trip.
     windows: Vec<WindowHistograms>,
     baseline: WindowHistograms,
+    /// Realtime: the current interval (see [`Self::with_intervals`]) and the closed ones.
+    interval: Option<Interval>,
+}
+
+/// The interval being recorded and those closed (percentiles only: memory grows by one small
+/// record per interval, not by histograms).
+#[derive(Clone, Debug)]
+struct Interval {
+    ticks: u64,
+    start_tick: u64,
+    misses_at_start: u64,
+    current: WindowHistograms,
+    closed: Vec<mrm_protocol::latency::IntervalLatency>,
 }
 
 /// Tick jitter and round trip over a set of ticks (a fault's window, or the rest of the run).
@@ -165,7 +178,47 @@ impl LatencyHistograms {
             window: None,
             windows: Vec::new(),
             baseline: WindowHistograms::new(),
+            interval: None,
         }
+    }
+
+    /// Also keeps the tick jitter, round trip and deadline misses per interval of
+    /// `interval_ticks` ticks (0: no intervals); the loop closes them ([`Self::close_interval`]).
+    pub fn with_intervals(mut self, interval_ticks: u64) -> LatencyHistograms {
+        self.interval = (interval_ticks > 0).then(|| Interval {
+            ticks: interval_ticks,
+            start_tick: 0,
+            misses_at_start: 0,
+            current: WindowHistograms::new(),
+            closed: Vec::new(),
+        });
+        self
+    }
+
+    /// Whether tick `k` ends the current interval (`k` a multiple of its length).
+    #[inline]
+    pub fn interval_ends_at(&self, k: u64) -> bool {
+        self.interval.as_ref().is_some_and(|i| k > i.start_tick && (k - i.start_tick) >= i.ticks)
+    }
+
+    /// Closes the current interval at tick `k` (first tick after it), with the run's total
+    /// deadline misses so far; starts the next. Once per interval, off the per-tick path.
+    pub fn close_interval(&mut self, k: u64, total_misses: u64) {
+        let Some(i) = self.interval.as_mut() else { return };
+        if k <= i.start_tick {
+            return;
+        }
+        i.closed.push(mrm_protocol::latency::IntervalLatency {
+            start_tick: i.start_tick,
+            end_tick: k,
+            deadline_misses: total_misses.saturating_sub(i.misses_at_start),
+            tick_jitter: percentiles(&i.current.tick_jitter),
+            round_trip: percentiles(&i.current.round_trip),
+        });
+        i.current.tick_jitter.reset();
+        i.current.round_trip.reset();
+        i.start_tick = k;
+        i.misses_at_start = total_misses;
     }
 
     /// Also keeps the tick jitter and the round trip per fault window (`faults` windows) and
@@ -213,6 +266,9 @@ impl LatencyHistograms {
         if self.window.is_none_or(|(_, faulted)| faulted != j) {
             self.window_mut().round_trip.saturating_record(round_trip.max(1));
         }
+        if let Some(i) = self.interval.as_mut() {
+            i.current.round_trip.saturating_record(round_trip.max(1));
+        }
     }
 
     /// Records a realtime tick that was scheduled at `scheduled_ns` and started at `started_ns`.
@@ -225,6 +281,9 @@ impl LatencyHistograms {
         let late = started_ns.saturating_sub(scheduled_ns).max(1);
         self.tick_jitter.saturating_record(late);
         self.window_mut().tick_jitter.saturating_record(late);
+        if let Some(i) = self.interval.as_mut() {
+            i.current.tick_jitter.saturating_record(late);
+        }
     }
 
     /// Records that `phase` of a realtime tick took `ns`.
@@ -293,6 +352,7 @@ impl LatencyHistograms {
                     fault_windows: self.windows.iter().map(WindowHistograms::report).collect(),
                 }
             }),
+            intervals: self.interval.as_ref().map(|i| i.closed.clone()).unwrap_or_default(),
             deadline_misses,
             deadline_miss_fraction: deadline_misses.map(|m| if slots == 0 { 0.0 } else { m as f64 / slots as f64 }),
             cpu_steal_percent: run.cpu_steal_percent,
@@ -396,6 +456,42 @@ mod tests {
         off.record_command(0, &cmd(1, 2, 3), 4);
         off.record_tick_start(1, 2);
         assert!(off.joint(0).unwrap().round_trip.is_empty());
+    }
+
+    /// Intervals of 3 ticks over 7: [0, 3), [3, 6) and the last [6, 7); each holds its own
+    /// samples and the misses since the previous one.
+    #[test]
+    fn each_interval_reports_its_own_ticks_and_misses() {
+        let mut h = LatencyHistograms::new(1, 1e-3, true).with_intervals(3);
+        let mut misses = 0;
+        for k in 0..7u64 {
+            if h.interval_ends_at(k) {
+                h.close_interval(k, misses);
+            }
+            // Round trip (k + 1) * 10 us; a miss at ticks 1, 4 and 5.
+            h.record_command(0, &cmd(1, 2, 3), 1 + (k + 1) * 10_000);
+            h.record_tick_start(0, 1000 * (k + 1));
+            misses += u64::from([1, 4, 5].contains(&k));
+        }
+        assert!(!h.interval_ends_at(7));
+        h.close_interval(7, misses);
+        let r = h.report(ReportContext {
+            mode: "realtime",
+            wait: "block",
+            ticks: 7,
+            joint_names: &["a".into()],
+            deadline_misses: Some(&[misses]),
+            bare_transport: false,
+            cpu_steal_percent: None,
+        });
+        let spans: Vec<(u64, u64, u64, u64)> =
+            r.intervals.iter().map(|i| (i.start_tick, i.end_tick, i.deadline_misses, i.round_trip.count)).collect();
+        assert_eq!(spans, vec![(0, 3, 1, 3), (3, 6, 2, 3), (6, 7, 0, 1)]);
+        assert!((r.intervals[1].round_trip.max_us - 60.0).abs() < 0.1, "{:?}", r.intervals[1].round_trip);
+        assert!((r.intervals[2].tick_jitter.min_us - 7.0).abs() < 0.01);
+        // Without intervals: none reported.
+        let plain = LatencyHistograms::new(1, 1e-3, true);
+        assert!(!plain.interval_ends_at(1000));
     }
 
     #[test]

@@ -116,6 +116,9 @@ pub struct PlantRunSpec {
     /// Timestamp every hop and record the latency histograms (`runtime.timestamps`).
     #[serde(default = "default_true")]
     pub timestamps: bool,
+    /// Realtime: latency interval length, s (`runtime.latency_interval_s`; 0: none).
+    #[serde(default)]
+    pub latency_interval_s: f64,
     /// Real-time scheduling requests (`runtime.rt`).
     #[serde(default)]
     pub rt: mrm_protocol::rt::RtRequest,

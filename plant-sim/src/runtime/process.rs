@@ -349,6 +349,10 @@ impl<C: TickCore> Runner<'_, C> {
             if k > 0 {
                 self.realtime_step(k - 1);
             }
+            if self.latency.interval_ends_at(k) {
+                let misses = self.coord.deadline_misses().sum();
+                self.latency.close_interval(k, misses);
+            }
             let stepped = clock::monotonic_ns();
             self.latency.record_phase(TickPhase::Step, stepped - started);
             if k == ticks {
@@ -475,7 +479,12 @@ fn drive<C: TickCore>(spec: &PlantRunSpec, core: C, mut summary: PlantSummary) -
         max_late_us: 0.0,
         ticks_late: 0,
         latency: LatencyHistograms::new(n, spec.plant.control_period_s, spec.timestamps)
-            .with_fault_windows(if spec.mode == RunMode::Realtime { spec.faults.faults.len() } else { 0 }),
+            .with_fault_windows(if spec.mode == RunMode::Realtime { spec.faults.faults.len() } else { 0 })
+            .with_intervals(if spec.mode == RunMode::Realtime {
+                (spec.latency_interval_s / spec.plant.control_period_s).round().max(0.0) as u64
+            } else {
+                0
+            }),
     };
     runner.publish_status(plant_state::STARTING);
     if let Err(e) = runner.startup() {
@@ -495,7 +504,7 @@ fn drive<C: TickCore>(spec: &PlantRunSpec, core: C, mut summary: PlantSummary) -
     finish(runner, summary)
 }
 
-fn finish<C: TickCore>(runner: Runner<'_, C>, mut summary: PlantSummary) -> PlantSummary {
+fn finish<C: TickCore>(mut runner: Runner<'_, C>, mut summary: PlantSummary) -> PlantSummary {
     summary.ticks = runner.core.tick();
     summary.joints = runner.core.counters();
     summary.deadline_misses = runner.coord.deadline_misses().collect();
@@ -506,6 +515,8 @@ fn finish<C: TickCore>(runner: Runner<'_, C>, mut summary: PlantSummary) -> Plan
     summary.deterministic = runner.coord.deterministic();
     summary.max_tick_late_us = runner.max_late_us;
     summary.ticks_late = runner.ticks_late;
+    let misses = summary.deadline_misses.iter().sum();
+    runner.latency.close_interval(summary.ticks, misses);
     let spec = runner.spec;
     let lockstep = spec.mode == RunMode::Lockstep;
     let report = runner.latency.report(ReportContext {

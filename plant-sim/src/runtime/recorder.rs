@@ -3,9 +3,14 @@
 //! first ticks the control loop neither allocates nor blocks.
 //!
 //! Writes `ticks.bin` (bincode frames, see `mrm_protocol::record`), flushed every 1000 ticks
-//! and at the end. `ticks.csv` is derived from it after the run (`mrm_protocol::record::write_csv`):
-//! formatting ~40 floats per joint and tick costs more than a tick of physics, and on a 2-core
-//! machine a writer thread doing it would compete with the control loop for a core.
+//! and at the end. `ticks.csv` is not formatted here: formatting ~40 floats per joint and tick
+//! costs more than a tick of physics, and on a 2-core machine a writer thread doing it would
+//! compete with the control loop for a core (the supervisor formats it at idle priority while it
+//! follows the log).
+//!
+//! At the first failed write (a full disk) the writer stops writing, deletes the run's space
+//! reserve (`mrm_protocol::layout::space_reserve`) so that the final records still fit, and only
+//! recycles the records from then on; [`Recorder::finish`] returns the error, of its kind.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};

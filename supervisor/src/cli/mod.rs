@@ -118,6 +118,10 @@ pub enum Command {
         /// for a run with collisions) and their deviation metrics.
         #[arg(long)]
         no_reference: bool,
+        /// Write no ticks.csv beside the run (`mrm export RUN --format csv` writes it later):
+        /// for long runs and for measuring the control loop alone.
+        #[arg(long)]
+        no_csv: bool,
         /// Ask for SCHED_FIFO (priority 80), locked memory and CPU affinity (plant on CPU 0,
         /// agents on the others), unless the config has its own `[runtime.rt]`.
         #[arg(long)]
@@ -154,7 +158,7 @@ pub enum Command {
         /// Joints kept, by name (comma-separated; default all).
         #[arg(long, value_delimiter = ',')]
         joints: Vec<String>,
-        /// Output file (default RUN_DIR/ticks.csv, RUN_DIR/export.csv for a cut, RUN_DIR/run.mcap).
+        /// Output file (default RUN_DIR/ticks.csv, RUN_DIR/export.csv for a cut, RUN_DIR/ticks.mcap).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -247,6 +251,31 @@ pub enum Command {
 /// `mrm bench` subcommands.
 #[derive(Subcommand)]
 pub enum BenchCommand {
+    /// One long run with the memory of each process sampled over time, the latency and deadline
+    /// misses per interval, and a check that every tick was logged (docs/benchmarks.md).
+    Soak {
+        /// Configuration file.
+        #[arg(long, default_value = "configs/six_dof.toml")]
+        config: PathBuf,
+        /// Run mode.
+        #[arg(long, value_enum, default_value = "realtime")]
+        mode: mrm_protocol::RunMode,
+        /// Simulated duration, s.
+        #[arg(long, default_value_t = 1800.0)]
+        duration: f64,
+        /// Latency interval, s.
+        #[arg(long, default_value_t = 300.0)]
+        interval: f64,
+        /// Memory sample period, s.
+        #[arg(long, default_value_t = 1.0)]
+        sample: f64,
+        /// Write no ticks.csv.
+        #[arg(long)]
+        no_csv: bool,
+        /// Output directory (default runs/bench-soak-TIMESTAMP).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Lockstep ticks/s of the full system beside the bare transport and the in-process runner.
     Throughput {
         /// Joint counts.

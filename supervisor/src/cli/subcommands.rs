@@ -334,6 +334,7 @@ fn run(command: Command) -> Result<(), CliError> {
         restart,
         sets,
         no_reference,
+        no_csv,
         rt,
         no_timestamps,
         quiet,
@@ -361,6 +362,7 @@ fn run(command: Command) -> Result<(), CliError> {
         faults,
         restart,
         no_reference,
+        no_csv,
         rt,
         timestamps: no_timestamps.then_some(false),
         ..Default::default()
@@ -408,6 +410,24 @@ fn run(command: Command) -> Result<(), CliError> {
 fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
     mrm_protocol::wait::install_termination_handler();
     match bench {
+        BenchCommand::Soak { config, mode, duration, interval, sample, no_csv, out } => {
+            if !(duration.is_finite() && duration > 0.0 && interval >= 0.0 && sample > 0.0) {
+                return Err(CliError::input("--duration and --sample must be > 0, --interval >= 0"));
+            }
+            let out = default_out(out, "bench-soak");
+            let opts = commands::bench::soak::SoakOptions {
+                config,
+                mode,
+                duration_s: duration,
+                interval_s: interval,
+                sample_s: sample,
+                no_csv,
+                out,
+            };
+            let md = commands::bench::soak::soak(&opts).map_err(CliError::failed)?;
+            print(md);
+            Ok(())
+        }
         BenchCommand::Throughput { joints, wait, ticks, repeats, json } => {
             let waits = wait;
             let mut progress = |m: &str| eprintln!("bench: {m}");

@@ -11,7 +11,7 @@
 //!   the lines of `events.jsonl`). Messages are JSON with a JSON Schema per channel; their log
 //!   time is the simulated time (ns from the start of the run; an event without a tick gets the
 //!   time of the last tick logged before it). Non-finite values (a NaN torque when no command
-//!   came) are `null`. Default file: `RUN_DIR/run.mcap`.
+//!   came) are `null`. Default file: `RUN_DIR/ticks.mcap`.
 //!
 //! A log cut short (a killed plant, a full disk) is exported up to its last complete frame, and
 //! the command says where it ends.
@@ -124,7 +124,7 @@ pub fn export(req: &ExportRequest) -> Result<ExportOutput, ExportError> {
     let path = req.out.clone().unwrap_or_else(|| match req.format {
         ExportFormat::Csv if cut => req.run_dir.join("export.csv"),
         ExportFormat::Csv => mrm_protocol::layout::ticks_csv(&req.run_dir),
-        ExportFormat::Mcap => req.run_dir.join("run.mcap"),
+        ExportFormat::Mcap => req.run_dir.join("ticks.mcap"),
     });
     let bin = mrm_protocol::layout::ticks_bin(&req.run_dir);
     let mut reader = LogReader::open(&bin).map_err(|e| RecordFileError::at(&bin, e))?;

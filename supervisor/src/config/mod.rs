@@ -116,6 +116,10 @@ fn default_startup_timeout() -> f64 {
 fn default_true() -> bool {
     true
 }
+fn default_latency_interval_s() -> f64 {
+    60.0
+}
+
 fn default_reject_factor() -> f64 {
     10.0
 }
@@ -150,6 +154,10 @@ pub struct RuntimeConfig {
     /// the latency histograms (`latency.json`, `latency.hlog`). Off only to measure its cost.
     #[serde(default = "default_true")]
     pub timestamps: bool,
+    /// Realtime: length of the intervals `latency.json` → `intervals` reports (deadline misses,
+    /// tick jitter and round trip of each), s; 0 for none.
+    #[serde(default = "default_latency_interval_s")]
+    pub latency_interval_s: f64,
     /// `[runtime.rt]`: SCHED_FIFO, locked memory, CPU affinity of the plant and the agents.
     #[serde(default, skip_serializing_if = "mrm_protocol::rt::RtRequest::is_empty")]
     pub rt: mrm_protocol::rt::RtRequest,
@@ -166,6 +174,7 @@ impl Default for RuntimeConfig {
             reject_above_limit_factor: default_reject_factor(),
             fallback: FallbackConfig::default(),
             timestamps: true,
+            latency_interval_s: default_latency_interval_s(),
             rt: Default::default(),
         }
     }
@@ -380,6 +389,9 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     }
     if !(rt.reject_above_limit_factor.is_finite() && rt.reject_above_limit_factor >= 1.0) {
         return Err(at("runtime.reject_above_limit_factor", format!("must be >= 1, got {}", rt.reject_above_limit_factor)));
+    }
+    if !(rt.latency_interval_s.is_finite() && rt.latency_interval_s >= 0.0) {
+        return Err(at("runtime.latency_interval_s", format!("must be >= 0 (0: no intervals), got {}", rt.latency_interval_s)));
     }
     if let Some(p) = rt.rt.fifo_priority
         && !(1..=99).contains(&p)

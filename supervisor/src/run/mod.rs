@@ -62,6 +62,8 @@ pub struct RunOptions {
     pub restart: Option<RestartPolicy>,
     /// Skip the reference runs (fault-free for faults, collision-free for collisions).
     pub no_reference: bool,
+    /// Write no `ticks.csv` (the benchmarks measure the control loop alone).
+    pub no_csv: bool,
     /// Ask for real-time scheduling ([`mrm_protocol::rt::RtRequest::recommended`]) unless the
     /// config has a `[runtime.rt]` of its own.
     pub rt: bool,
@@ -219,6 +221,7 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
         faults: loaded.faults.clone(),
         bare_transport: bare,
         timestamps: c.runtime.timestamps,
+        latency_interval_s: c.runtime.latency_interval_s,
         rt: c.runtime.rt.clone(),
     };
     let agents = loaded
@@ -311,7 +314,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         if opts.in_process { "in-process" } else { "distributed" }
     )));
     let started = Instant::now();
-    let csv = (!specs.plant.bare_transport).then(|| csv_beside::CsvBeside::start(&dir, specs.plant.joint_names.clone()));
+    let csv = (!specs.plant.bare_transport && !opts.no_csv).then(|| csv_beside::CsvBeside::start(&dir, specs.plant.joint_names.clone()));
     let (exit, plant_summary, restarts, rt_states) = if opts.in_process {
         let (exit, plant, restarts) = in_process::run(&specs, &dir, &mut log, opts.progress);
         (exit, plant, restarts, vec![])

@@ -303,6 +303,7 @@ fn run_once(
         control_rate_hz: Some(rate_hz),
         duration_s: Some(duration_s),
         bare_transport: bare,
+        no_csv: true,
         timestamps: Some(timestamps),
         rt: opts.rt,
         no_reference: true,

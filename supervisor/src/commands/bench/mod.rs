@@ -4,9 +4,12 @@
 //!
 //! - [`throughput`]: lockstep ticks per second, full system vs bare transport vs in-process;
 //! - [`latency`]: per-hop latency percentiles over joints x rates x wait strategies, full
-//!   system vs bare transport, plus the cost of timestamping.
+//!   system vs bare transport, plus the cost of timestamping;
+//! - [`soak`]: one long run with its memory sampled over time, its latency per interval and a
+//!   check that every tick was logged.
 
 pub mod latency;
+pub mod soak;
 pub mod throughput;
 
 pub use throughput::{ThroughputReport, throughput, throughput_table};

@@ -70,7 +70,7 @@ fn measure(
         let loaded = config::load(config_path)?;
         let out = root.join(format!("run-{}-{r}-{}", if bare { "bare" } else { "full" }, mrm_protocol::clock::monotonic_ns()));
         let opts =
-            RunOptions { out: Some(out.clone()), wait, in_process, bare_transport: bare, progress: false, ..Default::default() };
+            RunOptions { out: Some(out.clone()), wait, in_process, bare_transport: bare, progress: false, no_csv: true, ..Default::default() };
         let outcome = run::run(loaded, &opts)?;
         if !matches!(outcome.exit, run::RunExit::Completed) {
             return Err(BenchError::run_ended(&out, outcome.exit));
