@@ -35,6 +35,9 @@ pub struct SoakOptions {
     pub out: PathBuf,
 }
 
+/// One column of [`Sample`].
+type Field = fn(&Sample) -> u64;
+
 /// One memory sample, kB.
 #[derive(Debug, Clone, Copy, Default)]
 struct Sample {
@@ -241,7 +244,7 @@ fn soak_table(opts: &SoakOptions, run_dir: &Path, samples: &[Sample], code: Opti
         let early = &samples[tenth.min(samples.len() - 1)..(2 * tenth).min(samples.len())];
         let late = &samples[samples.len().saturating_sub(tenth)..];
         md.push_str("| process | peak RSS (MiB) | median RSS, 2nd tenth of the run (MiB) | median RSS, last tenth (MiB) |\n|---|---|---|---|\n");
-        let rows: [(&str, fn(&Sample) -> u64); 4] = [
+        let rows: [(&str, Field); 4] = [
             ("supervisor", |s| s.supervisor_kb),
             ("plant", |s| s.plant_kb),
             ("largest agent", |s| s.largest_agent_kb),
