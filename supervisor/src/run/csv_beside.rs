@@ -61,7 +61,7 @@ impl Drop for CsvBeside {
 
 /// Puts the calling thread under `SCHED_IDLE` (best effort: where it is refused, the thread
 /// keeps the normal policy).
-fn idle_priority() {
+pub(crate) fn idle_priority() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: changes the calling thread's policy (pid 0) with a valid parameter.
     unsafe {

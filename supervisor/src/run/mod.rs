@@ -324,6 +324,16 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         (d.exit, d.plant, d.restarts, d.rt_states)
     };
     let wall = started.elapsed().as_secs_f64();
+    // The reference runs (fault-free, collision-free): whole simulations of their own, after the
+    // run. Run beside a lockstep run (measured at idle priority), they halved its loop rate and
+    // left the total time unchanged on 2 cores; after it, the run's own rate stays its own.
+    let variants_started = Instant::now();
+    let want_reference = !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport && !opts.no_reference;
+    let want_collision_free =
+        !specs.plant.plant.collisions.is_empty() && !specs.plant.bare_transport && !opts.no_reference;
+    let reference = want_reference.then(|| reference_run(&specs, &dir)).flatten();
+    let collision_free = want_collision_free.then(|| collision_free_run(&specs, &dir)).flatten();
+    let reference_runs_s = variants_started.elapsed().as_secs_f64();
     if let Some(Err(e)) = csv.and_then(csv_beside::CsvBeside::finish) {
         tracing::error!("cannot write ticks.csv: {e}");
     }
@@ -334,7 +344,6 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         }
     }
     if !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport {
-        let reference = if opts.no_reference { None } else { reference_run(&specs, &dir) };
         let events = events::read(&dir);
         let metrics = fault_metrics::compute(
             &specs.plant.faults,
@@ -354,7 +363,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     if !specs.plant.plant.collisions.is_empty()
         && !specs.plant.bare_transport
         && !opts.no_reference
-        && collision_free_run(&specs, &dir).is_some()
+        && collision_free.is_some()
     {
         summary.collision_free_run = Some("collision_free/".into());
     }
@@ -372,7 +381,8 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     if !opts.in_process {
         summary.rt = Some(rt_section(&specs, rt_states, plant_summary.as_ref()));
     }
-    summary.resources = Some(summary::Resources::measure(wall, started.elapsed().as_secs_f64() - wall));
+    summary.resources =
+        Some(summary::Resources::measure(wall, started.elapsed().as_secs_f64() - wall - reference_runs_s, reference_runs_s));
     let _ = std::fs::remove_file(mrm_protocol::layout::space_reserve(&dir));
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
         let _ = write_atomic(&mrm_protocol::layout::summary(&dir), text.as_bytes());

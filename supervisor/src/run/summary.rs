@@ -152,15 +152,19 @@ pub struct Resources {
     /// Peak resident set of the largest child process (plant or agent, restarts included), kB;
     /// 0 in-process.
     pub largest_child_peak_rss_kb: u64,
-    /// Wall time from the end of the plant's loop to the summary, s.
+    /// Wall time from the end of the plant's loop to the summary, without the reference runs, s.
     pub post_processing_s: f64,
     /// `post_processing_s` over the whole wall time of the run.
     pub post_processing_fraction: f64,
+    /// Wall time of the in-process reference runs (fault-free, collision-free), s: whole
+    /// simulations of their own, made after the run.
+    #[serde(default)]
+    pub reference_runs_s: f64,
 }
 
 impl Resources {
     /// Measures the calling process (the supervisor) and its reaped children.
-    pub fn measure(loop_wall_s: f64, post_processing_s: f64) -> Resources {
+    pub fn measure(loop_wall_s: f64, post_processing_s: f64, reference_runs_s: f64) -> Resources {
         let own = std::fs::read_to_string("/proc/self/status")
             .ok()
             .and_then(|s| s.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.split_whitespace().next()?.parse().ok()))
@@ -170,12 +174,13 @@ impl Resources {
             let mut usage: libc::rusage = std::mem::zeroed();
             if libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) == 0 { usage.ru_maxrss.max(0) as u64 } else { 0 }
         };
-        let total = loop_wall_s + post_processing_s;
+        let total = loop_wall_s + post_processing_s + reference_runs_s;
         Resources {
             supervisor_peak_rss_kb: own,
             largest_child_peak_rss_kb: children,
             post_processing_s,
             post_processing_fraction: if total > 0.0 { post_processing_s / total } else { 0.0 },
+            reference_runs_s,
         }
     }
 }
