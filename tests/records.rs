@@ -83,6 +83,22 @@ fn random_ms(lo: u64, hi: u64) -> u64 {
     ms
 }
 
+/// Starts a 60 s distributed lockstep six_dof run into `dir` and returns once it has run for a
+/// random 0.2-1.5 s after all its processes were ready.
+#[allow(clippy::zombie_processes)] // the callers wait for it
+fn run_until_a_random_tick(dir: &Path) -> std::process::Child {
+    let cfg = repo().join("configs/six_dof.toml");
+    let child = std::process::Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--set", "run.duration_s=60"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(dir, "all_ready", std::time::Duration::from_secs(20)));
+    std::thread::sleep(std::time::Duration::from_millis(random_ms(200, 1500)));
+    child
+}
+
 /// `mrm export` and `mrm report` read a log cut short and say where it ends; the CSV export
 /// has one row per joint of every complete record. Returns the ticks the export found.
 fn assert_readable_to_its_last_frame(dir: &Path) -> u64 {
@@ -116,15 +132,7 @@ fn assert_events_whole(dir: &Path) -> Vec<serde_json::Value> {
 fn a_plant_killed_at_a_random_tick_leaves_a_log_readable_to_its_last_frame() {
     let _serial = serial();
     let dir = temp_dir("kill-plant");
-    let cfg = repo().join("configs/six_dof.toml");
-    let mut child = std::process::Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--set", "run.duration_s=60"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    assert!(wait_for_event(&dir, "all_ready", std::time::Duration::from_secs(20)));
-    std::thread::sleep(std::time::Duration::from_millis(random_ms(200, 1500)));
+    let mut child = run_until_a_random_tick(&dir);
     let plant = child_pid(&dir, "plant").expect("plant pid");
     unsafe { libc::kill(plant as i32, libc::SIGKILL) };
     let status = child.wait().unwrap();
@@ -144,15 +152,7 @@ fn a_plant_killed_at_a_random_tick_leaves_a_log_readable_to_its_last_frame() {
 fn a_supervisor_killed_mid_run_leaves_a_stand_in_summary_and_a_readable_log() {
     let _serial = serial();
     let dir = temp_dir("kill-supervisor");
-    let cfg = repo().join("configs/six_dof.toml");
-    let mut child = std::process::Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--set", "run.duration_s=60"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    assert!(wait_for_event(&dir, "all_ready", std::time::Duration::from_secs(20)));
-    std::thread::sleep(std::time::Duration::from_millis(random_ms(200, 1500)));
+    let mut child = run_until_a_random_tick(&dir);
     unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
     let _ = child.wait();
     // The plant and the agents die with their parent (PR_SET_PDEATHSIG).
