@@ -162,6 +162,8 @@ fn a_supervisor_killed_mid_run_leaves_a_stand_in_summary_and_a_readable_log() {
     }
     assert_eq!(summary(&dir)["status"], "running");
     assert_readable_to_its_last_frame(&dir);
+    let o = run(&["report", dir.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("summary.json: running: the run did not finish"));
     assert_events_whole(&dir);
     // What the dead supervisor left in shared memory goes with the next `mrm clean`.
     let _ = run(&["clean"]);
@@ -214,6 +216,8 @@ fn a_full_disk_leaves_a_log_readable_to_its_last_frame_and_a_summary_that_says_s
         std::fs::copy(e.path(), copy.join("spec").join(e.file_name())).unwrap();
     }
     let ticks = assert_readable_to_its_last_frame(&copy);
+    let o = run(&["report", copy.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("summary.json: disk_full"));
     assert!(ticks > 1000 && ticks < 20_000, "{ticks} ticks before the disk filled up");
     assert_eq!(s["ticks"].as_u64(), Some(ticks));
 }

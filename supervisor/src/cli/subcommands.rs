@@ -170,6 +170,22 @@ fn report(run_dir: &Path, against: Option<&Path>) -> Result<(), CliError> {
     }
     println(run_dir.join("metrics.md").display());
     println(format_args!("log: {}", out.log));
+    if let Ok(summary) = crate::run::summary::Summary::read(run_dir) {
+        use crate::run::summary::RunStatus;
+        match summary.status {
+            RunStatus::Running => println(
+                "summary.json: running: the run did not finish (its supervisor is still running, or was killed before the end)",
+            ),
+            RunStatus::DiskFull => println(format_args!(
+                "summary.json: disk_full: the log ends where the disk filled up ({})",
+                summary.error.unwrap_or_default()
+            )),
+            RunStatus::Interrupted | RunStatus::Failed => {
+                println(format_args!("summary.json: {}: {}", summary.status, summary.error.unwrap_or_default()))
+            }
+            RunStatus::Completed => {}
+        }
+    }
     print(crate::report::metrics_table(&out.joints, out.collision_s));
     Ok(())
 }
