@@ -223,11 +223,7 @@ fn a_full_disk_leaves_a_log_readable_to_its_last_frame_and_a_summary_that_says_s
 }
 
 fn python_has_mcap() -> bool {
-    std::process::Command::new("python3")
-        .args(["-c", "import mcap, numpy"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
+    std::process::Command::new("python3").args(["-c", "import mcap, numpy"]).output().map(|o| o.status.success()).unwrap_or(false)
 }
 
 /// `mrm export --format mcap` read back by the Python `mcap` package: every value of every
@@ -253,7 +249,8 @@ fn an_mcap_export_holds_every_value_of_the_log() {
     assert!(o.status.success());
     assert!(std::fs::read(&csv).unwrap() == std::fs::read(dir.join("ticks.csv")).unwrap());
     // A cut: 0.5..0.502 s of two joints is 3 ticks x 2 rows.
-    let o = run(&["export", dir.to_str().unwrap(), "--format", "csv", "--from", "0.5", "--to", "0.502", "--joints", "joint2,joint6"]);
+    let o =
+        run(&["export", dir.to_str().unwrap(), "--format", "csv", "--from", "0.5", "--to", "0.502", "--joints", "joint2,joint6"]);
     assert!(o.status.success());
     let cut = std::fs::read_to_string(dir.join("export.csv")).unwrap();
     let rows: Vec<&str> = cut.lines().skip(1).collect();

@@ -312,8 +312,7 @@ impl LogReader {
         use std::sync::atomic::Ordering;
         loop {
             let finished = done.load(Ordering::Acquire);
-            let header_written =
-                std::fs::read(path).ok().is_some_and(|b| b.contains(&b'\n'));
+            let header_written = std::fs::read(path).ok().is_some_and(|b| b.contains(&b'\n'));
             if header_written {
                 return Some(LogReader::open(path).map(|mut r| {
                     r.follow = Some(done);

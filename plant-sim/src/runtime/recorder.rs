@@ -78,9 +78,9 @@ impl Recorder {
                         .map_err(|e| std::io::Error::other(e.to_string()))?;
                     let len = (frame.len() - 4) as u32;
                     frame[..4].copy_from_slice(&len.to_le_bytes());
-                    let written = bin.write_all(&frame).and_then(|()| {
-                        if (stats.records + 1).is_multiple_of(1000) { bin.flush() } else { Ok(()) }
-                    });
+                    let written = bin
+                        .write_all(&frame)
+                        .and_then(|()| if (stats.records + 1).is_multiple_of(1000) { bin.flush() } else { Ok(()) });
                     match written {
                         Ok(()) => {
                             bin_bytes += frame.len() as u64;

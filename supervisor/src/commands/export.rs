@@ -268,11 +268,8 @@ fn write_mcap(
     window: Window,
 ) -> Result<(u64, u64, f64), Failure> {
     let file = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(tmp).map_err(write_err)?);
-    let mut out = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .profile("")
-        .create(file)
-        .map_err(write_err)?;
+    let mut out =
+        mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).profile("").create(file).map_err(write_err)?;
     let mut meta = BTreeMap::new();
     meta.insert("run_dir".to_string(), run_dir.display().to_string());
     out.write_metadata(&mcap::records::Metadata { name: "mrm".into(), metadata: meta }).map_err(write_err)?;
@@ -281,9 +278,7 @@ fn write_mcap(
         "mrm.JointRecord",
         &serde_json::to_value(JointMessage { tick: 0, t: 0.5, record: &example }).map_err(write_err)?,
     );
-    let schema_id = out
-        .add_schema("mrm.JointRecord", "jsonschema", joint_schema.to_string().as_bytes())
-        .map_err(write_err)?;
+    let schema_id = out.add_schema("mrm.JointRecord", "jsonschema", joint_schema.to_string().as_bytes()).map_err(write_err)?;
     let no_meta = BTreeMap::new();
     let mut joint_channels = Vec::new();
     for &j in joints {

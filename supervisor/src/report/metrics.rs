@@ -348,7 +348,6 @@ pub fn metrics_table(m: &[JointMetrics], collision_s: Option<f64>) -> String {
     s
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

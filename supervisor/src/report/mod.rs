@@ -84,7 +84,10 @@ impl std::fmt::Display for LogExtent {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{} ticks, to t = {:.3} s", self.ticks, self.last_t_s)?;
         if self.truncated {
-            write!(f, "; the last frame is incomplete (the writer stopped mid-frame: killed or out of disk), the log is read to the last complete one")?;
+            write!(
+                f,
+                "; the last frame is incomplete (the writer stopped mid-frame: killed or out of disk), the log is read to the last complete one"
+            )?;
         }
         Ok(())
     }
@@ -109,8 +112,13 @@ const CURVES: [Extract; 13] = [
     |r| r.critic_weights[3],
     |r| r.critic_weights[4],
 ];
-const TERM_LABELS: [&str; 5] =
-    ["u1 model compensation (eq. 18)", "u2f friction robust (eq. 23)", "u2h coupling robust (eq. 29)", "u3 ADP (eq. 43)", "true friction"];
+const TERM_LABELS: [&str; 5] = [
+    "u1 model compensation (eq. 18)",
+    "u2f friction robust (eq. 23)",
+    "u2h coupling robust (eq. 29)",
+    "u3 ADP (eq. 43)",
+    "true friction",
+];
 
 /// Opens the run log beside a reference log, mapping errors to the file they concern.
 fn open_pair(run_dir: &Path, reference_dir: Option<&Path>) -> Result<PairedLog, ReportError> {
@@ -126,9 +134,8 @@ fn each_pair(
     mut each: impl FnMut(TickRecord, Option<TickRecord>),
 ) -> Result<PairedLog, ReportError> {
     for item in log.by_ref() {
-        let (rec, reference) = item.map_err(|e| {
-            mrm_protocol::record::RecordFileError::at(&mrm_protocol::layout::ticks_bin(run_dir), e)
-        })?;
+        let (rec, reference) =
+            item.map_err(|e| mrm_protocol::record::RecordFileError::at(&mrm_protocol::layout::ticks_bin(run_dir), e))?;
         each(rec, reference);
     }
     Ok(log)
@@ -136,18 +143,14 @@ fn each_pair(
 
 /// The metrics of a run against `RUN_DIR/collision_free/` when present (two passes), with how
 /// far its log goes.
-fn run_metrics(
-    run_dir: &Path,
-    spec: &plant_sim::runtime::PlantRunSpec,
-) -> Result<(Vec<JointMetrics>, LogExtent), ReportError> {
+fn run_metrics(run_dir: &Path, spec: &plant_sim::runtime::PlantRunSpec) -> Result<(Vec<JointMetrics>, LogExtent), ReportError> {
     let collision_free_dir = mrm_protocol::layout::collision_free_dir(run_dir);
     let free = mrm_protocol::layout::ticks_bin(&collision_free_dir).exists().then_some(collision_free_dir.as_path());
     let (mut error, mut error_second) = (None, None);
     let (mut truncated, mut truncated_second) = (false, false);
     let (mut last_t, mut last_t_second) = (0.0, 0.0);
     let first = StreamPass::new(open_pair(run_dir, free), run_dir, &mut error, &mut truncated, &mut last_t);
-    let second =
-        StreamPass::new(open_pair(run_dir, free), run_dir, &mut error_second, &mut truncated_second, &mut last_t_second);
+    let second = StreamPass::new(open_pair(run_dir, free), run_dir, &mut error_second, &mut truncated_second, &mut last_t_second);
     let (joints, ticks) =
         metrics::compute(&spec.joint_names, spec.plant.control_period_s, first_collision_s(spec), first, second);
     if let Some(e) = error.or(error_second) {

@@ -314,7 +314,8 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         if opts.in_process { "in-process" } else { "distributed" }
     )));
     let started = Instant::now();
-    let csv = (!specs.plant.bare_transport && !opts.no_csv).then(|| csv_beside::CsvBeside::start(&dir, specs.plant.joint_names.clone()));
+    let csv = (!specs.plant.bare_transport && !opts.no_csv)
+        .then(|| csv_beside::CsvBeside::start(&dir, specs.plant.joint_names.clone()));
     let (exit, plant_summary, restarts, rt_states) = if opts.in_process {
         let (exit, plant, restarts) = in_process::run(&specs, &dir, &mut log, opts.progress);
         (exit, plant, restarts, vec![])
@@ -329,8 +330,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     // left the total time unchanged on 2 cores; after it, the run's own rate stays its own.
     let variants_started = Instant::now();
     let want_reference = !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport && !opts.no_reference;
-    let want_collision_free =
-        !specs.plant.plant.collisions.is_empty() && !specs.plant.bare_transport && !opts.no_reference;
+    let want_collision_free = !specs.plant.plant.collisions.is_empty() && !specs.plant.bare_transport && !opts.no_reference;
     let reference = want_reference.then(|| reference_run(&specs, &dir)).flatten();
     let collision_free = want_collision_free.then(|| collision_free_run(&specs, &dir)).flatten();
     let reference_runs_s = variants_started.elapsed().as_secs_f64();
@@ -360,11 +360,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         summary.faults = Some(metrics);
         summary.reference_run = Some(if reference.is_some() { "reference/".into() } else { "none".into() });
     }
-    if !specs.plant.plant.collisions.is_empty()
-        && !specs.plant.bare_transport
-        && !opts.no_reference
-        && collision_free.is_some()
-    {
+    if !specs.plant.plant.collisions.is_empty() && !specs.plant.bare_transport && !opts.no_reference && collision_free.is_some() {
         summary.collision_free_run = Some("collision_free/".into());
     }
     if let Some(mut latency) = read_latency(&dir) {

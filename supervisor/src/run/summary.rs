@@ -167,7 +167,9 @@ impl Resources {
     pub fn measure(loop_wall_s: f64, post_processing_s: f64, reference_runs_s: f64) -> Resources {
         let own = std::fs::read_to_string("/proc/self/status")
             .ok()
-            .and_then(|s| s.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.split_whitespace().next()?.parse().ok()))
+            .and_then(|s| {
+                s.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.split_whitespace().next()?.parse().ok())
+            })
             .unwrap_or(0);
         // SAFETY: getrusage writes into the zeroed struct it is given and has no other effect.
         let children = unsafe {
@@ -294,4 +296,3 @@ pub fn non_finite_in_log(dir: &std::path::Path) -> u64 {
     let Ok(reader) = mrm_protocol::record::LogReader::open(&mrm_protocol::layout::ticks_bin(dir)) else { return 0 };
     reader.map_while(Result::ok).map(|r| non_finite_in(&r)).sum()
 }
-

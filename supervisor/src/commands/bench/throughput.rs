@@ -69,8 +69,15 @@ fn measure(
     for r in 0..repeats {
         let loaded = config::load(config_path)?;
         let out = root.join(format!("run-{}-{r}-{}", if bare { "bare" } else { "full" }, mrm_protocol::clock::monotonic_ns()));
-        let opts =
-            RunOptions { out: Some(out.clone()), wait, in_process, bare_transport: bare, progress: false, no_csv: true, ..Default::default() };
+        let opts = RunOptions {
+            out: Some(out.clone()),
+            wait,
+            in_process,
+            bare_transport: bare,
+            progress: false,
+            no_csv: true,
+            ..Default::default()
+        };
         let outcome = run::run(loaded, &opts)?;
         if !matches!(outcome.exit, run::RunExit::Completed) {
             return Err(BenchError::run_ended(&out, outcome.exit));
