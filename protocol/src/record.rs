@@ -265,13 +265,6 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Resu
     serde_json::from_str(&text).map_err(|e| RecordFileError::at(path, e))
 }
 
-/// [`read_log`] of a run directory's `ticks.bin`: its records and whether the last frame was
-/// truncated.
-pub fn read_run_log(run_dir: &std::path::Path) -> Result<(Vec<TickRecord>, bool), RecordFileError> {
-    let path = crate::layout::ticks_bin(run_dir);
-    read_log(&path).map(|(_, records, truncated)| (records, truncated)).map_err(|e| RecordFileError::at(&path, e))
-}
-
 /// Reads a `ticks.bin` one record at a time, in bounded memory (runs of any length): an
 /// iterator of complete records that stops at a truncated last frame ([`LogReader::truncated`]
 /// says whether there was one) or at the first frame that does not decode.

@@ -132,7 +132,7 @@ pub fn export(req: &ExportRequest) -> Result<ExportOutput, ExportError> {
     let window = Window { from_s: req.from_s.unwrap_or(f64::NEG_INFINITY), to_s: req.to_s.unwrap_or(f64::INFINITY) };
     let result = match req.format {
         ExportFormat::Csv => write_csv(&mut reader, &tmp, &names, &joints, window),
-        ExportFormat::Mcap => write_mcap(&mut reader, &tmp, &req.run_dir, &names, &joints, window),
+        ExportFormat::Mcap => write_mcap(&mut reader, &tmp, &req.run_dir, &names, &joints, window, spec.plant.control_period_s),
     };
     let (ticks, log_ticks, last_t) = match result {
         Ok(counts) => counts,
@@ -266,6 +266,7 @@ fn write_mcap(
     names: &[String],
     joints: &[usize],
     window: Window,
+    period: f64,
 ) -> Result<(u64, u64, f64), Failure> {
     let file = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(tmp).map_err(write_err)?);
     let mut out =
@@ -311,7 +312,6 @@ fn write_mcap(
 
     let mut buf = Vec::with_capacity(4096);
     let mut sequence = 0u32;
-    let period = reader_period(run_dir);
     let counts = drive(reader, window, |rec| {
         let time = (rec.t * 1e9).round().max(0.0) as u64;
         let mut write = |channel_id: u16, buf: &[u8], out: &mut mcap::Writer<_>| {
@@ -374,11 +374,4 @@ fn write_mcap(
     let mut file = out.into_inner();
     file.flush().map_err(write_err)?;
     Ok(counts)
-}
-
-/// The control period of a run, s (from its plant spec; 1 ms when unreadable).
-fn reader_period(run_dir: &Path) -> f64 {
-    mrm_protocol::record::read_json::<plant_sim::runtime::PlantRunSpec>(&mrm_protocol::layout::plant_spec(run_dir))
-        .map(|s| s.plant.control_period_s)
-        .unwrap_or(1e-3)
 }

@@ -266,8 +266,9 @@ pub fn compute(
     (metrics, ticks)
 }
 
-/// [`compute`] over records held in memory (tests, small runs).
-pub fn compute_records(
+/// [`compute`] over records held in memory.
+#[cfg(test)]
+fn compute_records(
     records: &[TickRecord],
     names: &[String],
     period: f64,

@@ -25,7 +25,7 @@ use mrm_protocol::record::{JointRecord, PairedLog, TickRecord};
 use serde::Serialize;
 
 pub use self::decimate::Decimated;
-pub use self::metrics::{JointMetrics, compute_records as metrics_of_records, metrics_table};
+pub use self::metrics::{JointMetrics, metrics_table};
 use crate::plot::{self, Marks, Panel, Series};
 
 /// What the report found.
@@ -120,92 +120,66 @@ const TERM_LABELS: [&str; 5] = [
     "true friction",
 ];
 
-/// Opens the run log beside a reference log, mapping errors to the file they concern.
-fn open_pair(run_dir: &Path, reference_dir: Option<&Path>) -> Result<PairedLog, ReportError> {
-    let reference = reference_dir.map(mrm_protocol::layout::ticks_bin);
-    Ok(PairedLog::open(&mrm_protocol::layout::ticks_bin(run_dir), reference.as_deref())?)
-}
-
-/// Drains a paired log, stopping at a record that does not decode (an error) and returning
-/// every pair to `each`.
-fn each_pair(
-    mut log: PairedLog,
-    run_dir: &Path,
-    mut each: impl FnMut(TickRecord, Option<TickRecord>),
-) -> Result<PairedLog, ReportError> {
-    for item in log.by_ref() {
-        let (rec, reference) =
-            item.map_err(|e| mrm_protocol::record::RecordFileError::at(&mrm_protocol::layout::ticks_bin(run_dir), e))?;
-        each(rec, reference);
-    }
-    Ok(log)
-}
-
 /// The metrics of a run against `RUN_DIR/collision_free/` when present (two passes), with how
 /// far its log goes.
 fn run_metrics(run_dir: &Path, spec: &plant_sim::runtime::PlantRunSpec) -> Result<(Vec<JointMetrics>, LogExtent), ReportError> {
     let collision_free_dir = mrm_protocol::layout::collision_free_dir(run_dir);
     let free = mrm_protocol::layout::ticks_bin(&collision_free_dir).exists().then_some(collision_free_dir.as_path());
-    let (mut error, mut error_second) = (None, None);
-    let (mut truncated, mut truncated_second) = (false, false);
-    let (mut last_t, mut last_t_second) = (0.0, 0.0);
-    let first = StreamPass::new(open_pair(run_dir, free), run_dir, &mut error, &mut truncated, &mut last_t);
-    let second = StreamPass::new(open_pair(run_dir, free), run_dir, &mut error_second, &mut truncated_second, &mut last_t_second);
+    let mut first = StreamPass::open(run_dir, free);
+    let mut second = StreamPass::open(run_dir, free);
     let (joints, ticks) =
-        metrics::compute(&spec.joint_names, spec.plant.control_period_s, first_collision_s(spec), first, second);
-    if let Some(e) = error.or(error_second) {
+        metrics::compute(&spec.joint_names, spec.plant.control_period_s, first_collision_s(spec), &mut first, &mut second);
+    if let Some(e) = first.error.take().or(second.error.take()) {
         return Err(e);
     }
-    Ok((joints, LogExtent { ticks, last_t_s: last_t, truncated }))
+    Ok((joints, LogExtent { ticks, last_t_s: first.last_t, truncated: first.truncated }))
 }
 
-/// A pass over a paired log as an iterator of pairs, which records on its way out the first
-/// error, whether the log was truncated and the last record's time.
-struct StreamPass<'a> {
+/// One pass over the run log beside a reference log: an iterator of (run record, reference
+/// record) pairs that keeps, once it has ended, the first error (opening or decoding), whether
+/// the log ended in a truncated frame, and the last record's time.
+struct StreamPass {
     log: Option<PairedLog>,
-    run_dir: &'a Path,
-    error: &'a mut Option<ReportError>,
-    truncated: &'a mut bool,
-    last_t: &'a mut f64,
+    bin: PathBuf,
+    error: Option<ReportError>,
+    truncated: bool,
+    last_t: f64,
 }
 
-impl<'a> StreamPass<'a> {
-    fn new(
-        log: Result<PairedLog, ReportError>,
-        run_dir: &'a Path,
-        error: &'a mut Option<ReportError>,
-        truncated: &'a mut bool,
-        last_t: &'a mut f64,
-    ) -> StreamPass<'a> {
-        let log = match log {
-            Ok(l) => Some(l),
-            Err(e) => {
-                *error = Some(e);
-                None
-            }
+impl StreamPass {
+    fn open(run_dir: &Path, reference_dir: Option<&Path>) -> StreamPass {
+        let bin = mrm_protocol::layout::ticks_bin(run_dir);
+        let reference = reference_dir.map(mrm_protocol::layout::ticks_bin);
+        let (log, error) = match PairedLog::open(&bin, reference.as_deref()) {
+            Ok(l) => (Some(l), None),
+            Err(e) => (None, Some(e.into())),
         };
-        StreamPass { log, run_dir, error, truncated, last_t }
+        StreamPass { log, bin, error, truncated: false, last_t: 0.0 }
+    }
+
+    /// The error that ended the pass, if one did.
+    fn finish(mut self) -> Result<(), ReportError> {
+        self.error.take().map_or(Ok(()), Err)
     }
 }
 
-impl Iterator for StreamPass<'_> {
+impl Iterator for StreamPass {
     type Item = (TickRecord, Option<TickRecord>);
 
     fn next(&mut self) -> Option<Self::Item> {
         let log = self.log.as_mut()?;
         match log.next() {
             Some(Ok(pair)) => {
-                *self.last_t = pair.0.t;
+                self.last_t = pair.0.t;
                 Some(pair)
             }
             Some(Err(e)) => {
-                *self.error =
-                    Some(mrm_protocol::record::RecordFileError::at(&mrm_protocol::layout::ticks_bin(self.run_dir), e).into());
+                self.error = Some(mrm_protocol::record::RecordFileError::at(&self.bin, e).into());
                 self.log = None;
                 None
             }
             None => {
-                *self.truncated = log.run().truncated();
+                self.truncated = log.run().truncated();
                 self.log = None;
                 None
             }
@@ -267,8 +241,8 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
             *w = metrics::Rms::default();
         }
     };
-    let plot_log = open_pair(run_dir, reference_dir.as_deref())?;
-    each_pair(plot_log, run_dir, |rec, reference| {
+    let mut plot_pass = StreamPass::open(run_dir, reference_dir.as_deref());
+    for (rec, reference) in plot_pass.by_ref() {
         for (j, r) in rec.joints.iter().enumerate().take(n) {
             for (curve, f) in curves.iter_mut().zip(CURVES) {
                 curve[j].push(rec.t, f(r));
@@ -287,7 +261,8 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
             close_window(&mut hji, &mut hji_window, window_t);
             in_window = 0;
         }
-    })?;
+    }
+    plot_pass.finish()?;
     if in_window > 0 {
         close_window(&mut hji, &mut hji_window, window_t);
     }

@@ -199,16 +199,8 @@ pub fn json_schema() -> serde_json::Value {
     serde_json::to_value(schemars::schema_for!(Summary)).expect("schema serialises")
 }
 
-/// Per-joint metrics of a set of records; `limits` per joint (absent limits are infinite).
-pub fn joint_metrics(records: &[TickRecord], names: &[String], limits: &[JointLimits]) -> Vec<JointSummary> {
-    let mut acc = JointMetrics::new(names, limits);
-    for rec in records {
-        acc.add(rec);
-    }
-    acc.finish()
-}
-
-/// [`joint_metrics`] one record at a time, for logs read in bounded memory.
+/// The per-joint metrics of `summary.json`, added one record at a time (bounded memory);
+/// `limits` per joint (absent limits are infinite).
 pub struct JointMetrics<'a> {
     limits: &'a [JointLimits],
     out: Vec<JointSummary>,
