@@ -101,6 +101,16 @@ fn corpus() -> Vec<Case> {
             ),
             vec!["config.toml:", "joint[0].controller.variant", "did you mean `full`?"],
         ),
+        config_case(
+            "unknown_compression_with_hint",
+            format!("{p}\n[record]\ncompression = \"zstdd\"\n"),
+            vec!["config.toml:", "record.compression", "did you mean `zstd`?"],
+        ),
+        config_case(
+            "zstd_level_out_of_range",
+            format!("{p}\n[record]\ncompression = \"zstd\"\nzstd_level = 40\n"),
+            vec!["config.toml:", "record.zstd_level", "must be in [1, 19], got 40"],
+        ),
         // Non-physical values.
         config_case("zero_mass", edit(&p, "mass_kg = 1.2", "mass_kg = 0.0"), vec!["config.toml:", "links.link_250.mass_kg"]),
         config_case(

@@ -88,4 +88,17 @@ fn the_numpy_reader_decodes_ticks_bin_like_the_rust_reader() {
         assert!((j["rms_error_rad"].as_f64().unwrap() - rms).abs() <= 1e-12 * rms, "joint {k} rms");
     }
     assert!(py["joints"][1]["fallback_ticks"].as_u64().unwrap() > 0, "the kill shows in the status bits");
+    // The compressed log (`[record] compression = "zstd"`) reads the same, through the
+    // `zstandard` package or the `zstd` tool.
+    let can_decompress = Command::new("python3").args(["-c", "import zstandard"]).output().is_ok_and(|o| o.status.success())
+        || Command::new("zstd").arg("--version").output().is_ok_and(|o| o.status.success());
+    if !can_decompress {
+        eprintln!("skipped the compressed case: neither the zstandard package nor the zstd tool is installed");
+        return;
+    }
+    let zst = out.join("ticks.bin.zst");
+    std::fs::write(&zst, zstd::stream::encode_all(&std::fs::read(out.join("ticks.bin")).unwrap()[..], 3).unwrap()).unwrap();
+    let p = Command::new("python3").args([script.to_str().unwrap(), zst.to_str().unwrap(), "--json"]).output().unwrap();
+    assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+    assert_eq!(serde_json::from_slice::<serde_json::Value>(&p.stdout).unwrap(), py);
 }

@@ -83,13 +83,14 @@ fn random_ms(lo: u64, hi: u64) -> u64 {
     ms
 }
 
-/// Starts a 60 s distributed lockstep six_dof run into `dir` and returns once it has run for a
-/// random 0.2-1.5 s after all its processes were ready.
+/// Starts a 60 s distributed lockstep six_dof run into `dir` (with the `extra` arguments) and
+/// returns once it has run for a random 0.2-1.5 s after all its processes were ready.
 #[allow(clippy::zombie_processes)] // the callers wait for it
-fn run_until_a_random_tick(dir: &Path) -> std::process::Child {
+fn run_until_a_random_tick(dir: &Path, extra: &[&str]) -> std::process::Child {
     let cfg = repo().join("configs/six_dof.toml");
     let child = std::process::Command::new(mrm())
         .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--set", "run.duration_s=60"])
+        .args(extra)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -99,10 +100,15 @@ fn run_until_a_random_tick(dir: &Path) -> std::process::Child {
     child
 }
 
-/// `mrm export` and `mrm report` read a log cut short and say where it ends; the CSV export
-/// has one row per joint of every complete record. Returns the ticks the export found.
+/// `mrm export` and `mrm report` read a log cut short (plain or compressed) and say where it
+/// ends and why; the CSV export has one row per joint of every complete record. Returns the
+/// ticks the export found.
 fn assert_readable_to_its_last_frame(dir: &Path) -> u64 {
-    let (_, records, truncated) = mrm_protocol::record::read_log(&dir.join("ticks.bin")).expect("the log reads");
+    let log = mrm_protocol::layout::ticks_log(dir);
+    let mut reader = mrm_protocol::record::LogReader::open(&log).expect("the log opens");
+    let records: Vec<_> = reader.by_ref().map(|r| r.expect("every frame decodes")).collect();
+    let truncated = reader.truncated();
+    let note = reader.end_note().unwrap_or("the last frame is incomplete");
     assert!(!records.is_empty());
     assert!(records.iter().enumerate().all(|(k, r)| r.tick == k as u64), "every complete frame, in order");
     let csv = dir.join("cut.csv");
@@ -110,12 +116,14 @@ fn assert_readable_to_its_last_frame(dir: &Path) -> u64 {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let said = String::from_utf8_lossy(&o.stdout).to_string();
     assert!(said.contains(&format!("log: {} ticks", records.len())), "{said}");
-    assert_eq!(said.contains("the last frame is incomplete"), truncated, "{said}");
+    assert_eq!(said.contains(note), truncated, "{said}");
     let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
     assert_eq!(rows, records.len() * records[0].joints.len());
     let o = run(&["report", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("log: {} ticks", records.len())));
+    let said = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(said.contains(&format!("log: {} ticks", records.len())), "{said}");
+    assert_eq!(said.contains(note), truncated, "{said}");
     records.len() as u64
 }
 
@@ -132,7 +140,7 @@ fn assert_events_whole(dir: &Path) -> Vec<serde_json::Value> {
 fn a_plant_killed_at_a_random_tick_leaves_a_log_readable_to_its_last_frame() {
     let _serial = serial();
     let dir = temp_dir("kill-plant");
-    let mut child = run_until_a_random_tick(&dir);
+    let mut child = run_until_a_random_tick(&dir, &[]);
     let plant = child_pid(&dir, "plant").expect("plant pid");
     unsafe { libc::kill(plant as i32, libc::SIGKILL) };
     let status = child.wait().unwrap();
@@ -152,7 +160,7 @@ fn a_plant_killed_at_a_random_tick_leaves_a_log_readable_to_its_last_frame() {
 fn a_supervisor_killed_mid_run_leaves_a_stand_in_summary_and_a_readable_log() {
     let _serial = serial();
     let dir = temp_dir("kill-supervisor");
-    let mut child = run_until_a_random_tick(&dir);
+    let mut child = run_until_a_random_tick(&dir, &[]);
     unsafe { libc::kill(child.id() as i32, libc::SIGKILL) };
     let _ = child.wait();
     // The plant and the agents die with their parent (PR_SET_PDEATHSIG).
@@ -220,6 +228,75 @@ fn a_full_disk_leaves_a_log_readable_to_its_last_frame_and_a_summary_that_says_s
     assert!(String::from_utf8_lossy(&o.stdout).contains("summary.json: disk_full"));
     assert!(ticks > 1000 && ticks < 20_000, "{ticks} ticks before the disk filled up");
     assert_eq!(s["ticks"].as_u64(), Some(ticks));
+}
+
+/// A compressed log of a plant SIGKILLed at a random tick ends in an unfinished zstd frame: it
+/// reads to what reached the file (at least up to the last flush), every record in order, and
+/// the readers say why it ends there.
+#[test]
+fn a_compressed_log_of_a_killed_plant_reads_to_its_last_flush() {
+    let _serial = serial();
+    let dir = temp_dir("kill-plant-zstd");
+    let mut child = run_until_a_random_tick(&dir, &["--set", "record.compression=zstd"]);
+    let plant = child_pid(&dir, "plant").expect("plant pid");
+    unsafe { libc::kill(plant as i32, libc::SIGKILL) };
+    assert_eq!(child.wait().unwrap().code(), Some(1));
+    assert!(!dir.join("ticks.bin").exists() && dir.join("ticks.bin.zst").exists());
+    let ticks = assert_readable_to_its_last_frame(&dir);
+    let s = summary(&dir);
+    assert_eq!(
+        (s["status"].as_str(), s["ticks"].as_u64(), s["log_truncated"].as_bool()),
+        (Some("failed"), Some(ticks), Some(true))
+    );
+    // The CSV written beside the run stops where the log does.
+    let rows = std::fs::read_to_string(dir.join("ticks.csv")).unwrap().lines().count() - 1;
+    assert_eq!(rows as u64, ticks * 6);
+    assert_nothing_left(&dir);
+}
+
+/// `[record] compression = "zstd"`: the same run gives the same ticks (the stream decompresses
+/// to the plain run's ticks.bin, byte for byte), the same ticks.csv, the same summary metrics
+/// and fault metrics (its reference run is compressed too), and `mrm report` and `mrm export`
+/// read it; the file is smaller.
+#[test]
+fn a_compressed_run_logs_exactly_the_ticks_of_a_plain_one() {
+    let _serial = serial();
+    let (plain, zst) = (temp_dir("plain"), temp_dir("zstd"));
+    let args = ["--set", "run.duration_s=2", "--fault", "stall:joint=joint2@0.5s..0.8s"];
+    let o = run_config("six_dof.toml", &plain, &args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run_config(
+        "six_dof.toml",
+        &zst,
+        &[&args[..], &["--set", "record.compression=zstd", "--set", "record.zstd_level=5"]].concat(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (dir, file) in [(&*zst, "ticks.bin"), (&zst.join("reference"), "ticks.bin")] {
+        assert!(!dir.join(file).exists() && dir.join("ticks.bin.zst").exists(), "{}", dir.display());
+    }
+    let bin = std::fs::read(plain.join("ticks.bin")).unwrap();
+    let compressed = std::fs::read(zst.join("ticks.bin.zst")).unwrap();
+    assert!(zstd::stream::decode_all(&compressed[..]).unwrap() == bin, "the compressed stream is the plain log");
+    assert!(compressed.len() < bin.len() * 9 / 10, "{} vs {} bytes", compressed.len(), bin.len());
+    assert!(std::fs::read(plain.join("ticks.csv")).unwrap() == std::fs::read(zst.join("ticks.csv")).unwrap());
+    let (a, b) = (summary(&plain), summary(&zst));
+    assert_eq!(a["joints"], b["joints"]);
+    for key in ["peak_deviation_rad", "fallback_ticks", "recovery_time_s"] {
+        assert_eq!(a["faults"][0][key], b["faults"][0][key], "{key}");
+    }
+    assert!(b["faults"][0]["peak_deviation_rad"].as_f64().unwrap() > 0.0, "the reference run was read: {}", b["faults"]);
+    let o = run(&["export", zst.to_str().unwrap(), "--format", "csv", "--out", zst.join("again.csv").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(zst.join("again.csv")).unwrap() == std::fs::read(zst.join("ticks.csv")).unwrap());
+    for dir in [&plain, &zst] {
+        let o = run(&["report", dir.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("log: 2000 ticks"));
+    }
+    // metrics.md names its run in its first line; the tables below are the same.
+    let tables =
+        |dir: &Path| std::fs::read_to_string(dir.join("metrics.md")).unwrap().lines().skip(1).collect::<Vec<_>>().join("\n");
+    assert!(tables(&plain) == tables(&zst), "metrics.md differs");
 }
 
 fn python_has_mcap() -> bool {

@@ -12,6 +12,11 @@ ticks.bin is a header line `MRMLOG v1 <json>\\n` and then fixed-size frames: a l
 u32 byte count, then the record (bincode, fixed-width little-endian): tick u64, t f64, the joint
 count u64, and per joint 38 f64 and a u32 status. A truncated last frame (a crash while writing)
 is ignored, as the Rust reader does.
+
+A compressed log (`[record] compression = "zstd"`, RUN_DIR/ticks.bin.zst) is the same bytes in
+one zstd stream: it is read through the `zstandard` package (pip install zstandard) or, without
+it, through the `zstd` command line tool. Either decompresses what a killed writer left, up to
+the last flush.
 """
 
 import json
@@ -40,10 +45,34 @@ def frame_dtype(joints):
     return np.dtype([("len", "<u4"), ("tick", "<u8"), ("t", "<f8"), ("n", "<u8"), ("joints", JOINT_DTYPE, (joints,))])
 
 
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+
+
+def decompress(data):
+    """The bytes of a zstd stream, as far as they decode (an unfinished stream is cut, not refused)."""
+    try:
+        import zstandard
+    except ImportError:
+        import subprocess
+
+        # `zstd -dc` writes what it decoded before it reports an unfinished stream.
+        return subprocess.run(["zstd", "-dcq"], input=data, capture_output=True).stdout
+    out = bytearray()
+    reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
+    try:
+        while chunk := reader.read(1 << 20):
+            out += chunk
+    except zstandard.ZstdError:
+        pass
+    return bytes(out)
+
+
 def read_ticks(path):
     """(structured array of every complete frame, joint names)."""
     with open(path, "rb") as f:
         data = f.read()
+    if data[:4] == ZSTD_MAGIC:
+        data = decompress(data)
     nl = data.index(b"\n")
     header = data[:nl].decode()
     if not header.startswith("MRMLOG v1 "):

@@ -26,6 +26,8 @@ pub const CONFIG: &str = "config.toml";
 pub const SPEC_DIR: &str = "spec";
 /// `ticks.bin`.
 pub const TICKS_BIN: &str = "ticks.bin";
+/// `ticks.bin.zst` (`[record] compression = "zstd"`).
+pub const TICKS_BIN_ZST: &str = "ticks.bin.zst";
 /// `ticks.csv`.
 pub const TICKS_CSV: &str = "ticks.csv";
 /// `events.jsonl`.
@@ -68,6 +70,24 @@ pub fn agent_spec(run: &Path, joint: usize) -> PathBuf {
 /// `RUN/ticks.bin`.
 pub fn ticks_bin(run: &Path) -> PathBuf {
     run.join(TICKS_BIN)
+}
+/// `RUN/ticks.bin.zst`.
+pub fn ticks_bin_zst(run: &Path) -> PathBuf {
+    run.join(TICKS_BIN_ZST)
+}
+/// The run log of `run`, plain or compressed: `RUN/ticks.bin` if it exists, else
+/// `RUN/ticks.bin.zst` if that exists, else `RUN/ticks.bin` (for the error message).
+pub fn ticks_log(run: &Path) -> PathBuf {
+    let plain = ticks_bin(run);
+    if plain.exists() {
+        return plain;
+    }
+    let compressed = ticks_bin_zst(run);
+    if compressed.exists() { compressed } else { plain }
+}
+/// Whether `run` holds a run log, plain or compressed.
+pub fn has_log(run: &Path) -> bool {
+    ticks_bin(run).exists() || ticks_bin_zst(run).exists()
 }
 /// `RUN/ticks.csv`.
 pub fn ticks_csv(run: &Path) -> PathBuf {

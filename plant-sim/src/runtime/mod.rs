@@ -122,6 +122,9 @@ pub struct PlantRunSpec {
     /// Real-time scheduling requests (`runtime.rt`).
     #[serde(default)]
     pub rt: mrm_protocol::rt::RtRequest,
+    /// How the run log is stored (`[record]`).
+    #[serde(default)]
+    pub record: mrm_protocol::record::RecordConfig,
 }
 
 fn default_true() -> bool {

@@ -447,7 +447,7 @@ pub fn run_plant(spec: &PlantRunSpec) -> PlantSummary {
         Err(e) => return fail(summary, e),
     };
     let header = mrm_protocol::record::log_header(&spec.joint_names, spec.plant.control_period_s);
-    let recorder = match Recorder::spawn(&spec.out_dir, &header, n) {
+    let recorder = match Recorder::spawn(&spec.out_dir, &header, n, &spec.record) {
         Ok(r) => r,
         Err(source) => return fail(summary, PlantProcessError::RunLog { dir: spec.out_dir.display().to_string(), source }),
     };

@@ -194,8 +194,8 @@ fn export(req: crate::commands::export::ExportRequest) -> Result<(), CliError> {
     let out = crate::commands::export::export(&req).map_err(CliError::input)?;
     println(out.path.display());
     let mut end = format!("log: {} ticks, to t = {:.3} s", out.log_ticks, out.log_last_t_s);
-    if out.log_truncated {
-        end.push_str("; the last frame is incomplete (the writer stopped mid-frame: killed or out of disk), exported to the last complete one");
+    if let Some(note) = out.log_end_note {
+        end.push_str(&format!("; {note}, exported to the last complete frame"));
     }
     println(format_args!("{end}; {} ticks exported", out.ticks));
     Ok(())

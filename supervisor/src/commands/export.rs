@@ -60,8 +60,9 @@ pub struct ExportOutput {
     pub log_ticks: u64,
     /// Simulated time of the last complete record in the log, s.
     pub log_last_t_s: f64,
-    /// The log ends in an incomplete frame.
-    pub log_truncated: bool,
+    /// Why the log ends early, when it does (an incomplete frame, an unfinished compressed
+    /// stream).
+    pub log_end_note: Option<&'static str>,
 }
 
 /// Why an export failed.
@@ -126,7 +127,7 @@ pub fn export(req: &ExportRequest) -> Result<ExportOutput, ExportError> {
         ExportFormat::Csv => mrm_protocol::layout::ticks_csv(&req.run_dir),
         ExportFormat::Mcap => req.run_dir.join("ticks.mcap"),
     });
-    let bin = mrm_protocol::layout::ticks_bin(&req.run_dir);
+    let bin = mrm_protocol::layout::ticks_log(&req.run_dir);
     let mut reader = LogReader::open(&bin).map_err(|e| RecordFileError::at(&bin, e))?;
     let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("out")));
     let window = Window { from_s: req.from_s.unwrap_or(f64::NEG_INFINITY), to_s: req.to_s.unwrap_or(f64::INFINITY) };
@@ -145,7 +146,7 @@ pub fn export(req: &ExportRequest) -> Result<ExportOutput, ExportError> {
         }
     };
     std::fs::rename(&tmp, &path).map_err(|e| ExportError::Write { path: path.clone(), message: e.to_string() })?;
-    Ok(ExportOutput { path, ticks, log_ticks, log_last_t_s: last_t, log_truncated: reader.truncated() })
+    Ok(ExportOutput { path, ticks, log_ticks, log_last_t_s: last_t, log_end_note: reader.end_note() })
 }
 
 #[derive(Clone, Copy)]

@@ -8,282 +8,23 @@
 pub mod error;
 pub mod faults;
 pub mod locate;
+pub mod schema;
 pub mod set;
 
 use mrm_protocol::InvalidParameter;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use joint_agent::{ControllerConfig, ControllerParams, Reference, Variant};
-use mrm_protocol::wait::WaitStrategy;
-use plant_sim::model::assembly::{LinkType, ModuleInstance, ModuleType, Placement, assemble};
-use plant_sim::model::{RobotModel, RotorModel, Vec3};
-use plant_sim::physics::contact::{CollisionPulse, Obstacle};
-use plant_sim::runtime::FallbackConfig;
+use joint_agent::{ControllerParams, Reference, Variant};
+use plant_sim::model::assembly::{ModuleInstance, ModuleType, assemble};
+use plant_sim::model::{RobotModel, Vec3};
 use plant_sim::{JointPhysics, Plant, PlantSpec};
-use schemars::JsonSchema;
-use serde::{Deserialize, Serialize};
 
 pub use error::{ConfigError, Invalid};
 pub use faults::{FaultConfig, JointRef, RestartConfig, parse_fault_spec};
 use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, RestartSpec};
+pub use schema::*;
 
 pub use mrm_protocol::RunMode as Mode;
-
-fn default_duration() -> f64 {
-    20.0
-}
-fn default_rate() -> f64 {
-    1000.0
-}
-
-/// `[run]`: what to run and for how long.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RunConfig {
-    /// Simulated duration, s.
-    #[serde(default = "default_duration")]
-    pub duration_s: f64,
-    /// Control rate of every joint agent, Hz.
-    #[serde(default = "default_rate")]
-    pub control_rate_hz: f64,
-    /// Seed of every random stream (sensor noise, faults).
-    #[serde(default)]
-    pub seed: u64,
-    /// Time domain.
-    #[serde(default)]
-    pub mode: Mode,
-}
-
-impl Default for RunConfig {
-    fn default() -> Self {
-        RunConfig { duration_s: default_duration(), control_rate_hz: default_rate(), seed: 0, mode: Mode::Lockstep }
-    }
-}
-
-fn default_substeps() -> u32 {
-    10
-}
-fn default_gravity() -> [f64; 3] {
-    [0.0, 0.0, -9.81]
-}
-fn default_rotor_model() -> RotorModel {
-    RotorModel::Exact
-}
-
-/// `[plant]`: the simulator.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct PlantConfig {
-    /// RK4 steps per control period.
-    #[serde(default = "default_substeps")]
-    pub substeps: u32,
-    /// How rotors enter the dynamics: `none`, `armature` or `exact` (docs/physics.md, "Rotor models").
-    #[serde(default = "default_rotor_model")]
-    pub rotor_model: RotorModel,
-    /// Gravity in the base frame, m/s^2.
-    #[serde(default = "default_gravity")]
-    pub gravity_m_s2: [f64; 3],
-    /// Initial joint positions, rad (default: each joint's reference at t = 0).
-    #[serde(default)]
-    pub initial_q_rad: Option<Vec<f64>>,
-    /// Initial joint velocities, rad/s (default: each joint's reference velocity at t = 0).
-    #[serde(default)]
-    pub initial_qd_rad_s: Option<Vec<f64>>,
-}
-
-impl Default for PlantConfig {
-    fn default() -> Self {
-        PlantConfig {
-            substeps: default_substeps(),
-            rotor_model: default_rotor_model(),
-            gravity_m_s2: default_gravity(),
-            initial_q_rad: None,
-            initial_qd_rad_s: None,
-        }
-    }
-}
-
-fn default_spin_us() -> u64 {
-    100
-}
-fn default_watchdog_ms() -> u64 {
-    2000
-}
-fn default_startup_timeout() -> f64 {
-    10.0
-}
-fn default_true() -> bool {
-    true
-}
-fn default_latency_interval_s() -> f64 {
-    60.0
-}
-
-fn default_reject_factor() -> f64 {
-    10.0
-}
-
-/// `[runtime]`: processes and transport.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RuntimeConfig {
-    /// Wait strategy of every process: `block`, `yield` or `spin_then_block` (default
-    /// `spin_then_block` in both modes).
-    #[serde(default)]
-    pub wait: Option<WaitStrategy>,
-    /// Spin budget of `spin_then_block`, us.
-    #[serde(default = "default_spin_us")]
-    pub spin_us: u64,
-    /// A joint agent silent this long is declared down (lockstep watchdog), ms.
-    #[serde(default = "default_watchdog_ms")]
-    pub watchdog_ms: u64,
-    /// Time allowed for the plant and every agent to come up, s.
-    #[serde(default = "default_startup_timeout")]
-    pub startup_timeout_s: f64,
-    /// Restarted agents resume from their controller's last checkpoint (else from zero weights).
-    #[serde(default = "default_true")]
-    pub warm_restart: bool,
-    /// Commands beyond this multiple of the motor limit are rejected, not saturated.
-    #[serde(default = "default_reject_factor")]
-    pub reject_above_limit_factor: f64,
-    /// What the plant applies when a command is missing or rejected.
-    #[serde(default)]
-    pub fallback: FallbackConfig,
-    /// Timestamp every hop (plant publish, agent receive, agent send, plant receive) and record
-    /// the latency histograms (`latency.json`, `latency.hlog`). Off only to measure its cost.
-    #[serde(default = "default_true")]
-    pub timestamps: bool,
-    /// Realtime: length of the intervals `latency.json` → `intervals` reports (deadline misses,
-    /// tick jitter and round trip of each), s; 0 for none.
-    #[serde(default = "default_latency_interval_s")]
-    pub latency_interval_s: f64,
-    /// `[runtime.rt]`: SCHED_FIFO, locked memory, CPU affinity of the plant and the agents.
-    #[serde(default, skip_serializing_if = "mrm_protocol::rt::RtRequest::is_empty")]
-    pub rt: mrm_protocol::rt::RtRequest,
-}
-
-impl Default for RuntimeConfig {
-    fn default() -> Self {
-        RuntimeConfig {
-            wait: None,
-            spin_us: default_spin_us(),
-            watchdog_ms: default_watchdog_ms(),
-            startup_timeout_s: default_startup_timeout(),
-            warm_restart: true,
-            reject_above_limit_factor: default_reject_factor(),
-            fallback: FallbackConfig::default(),
-            timestamps: true,
-            latency_interval_s: default_latency_interval_s(),
-            rt: Default::default(),
-        }
-    }
-}
-
-impl RuntimeConfig {
-    /// The wait strategy in effect.
-    pub fn wait_strategy(&self) -> WaitStrategy {
-        self.wait.unwrap_or(WaitStrategy::SpinThenBlock)
-    }
-}
-
-/// `[robot.assembly]`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct AssemblyConfig {
-    /// Pose of the first module's input flange in the world.
-    #[serde(default)]
-    pub base: Placement,
-}
-
-/// `[robot]`: where the geometry comes from (exactly one of `urdf` and `assembly`).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RobotConfig {
-    /// Robot name (default: the config's `name`).
-    #[serde(default)]
-    pub name: Option<String>,
-    /// URDF file, relative to the configuration file.
-    #[serde(default)]
-    pub urdf: Option<String>,
-    /// Build the robot from the `[modules]`/`[links]` catalogue and the `[[joint]]` list.
-    #[serde(default)]
-    pub assembly: Option<AssemblyConfig>,
-    /// URDF joints fixed at a position, `{ name = value }` (rad; m for prismatic joints; 0 for
-    /// planar and floating joints: at their origin), as in Pinocchio's reduced model: a
-    /// gripper's fingers, a floating base bolted down. Mimic joints follow their locked leader.
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub locked_joints: BTreeMap<String, f64>,
-}
-
-/// One `[[joint]]`: a joint module instance, in chain order.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct JointConfig {
-    /// Joint name (required for assemblies; must match the URDF's moving joint if given).
-    #[serde(default)]
-    pub name: Option<String>,
-    /// Actuator module type, a key of `[modules]`.
-    pub module: String,
-    /// Link module type, a key of `[links]` (assemblies only).
-    #[serde(default)]
-    pub link: Option<String>,
-    /// Mounting orientation on the previous output flange, rad (assemblies only).
-    #[serde(default)]
-    pub mount_rpy_rad: Option<[f64; 3]>,
-    /// This joint's reference trajectory.
-    #[serde(default)]
-    pub reference: Reference,
-    /// This joint's controller.
-    #[serde(default)]
-    pub controller: ControllerConfig,
-    /// This joint's restart policy (default: `[supervision]`).
-    #[serde(default)]
-    pub restart: Option<RestartConfig>,
-}
-
-/// A whole configuration file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Config {
-    /// Experiment name (used in run directory names).
-    pub name: String,
-    /// Free text.
-    #[serde(default)]
-    pub description: String,
-    /// Run settings.
-    #[serde(default)]
-    pub run: RunConfig,
-    /// Simulator settings.
-    #[serde(default)]
-    pub plant: PlantConfig,
-    /// Processes and transport.
-    #[serde(default)]
-    pub runtime: RuntimeConfig,
-    /// Default restart policy of every joint's agent.
-    #[serde(default)]
-    pub supervision: RestartConfig,
-    /// Robot geometry source.
-    pub robot: RobotConfig,
-    /// Catalogue of actuator module types.
-    #[serde(default)]
-    pub modules: BTreeMap<String, ModuleType>,
-    /// Catalogue of link module types (assemblies).
-    #[serde(default)]
-    pub links: BTreeMap<String, LinkType>,
-    /// Joint module instances, base to tip.
-    #[serde(rename = "joint")]
-    pub joints: Vec<JointConfig>,
-    /// Prescribed collision pulses.
-    #[serde(default, rename = "collision")]
-    pub collisions: Vec<CollisionPulse>,
-    /// Obstacles.
-    #[serde(default, rename = "obstacle")]
-    pub obstacles: Vec<Obstacle>,
-    /// Planned faults.
-    #[serde(default, rename = "fault", skip_serializing_if = "Vec::is_empty")]
-    pub faults: Vec<FaultConfig>,
-}
 
 /// One joint's resolved controller setup.
 #[derive(Clone, Debug, PartialEq)]
@@ -392,6 +133,13 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     }
     if !(rt.latency_interval_s.is_finite() && rt.latency_interval_s >= 0.0) {
         return Err(at("runtime.latency_interval_s", format!("must be >= 0 (0: no intervals), got {}", rt.latency_interval_s)));
+    }
+    let levels = mrm_protocol::record::RecordConfig::ZSTD_LEVELS;
+    if !levels.contains(&config.record.zstd_level) {
+        return Err(at(
+            "record.zstd_level",
+            format!("must be in [{}, {}], got {}", levels.start(), levels.end(), config.record.zstd_level),
+        ));
     }
     if let Some(p) = rt.rt.fifo_priority
         && !(1..=99).contains(&p)

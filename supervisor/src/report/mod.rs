@@ -76,18 +76,17 @@ pub struct LogExtent {
     pub ticks: u64,
     /// Simulated time of the last complete record, s.
     pub last_t_s: f64,
-    /// The log ends in a partly written frame (the writer was killed or the disk was full).
-    pub truncated: bool,
+    /// Why the log ends early, when it does ([`mrm_protocol::record::LogReader::end_note`]): a
+    /// partly written frame or an unfinished compressed stream (the writer was killed or the
+    /// disk was full).
+    pub end_note: Option<&'static str>,
 }
 
 impl std::fmt::Display for LogExtent {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{} ticks, to t = {:.3} s", self.ticks, self.last_t_s)?;
-        if self.truncated {
-            write!(
-                f,
-                "; the last frame is incomplete (the writer stopped mid-frame: killed or out of disk), the log is read to the last complete one"
-            )?;
+        if let Some(note) = self.end_note {
+            write!(f, "; {note}, the log is read to the last complete frame")?;
         }
         Ok(())
     }
@@ -124,7 +123,7 @@ const TERM_LABELS: [&str; 5] = [
 /// far its log goes.
 fn run_metrics(run_dir: &Path, spec: &plant_sim::runtime::PlantRunSpec) -> Result<(Vec<JointMetrics>, LogExtent), ReportError> {
     let collision_free_dir = mrm_protocol::layout::collision_free_dir(run_dir);
-    let free = mrm_protocol::layout::ticks_bin(&collision_free_dir).exists().then_some(collision_free_dir.as_path());
+    let free = mrm_protocol::layout::has_log(&collision_free_dir).then_some(collision_free_dir.as_path());
     let mut first = StreamPass::open(run_dir, free);
     let mut second = StreamPass::open(run_dir, free);
     let (joints, ticks) =
@@ -132,29 +131,29 @@ fn run_metrics(run_dir: &Path, spec: &plant_sim::runtime::PlantRunSpec) -> Resul
     if let Some(e) = first.error.take().or(second.error.take()) {
         return Err(e);
     }
-    Ok((joints, LogExtent { ticks, last_t_s: first.last_t, truncated: first.truncated }))
+    Ok((joints, LogExtent { ticks, last_t_s: first.last_t, end_note: first.end_note }))
 }
 
 /// One pass over the run log beside a reference log: an iterator of (run record, reference
 /// record) pairs that keeps, once it has ended, the first error (opening or decoding), whether
-/// the log ended in a truncated frame, and the last record's time.
+/// why the log ended early (if it did), and the last record's time.
 struct StreamPass {
     log: Option<PairedLog>,
     bin: PathBuf,
     error: Option<ReportError>,
-    truncated: bool,
+    end_note: Option<&'static str>,
     last_t: f64,
 }
 
 impl StreamPass {
     fn open(run_dir: &Path, reference_dir: Option<&Path>) -> StreamPass {
-        let bin = mrm_protocol::layout::ticks_bin(run_dir);
-        let reference = reference_dir.map(mrm_protocol::layout::ticks_bin);
+        let bin = mrm_protocol::layout::ticks_log(run_dir);
+        let reference = reference_dir.map(mrm_protocol::layout::ticks_log);
         let (log, error) = match PairedLog::open(&bin, reference.as_deref()) {
             Ok(l) => (Some(l), None),
             Err(e) => (None, Some(e.into())),
         };
-        StreamPass { log, bin, error, truncated: false, last_t: 0.0 }
+        StreamPass { log, bin, error, end_note: None, last_t: 0.0 }
     }
 
     /// The error that ended the pass, if one did.
@@ -179,7 +178,7 @@ impl Iterator for StreamPass {
                 None
             }
             None => {
-                self.truncated = log.run().truncated();
+                self.end_note = log.run().end_note();
                 self.log = None;
                 None
             }
@@ -224,7 +223,7 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
     let reference_dir = against.map(Path::to_path_buf).or_else(|| {
         [mrm_protocol::layout::reference_dir(run_dir), mrm_protocol::layout::collision_free_dir(run_dir)]
             .into_iter()
-            .find(|d| mrm_protocol::layout::ticks_bin(d).exists())
+            .find(|d| mrm_protocol::layout::has_log(d))
     });
     // One pass for every curve, each decimated to a bounded number of points.
     let total = log.ticks as usize;

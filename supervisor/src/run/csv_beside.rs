@@ -1,11 +1,11 @@
-//! `ticks.csv` written beside the run: a thread follows `ticks.bin` while the plant writes it
+//! `ticks.csv` written beside the run: a thread follows the run log while the plant writes it
 //! and formats the CSV as the ticks come, so that little is left to do when the run ends.
 //!
 //! Formatting ~40 floats per joint and tick costs about as much as a lockstep tick; done after
 //! the run it added 35-40 % to the wall time of a six_dof run. The thread runs under
 //! `SCHED_IDLE`: it takes only CPU time nothing else wants, so it never competes with the
 //! plant or the agents (a realtime run's deadlines stay theirs), and it catches up once the
-//! run has ended. The lossless record stays `ticks.bin`; `mrm export` rewrites the CSV (or a
+//! run has ended. The lossless record stays `ticks.bin` (or `ticks.bin.zst`); `mrm export` rewrites the CSV (or a
 //! cut of it) on demand.
 
 use std::path::{Path, PathBuf};
@@ -22,10 +22,11 @@ pub struct CsvBeside {
 }
 
 impl CsvBeside {
-    /// Starts following `RUN_DIR/ticks.bin` (which may not exist yet) into `RUN_DIR/ticks.csv`.
-    pub fn start(dir: &Path, joint_names: Vec<String>) -> CsvBeside {
+    /// Starts following the run log `log` (`ticks.bin` or `ticks.bin.zst`, which may not exist
+    /// yet) into `RUN_DIR/ticks.csv`.
+    pub fn start(log: &Path, dir: &Path, joint_names: Vec<String>) -> CsvBeside {
         let done = Arc::new(AtomicBool::new(false));
-        let bin: PathBuf = mrm_protocol::layout::ticks_bin(dir);
+        let bin: PathBuf = log.to_path_buf();
         let csv = mrm_protocol::layout::ticks_csv(dir);
         let follow = done.clone();
         let handle = std::thread::Builder::new()

@@ -40,7 +40,7 @@ pub(super) fn run(specs: &Specs, dir: &Path, log: &mut EventLog, progress: bool)
         Err(e) => return (RunExit::Failed(e.into()), None, vec![0; specs.agents.len()]),
     };
     let header = mrm_protocol::record::log_header(&p.joint_names, p.plant.control_period_s);
-    let recorder = match Recorder::spawn(dir, &header, engine.dof()) {
+    let recorder = match Recorder::spawn(dir, &header, engine.dof(), &p.record) {
         Ok(r) => r,
         Err(e) => return (RunExit::Failed(RunFailure::RunLog(e)), None, vec![0; specs.agents.len()]),
     };

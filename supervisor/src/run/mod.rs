@@ -223,6 +223,7 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
         timestamps: c.runtime.timestamps,
         latency_interval_s: c.runtime.latency_interval_s,
         rt: c.runtime.rt.clone(),
+        record: c.record,
     };
     let agents = loaded
         .joints
@@ -315,7 +316,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     )));
     let started = Instant::now();
     let csv = (!specs.plant.bare_transport && !opts.no_csv)
-        .then(|| csv_beside::CsvBeside::start(&dir, specs.plant.joint_names.clone()));
+        .then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(&dir), &dir, specs.plant.joint_names.clone()));
     let (exit, plant_summary, restarts, rt_states) = if opts.in_process {
         let (exit, plant, restarts) = in_process::run(&specs, &dir, &mut log, opts.progress);
         (exit, plant, restarts, vec![])
@@ -350,7 +351,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
             &specs.plant.joint_names,
             specs.plant.plant.control_period_s,
             &events,
-            &mrm_protocol::layout::ticks_bin(&dir),
+            &specs.plant.record.log_path(&dir),
             reference.as_deref(),
         )
         .unwrap_or_else(|e| {
@@ -416,7 +417,7 @@ fn collision_free_run(specs: &Specs, dir: &Path) -> Option<std::path::PathBuf> {
     variant_run(specs, &mrm_protocol::layout::collision_free_dir(dir), true)
 }
 
-/// Runs the variant in `ref_dir` and writes its CSV (streamed); returns its `ticks.bin`.
+/// Runs the variant in `ref_dir` and writes its CSV (streamed); returns its run log.
 fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Option<std::path::PathBuf> {
     let ref_dir = ref_dir.to_path_buf();
     std::fs::create_dir_all(&ref_dir).ok()?;
@@ -437,13 +438,14 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Optio
         .collect();
     let ref_specs = Specs { plant, agents };
     let mut log = EventLog::create(&ref_dir).ok()?;
-    let csv = csv_beside::CsvBeside::start(&ref_dir, specs.plant.joint_names.clone());
+    let log_path = ref_specs.plant.record.log_path(&ref_dir);
+    let csv = csv_beside::CsvBeside::start(&log_path, &ref_dir, specs.plant.joint_names.clone());
     let (exit, _, _) = in_process::run(&ref_specs, &ref_dir, &mut log, false);
     let _ = csv.finish();
     if !matches!(exit, RunExit::Completed) {
         return None;
     }
-    Some(mrm_protocol::layout::ticks_bin(&ref_dir))
+    Some(log_path)
 }
 
 mod erased {
@@ -478,7 +480,7 @@ fn summarize(
     let names: Vec<String> = specs.plant.joint_names.clone();
     let limits: Vec<_> = specs.plant.plant.model.joints.iter().map(|j| j.limits).collect();
     // Both passes over the log read it one record at a time: memory does not grow with the run.
-    let bin = mrm_protocol::layout::ticks_bin(dir);
+    let bin = specs.plant.record.log_path(dir);
     let mut metrics = summary::JointMetrics::new(&names, &limits);
     let (truncated, log_error) = match mrm_protocol::record::LogReader::open(&bin) {
         Ok(mut reader) => {
@@ -560,7 +562,7 @@ pub fn memory_kb(pid: u32) -> Option<(u64, u64)> {
     Some((rss, pss))
 }
 
-/// `Path` of the bundled run log of a directory.
+/// `Path` of the run log of a directory, plain or compressed.
 pub fn log_path(dir: &Path) -> PathBuf {
-    mrm_protocol::layout::ticks_bin(dir)
+    mrm_protocol::layout::ticks_log(dir)
 }

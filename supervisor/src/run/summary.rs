@@ -285,6 +285,6 @@ fn non_finite_in(r: &TickRecord) -> u64 {
 /// directory `dir`, read one record at a time (0 when there is no readable log; the records
 /// before an undecodable frame count).
 pub fn non_finite_in_log(dir: &std::path::Path) -> u64 {
-    let Ok(reader) = mrm_protocol::record::LogReader::open(&mrm_protocol::layout::ticks_bin(dir)) else { return 0 };
+    let Ok(reader) = mrm_protocol::record::LogReader::open(&mrm_protocol::layout::ticks_log(dir)) else { return 0 };
     reader.map_while(Result::ok).map(|r| non_finite_in(&r)).sum()
 }

@@ -195,7 +195,7 @@ fn soak_table(opts: &SoakOptions, run_dir: &Path, samples: &[Sample], code: Opti
     let summary = crate::run::summary::Summary::read(run_dir).ok();
     // Every planned tick logged, in order.
     let (mut logged, mut in_order) = (0u64, true);
-    if let Ok(reader) = mrm_protocol::record::LogReader::open(&mrm_protocol::layout::ticks_bin(run_dir)) {
+    if let Ok(reader) = mrm_protocol::record::LogReader::open(&mrm_protocol::layout::ticks_log(run_dir)) {
         for rec in reader.map_while(Result::ok) {
             in_order &= rec.tick == logged;
             logged += 1;

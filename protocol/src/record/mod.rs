@@ -6,8 +6,17 @@
 //! little-endian integers) of a [`TickRecord`]. A record is complete or absent: a reader stops at
 //! a truncated last frame, so a crash never corrupts what was written before it. Every record of
 //! a run has the same size, so `numpy.fromfile` with the dtype of `docs/protocol.md` reads it too.
+//!
+//! With `[record] compression = "zstd"` the same bytes are one zstd stream, `ticks.bin.zst`
+//! ([`LogWriter`]); [`LogReader`] reads both, and [`crate::layout::ticks_log`] finds a run's.
 
 use serde::{Deserialize, Serialize};
+
+mod reader;
+mod writer;
+
+pub use reader::{LogReader, PairedLog, ZSTD_MAGIC};
+pub use writer::{Compression, FLUSH_EVERY_TICKS, LogWriter, RecordConfig};
 
 /// `JointRecord::status` bits.
 pub mod status {
@@ -263,167 +272,6 @@ impl RecordFileError {
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, RecordFileError> {
     let text = std::fs::read_to_string(path).map_err(|e| RecordFileError::at(path, e))?;
     serde_json::from_str(&text).map_err(|e| RecordFileError::at(path, e))
-}
-
-/// Reads a `ticks.bin` one record at a time, in bounded memory (runs of any length): an
-/// iterator of complete records that stops at a truncated last frame ([`LogReader::truncated`]
-/// says whether there was one) or at the first frame that does not decode.
-pub struct LogReader {
-    input: std::io::BufReader<std::fs::File>,
-    header: String,
-    frame: Vec<u8>,
-    index: usize,
-    truncated: bool,
-    /// Following a log being written: `Some(done)` waits for more bytes until `done` is set.
-    follow: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
-}
-
-impl LogReader {
-    /// Opens `path` and reads its header.
-    pub fn open(path: &std::path::Path) -> Result<LogReader, LogReadError> {
-        use std::io::BufRead;
-        let mut input = std::io::BufReader::with_capacity(1 << 16, std::fs::File::open(path)?);
-        let mut line = Vec::new();
-        input.read_until(b'\n', &mut line)?;
-        if line.last() != Some(&b'\n') {
-            return Err(LogReadError::BadHeader);
-        }
-        line.pop();
-        let text = std::str::from_utf8(&line).map_err(|_| LogReadError::BadHeader)?;
-        let header = text.strip_prefix("MRMLOG v1 ").ok_or(LogReadError::BadHeader)?.to_string();
-        Ok(LogReader { input, header, frame: Vec::with_capacity(4096), index: 0, truncated: false, follow: None })
-    }
-
-    /// Follows the log at `path` while its writer runs (`tail -f`): waits for the file and its
-    /// header, and at the end of what is written waits for more, until `done` is set; then reads
-    /// what is left and ends as [`LogReader::open`]'s reader does. Returns `None` when `done` is
-    /// set before a header was written.
-    pub fn follow(
-        path: &std::path::Path,
-        done: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    ) -> Option<Result<LogReader, LogReadError>> {
-        use std::sync::atomic::Ordering;
-        loop {
-            let finished = done.load(Ordering::Acquire);
-            let header_written = std::fs::read(path).ok().is_some_and(|b| b.contains(&b'\n'));
-            if header_written {
-                return Some(LogReader::open(path).map(|mut r| {
-                    r.follow = Some(done);
-                    r
-                }));
-            }
-            if finished {
-                return None;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(10));
-        }
-    }
-
-    /// The JSON header ([`LogHeader::parse`] reads it).
-    pub fn header(&self) -> &str {
-        &self.header
-    }
-
-    /// Whether the log ended in a truncated frame (known once the iterator has ended).
-    pub fn truncated(&self) -> bool {
-        self.truncated
-    }
-
-    /// Reads up to `len` bytes into the frame buffer; returns how many (fewer only at the end).
-    fn read_full(&mut self, len: usize) -> std::io::Result<usize> {
-        use std::io::Read;
-        self.frame.resize(len, 0);
-        let mut got = 0;
-        // Following: at the end of what is written, wait for more until the writer is done,
-        // then take one last look.
-        let mut last_look = false;
-        while got < len {
-            match self.input.read(&mut self.frame[got..len])? {
-                0 => match &self.follow {
-                    Some(done) if !last_look => {
-                        if done.load(std::sync::atomic::Ordering::Acquire) {
-                            last_look = true;
-                        } else {
-                            std::thread::sleep(std::time::Duration::from_millis(5));
-                        }
-                    }
-                    _ => break,
-                },
-                k => got += k,
-            }
-        }
-        Ok(got)
-    }
-}
-
-impl Iterator for LogReader {
-    type Item = Result<TickRecord, LogReadError>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        let got = match self.read_full(4) {
-            Ok(g) => g,
-            Err(e) => return Some(Err(e.into())),
-        };
-        if got < 4 {
-            self.truncated |= got > 0;
-            return None;
-        }
-        let len = u32::from_le_bytes(self.frame[..4].try_into().expect("4 bytes")) as usize;
-        match self.read_full(len) {
-            Ok(g) if g == len => {}
-            Ok(_) => {
-                self.truncated = true;
-                return None;
-            }
-            Err(e) => return Some(Err(e.into())),
-        }
-        let index = self.index;
-        self.index += 1;
-        Some(
-            bincode::serde::decode_from_slice(&self.frame[..len], bincode_config())
-                .map(|(rec, _)| rec)
-                .map_err(|e| LogReadError::BadRecord { index, message: e.to_string() }),
-        )
-    }
-}
-
-/// A run log read beside a reference log (the fault-free or collision-free run of the same
-/// config and seed), tick by tick, in bounded memory: each item is a record of the run and the
-/// reference's record of the same index, `None` once the reference has ended (or when there is
-/// none). Ends with the run log.
-pub struct PairedLog {
-    run: LogReader,
-    reference: Option<LogReader>,
-}
-
-impl PairedLog {
-    /// Opens the run log `run` and, when given, the reference log `reference`.
-    pub fn open(run: &std::path::Path, reference: Option<&std::path::Path>) -> Result<PairedLog, RecordFileError> {
-        let open = |p: &std::path::Path| LogReader::open(p).map_err(|e| RecordFileError::at(p, e));
-        Ok(PairedLog { run: open(run)?, reference: reference.map(open).transpose()? })
-    }
-
-    /// The run log's reader (its header, and whether it ended in a truncated frame).
-    pub fn run(&self) -> &LogReader {
-        &self.run
-    }
-}
-
-impl Iterator for PairedLog {
-    type Item = Result<(TickRecord, Option<TickRecord>), LogReadError>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        let rec = match self.run.next()? {
-            Ok(r) => r,
-            Err(e) => return Some(Err(e)),
-        };
-        let reference = match self.reference.as_mut().and_then(Iterator::next) {
-            None => None,
-            Some(Ok(r)) => Some(r),
-            Some(Err(e)) => return Some(Err(e)),
-        };
-        Some(Ok((rec, reference)))
-    }
 }
 
 /// Writes `ticks.csv` from a `ticks.bin`, one record at a time (bounded memory), atomically.
