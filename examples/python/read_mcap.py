@@ -36,7 +36,10 @@ def main(argv):
         return 2
     run_dir = argv[1]
     path = argv[2] if len(argv) > 2 else os.path.join(run_dir, "ticks.mcap")
-    ticks, names = read_ticks(os.path.join(run_dir, "ticks.bin"))
+    log = os.path.join(run_dir, "ticks.bin")
+    if not os.path.exists(log):
+        log += ".zst"  # [record] compression = "zstd"
+    ticks, names = read_ticks(log)
     index = {int(t): k for k, t in enumerate(ticks["tick"])}
     counts, checked, events = {}, 0, 0
     with open(path, "rb") as f:

@@ -572,16 +572,8 @@ impl Dynamics {
     pub fn check_mass_matrix(&mut self, q: &[f64]) -> Result<(), SingularMassMatrix> {
         let m = self.mass_matrix(q).clone();
         let eig = nalgebra::SymmetricEigen::new(m.clone());
-        let (mut imin, mut imax) = (0, 0);
-        for k in 0..eig.eigenvalues.len() {
-            if eig.eigenvalues[k] < eig.eigenvalues[imin] {
-                imin = k;
-            }
-            if eig.eigenvalues[k] > eig.eigenvalues[imax] {
-                imax = k;
-            }
-        }
-        let (smallest, largest) = (eig.eigenvalues[imin], eig.eigenvalues[imax]);
+        let (imin, smallest) = eig.eigenvalues.argmin();
+        let largest = eig.eigenvalues.max();
         if largest > 0.0 && smallest > SINGULAR_RELATIVE_EIGENVALUE * largest {
             return Ok(());
         }

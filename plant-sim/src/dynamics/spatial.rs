@@ -38,12 +38,6 @@ impl Motion {
     pub fn cross_force(&self, f: &Force) -> Force {
         Force { ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin), lin: self.ang.cross(&f.lin) }
     }
-
-    /// Scaled sum `self + s * m`.
-    #[inline]
-    pub fn add_scaled(&self, m: &Motion, s: f64) -> Motion {
-        Motion { ang: self.ang + m.ang * s, lin: self.lin + m.lin * s }
-    }
 }
 
 impl Force {
