@@ -1,14 +1,15 @@
 //! The simulated manipulator: the truth that joint agents only see through their sensors.
 //!
 //! Per control period `T` the plant holds the motor torque commands (zero-order hold) and
-//! integrates, with `substeps` RK4 steps of `h = T / substeps`,
+//! integrates, with `substeps` steps of `h = T / substeps` of the selected
+//! [`Integrator`] (ROS34PW2 by default, RK4 as the reference),
 //!
 //! `M(q) qdd + C(q, qd) qd + G(q) = gamma (sat(tau) - f(q, qd, t)) + (1 - kappa) J^T F + kappa J^T F`
 //!
 //! where `tau` is the motor-side command (N m, the paper's eq. 1), `f` the true motor-side
 //! friction ([`crate::physics::friction`]), and `F` contact forces ([`crate::physics::contact`]);
 //! the measured part `kappa F` acts on the links, the rest on the motor side. The torque-sensor
-//! filters are integrated as extra states of the same RK4. At each tick the plant samples
+//! filters are integrated as extra states by the same method. At each tick the plant samples
 //! every joint's encoder and torque sensor ([`crate::physics::sensors`]).
 //!
 //! [`Plant::step`] does not allocate.
@@ -23,7 +24,7 @@ use crate::dynamics::{Dynamics, Force};
 use crate::model::{RobotModel, Vec3};
 use crate::physics::contact::{CollisionPulse, ContactLaw, DirectionFrame, Obstacle};
 use crate::physics::friction::FrictionParams;
-use crate::physics::integrator::Rk4;
+use crate::physics::integrator::{Integrator, Rk4, RosenbrockW, StiffPart, Tolerance};
 use crate::physics::sensors::{EncoderParams, TorqueSensor, TorqueSensorParams};
 
 /// The physics of one joint module beyond its rigid body.
@@ -53,14 +54,30 @@ pub struct PlantSpec {
     pub obstacles: Vec<Obstacle>,
     /// Control period T, s.
     pub control_period_s: f64,
-    /// RK4 steps per control period.
+    /// The integration method.
+    #[serde(default)]
+    pub integrator: Integrator,
+    /// Integrator steps per control period (ROS34PW2: the longest step is the period over this).
     pub substeps: u32,
+    /// ROS34PW2: the factor on its local error tolerances per step, [`BASE_TOLERANCE`].
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
     /// Initial joint positions, rad.
     pub initial_q_rad: Vec<f64>,
     /// Initial joint velocities, rad/s.
     pub initial_qd_rad_s: Vec<f64>,
     /// Seed of every random stream (sensor noise).
     pub seed: u64,
+}
+
+/// ROS34PW2's local error tolerances per step at `[plant] tolerance = 1`: positions 1e-9 rad,
+/// velocities 1e-6 rad/s, sensor filters 1e-5 N m. At 1 the closed-loop error of the six_dof
+/// and paper runs against RK4 at 1000 substeps is close to RK4 at 10 substeps
+/// (docs/benchmarks.md, "Integrators").
+pub const BASE_TOLERANCE: Tolerance = Tolerance { q_rad: 1e-9, qd_rad_s: 1e-6, aux: 1e-5 };
+
+fn default_tolerance() -> f64 {
+    1.0
 }
 
 /// Why a [`PlantSpec`] cannot be simulated. `key` is the path of the offending setting.
@@ -141,6 +158,8 @@ struct Physics {
     contact_total: Vec<f64>,
     friction_now: Vec<f64>,
     has_contact_now: bool,
+    /// Right-hand-side (forward-dynamics) evaluations since the start.
+    evaluations: u64,
 }
 
 impl Physics {
@@ -221,6 +240,7 @@ impl Physics {
     /// `qdd` and the sensor-filter derivatives at `(t, q, qd, z)` under motor commands `cmd`.
     fn derivatives(&mut self, t: f64, q: &[f64], qd: &[f64], z: &[f64], cmd: &[f64], qdd: &mut [f64], zdot: &mut [f64]) {
         let n = q.len();
+        self.evaluations += 1;
         let contact = self.contact(t, q, qd);
         self.has_contact_now = contact;
         for i in 0..n {
@@ -232,8 +252,9 @@ impl Physics {
         let acc = self.dynamics.forward_dynamics(q, qd, &self.generalized, ext);
         qdd.copy_from_slice(acc);
         let link = self.dynamics.transmitted_torques();
-        for i in 0..n {
-            zdot[i] = self.filter_rate[i] * (link[i] - z[i]);
+        // (An empty zdot: the caller integrates the filters itself.)
+        for (i, zd) in zdot.iter_mut().enumerate() {
+            *zd = self.filter_rate[i] * (link[i] - z[i]);
         }
     }
 }
@@ -265,7 +286,23 @@ fn apply_force(
 #[derive(Clone, Debug)]
 pub struct Plant {
     physics: Physics,
+    integrator: Integrator,
     rk4: Rk4,
+    rosenbrock: RosenbrockW,
+    /// `M(q)` at the start of the current step (ROS34PW2's frozen stiff part).
+    mass_start: nalgebra::DMatrix<f64>,
+    /// `gamma_i f_i'` bounded over the step (ROS34PW2's frozen stiff part), N m s/rad.
+    damping_start: Vec<f64>,
+    /// The sensor filters' rates `2 pi f_c` (0 for an unfiltered sensor), 1/s.
+    filter_rate: Vec<f64>,
+    /// ROS34PW2: the step the error control proposed last, s (the first try of the next tick).
+    next_step_s: f64,
+    /// Each joint's own rotor armature `I_m gamma^2` as the rotor model has it, kg m^2.
+    armature: Vec<f64>,
+    /// ROS34PW2's local error tolerance per step.
+    tolerance: Tolerance,
+    steps: u64,
+    rejected_steps: u64,
     encoders: Vec<EncoderParams>,
     sensors: Vec<TorqueSensor>,
     limits: Vec<f64>,
@@ -335,6 +372,9 @@ impl Plant {
         }
         if spec.substeps == 0 {
             return Err(err("plant.substeps", "must be at least 1"));
+        }
+        if !(spec.tolerance.is_finite() && spec.tolerance > 0.0) {
+            return Err(err("plant.tolerance", format!("must be a finite number > 0, got {}", spec.tolerance)));
         }
         for (key, v) in [("plant.initial_q_rad", &spec.initial_q_rad), ("plant.initial_qd_rad_s", &spec.initial_qd_rad_s)] {
             if v.len() != n {
@@ -412,12 +452,12 @@ impl Plant {
         }
         let (rate, worst) = friction_layer_rate(&m0, spec)
             .ok_or_else(|| err("robot", "mass matrix is not positive definite at the initial pose"))?;
-        if rate * h > 2.0 {
+        if spec.integrator == Integrator::Rk4 && rate * h > 2.0 {
             return Err(err(
                 format!("joint[{worst}].friction.regularization_velocity_rad_s"),
                 format!(
                     "friction regularisation too stiff for the integrator: rate {rate:.0} 1/s x step {h:.2e} s = {:.2} > 2 \
-                     (joint {worst} dominates); increase plant.substeps to at least {} or the regularisation velocity",
+                     (joint {worst} dominates); increase plant.substeps to at least {} or the regularisation velocity, or use plant.integrator = \"ros34pw2\"",
                     rate * h,
                     (rate * spec.control_period_s / 2.0).ceil()
                 ),
@@ -453,6 +493,7 @@ impl Plant {
             contact_total: vec![0.0; n],
             friction_now: vec![0.0; n],
             has_contact_now: false,
+            evaluations: 0,
             dynamics,
         };
         let sensors = spec
@@ -463,7 +504,25 @@ impl Plant {
             .collect();
         let mut plant = Plant {
             physics,
+            integrator: spec.integrator,
             rk4: Rk4::with_aux(n, n),
+            rosenbrock: RosenbrockW::with_aux(n, n),
+            mass_start: nalgebra::DMatrix::zeros(n, n),
+            damping_start: vec![0.0; n],
+            filter_rate: spec.joints.iter().map(|j| j.torque_sensor.filter_rate().unwrap_or(0.0)).collect(),
+            tolerance: Tolerance {
+                q_rad: BASE_TOLERANCE.q_rad * spec.tolerance,
+                qd_rad_s: BASE_TOLERANCE.qd_rad_s * spec.tolerance,
+                aux: BASE_TOLERANCE.aux * spec.tolerance,
+            },
+            steps: 0,
+            rejected_steps: 0,
+            armature: model
+                .joints
+                .iter()
+                .map(|j| if model.rotor_model == crate::model::RotorModel::None { 0.0 } else { j.rotor.armature() })
+                .collect(),
+            next_step_s: spec.control_period_s / spec.substeps as f64,
             encoders: spec.joints.iter().map(|j| j.encoder).collect(),
             sensors,
             limits: spec.joints.iter().map(|j| j.motor_torque_limit_nm).collect(),
@@ -601,7 +660,26 @@ impl Plant {
             tr.friction_nm = self.physics.friction_now[i];
             tr.contact_torque_nm = if self.physics.has_contact_now { self.physics.contact_total[i] } else { 0.0 };
         }
-        for s in 0..self.substeps {
+        match self.integrator {
+            Integrator::Rk4 => self.integrate_rk4(t0, h),
+            Integrator::Ros34pw2 => self.integrate_rosenbrock(t0),
+        }
+        self.tick += 1;
+        if self.any_unfiltered {
+            // An unfiltered sensor reads the transmitted torque at t_{k+1} (still under u_k).
+            let t1 = self.time_s();
+            let (physics, cmd) = (&mut self.physics, &self.cmd);
+            physics.derivatives(t1, &self.q, &self.qd, &self.filtered, cmd, &mut self.qdd_scratch, &mut self.zdot_scratch);
+            self.sensor_link.copy_from_slice(self.physics.dynamics.transmitted_torques());
+        }
+        self.sample();
+    }
+
+    /// `substeps` RK4 steps from `(t0, x_k)`, whose derivatives are in the scratch buffers.
+    fn integrate_rk4(&mut self, t0: f64, h: f64) {
+        let substeps = self.substeps;
+        self.steps += substeps as u64;
+        for s in 0..substeps {
             let t = t0 + s as f64 * h;
             let (physics, cmd) = (&mut self.physics, &self.cmd);
             let f = |t, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zdot: &mut [f64]| {
@@ -622,15 +700,109 @@ impl Plant {
                 self.rk4.step_with_aux(t, &mut self.q, &mut self.qd, &mut self.filtered, h, f);
             }
         }
-        self.tick += 1;
-        if self.any_unfiltered {
-            // An unfiltered sensor reads the transmitted torque at t_{k+1} (still under u_k).
-            let t1 = self.time_s();
+    }
+
+    /// ROS34PW2 from `(t0, x_k)` to the next tick, whose derivatives at the start are in the
+    /// scratch buffers: steps of at most `period / substeps`, each accepted when its embedded
+    /// error estimate is within the plant's tolerance, else retried shorter (standard
+    /// controller, factor `0.9 err^(-1/3)` within [0.2, 4]; a step at the shortest length,
+    /// `period / 4096`, is accepted as it is).
+    ///
+    /// The stiff part of each step is frozen at its start: `M(q)`; per joint the largest
+    /// friction slope `gamma_i f_i'` over the velocities the step can reach
+    /// (`qd_i +- 2 |qdd_i| h`), so that a joint entering the friction layer during the step is
+    /// already treated implicitly; the sensor filters' rates; and the filters' coupling to the
+    /// velocity transient through the rotor armatures. Every decision depends on the state at
+    /// the tick's start only: deterministic.
+    fn integrate_rosenbrock(&mut self, t0: f64) {
+        let end = t0 + self.period;
+        let h_max = self.period / self.substeps as f64;
+        let h_min = self.period / 4096.0;
+        let mut t = t0;
+        let mut h = self.next_step_s.clamp(h_min, h_max);
+        self.mass_start.copy_from(self.physics.dynamics.mass_matrix(&self.q));
+        loop {
+            let remaining = end - t;
+            // Take the rest of the tick when it is within a hair of the step.
+            let last = remaining <= h * (1.0 + 1e-9);
+            let h_try = if last { remaining } else { h };
+            for i in 0..self.q.len() {
+                let reach = 2.0 * self.qdd_scratch[i].abs() * h_try;
+                let slope = self.physics.friction[i].slope_bound_nm_s_per_rad(self.qd[i] - reach, self.qd[i] + reach, t);
+                self.damping_start[i] = self.physics.gear[i] * slope;
+            }
+            let stiff = StiffPart {
+                mass: &self.mass_start,
+                damping: &self.damping_start,
+                aux_rate: &self.filter_rate,
+                aux_armature: &self.armature,
+            };
             let (physics, cmd) = (&mut self.physics, &self.cmd);
-            physics.derivatives(t1, &self.q, &self.qd, &self.filtered, cmd, &mut self.qdd_scratch, &mut self.zdot_scratch);
-            self.sensor_link.copy_from_slice(self.physics.dynamics.transmitted_torques());
+            let definite = self.rosenbrock.attempt(
+                t,
+                &self.q,
+                &self.qd,
+                &self.filtered,
+                h_try,
+                stiff,
+                Some((&self.qdd_scratch, &self.zdot_scratch)),
+                |t, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zdot: &mut [f64]| {
+                    physics.derivatives(t, q, qd, z, cmd, qdd, zdot)
+                },
+            );
+            if !definite {
+                // M(q) lost positive definiteness (check_mass_matrix holds it at the start):
+                // the state has no dynamics, as an explicit solve would show with NaN.
+                self.q.fill(f64::NAN);
+                self.qd.fill(f64::NAN);
+                return;
+            }
+            let stiff = StiffPart {
+                mass: &self.mass_start,
+                damping: &self.damping_start,
+                aux_rate: &self.filter_rate,
+                aux_armature: &self.armature,
+            };
+            let err = self.rosenbrock.scaled_error(stiff, self.tolerance);
+            let factor = |lo: f64, hi: f64| if err > 0.0 { (0.9 * err.powf(-1.0 / 3.0)).clamp(lo, hi) } else { hi };
+            if err <= 1.0 || h_try <= h_min {
+                self.rosenbrock.commit(&mut self.q, &mut self.qd, &mut self.filtered);
+                self.steps += 1;
+                // A last step cut short to end the tick keeps the proposal of the one before.
+                let proposal = (h_try * factor(0.2, 4.0)).clamp(h_min, h_max);
+                if last {
+                    if h_try >= h * (1.0 - 1e-9) {
+                        self.next_step_s = proposal;
+                    } else {
+                        self.next_step_s = h;
+                    }
+                    return;
+                }
+                t += h_try;
+                h = proposal;
+                let (physics, cmd) = (&mut self.physics, &self.cmd);
+                physics.derivatives(t, &self.q, &self.qd, &self.filtered, cmd, &mut self.qdd_scratch, &mut self.zdot_scratch);
+                self.mass_start.copy_from(self.physics.dynamics.mass_matrix(&self.q));
+            } else {
+                self.rejected_steps += 1;
+                h = (h_try * factor(0.2, 0.9)).max(h_min);
+            }
         }
-        self.sample();
+    }
+
+    /// Right-hand-side (forward-dynamics) evaluations since the start.
+    pub fn evaluations(&self) -> u64 {
+        self.physics.evaluations
+    }
+
+    /// The integration method.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+
+    /// Accepted and rejected integrator steps since the start (RK4: every substep accepted).
+    pub fn integrator_steps(&self) -> (u64, u64) {
+        (self.steps, self.rejected_steps)
     }
 
     fn sample(&mut self) {

@@ -601,12 +601,22 @@ impl Dynamics {
 /// Solves `A x = b` in place for a symmetric positive definite `A` (overwritten by its
 /// Cholesky factor); `b` becomes `x`. No allocation.
 pub fn cholesky_solve_in_place(a: &mut DMatrix<f64>, b: &mut DVector<f64>) {
+    cholesky_factor_in_place(a);
+    cholesky_substitute(a, b.as_mut_slice());
+}
+
+/// Overwrites the lower triangle of the symmetric `a` with its Cholesky factor `L`
+/// (`a = L L^T`). Returns `false` if `a` is not positive definite (a pivot is not positive).
+/// No allocation.
+pub fn cholesky_factor_in_place(a: &mut DMatrix<f64>) -> bool {
     let n = a.nrows();
+    let mut definite = true;
     for j in 0..n {
         let mut d = a[(j, j)];
         for k in 0..j {
             d -= a[(j, k)] * a[(j, k)];
         }
+        definite &= d > 0.0;
         let d = d.sqrt();
         a[(j, j)] = d;
         for i in j + 1..n {
@@ -617,18 +627,24 @@ pub fn cholesky_solve_in_place(a: &mut DMatrix<f64>, b: &mut DVector<f64>) {
             a[(i, j)] = s / d;
         }
     }
+    definite
+}
+
+/// Solves `L L^T x = b` in place with the factor of [`cholesky_factor_in_place`].
+pub fn cholesky_substitute(l: &DMatrix<f64>, b: &mut [f64]) {
+    let n = l.nrows();
     for i in 0..n {
         let mut s = b[i];
         for k in 0..i {
-            s -= a[(i, k)] * b[k];
+            s -= l[(i, k)] * b[k];
         }
-        b[i] = s / a[(i, i)];
+        b[i] = s / l[(i, i)];
     }
     for i in (0..n).rev() {
         let mut s = b[i];
         for k in i + 1..n {
-            s -= a[(k, i)] * b[k];
+            s -= l[(k, i)] * b[k];
         }
-        b[i] = s / a[(i, i)];
+        b[i] = s / l[(i, i)];
     }
 }

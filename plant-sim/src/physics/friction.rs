@@ -110,6 +110,20 @@ impl FrictionParams {
         self.viscous_nm_s_per_rad.abs() + switching / self.regularization_velocity_rad_s
     }
 
+    /// An upper bound of the slope `df/dqd` (motor side, N m s/rad) over joint velocities in
+    /// `[v_lo, v_hi]` at time `t`: the viscous slope plus the switching level times the largest
+    /// `sech^2(v / eps) / eps` on the interval (at the velocity nearest zero). The Stribeck
+    /// term's own slope is `<= 0` (it only lowers the level away from zero) and is left out.
+    pub fn slope_bound_nm_s_per_rad(&self, v_lo: f64, v_hi: f64, t: f64) -> f64 {
+        let nearest_zero = if v_lo <= 0.0 && v_hi >= 0.0 { 0.0 } else { v_lo.abs().min(v_hi.abs()) };
+        let eps = self.regularization_velocity_rad_s;
+        let coulomb = self.coulomb_nm
+            * (1.0 + self.coulomb_variation * (std::f64::consts::TAU * t / self.coulomb_variation_period_s).sin());
+        let switching = self.stribeck_nm.abs() + coulomb.abs() + self.position_amplitude_nm.abs();
+        let sech = 1.0 / (nearest_zero / eps).cosh();
+        self.viscous_nm_s_per_rad.abs() + switching * sech * sech / eps
+    }
+
     /// The in-layer rate `lambda = gamma^2 * slope / inertia` (1/s) for a joint with gear
     /// ratio `gamma` whose joint-space inertia is at least `inertia_kgm2`. RK4 at step `h` is
     /// monotone for `lambda h < 2`.

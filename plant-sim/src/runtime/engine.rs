@@ -8,6 +8,7 @@ use mrm_protocol::record::{JointRecord, TickRecord, status};
 use mrm_protocol::reference::Reference;
 use mrm_protocol::{JointCommand, JointMeasurement, MEASUREMENT_HAS_VELOCITY, event_kind};
 
+use super::physics_cost::{PhysicsCost, PhysicsMeter};
 use super::{FallbackConfig, SafeAction};
 use crate::physics::sensors::VelocityOutput;
 use crate::{Plant, PlantError, PlantSpec};
@@ -89,6 +90,7 @@ pub struct TickEngine {
     commands: Vec<f64>,
     record: TickRecord,
     events: Vec<EngineEvent>,
+    meter: PhysicsMeter,
 }
 
 impl TickEngine {
@@ -116,6 +118,7 @@ impl TickEngine {
             commands: vec![0.0; n],
             record: TickRecord { tick: 0, t: 0.0, joints: vec![JointRecord::default(); n] },
             events: Vec::with_capacity(4 * n + 8),
+            meter: PhysicsMeter::new(),
             plant,
         })
     }
@@ -128,6 +131,11 @@ impl TickEngine {
     /// The current tick (the one the next [`TickEngine::step`] consumes).
     pub fn tick(&self) -> u64 {
         self.plant.tick()
+    }
+
+    /// What the physics has cost so far (evaluations, steps, us per tick).
+    pub fn physics_cost(&self) -> PhysicsCost {
+        self.meter.cost(&self.plant)
     }
 
     /// The plant (for energies and state).
@@ -332,7 +340,7 @@ impl TickEngine {
                 status: st,
             };
         }
-        self.plant.step(&self.commands);
+        self.meter.step(&mut self.plant, &self.commands);
         // The truth of the tick: the dynamics at (t_k, x_k, u_k), from the step's first stage.
         for (r, tr) in self.record.joints.iter_mut().zip(self.plant.truth()) {
             r.q = tr.q_rad;

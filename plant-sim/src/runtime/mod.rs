@@ -14,6 +14,7 @@
 pub mod coordination;
 pub mod engine;
 pub mod latency;
+pub mod physics_cost;
 pub mod plant_summary;
 #[cfg(feature = "process")]
 mod ports;

@@ -50,6 +50,8 @@ pub struct PlantSummary {
     pub deterministic: bool,
     /// Per joint counters.
     pub joints: Vec<JointCounters>,
+    /// What the physics cost per tick (evaluations, integrator steps, us).
+    pub physics: super::physics_cost::PhysicsCost,
     /// Per joint deadline misses (realtime).
     pub deadline_misses: Vec<u64>,
     /// Realtime: largest lateness of a tick start, us.

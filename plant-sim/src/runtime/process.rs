@@ -507,6 +507,7 @@ fn drive<C: TickCore>(spec: &PlantRunSpec, core: C, mut summary: PlantSummary) -
 fn finish<C: TickCore>(mut runner: Runner<'_, C>, mut summary: PlantSummary) -> PlantSummary {
     summary.ticks = runner.core.tick();
     summary.joints = runner.core.counters();
+    summary.physics = runner.core.physics_cost();
     summary.deadline_misses = runner.coord.deadline_misses().collect();
     if runner.spec.mode == RunMode::Realtime && !runner.spec.faults.faults.is_empty() {
         let (windows, outside) = runner.coord.miss_ledgers();

@@ -5,6 +5,7 @@
 use mrm_protocol::{JointCommand, JointMeasurement};
 
 use super::engine::{EngineEvent, JointCounters, RejectReason, Slot, TickEngine};
+use super::physics_cost::PhysicsCost;
 use super::recorder::Recorder;
 
 /// One tick at a time, given what arrived for each joint.
@@ -23,6 +24,8 @@ pub(crate) trait TickCore {
     fn step(&mut self, slots: &[Slot], event: impl FnMut(&EngineEvent));
     /// Per-joint counters.
     fn counters(&self) -> Vec<JointCounters>;
+    /// What the physics cost (nothing for the bare transport).
+    fn physics_cost(&self) -> PhysicsCost;
     /// Closes the run log; the records written.
     fn finish(self) -> std::io::Result<u64>;
 }
@@ -58,6 +61,9 @@ impl TickCore for PhysicsCore {
     }
     fn counters(&self) -> Vec<JointCounters> {
         self.engine.counters().to_vec()
+    }
+    fn physics_cost(&self) -> PhysicsCost {
+        self.engine.physics_cost()
     }
     fn finish(self) -> std::io::Result<u64> {
         self.recorder.finish().map(|s| s.records)
@@ -101,6 +107,9 @@ impl TickCore for BareCore {
     }
     fn counters(&self) -> Vec<JointCounters> {
         vec![JointCounters::default(); self.n]
+    }
+    fn physics_cost(&self) -> PhysicsCost {
+        PhysicsCost::default()
     }
     fn finish(self) -> std::io::Result<u64> {
         Ok(0)

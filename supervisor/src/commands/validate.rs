@@ -24,13 +24,14 @@ pub fn describe(loaded: &Loaded) -> String {
     }
     let _ = writeln!(
         out,
-        "run: {} s at {} Hz ({} ticks), mode {}, seed {}; plant: RK4 x{} substeps, rotor model {}, gravity {:?} m/s^2",
+        "run: {} s at {} Hz ({} ticks), mode {}, seed {}; plant: {} x{} steps per tick, rotor model {}, gravity {:?} m/s^2",
         c.run.duration_s,
         c.run.control_rate_hz,
         (c.run.duration_s * c.run.control_rate_hz).round(),
         mrm_protocol::config_text(&c.run.mode),
         c.run.seed,
-        c.plant.substeps,
+        mrm_protocol::config_text(&c.plant.integrator),
+        c.plant.steps_per_period(),
         match m.rotor_model {
             RotorModel::None => "none",
             RotorModel::Armature => "armature (I_m gamma^2 on the diagonal)",

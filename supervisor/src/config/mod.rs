@@ -109,8 +109,10 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     if !finite_positive(config.run.control_rate_hz) || config.run.control_rate_hz > 100_000.0 {
         return Err(at("run.control_rate_hz", format!("must be in (0, 100000] Hz, got {}", config.run.control_rate_hz)));
     }
-    if config.plant.substeps == 0 || config.plant.substeps > 10_000 {
-        return Err(at("plant.substeps", format!("must be in [1, 10000], got {}", config.plant.substeps)));
+    if let Some(substeps) = config.plant.substeps
+        && (substeps == 0 || substeps > 10_000)
+    {
+        return Err(at("plant.substeps", format!("must be in [1, 10000], got {substeps}")));
     }
     if config.plant.gravity_m_s2.iter().any(|g| !g.is_finite()) {
         return Err(at("plant.gravity_m_s2", "must be finite".into()));
@@ -397,7 +399,9 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
         collisions: config.collisions.clone(),
         obstacles: config.obstacles.clone(),
         control_period_s: 1.0 / config.run.control_rate_hz,
-        substeps: config.plant.substeps,
+        integrator: config.plant.integrator,
+        substeps: config.plant.steps_per_period(),
+        tolerance: config.plant.tolerance,
         initial_q_rad: initial_q,
         initial_qd_rad_s: initial_qd,
         seed: config.run.seed,

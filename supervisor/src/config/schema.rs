@@ -9,6 +9,7 @@ use mrm_protocol::wait::WaitStrategy;
 use plant_sim::model::RotorModel;
 use plant_sim::model::assembly::{LinkType, ModuleType, Placement};
 use plant_sim::physics::contact::{CollisionPulse, Obstacle};
+pub use plant_sim::physics::integrator::Integrator;
 use plant_sim::runtime::FallbackConfig;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -47,8 +48,8 @@ impl Default for RunConfig {
     }
 }
 
-fn default_substeps() -> u32 {
-    10
+fn default_tolerance() -> f64 {
+    1.0
 }
 fn default_gravity() -> [f64; 3] {
     [0.0, 0.0, -9.81]
@@ -61,9 +62,18 @@ fn default_rotor_model() -> RotorModel {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
-    /// RK4 steps per control period.
-    #[serde(default = "default_substeps")]
-    pub substeps: u32,
+    /// Integration method: `rk4` (explicit, the default) or `ros34pw2` (linearly implicit
+    /// Rosenbrock-W with error control; docs/physics.md, "Integrator").
+    #[serde(default)]
+    pub integrator: Integrator,
+    /// Integrator steps per control period (default: 10 for `rk4`; for `ros34pw2` the longest
+    /// step is the period over this, default 1).
+    #[serde(default)]
+    pub substeps: Option<u32>,
+    /// `ros34pw2` only: the factor on its local error tolerances per step (1e-9 rad, 1e-6
+    /// rad/s, 1e-5 N m at 1).
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
     /// How rotors enter the dynamics: `none`, `armature` or `exact` (docs/physics.md, "Rotor models").
     #[serde(default = "default_rotor_model")]
     pub rotor_model: RotorModel,
@@ -78,10 +88,19 @@ pub struct PlantConfig {
     pub initial_qd_rad_s: Option<Vec<f64>>,
 }
 
+impl PlantConfig {
+    /// Integrator steps per control period: `substeps`, or the integrator's default.
+    pub fn steps_per_period(&self) -> u32 {
+        self.substeps.unwrap_or(self.integrator.default_substeps())
+    }
+}
+
 impl Default for PlantConfig {
     fn default() -> Self {
         PlantConfig {
-            substeps: default_substeps(),
+            integrator: Integrator::default(),
+            substeps: None,
+            tolerance: default_tolerance(),
             rotor_model: default_rotor_model(),
             gravity_m_s2: default_gravity(),
             initial_q_rad: None,

@@ -116,6 +116,7 @@ pub(super) fn run(specs: &Specs, dir: &Path, log: &mut EventLog, progress: bool)
     summary.wall_s = start.elapsed().as_secs_f64();
     summary.ticks = engine.tick();
     summary.joints = engine.counters().to_vec();
+    summary.physics = engine.physics_cost();
     summary.deadline_misses = vec![0; n];
     summary.deterministic = coord.deterministic();
     summary.state = match exit {

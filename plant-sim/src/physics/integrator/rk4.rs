@@ -1,5 +1,6 @@
 //! Classic fourth-order Runge-Kutta on the state `x = (q, qd, z)`, where `z` are auxiliary
-//! first-order states integrated along with the mechanics (the torque-sensor filters).
+//! first-order states integrated along with the mechanics (the torque-sensor filters). The
+//! reference integrator (`[plant] integrator = "rk4"`).
 
 /// RK4 with preallocated stage buffers: [`Rk4::step`] does not allocate.
 #[derive(Clone, Debug)]

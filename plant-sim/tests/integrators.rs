@@ -1,0 +1,196 @@
+//! The plant's two integrators against each other and against physics: `ros34pw2` (with error
+//! control) and `rk4`, checked against RK4 at 1000 substeps per tick (the reference), energy
+//! conservation, dissipation, determinism and no allocation per step.
+
+use std::cell::Cell;
+use std::path::Path;
+
+use plant_sim::model::urdf::load_urdf;
+use plant_sim::model::{Rotor, RotorModel};
+use plant_sim::physics::friction::FrictionParams;
+use plant_sim::physics::integrator::Integrator;
+use plant_sim::physics::sensors::{EncoderParams, TorqueSensorParams};
+use plant_sim::{JointPhysics, Plant, PlantSpec};
+
+struct CountingAllocator;
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+}
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+fn spec(urdf: &str, integrator: Integrator, substeps: u32, friction: FrictionParams, sensor: TorqueSensorParams) -> PlantSpec {
+    let model = load_urdf(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/urdf").join(urdf))
+        .unwrap()
+        .with_uniform_rotor(Rotor { inertia_kgm2: 1.2e-5, gear_ratio: 100.0 })
+        .with_rotor_model(RotorModel::Exact);
+    let n = model.dof();
+    PlantSpec {
+        joints: vec![
+            JointPhysics {
+                friction,
+                torque_sensor: sensor,
+                encoder: EncoderParams::default(),
+                motor_torque_limit_nm: 0.5
+            };
+            n
+        ],
+        collisions: vec![],
+        obstacles: vec![],
+        control_period_s: 1e-3,
+        integrator,
+        substeps,
+        tolerance: 1.0,
+        initial_q_rad: (0..n).map(|i| 0.3 - 0.2 * i as f64).collect(),
+        initial_qd_rad_s: vec![0.0; n],
+        seed: 7,
+        model,
+    }
+}
+
+/// Motor commands that drive every joint back and forth through zero velocity, across the
+/// friction layer and its breakaway (0.08 N m) many times: the hard case for the integrator.
+fn command(k: usize, n: usize, gravity_motor: &[f64]) -> Vec<f64> {
+    let t = k as f64 * 1e-3;
+    (0..n).map(|i| gravity_motor[i] + 0.12 * (std::f64::consts::TAU * (0.7 + 0.3 * i as f64) * t).sin()).collect()
+}
+
+struct Trace {
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau_s: Vec<f64>,
+    evaluations_per_tick: f64,
+}
+
+fn trace(s: &PlantSpec, ticks: usize) -> Trace {
+    let mut p = Plant::new(s).unwrap();
+    let n = p.dof();
+    let (_, link) = p.dynamics_mut().rnea(&s.initial_q_rad, &vec![0.0; n], &vec![0.0; n], true, None);
+    let gravity_motor: Vec<f64> = link.iter().map(|t| t / 100.0).collect();
+    let mut tr = Trace { q: vec![], qd: vec![], tau_s: vec![], evaluations_per_tick: 0.0 };
+    for k in 0..ticks {
+        p.step(&command(k, n, &gravity_motor));
+        tr.q.extend_from_slice(p.q());
+        tr.qd.extend_from_slice(p.qd());
+        tr.tau_s.extend(p.readings().iter().map(|r| r.torque_sensor_nm));
+    }
+    tr.evaluations_per_tick = p.evaluations() as f64 / ticks as f64;
+    tr
+}
+
+fn max_error(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn ros34pw2_at_tolerance_1_against_rk4_at_1000_substeps_and_rk4_at_10() {
+    let sensor = TorqueSensorParams { noise_std_nm: 0.0, ..Default::default() };
+    let ticks = 1500;
+    let reference = trace(&spec("three_dof_mixed.urdf", Integrator::Rk4, 1000, FrictionParams::default(), sensor), ticks);
+    let rk4 = trace(&spec("three_dof_mixed.urdf", Integrator::Rk4, 10, FrictionParams::default(), sensor), ticks);
+    let ros = trace(&spec("three_dof_mixed.urdf", Integrator::Ros34pw2, 1, FrictionParams::default(), sensor), ticks);
+    let errors =
+        |t: &Trace| [max_error(&t.q, &reference.q), max_error(&t.qd, &reference.qd), max_error(&t.tau_s, &reference.tau_s)];
+    let (e_rk4, e_ros) = (errors(&rk4), errors(&ros));
+    eprintln!(
+        "max error q, qd, tau_s: rk4 x10 {e_rk4:?} ({} evaluations/tick), ros34pw2 {e_ros:?} ({:.1})",
+        rk4.evaluations_per_tick, ros.evaluations_per_tick
+    );
+    // Measured (docs/benchmarks.md, "Integrators"): velocities and sensor readings closer to the
+    // reference than RK4 x10, positions 27x further (3.4e-8 rad against 1.3e-9), at 31 instead
+    // of 40 evaluations per tick.
+    assert!(e_ros[1] <= e_rk4[1] && e_ros[2] <= e_rk4[2], "qd, tau_s: ros34pw2 {e_ros:?} vs rk4 x10 {e_rk4:?}");
+    assert!(e_ros[0] < 1e-7, "q: {:.2e}", e_ros[0]);
+    assert!(ros.evaluations_per_tick < rk4.evaluations_per_tick, "{} evaluations per tick", ros.evaluations_per_tick);
+}
+
+#[test]
+fn a_looser_tolerance_takes_fewer_evaluations_and_errs_more() {
+    let sensor = TorqueSensorParams { noise_std_nm: 0.0, ..Default::default() };
+    let ticks = 1000;
+    let reference = trace(&spec("three_dof_mixed.urdf", Integrator::Rk4, 1000, FrictionParams::default(), sensor), ticks);
+    let run = |tolerance: f64| {
+        let mut s = spec("three_dof_mixed.urdf", Integrator::Ros34pw2, 1, FrictionParams::default(), sensor);
+        s.tolerance = tolerance;
+        let t = trace(&s, ticks);
+        (t.evaluations_per_tick, max_error(&t.qd, &reference.qd))
+    };
+    let (tight, loose) = (run(0.1), run(100.0));
+    eprintln!("tolerance 0.1: {tight:?}, 100: {loose:?}");
+    assert!(loose.0 < tight.0, "{loose:?} vs {tight:?}");
+    assert!(loose.1 > tight.1, "{loose:?} vs {tight:?}");
+    // At least one step of four evaluations per tick, never fewer.
+    assert!(loose.0 >= 4.0, "{loose:?}");
+}
+
+#[test]
+fn ros34pw2_runs_a_friction_layer_that_rk4_refuses_and_converges_there() {
+    // eps = 1e-4 rad/s: a layer rate near 7e5 1/s, which RK4 would need ~350 substeps for.
+    let stiff = FrictionParams { regularization_velocity_rad_s: 1e-4, ..Default::default() };
+    let e = Plant::new(&spec("two_dof_planar.urdf", Integrator::Rk4, 10, stiff, TorqueSensorParams::IDEAL)).unwrap_err();
+    assert!(e.message.contains("ros34pw2"), "the refusal names the alternative: {e}");
+    let reference = trace(&spec("two_dof_planar.urdf", Integrator::Rk4, 2000, stiff, TorqueSensorParams::IDEAL), 500);
+    let error = |tolerance: f64| {
+        let mut s = spec("two_dof_planar.urdf", Integrator::Ros34pw2, 1, stiff, TorqueSensorParams::IDEAL);
+        s.tolerance = tolerance;
+        let t = trace(&s, 500);
+        assert!(t.q.iter().all(|x| x.is_finite()));
+        (max_error(&t.q, &reference.q), t.evaluations_per_tick)
+    };
+    let (coarse, fine) = (error(1.0), error(0.01));
+    eprintln!("eps = 1e-4: q error and evaluations per tick at tolerance 1 {coarse:?}, 0.01 {fine:?}");
+    assert!(fine.0 < coarse.0 / 10.0, "no convergence: {coarse:?} -> {fine:?}");
+}
+
+#[test]
+fn frictionless_passive_energy_is_conserved_and_friction_only_dissipates() {
+    let mut free =
+        Plant::new(&spec("two_dof_planar.urdf", Integrator::Ros34pw2, 1, FrictionParams::NONE, TorqueSensorParams::IDEAL))
+            .unwrap();
+    let e0 = free.mechanical_energy();
+    for _ in 0..2000 {
+        free.step(&[0.0, 0.0]);
+    }
+    let drift = (free.mechanical_energy() - e0) / e0.abs();
+    eprintln!("ros34pw2 passive 2 s relative energy drift {drift:.2e}");
+    assert!(drift.abs() < 1e-6, "drift {drift}");
+    assert!(free.qd().iter().any(|v| v.abs() > 0.1), "the arm fell");
+
+    let mut damped =
+        Plant::new(&spec("two_dof_planar.urdf", Integrator::Ros34pw2, 1, FrictionParams::default(), TorqueSensorParams::IDEAL))
+            .unwrap();
+    let mut prev = damped.mechanical_energy();
+    for _ in 0..2000 {
+        damped.step(&[0.0, 0.0]);
+        let e = damped.mechanical_energy();
+        assert!(e <= prev + 1e-9, "friction created energy: {prev} -> {e}");
+        prev = e;
+    }
+    assert!(prev < e0 - 1e-3);
+}
+
+#[test]
+fn ros34pw2_is_deterministic_and_does_not_allocate() {
+    let s = spec("six_dof_modular.urdf", Integrator::Ros34pw2, 1, FrictionParams::default(), TorqueSensorParams::default());
+    let a = trace(&s, 300);
+    let b = trace(&s, 300);
+    assert!(a.q.iter().zip(&b.q).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(a.tau_s.iter().zip(&b.tau_s).all(|(x, y)| x.to_bits() == y.to_bits()));
+    let mut plant = Plant::new(&s).unwrap();
+    let cmd = [0.01; 6];
+    plant.step(&cmd);
+    let before = ALLOCATIONS.with(|c| c.get());
+    for _ in 0..200 {
+        plant.step(&cmd);
+    }
+    assert_eq!(ALLOCATIONS.with(|c| c.get()) - before, 0);
+}
