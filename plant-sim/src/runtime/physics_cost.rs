@@ -11,7 +11,7 @@ use crate::Plant;
 use crate::physics::integrator::Integrator;
 
 /// The physics cost of a run (see the module documentation).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct PhysicsCost {
     /// The integration method (`ros34pw2` or `rk4`).

@@ -278,9 +278,15 @@ pub enum BenchCommand {
     },
     /// Lockstep ticks/s of the full system beside the bare transport and the in-process runner.
     Throughput {
-        /// Joint counts.
+        /// Joint counts of the synthetic chains (`--joints ''` for none).
         #[arg(long, value_delimiter = ',', default_value = "1,2,6,12")]
         joints: Vec<usize>,
+        /// A real configuration to measure as well (repeatable), e.g. `configs/six_dof.toml`.
+        #[arg(long = "config")]
+        configs: Vec<PathBuf>,
+        /// A change applied to every `--config`, `KEY=VALUE` as in `mrm run --set` (repeatable).
+        #[arg(long = "set")]
+        sets: Vec<String>,
         /// Wait strategies.
         #[arg(long, value_delimiter = ',', value_enum, default_values = ["block", "yield", "spin_then_block"])]
         wait: Vec<mrm_protocol::wait::WaitStrategy>,

@@ -444,11 +444,13 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             print(md);
             Ok(())
         }
-        BenchCommand::Throughput { joints, wait, ticks, repeats, json } => {
+        BenchCommand::Throughput { joints, configs, sets, wait, ticks, repeats, json } => {
             let waits = wait;
             let mut progress = |m: &str| eprintln!("bench: {m}");
-            let report =
-                commands::bench::throughput(&joints, &waits, ticks, repeats.max(1), &mut progress).map_err(CliError::failed)?;
+            let configs: Vec<_> =
+                configs.into_iter().map(|path| commands::bench::ConfigUnderTest { path, sets: sets.clone() }).collect();
+            let report = commands::bench::throughput(&joints, &configs, &waits, ticks, repeats.max(1), &mut progress)
+                .map_err(CliError::failed)?;
             print(commands::bench::throughput_table(&report));
             if let Some(path) = json {
                 write_file(&path, &serde_json::to_string_pretty(&report).expect("report"))?;

@@ -534,6 +534,7 @@ fn summarize(
         joints,
         log_truncated: truncated,
         max_tick_late_us: (specs.plant.mode == RunMode::Realtime).then(|| plant.map(|p| p.max_tick_late_us).unwrap_or(0.0)),
+        physics: plant.map(|p| p.physics.clone()).filter(|c| c.ticks > 0),
         ..Default::default()
     }
 }

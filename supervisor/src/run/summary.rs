@@ -140,6 +140,10 @@ pub struct Summary {
     /// Memory and post-processing cost of the run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resources: Option<Resources>,
+    /// What the plant's physics cost per tick (`plant_summary.json`'s `physics`): the
+    /// integrator, forward-dynamics evaluations and steps per tick, us mean/p50/p99/max.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<plant_sim::runtime::physics_cost::PhysicsCost>,
 }
 
 /// What a run cost beyond its ticks: peak memory of its processes and the time spent after the

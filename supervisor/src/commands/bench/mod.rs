@@ -12,7 +12,7 @@ pub mod latency;
 pub mod soak;
 pub mod throughput;
 
-pub use throughput::{ThroughputReport, throughput, throughput_table};
+pub use throughput::{ConfigUnderTest, ThroughputReport, throughput, throughput_table};
 
 use std::path::PathBuf;
 
@@ -47,6 +47,14 @@ pub enum BenchError {
     NoLatency {
         /// The run's directory.
         run_dir: PathBuf,
+    },
+    /// A `--set` of `mrm bench throughput` does not apply to a `--config`.
+    #[error("{}: --set: {message}", config.display())]
+    Set {
+        /// The configuration.
+        config: PathBuf,
+        /// Why.
+        message: String,
     },
     /// A scratch file or directory could not be written.
     #[error("{}: {source}", path.display())]

@@ -3,9 +3,11 @@
 //! controller, no log) and the in-process runner (physics and controllers, no IPC), all measured
 //! in the same invocation so that ratios are taken side by side on a noisy machine.
 //!
-//! The robot is a synthetic planar chain of n paper modules (`synthetic_config`), one RK4 step
+//! The robots are synthetic planar chains of n paper modules (`synthetic_config`), one RK4 step
 //! per 1 ms tick (`substeps = 1`, armature rotor model): the cost of a realistic per-tick physics
-//! step without the 10x substepping of the experiment configs.
+//! step without the 10x substepping of the experiment configs; and, with `--config FILE`
+//! (repeatable, with `--set KEY=VALUE` applied to each), real configurations as they are, their
+//! physics cost per tick (from `plant_summary.json`) beside their ticks per second.
 
 use std::path::{Path, PathBuf};
 
@@ -27,6 +29,12 @@ pub struct Measurement {
     pub agent_rss_kb: Option<u64>,
     /// Largest agent PSS seen, kB.
     pub agent_pss_kb: Option<u64>,
+    /// The plant's physics per tick (median over the repeats of each run's figure): mean us.
+    pub physics_us_mean: Option<f64>,
+    /// Same: 99th percentile, us.
+    pub physics_us_p99: Option<f64>,
+    /// Forward-dynamics evaluations per tick (mean of the last repeat).
+    pub evaluations_per_tick: Option<f64>,
 }
 
 /// One cell of the throughput table.
@@ -34,6 +42,8 @@ pub struct Measurement {
 pub struct ThroughputCell {
     /// Joints (agent processes).
     pub joints: usize,
+    /// The robot: `synthetic` or the configuration's name (with its `--set`s).
+    pub robot: String,
     /// Wait strategy.
     pub wait: WaitStrategy,
     /// Bare transport.
@@ -51,12 +61,30 @@ pub struct ThroughputReport {
     pub ticks: u64,
     /// Cells.
     pub cells: Vec<ThroughputCell>,
-    /// In-process runner per joint count.
-    pub in_process: Vec<(usize, Measurement)>,
+    /// In-process runner per robot, in the order of `cells`: (robot, joints, measurement).
+    pub in_process: Vec<(String, usize, Measurement)>,
+}
+
+/// Where a measured run's configuration comes from.
+enum Source<'a> {
+    /// A configuration file, loaded as it is.
+    File(&'a Path),
+    /// A configuration's text with `--set`s applied; relative paths resolve beside `path`.
+    Text { text: &'a str, path: &'a Path },
+}
+
+impl Source<'_> {
+    fn load(&self) -> Result<config::Loaded, BenchError> {
+        Ok(match self {
+            Source::File(p) => config::load(p)?,
+            Source::Text { text, path } => config::load_str(text, path)?,
+        })
+    }
 }
 
 fn measure(
-    config_path: &Path,
+    source: &Source,
+    duration_s: Option<f64>,
     root: &Path,
     wait: Option<WaitStrategy>,
     bare: bool,
@@ -66,8 +94,9 @@ fn measure(
     let mut rates = Vec::new();
     let mut rss: Option<u64> = None;
     let mut pss: Option<u64> = None;
+    let (mut us_mean, mut us_p99, mut evaluations) = (Vec::new(), Vec::new(), None);
     for r in 0..repeats {
-        let loaded = config::load(config_path)?;
+        let loaded = source.load()?;
         let out = root.join(format!("run-{}-{r}-{}", if bare { "bare" } else { "full" }, mrm_protocol::clock::monotonic_ns()));
         let opts = RunOptions {
             out: Some(out.clone()),
@@ -76,6 +105,7 @@ fn measure(
             bare_transport: bare,
             progress: false,
             no_csv: true,
+            duration_s,
             ..Default::default()
         };
         let outcome = run::run(loaded, &opts)?;
@@ -84,6 +114,11 @@ fn measure(
         }
         let ticks = outcome.summary.ticks_planned as f64;
         rates.push(ticks / outcome.summary.wall_s.max(1e-9));
+        if let Some(p) = &outcome.summary.physics {
+            us_mean.push(p.us_per_tick_mean);
+            us_p99.push(p.us_per_tick_p99);
+            evaluations = Some(p.evaluations_per_tick);
+        }
         if let Ok(text) = std::fs::read_to_string(mrm_protocol::layout::events(&out)) {
             for line in text.lines().filter(|l| l.contains("process_memory") && l.contains("agent-")) {
                 if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
@@ -101,12 +136,32 @@ fn measure(
         }
         let _ = std::fs::remove_dir_all(&out);
     }
-    Ok(Measurement { ticks_per_s: median(&rates), repeats: rates, agent_rss_kb: rss, agent_pss_kb: pss })
+    let opt_median = |v: &[f64]| (!v.is_empty()).then(|| median(v));
+    Ok(Measurement {
+        ticks_per_s: median(&rates),
+        repeats: rates,
+        agent_rss_kb: rss,
+        agent_pss_kb: pss,
+        physics_us_mean: opt_median(&us_mean),
+        physics_us_p99: opt_median(&us_p99),
+        evaluations_per_tick: evaluations,
+    })
 }
 
-/// Runs the throughput benchmark.
+/// A real configuration to measure beside the synthetic chains.
+#[derive(Debug, Clone)]
+pub struct ConfigUnderTest {
+    /// The file.
+    pub path: PathBuf,
+    /// `KEY=VALUE` changes applied to it (as `mrm run --set`).
+    pub sets: Vec<String>,
+}
+
+/// Runs the throughput benchmark: the synthetic chains of `joints`, then every config of
+/// `configs`, each in process and, per wait strategy, distributed beside the bare transport.
 pub fn throughput(
     joints: &[usize],
+    configs: &[ConfigUnderTest],
     waits: &[WaitStrategy],
     ticks: u64,
     repeats: usize,
@@ -116,33 +171,75 @@ pub fn throughput(
     std::fs::create_dir_all(&root).map_err(BenchError::io(&root))?;
     let mut cells = Vec::new();
     let mut in_process = Vec::new();
+    let mut robots: Vec<(String, usize, Option<String>, PathBuf)> = Vec::new();
     for &n in joints {
         let cfg = root.join(format!("bench_{n}dof.toml"));
         std::fs::write(&cfg, synthetic_config(n, ticks)).map_err(BenchError::io(&cfg))?;
-        progress(&format!("{n} joints: in-process"));
-        in_process.push((n, measure(&cfg, &root, None, false, true, repeats)?));
+        robots.push(("synthetic".into(), n, None, cfg));
+    }
+    for c in configs {
+        let loaded = config::load(&c.path)?;
+        let text = if c.sets.is_empty() {
+            None
+        } else {
+            let axes = c
+                .sets
+                .iter()
+                .map(|s| config::set::SetAxis::parse_single(s))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| BenchError::Set { config: c.path.clone(), message: e.to_string() })?;
+            let names: Vec<String> = loaded.model().joints.iter().map(|j| j.name.clone()).collect();
+            let picks: Vec<_> = axes.iter().map(|a| (a, 0)).collect();
+            Some(
+                config::set::apply(&loaded.text, &c.path, &picks, &names)
+                    .map_err(|e| BenchError::Set { config: c.path.clone(), message: e.to_string() })?,
+            )
+        };
+        let label =
+            if c.sets.is_empty() { loaded.config.name.clone() } else { format!("{} {}", loaded.config.name, c.sets.join(" ")) };
+        robots.push((label, loaded.plant.model.dof(), text, c.path.clone()));
+    }
+    for (robot, n, text, path) in &robots {
+        let source = match text {
+            Some(text) => Source::Text { text, path },
+            None => Source::File(path),
+        };
+        let duration = Some(ticks as f64 / 1000.0).filter(|_| robot != "synthetic");
+        let duration = match (duration, source.load()) {
+            (Some(_), Ok(l)) => Some(ticks as f64 / l.config.run.control_rate_hz),
+            (d, _) => d,
+        };
+        progress(&format!("{robot} ({n} joints): in-process"));
+        in_process.push((robot.clone(), *n, measure(&source, duration, &root, None, false, true, repeats)?));
         for &w in waits {
-            progress(&format!("{n} joints, {}: bare transport and full system", mrm_protocol::config_text(&w)));
+            progress(&format!("{robot} ({n} joints), {}: bare transport and full system", mrm_protocol::config_text(&w)));
             // Interleave bare and full repeats so drifts of the machine hit both alike.
             let mut bare_runs = Vec::new();
             let mut full_runs = Vec::new();
             for _ in 0..repeats {
-                bare_runs.push(measure(&cfg, &root, Some(w), true, false, 1)?);
-                full_runs.push(measure(&cfg, &root, Some(w), false, false, 1)?);
+                bare_runs.push(measure(&source, duration, &root, Some(w), true, false, 1)?);
+                full_runs.push(measure(&source, duration, &root, Some(w), false, false, 1)?);
             }
             let merge = |runs: Vec<Measurement>| {
                 let rates: Vec<f64> = runs.iter().flat_map(|m| m.repeats.clone()).collect();
+                let of = |f: fn(&Measurement) -> Option<f64>| {
+                    let v: Vec<f64> = runs.iter().filter_map(f).collect();
+                    (!v.is_empty()).then(|| median(&v))
+                };
                 Measurement {
                     ticks_per_s: median(&rates),
                     repeats: rates,
                     agent_rss_kb: runs.iter().filter_map(|m| m.agent_rss_kb).max(),
                     agent_pss_kb: runs.iter().filter_map(|m| m.agent_pss_kb).max(),
+                    physics_us_mean: of(|m| m.physics_us_mean),
+                    physics_us_p99: of(|m| m.physics_us_p99),
+                    evaluations_per_tick: runs.last().and_then(|m| m.evaluations_per_tick),
                 }
             };
             let bare = merge(bare_runs);
             let full = merge(full_runs);
             let ratio = bare.ticks_per_s / full.ticks_per_s.max(1e-9);
-            cells.push(ThroughputCell { joints: n, wait: w, bare, full, full_over_bare: ratio });
+            cells.push(ThroughputCell { joints: *n, robot: robot.clone(), wait: w, bare, full, full_over_bare: ratio });
         }
     }
     let _ = std::fs::remove_dir_all(&root);
@@ -152,18 +249,23 @@ pub fn throughput(
 /// The report as a markdown table.
 pub fn throughput_table(r: &ThroughputReport) -> String {
     let mut s = String::from(
-        "| joints | wait | bare transport ticks/s | full system ticks/s | full/bare time per tick | in-process ticks/s | agent RSS / PSS (kB) |\n|---|---|---|---|---|---|---|\n",
+        "| robot | joints | wait | bare transport ticks/s | full system ticks/s | full/bare time per tick | in-process ticks/s | physics us/tick mean / p99 (in process) | evaluations/tick | agent RSS / PSS (kB) |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
+    let num = |v: Option<f64>, digits: usize| v.map(|x| format!("{x:.digits$}")).unwrap_or("-".into());
     for c in &r.cells {
-        let inproc = r.in_process.iter().find(|(n, _)| *n == c.joints).map(|(_, m)| m.ticks_per_s).unwrap_or(0.0);
+        let inproc = r.in_process.iter().find(|(robot, n, _)| *n == c.joints && *robot == c.robot).map(|(_, _, m)| m);
         s.push_str(&format!(
-            "| {} | {} | {:.0} | {:.0} | {:.2} | {:.0} | {} / {} |\n",
+            "| {} | {} | {} | {:.0} | {:.0} | {:.2} | {:.0} | {} / {} | {} | {} / {} |\n",
+            c.robot,
             c.joints,
             mrm_protocol::config_text(&c.wait),
             c.bare.ticks_per_s,
             c.full.ticks_per_s,
             c.full_over_bare,
-            inproc,
+            inproc.map(|m| m.ticks_per_s).unwrap_or(0.0),
+            num(inproc.and_then(|m| m.physics_us_mean), 1),
+            num(inproc.and_then(|m| m.physics_us_p99), 1),
+            num(c.full.evaluations_per_tick, 1),
             c.full.agent_rss_kb.map(|v| v.to_string()).unwrap_or("-".into()),
             c.full.agent_pss_kb.map(|v| v.to_string()).unwrap_or("-".into()),
         ));
