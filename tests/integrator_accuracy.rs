@@ -1,0 +1,110 @@
+//! The plant's integrators in closed loop: the paper experiment and six_dof (controllers in
+//! process, lockstep) under `rk4` x10 and `ros34pw2`, each log compared tick by tick with the
+//! same run under RK4 at 1000 substeps per tick. The measured tables are in docs/benchmarks.md
+//! ("Integrators: cost against accuracy"); this test holds the shortened runs to them.
+
+mod common;
+
+use std::path::Path;
+
+use common::*;
+
+struct Errors {
+    /// Max and RMS over every tick and joint of q (rad), qd (rad/s), tau_s (N m).
+    max: [f64; 3],
+    rms: [f64; 3],
+}
+
+fn log(dir: &Path) -> Vec<mrm_protocol::record::TickRecord> {
+    let reader = mrm_protocol::record::LogReader::open(&mrm_protocol::layout::ticks_log(dir)).expect("the log opens");
+    reader.map(|r| r.expect("every frame decodes")).collect()
+}
+
+fn errors(run: &Path, reference: &Path) -> Errors {
+    let (a, b) = (log(run), log(reference));
+    assert_eq!(a.len(), b.len());
+    let mut max = [0.0f64; 3];
+    let mut sum = [0.0f64; 3];
+    let mut count = 0.0;
+    for (ra, rb) in a.iter().zip(&b) {
+        for (ja, jb) in ra.joints.iter().zip(&rb.joints) {
+            for (k, d) in [ja.q - jb.q, ja.qd - jb.qd, ja.tau_s - jb.tau_s].into_iter().enumerate() {
+                max[k] = max[k].max(d.abs());
+                sum[k] += d * d;
+            }
+            count += 1.0;
+        }
+    }
+    Errors { max, rms: sum.map(|s| (s / count).sqrt()) }
+}
+
+fn in_process(config: &str, out: &Path, duration: &str, sets: &[&str]) -> serde_json::Value {
+    let mut args = vec!["--in-process", "--no-csv", "--duration", duration];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let o = run_config(config, out, &args);
+    assert!(o.status.success(), "{config} {sets:?}: {}", String::from_utf8_lossy(&o.stderr));
+    summary(out)
+}
+
+fn outcome(s: &serde_json::Value) -> Vec<(f64, f64)> {
+    s["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| (j["rms_error_rad"].as_f64().unwrap(), j["peak_torque_nm"].as_f64().unwrap()))
+        .collect()
+}
+
+/// Runs `config` for `duration` under the reference, RK4 x10 and ROS34PW2 at `tolerance`.
+fn compare(config: &str, duration: &str, tolerance: &str) -> (Errors, Errors, f64, Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    let root = temp_dir("integrators");
+    let (reference, rk4, ros) = (root.join("reference"), root.join("rk4"), root.join("ros"));
+    in_process(config, &reference, duration, &["plant.integrator=rk4", "plant.substeps=1000"]);
+    let s_rk4 = in_process(config, &rk4, duration, &["plant.integrator=rk4", "plant.substeps=10"]);
+    let tol = format!("plant.tolerance={tolerance}");
+    let s_ros = in_process(config, &ros, duration, &["plant.integrator=ros34pw2", "plant.substeps=1", &tol]);
+    let evaluations = s_ros["physics"]["evaluations_per_tick"].as_f64().unwrap();
+    assert_eq!(s_rk4["physics"]["evaluations_per_tick"].as_f64().unwrap(), 40.0);
+    assert_eq!(s_ros["physics"]["integrator"], "ros34pw2");
+    (errors(&rk4, &reference), errors(&ros, &reference), evaluations, outcome(&s_rk4), outcome(&s_ros))
+}
+
+#[test]
+fn paper_experiment_ros34pw2_at_tolerance_1_matches_rk4_x10_against_the_reference() {
+    let _serial = serial();
+    // 11 s: the collision at 10 s is inside.
+    let (rk4, ros, evaluations, o_rk4, o_ros) = compare("paper_2dof.toml", "11", "1");
+    eprintln!(
+        "rk4 x10 max {:?} rms {:?}; ros34pw2 max {:?} rms {:?}, {evaluations} evaluations/tick",
+        rk4.max, rk4.rms, ros.max, ros.rms
+    );
+    // Measured over 20 s: every maximum of ros34pw2 at or below RK4 x10's, q within 1.1x; the
+    // RMS of tau_s 4.4x RK4 x10's (docs/benchmarks.md). Margins: 1.5x on the maxima, 6x on the RMS.
+    for k in 0..3 {
+        assert!(ros.max[k] <= 1.5 * rk4.max[k], "max[{k}]: ros34pw2 {:.2e} vs rk4 x10 {:.2e}", ros.max[k], rk4.max[k]);
+        assert!(ros.rms[k] <= 6.0 * rk4.rms[k], "rms[{k}]: ros34pw2 {:.2e} vs rk4 x10 {:.2e}", ros.rms[k], rk4.rms[k]);
+    }
+    assert!(rk4.max[0] < 1e-7 && rk4.max[2] < 1e-4, "RK4 x10 itself: {:?}", rk4.max);
+    assert!(evaluations < 30.0, "{evaluations} evaluations per tick");
+    // The outcome does not move: RMS tracking errors and peak torques to 1e-4 relative.
+    for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(&o_ros) {
+        assert!((e1 - e2).abs() <= 1e-4 * e1 && (p1 - p2).abs() <= 1e-4 * p1, "{o_rk4:?} vs {o_ros:?}");
+    }
+}
+
+#[test]
+fn six_dof_ros34pw2_at_tolerance_100_keeps_the_outcome_at_a_few_evaluations_per_tick() {
+    let _serial = serial();
+    let (rk4, ros, evaluations, o_rk4, o_ros) = compare("six_dof.toml", "3.5", "100");
+    eprintln!("rk4 x10 max {:?}; ros34pw2 tolerance 100 max {:?}, {evaluations} evaluations/tick", rk4.max, ros.max);
+    // About one step per tick (measured 5.2 evaluations over 10 s).
+    assert!(evaluations < 7.0, "{evaluations} evaluations per tick");
+    // Far from RK4 x10 pointwise (measured up to 1.3e-4 rad at breakaway instants) ...
+    assert!(ros.max[0] < 1e-3, "q {:?}", ros.max);
+    // ... but the outcome holds within 1 % (measured 0.6 % at most).
+    for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(&o_ros) {
+        assert!((e1 - e2).abs() <= 0.01 * e1 && (p1 - p2).abs() <= 0.01 * p1, "{o_rk4:?} vs {o_ros:?}");
+    }
+}
