@@ -287,6 +287,10 @@ pub enum BenchCommand {
         /// A change applied to every `--config`, `KEY=VALUE` as in `mrm run --set` (repeatable).
         #[arg(long = "set")]
         sets: Vec<String>,
+        /// Draw cost against robot size of the synthetic chains (log-log, fitted exponents) to
+        /// this PNG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
         /// Wait strategies.
         #[arg(long, value_delimiter = ',', value_enum, default_values = ["block", "yield", "spin_then_block"])]
         wait: Vec<mrm_protocol::wait::WaitStrategy>,

@@ -444,7 +444,7 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             print(md);
             Ok(())
         }
-        BenchCommand::Throughput { joints, configs, sets, wait, ticks, repeats, json } => {
+        BenchCommand::Throughput { joints, configs, sets, plot, wait, ticks, repeats, json } => {
             let waits = wait;
             let mut progress = |m: &str| eprintln!("bench: {m}");
             let configs: Vec<_> =
@@ -452,6 +452,13 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             let report = commands::bench::throughput(&joints, &configs, &waits, ticks, repeats.max(1), &mut progress)
                 .map_err(CliError::failed)?;
             print(commands::bench::throughput_table(&report));
+            if let Some(path) = plot {
+                let exponents = commands::bench::throughput::size_plot(&report, &path).map_err(CliError::failed)?;
+                for (series, p) in exponents {
+                    println(format_args!("{series}: ~ joints^{p:.2}"));
+                }
+                println(format_args!("plot: {}", path.display()));
+            }
             if let Some(path) = json {
                 write_file(&path, &serde_json::to_string_pretty(&report).expect("report"))?;
             }

@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use super::{BenchError, median, synthetic_config};
 use crate::config;
+use crate::plot::{self, Panel, Series};
 use crate::run::{self, RunOptions};
 
 /// One measured configuration.
@@ -271,4 +272,72 @@ pub fn throughput_table(r: &ThroughputReport) -> String {
         ));
     }
     s
+}
+
+/// The least-squares slope of `log y` against `log x`: the exponent `p` of `y ~ x^p`. `None`
+/// with fewer than two positive points.
+pub fn fitted_exponent(points: &[(f64, f64)]) -> Option<f64> {
+    let logs: Vec<(f64, f64)> =
+        points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0 && y.is_finite()).map(|(x, y)| (x.ln(), y.ln())).collect();
+    if logs.len() < 2 {
+        return None;
+    }
+    let n = logs.len() as f64;
+    let (mx, my) = (logs.iter().map(|p| p.0).sum::<f64>() / n, logs.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxx: f64 = logs.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = logs.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// Cost against robot size for the synthetic chains of the report: ticks per second (in process
+/// and distributed, per wait strategy) and the plant's physics us per tick, both log-log, each
+/// series labelled with its fitted exponent. Returns the exponents as `(series, exponent)`.
+pub fn size_plot(r: &ThroughputReport, path: &Path) -> Result<Vec<(String, f64)>, BenchError> {
+    let mut exponents = Vec::new();
+    let mut labelled = |label: String, points: Vec<(f64, f64)>| {
+        let p = fitted_exponent(&points);
+        if let Some(p) = p {
+            exponents.push((label.clone(), p));
+        }
+        Series { label: p.map(|p| format!("{label} (exponent {p:.2})")).unwrap_or(label), points }
+    };
+    let synthetic = |robot: &String| robot == "synthetic";
+    let in_process: Vec<(f64, f64)> =
+        r.in_process.iter().filter(|(robot, _, _)| synthetic(robot)).map(|(_, n, m)| (*n as f64, m.ticks_per_s)).collect();
+    let mut rate_series = vec![labelled("in process".into(), in_process)];
+    let mut waits: Vec<WaitStrategy> = r.cells.iter().map(|c| c.wait).collect();
+    waits.dedup();
+    for w in waits {
+        let cells = r.cells.iter().filter(|c| c.wait == w && synthetic(&c.robot));
+        let full: Vec<(f64, f64)> = cells.clone().map(|c| (c.joints as f64, c.full.ticks_per_s)).collect();
+        let bare: Vec<(f64, f64)> = cells.map(|c| (c.joints as f64, c.bare.ticks_per_s)).collect();
+        rate_series.push(labelled(format!("distributed, {}", mrm_protocol::config_text(&w)), full));
+        rate_series.push(labelled(format!("bare transport, {}", mrm_protocol::config_text(&w)), bare));
+    }
+    let physics: Vec<(f64, f64)> = r
+        .in_process
+        .iter()
+        .filter(|(robot, _, _)| synthetic(robot))
+        .filter_map(|(_, n, m)| m.physics_us_mean.map(|us| (*n as f64, us)))
+        .collect();
+    let physics_series = vec![labelled("physics, mean".into(), physics)];
+    let panels = [
+        Panel { title: "Lockstep ticks per second".into(), y_label: "ticks/s".into(), series: rate_series },
+        Panel { title: "Plant physics per tick (in process)".into(), y_label: "us".into(), series: physics_series },
+    ];
+    plot::log_log_figure(path, "Cost against robot size (synthetic chains of paper modules)", "joints", &panels)?;
+    Ok(exponents)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fitted_exponent_of_a_power_law_is_its_power() {
+        let points: Vec<(f64, f64)> = [2.0, 6.0, 12.0, 24.0, 48.0].iter().map(|&n: &f64| (n, 3.0 * n.powf(1.7))).collect();
+        assert!((fitted_exponent(&points).unwrap() - 1.7).abs() < 1e-12);
+        assert_eq!(fitted_exponent(&points[..1]), None);
+        assert!((fitted_exponent(&[(1.0, 5.0), (10.0, 0.5), (100.0, 0.05)]).unwrap() + 1.0).abs() < 1e-12);
+    }
 }
