@@ -176,7 +176,7 @@ pub mod plant_state {
 /// The plant's periodic status for the supervisor (progress, readiness, end).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.PlantStatus.v1"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.PlantStatus.v2"))]
 pub struct PlantStatus {
     /// Last completed tick.
     pub tick: u64,
@@ -184,8 +184,8 @@ pub struct PlantStatus {
     pub sim_time_s: f64,
     /// One of [`plant_state`].
     pub state: u32,
-    /// Bit i set: joint i's agent is connected and answering.
-    pub joints_up: u32,
+    /// Bit i set: joint i's agent is connected and answering (joints 0..64).
+    pub joints_up: u64,
     /// CLOCK_MONOTONIC at publication, ns.
     pub monotonic_ns: u64,
     /// Total deadline misses so far (all joints).

@@ -483,8 +483,8 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             if !(duration.is_finite() && duration > 0.0) || ticks == 0 {
                 return Err(CliError::input("--duration and --ticks must be > 0"));
             }
-            if let Some(n) = joints.iter().find(|n| **n == 0 || **n > 32) {
-                return Err(CliError::input(format!("--joints {n}: between 1 and 32 joints")));
+            if let Some(n) = joints.iter().find(|n| **n == 0 || **n > crate::config::MAX_JOINTS) {
+                return Err(CliError::input(format!("--joints {n}: between 1 and {} joints", crate::config::MAX_JOINTS)));
             }
             let out = default_out(out, "bench-latency");
             std::fs::create_dir_all(&out).map_err(|e| CliError::failed(format!("{}: {e}", out.display())))?;

@@ -79,6 +79,9 @@ pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
     })
 }
 
+/// The most joints a configuration may have (the plant's status carries one bit per joint).
+pub const MAX_JOINTS: usize = 64;
+
 /// Reads, parses and fully validates a configuration file.
 pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
@@ -120,8 +123,8 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     if config.joints.is_empty() {
         return Err(at("joint", "at least one [[joint]] is needed".into()));
     }
-    if config.joints.len() > 32 {
-        return Err(at("joint", format!("{} joints: at most 32 are supported", config.joints.len())));
+    if config.joints.len() > MAX_JOINTS {
+        return Err(at("joint", format!("{} joints: at most {MAX_JOINTS} are supported", config.joints.len())));
     }
     let rt = &config.runtime;
     if !(rt.startup_timeout_s.is_finite() && rt.startup_timeout_s > 0.0) {

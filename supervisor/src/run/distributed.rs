@@ -233,7 +233,7 @@ impl Supervisor<'_> {
                 return RunExit::Interrupted;
             }
             if !ready && self.started.elapsed() > startup + Duration::from_secs(1) {
-                break RunExit::Failed(RunFailure::AgentsNotReady { after: startup, joints_up: last.joints_up as u64 });
+                break RunExit::Failed(RunFailure::AgentsNotReady { after: startup, joints_up: last.joints_up });
             }
             if ready {
                 bar.set_position(last.tick);

@@ -244,9 +244,9 @@ impl Coordinator {
         self.joints.iter().map(|s| s.deadline_misses)
     }
 
-    /// Bit j set when joint j (< 32) is up.
-    pub fn joints_up_mask(&self) -> u32 {
-        self.joints.iter().enumerate().filter(|(j, s)| s.presence == Presence::Up && *j < 32).fold(0, |m, (j, _)| m | 1 << j)
+    /// Bit j set when joint j (< 64) is up.
+    pub fn joints_up_mask(&self) -> u64 {
+        self.joints.iter().enumerate().filter(|(j, s)| s.presence == Presence::Up && *j < 64).fold(0, |m, (j, _)| m | 1 << j)
     }
 
     /// The notices since the last call, in order.

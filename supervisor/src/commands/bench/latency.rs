@@ -329,8 +329,8 @@ pub fn latency(opts: &LatencyBenchOptions, progress: &mut dyn FnMut(&str)) -> Re
     if opts.joints.is_empty() || opts.rates.is_empty() || opts.waits.is_empty() {
         return Err(BenchError::Argument("nothing to measure: --joints, --rates and --wait need at least one value each".into()));
     }
-    if let Some(&n) = opts.joints.iter().find(|n| **n == 0 || **n > 32) {
-        return Err(BenchError::Argument(format!("--joints {n}: between 1 and 32 joints")));
+    if let Some(&n) = opts.joints.iter().find(|n| **n == 0 || **n > config::MAX_JOINTS) {
+        return Err(BenchError::Argument(format!("--joints {n}: between 1 and {} joints", config::MAX_JOINTS)));
     }
     let root: PathBuf = std::env::temp_dir().join(format!("mrm-bench-latency-{}", std::process::id()));
     std::fs::create_dir_all(&root).map_err(BenchError::io(&root))?;
