@@ -304,6 +304,19 @@ pub enum BenchCommand {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Whether the controllers of an in-process run gain from a second core: their time per
+    /// tick in one thread and split over two, per chain size (docs/benchmarks.md).
+    Controllers {
+        /// Joint counts.
+        #[arg(long, value_delimiter = ',', default_value = "6,12,24,48")]
+        joints: Vec<usize>,
+        /// Ticks per run.
+        #[arg(long, default_value_t = 5000)]
+        ticks: u64,
+        /// Runs per cell and variant (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
     /// Per-hop latency percentiles over joints x rates x wait strategies, each cell beside the
     /// bare transport, plus the cost of timestamping (docs/benchmarks.md).
     Latency {

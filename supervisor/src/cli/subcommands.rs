@@ -464,6 +464,16 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             }
             Ok(())
         }
+        BenchCommand::Controllers { joints, ticks, repeats } => {
+            if let Some(n) = joints.iter().find(|n| **n < 2 || **n > crate::config::MAX_JOINTS) {
+                return Err(CliError::input(format!("--joints {n}: between 2 and {} joints", crate::config::MAX_JOINTS)));
+            }
+            let mut progress = |m: &str| eprintln!("bench: {m}");
+            let cells = commands::bench::parallel::controllers(&joints, ticks.max(1), repeats.max(1), &mut progress)
+                .map_err(CliError::failed)?;
+            print(commands::bench::parallel::controllers_table(&cells));
+            Ok(())
+        }
         BenchCommand::Latency {
             joints,
             rates,

@@ -9,6 +9,7 @@
 //!   check that every tick was logged.
 
 pub mod latency;
+pub mod parallel;
 pub mod soak;
 pub mod throughput;
 
