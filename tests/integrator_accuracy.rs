@@ -48,7 +48,7 @@ fn in_process(config: &str, out: &Path, duration: &str, sets: &[&str]) -> serde_
     summary(out)
 }
 
-fn outcome(s: &serde_json::Value) -> Vec<(f64, f64)> {
+fn outcome(s: &serde_json::Value) -> Outcome {
     s["joints"]
         .as_array()
         .unwrap()
@@ -57,8 +57,12 @@ fn outcome(s: &serde_json::Value) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Runs `config` for `duration` under the reference, RK4 x10 and ROS34PW2 at `tolerance`.
-fn compare(config: &str, duration: &str, tolerance: &str) -> (Errors, Errors, f64, Vec<(f64, f64)>, Vec<(f64, f64)>) {
+/// Per joint: (RMS tracking error, peak torque).
+type Outcome = Vec<(f64, f64)>;
+
+/// Runs `config` for `duration` under the reference, RK4 x10 and ROS34PW2 at `tolerance`:
+/// the errors of RK4 x10 and of ROS34PW2, ROS34PW2's evaluations per tick, both outcomes.
+fn compare(config: &str, duration: &str, tolerance: &str) -> (Errors, Errors, f64, Outcome, Outcome) {
     let root = temp_dir("integrators");
     let (reference, rk4, ros) = (root.join("reference"), root.join("rk4"), root.join("ros"));
     in_process(config, &reference, duration, &["plant.integrator=rk4", "plant.substeps=1000"]);
