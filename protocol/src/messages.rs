@@ -274,7 +274,8 @@ mod tests {
         assert_eq!(std::mem::size_of::<ControllerTerms>(), 14 * 8);
         assert_eq!(std::mem::size_of::<ControllerCheckpoint>(), 25 * 8 + 8);
         assert_eq!(std::mem::size_of::<JointCommand>(), 48 + 14 * 8 + 25 * 8 + 8);
-        assert_eq!(std::mem::size_of::<PlantStatus>(), 48);
+        assert_eq!(std::mem::size_of::<PlantStatus>(), 56);
+        assert_eq!(std::mem::offset_of!(PlantStatus, joints_up), 24);
         assert_eq!(std::mem::size_of::<JointRestore>(), 24 + 208);
         assert_eq!(std::mem::offset_of!(JointMeasurement, encoder_position_rad), 24);
         assert_eq!(std::mem::offset_of!(JointMeasurement, torque_sensor_nm), 40);
