@@ -1,0 +1,122 @@
+//! The plant's two integration drivers over one control period: RK4 at fixed substeps, and
+//! ROS34PW2 with its error control (docs/physics.md, "Integrator").
+
+use super::Plant;
+use crate::physics::integrator::StiffPart;
+
+impl Plant {
+    /// `substeps` RK4 steps from `(t0, x_k)`, whose derivatives are in the scratch buffers.
+    pub(super) fn integrate_rk4(&mut self, t0: f64, h: f64) {
+        let substeps = self.substeps;
+        self.steps += substeps as u64;
+        for s in 0..substeps {
+            let t = t0 + s as f64 * h;
+            let (physics, cmd) = (&mut self.physics, &self.cmd);
+            let f = |t, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zdot: &mut [f64]| {
+                physics.derivatives(t, q, qd, z, cmd, qdd, zdot)
+            };
+            if s == 0 {
+                self.rk4.step_with_aux_first_stage(
+                    t,
+                    &mut self.q,
+                    &mut self.qd,
+                    &mut self.filtered,
+                    h,
+                    &self.qdd_scratch,
+                    &self.zdot_scratch,
+                    f,
+                );
+            } else {
+                self.rk4.step_with_aux(t, &mut self.q, &mut self.qd, &mut self.filtered, h, f);
+            }
+        }
+    }
+
+    /// ROS34PW2 from `(t0, x_k)` to the next tick, whose derivatives at the start are in the
+    /// scratch buffers: steps of at most `period / substeps`, each accepted when its embedded
+    /// error estimate is within the plant's tolerance, else retried shorter (standard
+    /// controller, factor `0.9 err^(-1/3)` within [0.2, 4]; a step at the shortest length,
+    /// `period / 4096`, is accepted as it is).
+    ///
+    /// The stiff part of each step is frozen at its start: `M(q)`; per joint the largest
+    /// friction slope `gamma_i f_i'` over the velocities the step can reach
+    /// (`qd_i +- 2 |qdd_i| h`), so that a joint entering the friction layer during the step is
+    /// already treated implicitly; the sensor filters' rates; and the filters' coupling to the
+    /// velocity transient through the rotor armatures. Every decision depends on the state at
+    /// the tick's start only: deterministic.
+    pub(super) fn integrate_rosenbrock(&mut self, t0: f64) {
+        let end = t0 + self.period;
+        let h_max = self.period / self.substeps as f64;
+        let h_min = self.period / 4096.0;
+        let mut t = t0;
+        let mut h = self.next_step_s.clamp(h_min, h_max);
+        self.mass_start.copy_from(self.physics.dynamics.mass_matrix(&self.q));
+        loop {
+            let remaining = end - t;
+            // Take the rest of the tick when it is within a hair of the step.
+            let last = remaining <= h * (1.0 + 1e-9);
+            let h_try = if last { remaining } else { h };
+            for i in 0..self.q.len() {
+                let reach = 2.0 * self.qdd_scratch[i].abs() * h_try;
+                let slope = self.physics.friction[i].slope_bound_nm_s_per_rad(self.qd[i] - reach, self.qd[i] + reach, t);
+                self.damping_start[i] = self.physics.gear[i] * slope;
+            }
+            let stiff = StiffPart {
+                mass: &self.mass_start,
+                damping: &self.damping_start,
+                aux_rate: &self.filter_rate,
+                aux_armature: &self.armature,
+            };
+            let (physics, cmd) = (&mut self.physics, &self.cmd);
+            let definite = self.rosenbrock.attempt(
+                t,
+                &self.q,
+                &self.qd,
+                &self.filtered,
+                h_try,
+                stiff,
+                Some((&self.qdd_scratch, &self.zdot_scratch)),
+                |t, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zdot: &mut [f64]| {
+                    physics.derivatives(t, q, qd, z, cmd, qdd, zdot)
+                },
+            );
+            if !definite {
+                // M(q) lost positive definiteness (check_mass_matrix holds it at the start):
+                // the state has no dynamics, as an explicit solve would show with NaN.
+                self.q.fill(f64::NAN);
+                self.qd.fill(f64::NAN);
+                return;
+            }
+            let stiff = StiffPart {
+                mass: &self.mass_start,
+                damping: &self.damping_start,
+                aux_rate: &self.filter_rate,
+                aux_armature: &self.armature,
+            };
+            let err = self.rosenbrock.scaled_error(stiff, self.tolerance);
+            let factor = |lo: f64, hi: f64| if err > 0.0 { (0.9 * err.powf(-1.0 / 3.0)).clamp(lo, hi) } else { hi };
+            if err <= 1.0 || h_try <= h_min {
+                self.rosenbrock.commit(&mut self.q, &mut self.qd, &mut self.filtered);
+                self.steps += 1;
+                // A last step cut short to end the tick keeps the proposal of the one before.
+                let proposal = (h_try * factor(0.2, 4.0)).clamp(h_min, h_max);
+                if last {
+                    if h_try >= h * (1.0 - 1e-9) {
+                        self.next_step_s = proposal;
+                    } else {
+                        self.next_step_s = h;
+                    }
+                    return;
+                }
+                t += h_try;
+                h = proposal;
+                let (physics, cmd) = (&mut self.physics, &self.cmd);
+                physics.derivatives(t, &self.q, &self.qd, &self.filtered, cmd, &mut self.qdd_scratch, &mut self.zdot_scratch);
+                self.mass_start.copy_from(self.physics.dynamics.mass_matrix(&self.q));
+            } else {
+                self.rejected_steps += 1;
+                h = (h_try * factor(0.2, 0.9)).max(h_min);
+            }
+        }
+    }
+}
