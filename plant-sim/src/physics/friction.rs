@@ -248,4 +248,28 @@ mod tests {
         assert!(numeric <= f.max_slope_nm_s_per_rad() + 1e-9);
         assert!(numeric > 0.5 * f.max_slope_nm_s_per_rad());
     }
+
+    #[test]
+    fn the_slope_bound_holds_over_its_interval_and_is_tight_at_zero_velocity() {
+        let f = FrictionParams { coulomb_variation: 0.3, ..FrictionParams::default() };
+        let slope = |v: f64, t: f64| {
+            let h = 1e-8;
+            // At q = pi/4 the position term sits at its amplitude (k_p = 2).
+            let q = std::f64::consts::FRAC_PI_4;
+            (f.torque_nm(q, v + h, t) - f.torque_nm(q, v - h, t)) / (2.0 * h)
+        };
+        let t = 4.0;
+        for (lo, hi) in [(-0.005, 0.002), (0.01, 0.03), (-0.2, -0.02), (0.5, 0.6)] {
+            let bound = f.slope_bound_nm_s_per_rad(lo, hi, t);
+            for k in 0..=50 {
+                let v = lo + (hi - lo) * k as f64 / 50.0;
+                assert!(slope(v, t) <= bound * (1.0 + 1e-6) + 1e-9, "[{lo}, {hi}] at {v}: {} > {bound}", slope(v, t));
+            }
+        }
+        // An interval across zero: the bound is the slope at zero (Stribeck flat there).
+        let at_zero = f.slope_bound_nm_s_per_rad(-0.001, 0.001, t);
+        assert!((at_zero - slope(0.0, t)).abs() < 1e-4 * at_zero, "{at_zero} vs {}", slope(0.0, t));
+        // Far from the layer it falls to the viscous slope.
+        assert!((f.slope_bound_nm_s_per_rad(1.0, 2.0, t) - f.viscous_nm_s_per_rad).abs() < 1e-12);
+    }
 }
