@@ -145,6 +145,16 @@ fn corpus() -> Vec<Case> {
         ),
         config_case("zero_substeps", edit(&p, "substeps = 10", "substeps = 0"), vec!["config.toml:17:12", "plant.substeps"]),
         config_case(
+            "unknown_integrator",
+            edit(&p, "substeps = 10", "substeps = 10\nintegrator = \"rk5\""),
+            vec!["config.toml:18:14", "plant.integrator", "rk4", "ros34pw2"],
+        ),
+        config_case(
+            "negative_tolerance",
+            edit(&p, "substeps = 10", "substeps = 10\nintegrator = \"ros34pw2\"\ntolerance = -1.0"),
+            vec!["config.toml:19:13", "plant.tolerance", "> 0"],
+        ),
+        config_case(
             "nan_gravity",
             edit(&p, "gravity_m_s2 = [0.0, 0.0, -9.81]", "gravity_m_s2 = [0.0, 0.0, nan]"),
             vec!["config.toml:", "plant.gravity_m_s2"],
