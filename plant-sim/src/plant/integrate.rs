@@ -87,12 +87,6 @@ impl Plant {
                 self.qd.fill(f64::NAN);
                 return;
             }
-            let stiff = StiffPart {
-                mass: &self.mass_start,
-                damping: &self.damping_start,
-                aux_rate: &self.filter_rate,
-                aux_armature: &self.armature,
-            };
             let err = self.rosenbrock.scaled_error(stiff, self.tolerance);
             let factor = |lo: f64, hi: f64| if err > 0.0 { (0.9 * err.powf(-1.0 / 3.0)).clamp(lo, hi) } else { hi };
             if err <= 1.0 || h_try <= h_min {

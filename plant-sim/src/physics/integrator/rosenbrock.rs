@@ -111,9 +111,6 @@ impl RosenbrockW {
         }
     }
 
-    /// Right-hand-side evaluations per step (the first can be supplied by the caller).
-    pub const EVALUATIONS_PER_STEP: u32 = STAGES as u32;
-
     /// Advances `(q, qd, z)` by `h`: [`RosenbrockW::attempt`], then [`RosenbrockW::commit`].
     /// Returns `false`, leaving the state untouched, if `M0 + gamma h D` is not positive
     /// definite.

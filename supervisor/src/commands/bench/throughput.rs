@@ -149,6 +149,18 @@ fn measure(
     })
 }
 
+/// One robot of the benchmark.
+struct Robot {
+    /// `synthetic` or the configuration's name with its `--set`s.
+    label: String,
+    joints: usize,
+    /// The configuration's text with the `--set`s applied, if any.
+    text: Option<String>,
+    path: PathBuf,
+    /// Run duration; `None` for the synthetic chains, whose text already holds the ticks.
+    duration_s: Option<f64>,
+}
+
 /// A real configuration to measure beside the synthetic chains.
 #[derive(Debug, Clone)]
 pub struct ConfigUnderTest {
@@ -172,11 +184,11 @@ pub fn throughput(
     std::fs::create_dir_all(&root).map_err(BenchError::io(&root))?;
     let mut cells = Vec::new();
     let mut in_process = Vec::new();
-    let mut robots: Vec<(String, usize, Option<String>, PathBuf)> = Vec::new();
+    let mut robots: Vec<Robot> = Vec::new();
     for &n in joints {
         let cfg = root.join(format!("bench_{n}dof.toml"));
         std::fs::write(&cfg, synthetic_config(n, ticks)).map_err(BenchError::io(&cfg))?;
-        robots.push(("synthetic".into(), n, None, cfg));
+        robots.push(Robot { label: "synthetic".into(), joints: n, text: None, path: cfg, duration_s: None });
     }
     for c in configs {
         let loaded = config::load(&c.path)?;
@@ -198,17 +210,19 @@ pub fn throughput(
         };
         let label =
             if c.sets.is_empty() { loaded.config.name.clone() } else { format!("{} {}", loaded.config.name, c.sets.join(" ")) };
-        robots.push((label, loaded.plant.model.dof(), text, c.path.clone()));
+        // The rate as the --sets leave it.
+        let rate = match &text {
+            Some(t) => config::load_str(t, &c.path)?.config.run.control_rate_hz,
+            None => loaded.config.run.control_rate_hz,
+        };
+        let duration = ticks as f64 / rate;
+        robots.push(Robot { label, joints: loaded.plant.model.dof(), text, path: c.path.clone(), duration_s: Some(duration) });
     }
-    for (robot, n, text, path) in &robots {
+    for Robot { label: robot, joints: n, text, path, duration_s } in &robots {
+        let duration = *duration_s;
         let source = match text {
             Some(text) => Source::Text { text, path },
             None => Source::File(path),
-        };
-        let duration = Some(ticks as f64 / 1000.0).filter(|_| robot != "synthetic");
-        let duration = match (duration, source.load()) {
-            (Some(_), Ok(l)) => Some(ticks as f64 / l.config.run.control_rate_hz),
-            (d, _) => d,
         };
         progress(&format!("{robot} ({n} joints): in-process"));
         in_process.push((robot.clone(), *n, measure(&source, duration, &root, None, false, true, repeats)?));
