@@ -9,7 +9,8 @@
 //! - [`latency`]: the latency report of a run;
 //! - [`layout`]: the run directory's files;
 //! - [`faults`]: fault plans, restart policies and the restart budget;
-//! - [`rt`]: SCHED_FIFO, locked memory and CPU affinity of a process.
+//! - [`rt`]: SCHED_FIFO, locked memory and CPU affinity of a process;
+//! - [`wire`]: the network frames of remote joints (the same bytes).
 //!
 //! Byte layouts are documented in `docs/protocol.md`.
 
@@ -27,6 +28,7 @@ pub mod record;
 pub mod reference;
 pub mod rt;
 pub mod wait;
+pub mod wire;
 
 pub use invalid::InvalidParameter;
 pub use messages::*;

@@ -14,5 +14,7 @@ pub mod cli;
 pub mod commands;
 pub mod config;
 pub mod plot;
+#[cfg(feature = "zenoh")]
+pub mod remote;
 pub mod report;
 pub mod run;

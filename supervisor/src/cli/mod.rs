@@ -129,9 +129,33 @@ pub enum Command {
         /// Do not timestamp the hops (`runtime.timestamps = false`): no latency histograms.
         #[arg(long)]
         no_timestamps: bool,
+        /// Listen for host daemons and remote agents on this zenoh endpoint, e.g.
+        /// `tcp/10.0.0.1:7447` (overrides `runtime.listen`; docs/multi-host.md).
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Option<String>,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Run the joint agents a supervisor on another machine places on this one
+    /// (`[[joint]] host = "NAME"`): connect to it, start, watch and restart them on its orders
+    /// (docs/multi-host.md).
+    Host {
+        /// The supervisor's endpoint (`mrm run --listen`), e.g. `tcp/10.0.0.1:7447`.
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: String,
+        /// This host's name, as `[[joint]] host` gives it (default: the machine's host name).
+        #[arg(long)]
+        name: Option<String>,
+        /// A zenoh configuration file (TLS, access control), passed to the agents too.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
+        /// Where agent specs and logs go (default `$TMPDIR/mrm-host-NAME`).
+        #[arg(long, value_name = "DIR")]
+        work_dir: Option<PathBuf>,
+        /// Exit when the first run ends.
+        #[arg(long)]
+        once: bool,
     },
     /// Figures and metrics of a run (PNG files and metrics.md in the run directory).
     Report {
@@ -245,6 +269,15 @@ pub enum Command {
         /// Bare transport (echo, no controller).
         #[arg(long)]
         bare: bool,
+        /// Remote agent: the supervisor's zenoh endpoint (set by `mrm host`).
+        #[arg(long, value_name = "ENDPOINT", requires = "token")]
+        zenoh_connect: Option<String>,
+        /// Remote agent: this incarnation's token.
+        #[arg(long)]
+        token: Option<u64>,
+        /// Remote agent: a zenoh configuration file.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
     },
 }
 

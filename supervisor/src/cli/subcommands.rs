@@ -43,6 +43,29 @@ fn current_exe() -> Result<PathBuf, CliError> {
     std::env::current_exe().map_err(|e| CliError::failed(format!("cannot locate the mrm executable: {e}")))
 }
 
+#[cfg(feature = "zenoh")]
+fn remote_agent(spec: &Path, bare: bool, connect: &str, token: u64, zenoh_config: Option<&Path>) -> ExitCode {
+    let link = crate::remote::agent::RemoteLink { connect, zenoh_config, token };
+    crate::remote::agent::main_with_spec(spec, &link, bare)
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn remote_agent(_: &Path, _: bool, _: &str, _: u64, _: Option<&Path>) -> ExitCode {
+    eprintln!("error: this mrm was built without the `zenoh` feature: no remote agents");
+    ExitCode::from(2)
+}
+
+#[cfg(feature = "zenoh")]
+fn host(connect: String, name: Option<String>, zenoh_config: Option<PathBuf>, work_dir: Option<PathBuf>, once: bool) -> ExitCode {
+    crate::remote::daemon::main(crate::remote::daemon::HostOptions { connect, name, zenoh_config, work_dir, once })
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn host(_: String, _: Option<String>, _: Option<PathBuf>, _: Option<PathBuf>, _: bool) -> ExitCode {
+    eprintln!("error: this mrm was built without the `zenoh` feature: `mrm host` is not available");
+    ExitCode::from(2)
+}
+
 /// Runs the parsed command line; the process exit code.
 pub fn dispatch(cli: Cli) -> ExitCode {
     let result = match cli.command {
@@ -50,9 +73,16 @@ pub fn dispatch(cli: Cli) -> ExitCode {
             child_setup();
             return plant_sim::runtime::process::main_with_spec(&spec);
         }
-        Command::Agent { spec, bare } => {
+        Command::Agent { spec, bare, zenoh_connect: None, .. } => {
             child_setup();
             return joint_agent::agent::process::main_with_spec(&spec, bare);
+        }
+        Command::Agent { spec, bare, zenoh_connect: Some(connect), token, zenoh_config } => {
+            child_setup();
+            return remote_agent(&spec, bare, &connect, token.unwrap_or(0), zenoh_config.as_deref());
+        }
+        Command::Host { connect, name, zenoh_config, work_dir, once } => {
+            return host(connect, name, zenoh_config, work_dir, once);
         }
         Command::Validate { config } => validate(&config),
         Command::Init { urdf, out, catalogue, locks, margin, duration } => init(urdf, out, catalogue, &locks, margin, duration),
@@ -353,6 +383,7 @@ fn run(command: Command) -> Result<(), CliError> {
         no_csv,
         rt,
         no_timestamps,
+        listen,
         quiet,
     } = command
     else {
@@ -381,6 +412,7 @@ fn run(command: Command) -> Result<(), CliError> {
         no_csv,
         rt,
         timestamps: no_timestamps.then_some(false),
+        listen,
         ..Default::default()
     };
     let outcome = crate::run::run(loaded, &opts).map_err(|e| match e {

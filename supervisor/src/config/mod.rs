@@ -133,6 +133,7 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     if rt.watchdog_ms == 0 {
         return Err(at("runtime.watchdog_ms", "must be > 0".into()));
     }
+    check_hosts(&config, path, &at)?;
     if !(rt.reject_above_limit_factor.is_finite() && rt.reject_above_limit_factor >= 1.0) {
         return Err(at("runtime.reject_above_limit_factor", format!("must be >= 1, got {}", rt.reject_above_limit_factor)));
     }
@@ -435,6 +436,43 @@ fn check_restart(r: &RestartConfig, key: &str, at: &dyn Fn(&str, String) -> Conf
         delay_s: r.delay_s,
         backoff: r.backoff,
     })
+}
+
+/// `[[joint]] host`, `runtime.listen` and `[runtime.zenoh]`: names that can be key expressions,
+/// an endpoint that looks like one, a zenoh file that exists, and a build that has zenoh.
+/// Whether a listen endpoint is given is checked when the run starts (`mrm run --listen`
+/// may give it).
+fn check_hosts(config: &Config, path: &Path, at: &dyn Fn(&str, String) -> ConfigError) -> Result<(), ConfigError> {
+    for (i, j) in config.joints.iter().enumerate() {
+        let Some(host) = &j.host else { continue };
+        if !cfg!(feature = "zenoh") {
+            return Err(at(
+                &format!("joint[{i}].host"),
+                "this mrm was built without the `zenoh` feature: remote joints are not available".into(),
+            ));
+        }
+        if !valid_host_name(host) {
+            return Err(at(&format!("joint[{i}].host"), format!("`{host}`: a host name is 1 to 64 of A-Z a-z 0-9 - _ .")));
+        }
+    }
+    if let Some(listen) = &config.runtime.listen
+        && (!listen.contains('/') || listen.contains('"'))
+    {
+        return Err(at("runtime.listen", format!("`{listen}`: expected a zenoh endpoint such as tcp/10.0.0.1:7447")));
+    }
+    if let Some(file) = &config.runtime.zenoh.config {
+        let full = path.parent().unwrap_or(Path::new(".")).join(file);
+        if !full.is_file() {
+            return Err(at("runtime.zenoh.config", format!("{} does not exist", full.display())));
+        }
+    }
+    Ok(())
+}
+
+/// Whether `name` can name a host: 1 to 64 of `A-Z a-z 0-9 - _ .` (it becomes a zenoh key
+/// expression chunk, where `*`, `$`, `#`, `?` and `/` mean something).
+pub fn valid_host_name(name: &str) -> bool {
+    !name.is_empty() && name.len() <= 64 && name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
 }
 
 /// Resolves `[[fault]]` (and `--fault`) to ticks, checking joints, times, parameters and

@@ -166,6 +166,30 @@ pub struct RuntimeConfig {
     /// `[runtime.rt]`: SCHED_FIFO, locked memory, CPU affinity of the plant and the agents.
     #[serde(default, skip_serializing_if = "mrm_protocol::rt::RtRequest::is_empty")]
     pub rt: mrm_protocol::rt::RtRequest,
+    /// The zenoh endpoint the supervisor listens on for host daemons and remote agents, e.g.
+    /// `tcp/10.0.0.1:7447` (needed when a `[[joint]]` has a `host`; `mrm run --listen`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub listen: Option<String>,
+    /// `[runtime.zenoh]`: settings passed to zenoh.
+    #[serde(default, skip_serializing_if = "ZenohConfig::is_empty")]
+    pub zenoh: ZenohConfig,
+}
+
+/// `[runtime.zenoh]`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ZenohConfig {
+    /// A zenoh configuration file (JSON5), relative to the configuration file: TLS, mTLS,
+    /// access control. mrm sets `mode`, the endpoints and scouting over it (docs/multi-host.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<String>,
+}
+
+impl ZenohConfig {
+    /// Nothing set.
+    pub fn is_empty(&self) -> bool {
+        self.config.is_none()
+    }
 }
 
 impl Default for RuntimeConfig {
@@ -181,6 +205,8 @@ impl Default for RuntimeConfig {
             timestamps: true,
             latency_interval_s: default_latency_interval_s(),
             rt: Default::default(),
+            listen: None,
+            zenoh: ZenohConfig::default(),
         }
     }
 }
@@ -245,6 +271,10 @@ pub struct JointConfig {
     /// This joint's restart policy (default: `[supervision]`).
     #[serde(default)]
     pub restart: Option<RestartConfig>,
+    /// The host whose daemon (`mrm host --name NAME`) runs this joint's agent; none: this
+    /// machine, over shared memory (docs/multi-host.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
 }
 
 /// A whole configuration file.

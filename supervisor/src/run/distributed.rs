@@ -18,6 +18,7 @@ use plant_sim::runtime::process::PlantSummary;
 use super::RunFailure;
 use super::events::{Event, EventKind, EventLog};
 use super::policy::{ExitAction, SupervisorPolicy};
+use super::proc::Proc;
 use super::spawn::{self, RunChild};
 use super::{RunExit, Specs, progress_bar};
 use mrm_protocol::layout;
@@ -30,6 +31,8 @@ pub(super) struct Distributed {
     pub restarts: Vec<u32>,
     /// What the kernel granted each process (`runtime.rt`) once all were ready.
     pub rt_states: Vec<super::summary::RtProcess>,
+    /// The hosts of remote joints (empty when all are local).
+    pub hosts: Vec<super::summary::RemoteHost>,
 }
 
 /// Runs the plant and the agents as processes and supervises them to the end.
@@ -56,18 +59,23 @@ pub(super) fn run(
         log,
         started: Instant::now(),
         rt_states: Vec::new(),
+        remote: None,
     };
     let plant_spec = plant_spec.to_string_lossy().to_string();
-    let exit = match sup.spawn("plant", &["--spec", plant_spec.as_str()]) {
-        Ok(c) => {
-            sup.children.push(c);
-            sup.supervise(progress)
-        }
+    let exit = match sup.connect_hosts() {
         Err(e) => RunExit::Failed(e),
+        Ok(()) => match sup.spawn("plant", &["--spec", plant_spec.as_str()]) {
+            Ok(c) => {
+                sup.children.push(c);
+                sup.supervise(progress)
+            }
+            Err(e) => RunExit::Failed(e),
+        },
     };
     sup.stop_all();
+    let hosts = sup.end_remote();
     let plant = PlantSummary::read(&layout::plant_summary(dir)).ok();
-    Distributed { exit, plant, restarts: sup.policy.restarts(), rt_states: sup.rt_states }
+    Distributed { exit, plant, restarts: sup.policy.restarts(), rt_states: sup.rt_states, hosts }
 }
 
 /// Agents run the small `joint-agent` binary when it sits next to `mrm` (less memory per
@@ -116,19 +124,24 @@ struct Supervisor<'a> {
     plant_exe: Option<PathBuf>,
     agent_exe: Option<PathBuf>,
     /// The plant first, then agent j at `1 + j`.
-    children: Vec<RunChild>,
+    children: Vec<Proc>,
     policy: SupervisorPolicy,
     log: &'a mut EventLog,
     started: Instant,
     rt_states: Vec<super::summary::RtProcess>,
+    /// Remote joints: the zenoh side (none when every joint is local).
+    #[cfg(feature = "zenoh")]
+    remote: Option<super::remote_side::RemoteSide>,
+    #[cfg(not(feature = "zenoh"))]
+    remote: Option<()>,
 }
 
-fn failure_with_log(child: &RunChild, what: impl Into<String>) -> RunFailure {
-    RunFailure::Process { process: child.name.clone(), what: what.into(), log_tail: child.log_tail(8) }
+fn failure_with_log(child: &Proc, what: impl Into<String>) -> RunFailure {
+    RunFailure::Process { process: child.name().to_string(), what: what.into(), log_tail: child.log_tail(8) }
 }
 
 impl Supervisor<'_> {
-    fn spawn(&mut self, name: &str, args: &[&str]) -> Result<RunChild, RunFailure> {
+    fn spawn(&mut self, name: &str, args: &[&str]) -> Result<Proc, RunFailure> {
         let (program, mut full): (&Path, Vec<&str>) = match (name == "plant", &self.plant_exe, &self.agent_exe) {
             (true, Some(p), _) | (false, _, Some(p)) => (p.as_path(), vec![]),
             (true, None, _) => (self.exe, vec!["plant"]),
@@ -143,10 +156,17 @@ impl Supervisor<'_> {
             program.display(),
             full.join(" ")
         )));
-        Ok(c)
+        Ok(Proc::Local(c))
     }
 
-    fn spawn_agent(&mut self, j: usize) -> Result<RunChild, RunFailure> {
+    fn spawn_agent(&mut self, j: usize) -> Result<Proc, RunFailure> {
+        #[cfg(feature = "zenoh")]
+        if let Some(remote) = &self.remote
+            && let Some(p) = remote.spawn(j, &self.specs.agents[j], self.specs.plant.bare_transport)
+        {
+            self.log.write(&Event::supervisor(EventKind::ProcessStarted).joint(j).detail(format!("agent-{j} {}", p.place())));
+            return Ok(p);
+        }
         let spec = self.agent_specs[j].to_string_lossy().to_string();
         let mut args = vec!["--spec", spec.as_str()];
         if self.specs.plant.bare_transport {
@@ -186,6 +206,10 @@ impl Supervisor<'_> {
             })
         };
         let mut ports = open()?;
+        if let Err(e) = self.start_gateway() {
+            ports.shutdown();
+            return Err(e);
+        }
         for j in 0..self.agents() {
             match self.spawn_agent(j) {
                 Ok(c) => self.children.push(c),
@@ -224,6 +248,7 @@ impl Supervisor<'_> {
             if let Some(exit) = self.plant_outcome(&mut ports, last.state) {
                 break exit;
             }
+            self.log_host_notes();
             if let Err(m) = self.watch_agents(&mut ports) {
                 break RunExit::Failed(m);
             }
@@ -263,7 +288,7 @@ impl Supervisor<'_> {
             self.log.write(&Event::supervisor(EventKind::SignalSent).joint(request.joint).tick(e.tick).detail(format!(
                 "{} to {} (fault {})",
                 request.signal.name(),
-                child.name,
+                child.name(),
                 e.value
             )));
         }
@@ -277,10 +302,10 @@ impl Supervisor<'_> {
         )));
         // What the kernel granted each process (runtime.rt), observed from outside.
         for c in &self.children {
-            if let Some(state) = mrm_protocol::rt::observe(c.pid()) {
-                let detail = serde_json::json!({ "process": c.name, "state": state }).to_string();
+            if let Some(state) = c.local_pid().and_then(mrm_protocol::rt::observe) {
+                let detail = serde_json::json!({ "process": c.name(), "state": state }).to_string();
                 self.log.write(&Event::supervisor(EventKind::RtState).detail(detail));
-                self.rt_states.push(super::summary::RtProcess { process: c.name.clone(), state });
+                self.rt_states.push(super::summary::RtProcess { process: c.name().to_string(), state });
             }
         }
     }
@@ -290,10 +315,10 @@ impl Supervisor<'_> {
         match state {
             plant_state::FINISHED => {
                 for c in &self.children {
-                    if let Some((rss, pss)) = super::memory_kb(c.pid()) {
+                    if let Some((rss, pss)) = c.local_pid().and_then(super::memory_kb) {
                         self.log.write(
                             &Event::supervisor(EventKind::ProcessMemory)
-                                .detail(format!("{} rss_kb {rss} pss_kb {pss}", c.name))
+                                .detail(format!("{} rss_kb {rss} pss_kb {pss}", c.name()))
                                 .value(rss as f64),
                         );
                     }
@@ -345,7 +370,7 @@ impl Supervisor<'_> {
                 self.log.write(
                     &Event::supervisor(EventKind::ProcessRestarted)
                         .joint(j)
-                        .detail(format!("agent-{j} restart {restarts} pid {}", c.pid())),
+                        .detail(format!("agent-{j} restart {restarts} {}", c.place())),
                 );
                 self.children[1 + j] = c;
             }
@@ -357,7 +382,12 @@ impl Supervisor<'_> {
         let verdict = self.policy.on_agent_exit(j, !status.success(), self.started.elapsed().as_secs_f64());
         let child = &self.children[1 + j];
         let kind = if verdict.planned { EventKind::ProcessKilled } else { EventKind::ProcessDied };
-        self.log.write(&Event::supervisor(kind).joint(j).detail(format!("{} {}", child.name, spawn::describe(status))));
+        let mut detail = format!("{} {}", child.name(), spawn::describe(status));
+        if child.local_pid().is_none() {
+            // A remote agent: say where and why (its host's report, or the host's loss).
+            detail = format!("{detail} {} ({})", child.place(), child.log_tail(1));
+        }
+        self.log.write(&Event::supervisor(kind).joint(j).detail(detail));
         if verdict.notify_plant {
             ports.send(control::JOINT_DIED, j as i32);
         }
@@ -371,11 +401,52 @@ impl Supervisor<'_> {
             ExitAction::FailUnsupervised => Err(failure_with_log(child, why)),
             ExitAction::FailPolicy(p) => Err(failure_with_log(child, format!("{why} and its restart policy is {p:?}"))),
             ExitAction::FailLimit { max_restarts, window_s } => {
-                let failure = RunFailure::RestartLimit { process: child.name.clone(), what: why, max_restarts, window_s };
+                let failure = RunFailure::RestartLimit { process: child.name().to_string(), what: why, max_restarts, window_s };
                 self.log.write(&Event::supervisor(EventKind::RestartLimitExceeded).joint(j).detail(failure.to_string()));
                 Err(failure)
             }
         }
+    }
+
+    /// Remote joints: opens the zenoh session and waits for their hosts (before the plant).
+    fn connect_hosts(&mut self) -> Result<(), RunFailure> {
+        if !self.specs.placement.any_remote() {
+            return Ok(());
+        }
+        #[cfg(feature = "zenoh")]
+        {
+            let side = super::remote_side::RemoteSide::open(self.run, self.specs, self.log)?;
+            self.remote = Some(side);
+            Ok(())
+        }
+        #[cfg(not(feature = "zenoh"))]
+        Err(RunFailure::Hosts("this mrm was built without the `zenoh` feature".into()))
+    }
+
+    /// Remote joints: the gateway between the plant's services and zenoh (after the plant's
+    /// services exist, before the agents start).
+    fn start_gateway(&mut self) -> Result<(), RunFailure> {
+        #[cfg(feature = "zenoh")]
+        if let Some(side) = &mut self.remote {
+            side.start_gateway(self.run, &self.specs.plant)?;
+        }
+        Ok(())
+    }
+
+    fn log_host_notes(&mut self) {
+        #[cfg(feature = "zenoh")]
+        if let Some(side) = &self.remote {
+            side.log_notes(self.log);
+        }
+    }
+
+    /// Ends the run on every host and returns what happened to each.
+    fn end_remote(&mut self) -> Vec<super::summary::RemoteHost> {
+        #[cfg(feature = "zenoh")]
+        if let Some(side) = self.remote.take() {
+            return side.end(self.log);
+        }
+        Vec::new()
     }
 
     /// SIGINT/SIGTERM: continue stopped agents, ask the plant to stop and let it flush its log.
@@ -402,7 +473,7 @@ impl Supervisor<'_> {
         }
         for c in &mut self.children {
             let s = c.stop(Duration::from_secs(5));
-            self.log.write(&Event::supervisor(EventKind::ProcessExited).detail(format!("{} {}", c.name, spawn::describe(s))));
+            self.log.write(&Event::supervisor(EventKind::ProcessExited).detail(format!("{} {}", c.name(), spawn::describe(s))));
         }
     }
 }

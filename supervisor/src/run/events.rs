@@ -80,6 +80,13 @@ pub enum EventKind {
     ProcessExited,
     /// The run ended (`detail`: its status).
     RunFinished,
+    /// A host daemon of remote joints was accepted (`detail`: name, machine, pid, build).
+    HostConnected,
+    /// A host daemon was refused (`detail`: why: another build, a name taken).
+    HostRefused,
+    /// A host's session ended (`detail`: which host and its joints); their agents count as
+    /// killed and the restart policy applies when it comes back.
+    HostLost,
     /// A kind this version does not know (reading a newer log).
     #[serde(other)]
     Unknown,

@@ -67,6 +67,9 @@ pub enum RunFailure {
     /// The run log could not be written.
     #[error("cannot write the run log: {0}")]
     RunLog(#[source] std::io::Error),
+    /// Remote joints: the zenoh session, a host daemon or a gateway could not be set up.
+    #[error("remote joints: {0}")]
+    Hosts(String),
 }
 
 fn log_suffix(tail: &str) -> String {

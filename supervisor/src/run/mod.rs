@@ -9,6 +9,9 @@
 mod csv_beside;
 mod distributed;
 pub mod failure;
+mod proc;
+#[cfg(feature = "zenoh")]
+mod remote_side;
 pub use failure::RunFailure;
 pub mod events;
 pub mod fault_metrics;
@@ -71,6 +74,8 @@ pub struct RunOptions {
     pub timestamps: Option<bool>,
     /// Override of `run.control_rate_hz`.
     pub control_rate_hz: Option<f64>,
+    /// Override of `runtime.listen`.
+    pub listen: Option<String>,
 }
 
 /// How a run ended.
@@ -136,6 +141,9 @@ pub fn apply_overrides(loaded: Loaded, opts: &RunOptions) -> Result<Loaded, Conf
     if let Some(r) = opts.control_rate_hz {
         cfg.run.control_rate_hz = r;
     }
+    if let Some(l) = &opts.listen {
+        cfg.runtime.listen = Some(l.clone());
+    }
     if let Some(s) = opts.seed {
         cfg.run.seed = s;
     }
@@ -196,6 +204,26 @@ pub struct Specs {
     pub plant: PlantRunSpec,
     /// One per joint.
     pub agents: Vec<AgentSpec>,
+    /// Where the agents run (`[[joint]] host`, `runtime.listen`, `[runtime.zenoh]`).
+    pub placement: Placement,
+}
+
+/// Where each joint's agent runs.
+#[derive(Clone, Debug, Default)]
+pub struct Placement {
+    /// Per joint: the host daemon's name, or `None` for this machine.
+    pub hosts: Vec<Option<String>>,
+    /// The endpoint the supervisor listens on.
+    pub listen: Option<String>,
+    /// The zenoh configuration file, absolute.
+    pub zenoh_config: Option<PathBuf>,
+}
+
+impl Placement {
+    /// Whether any joint is remote.
+    pub fn any_remote(&self) -> bool {
+        self.hosts.iter().any(Option::is_some)
+    }
 }
 
 /// Derives the process specs of a validated configuration.
@@ -251,13 +279,36 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
             rt: c.runtime.rt.clone(),
         })
         .collect();
-    Specs { plant, agents }
+    let base = loaded.path.parent().unwrap_or(Path::new("."));
+    let placement = Placement {
+        hosts: c.joints.iter().map(|j| j.host.clone()).collect(),
+        listen: c.runtime.listen.clone(),
+        zenoh_config: c
+            .runtime
+            .zenoh
+            .config
+            .as_ref()
+            .map(|f| std::fs::canonicalize(base.join(f)).unwrap_or_else(|_| base.join(f))),
+    };
+    Specs { plant, agents, placement }
 }
 
 /// Runs a validated configuration. Setup errors (bad overrides, unusable run directory) are
 /// returned; everything after the run directory exists ends in a [`RunOutcome`] with a summary.
 pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupError> {
     let loaded = apply_overrides(loaded, opts)?;
+    if !opts.in_process
+        && loaded.config.runtime.listen.is_none()
+        && let Some(i) = loaded.config.joints.iter().position(|j| j.host.is_some())
+    {
+        return Err(ConfigError::at_key(
+            &loaded.path,
+            &loaded.text,
+            &format!("joint[{i}].host"),
+            "a remote joint needs an endpoint to listen on: set `runtime.listen` or pass `mrm run --listen tcp/ADDR:PORT`",
+        )
+        .into());
+    }
     let dir = create_run_dir(opts, &loaded.config.name)?;
     // The resolved config is self-contained: a URDF path becomes absolute.
     let mut resolved_config = loaded.config.clone();
@@ -317,13 +368,13 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     let started = Instant::now();
     let csv = (!specs.plant.bare_transport && !opts.no_csv)
         .then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(&dir), &dir, specs.plant.joint_names.clone()));
-    let (exit, plant_summary, restarts, rt_states) = if opts.in_process {
+    let (exit, plant_summary, restarts, rt_states, hosts) = if opts.in_process {
         let (exit, plant, restarts) = in_process::run(&specs, &dir, &mut log, opts.progress);
-        (exit, plant, restarts, vec![])
+        (exit, plant, restarts, vec![], vec![])
     } else {
         let exe = opts.exe.clone().unwrap_or_else(|| std::env::current_exe().expect("current executable"));
         let d = distributed::run(&run, &specs, &exe, &plant_spec_path, &agent_spec_paths, &dir, &mut log, opts.progress);
-        (d.exit, d.plant, d.restarts, d.rt_states)
+        (d.exit, d.plant, d.restarts, d.rt_states, d.hosts)
     };
     let wall = started.elapsed().as_secs_f64();
     // The reference runs (fault-free, collision-free): whole simulations of their own, after the
@@ -378,6 +429,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     if !opts.in_process {
         summary.rt = Some(rt_section(&specs, rt_states, plant_summary.as_ref()));
     }
+    summary.hosts = hosts;
     summary.resources =
         Some(summary::Resources::measure(wall, started.elapsed().as_secs_f64() - wall - reference_runs_s, reference_runs_s));
     let _ = std::fs::remove_file(mrm_protocol::layout::space_reserve(&dir));
@@ -436,7 +488,7 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Optio
             a
         })
         .collect();
-    let ref_specs = Specs { plant, agents };
+    let ref_specs = Specs { plant, agents, placement: Placement::default() };
     let mut log = EventLog::create(&ref_dir).ok()?;
     let log_path = ref_specs.plant.record.log_path(&ref_dir);
     let csv = csv_beside::CsvBeside::start(&log_path, &ref_dir, specs.plant.joint_names.clone());

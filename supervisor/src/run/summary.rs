@@ -83,6 +83,21 @@ pub struct RtProcess {
     pub state: mrm_protocol::rt::RtState,
 }
 
+/// One host of remote joints (`[[joint]] host`): what happened to it during the run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct RemoteHost {
+    /// The host's name.
+    pub name: String,
+    /// The joints whose agents ran there.
+    pub joints: Vec<usize>,
+    /// Whether its daemon was connected when the run ended.
+    pub connected_at_end: bool,
+    /// Times its session was lost (daemon killed, link down beyond zenoh's lease).
+    pub losses: u32,
+    /// Commands its joints' gateways refused (a stale incarnation, a second publisher).
+    pub refused_commands: u64,
+}
+
 /// `summary.json`: what a run did. `mrm schema --summary` prints its JSON Schema.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Summary {
@@ -137,6 +152,9 @@ pub struct Summary {
     /// Distributed runs: scheduling requested and granted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rt: Option<RtSection>,
+    /// Runs with remote joints: their hosts.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hosts: Vec<RemoteHost>,
     /// Memory and post-processing cost of the run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resources: Option<Resources>,

@@ -1,0 +1,149 @@
+//! A joint agent whose plant is on another host: the loop of the local agent
+//! (`joint_agent::agent::process`) with zenoh in place of shared memory. Started by the host
+//! daemon as `mrm agent --spec FILE --zenoh-connect ENDPOINT --token T`.
+//!
+//! It sends `COMMAND_READY`, then answers each measurement frame with a command frame that
+//! carries its token as the attachment. A restore frame (before the first measurement after a
+//! restart) resumes the controller warm; a shutdown control frame, SIGINT or SIGTERM end it.
+//! Waiting follows the run's strategy: `block` sleeps in the receive, `yield` and
+//! `spin_then_block` poll first (for `spin_us`, or always).
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use joint_agent::agent::process::{Echo, Responder};
+use joint_agent::agent::{AgentCore, AgentSpec};
+use mrm_protocol::wait::{self, WaitStrategy};
+use mrm_protocol::wire::{self, FrameBuffer, MAX_FRAME, Wire};
+use mrm_protocol::{
+    COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, RunControl, clock, control,
+};
+use zenoh::Wait;
+use zenoh::sample::Sample;
+
+use super::session::{self, Role, declare_error};
+use super::{RemoteError, down_key, up_key};
+
+/// How the remote agent reaches its gateway.
+#[derive(Clone, Debug)]
+pub struct RemoteLink<'a> {
+    /// The supervisor's endpoint.
+    pub connect: &'a str,
+    /// A zenoh configuration file (TLS...), as the daemon's.
+    pub zenoh_config: Option<&'a Path>,
+    /// This incarnation's token.
+    pub token: u64,
+}
+
+/// Runs the agent of `spec` over zenoh until shutdown.
+pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool) -> Result<(), RemoteError> {
+    let session = session::open(Role::Connect, link.connect, link.zenoh_config)?;
+    let j = spec.joint;
+    let down = session.declare_subscriber(down_key(&spec.run_id, j)).wait().map_err(declare_error("down subscriber"))?;
+    let up = session
+        .declare_publisher(up_key(&spec.run_id, j))
+        .express(true)
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .map_err(declare_error("up publisher"))?;
+    let token = link.token.to_le_bytes();
+    let mut buffer: FrameBuffer = [0; MAX_FRAME];
+    let mut send = |c: &JointCommand| {
+        let _ = up.put(wire::encode(c, &mut buffer)).attachment(&token[..]).wait();
+    };
+    let mut responder: Box<dyn Responder> =
+        if bare { Box::new(Echo { joint: j as u32 }) } else { Box::new(AgentCore::new(spec)) };
+    send(&JointCommand { tick: u64::MAX, joint: j as u32, flags: COMMAND_READY, ..Default::default() });
+    tracing::info!(joint = j, endpoint = link.connect, "remote agent ready");
+    let stamp = || if spec.timestamps { clock::monotonic_ns() } else { 0 };
+    let spin = Duration::from_micros(spec.spin_us);
+    let mut warm = false;
+    loop {
+        let Some(sample) = next(&down, spec.wait, spin) else {
+            if wait::termination_requested() {
+                return Ok(());
+            }
+            continue;
+        };
+        let receive_ns = stamp();
+        let frame = sample.payload().to_bytes();
+        match wire::tag(&frame) {
+            Some(JointRestore::TAG) => {
+                if let Some(r) = wire::decode::<JointRestore>(&frame) {
+                    responder.restore(&r);
+                    warm = r.flags & RESTORE_WARM != 0;
+                }
+            }
+            Some(JointMeasurement::TAG) => {
+                let Some(m) = wire::decode::<JointMeasurement>(&frame) else { continue };
+                let mut cmd = responder.respond(&m, receive_ns);
+                if warm {
+                    cmd.flags |= COMMAND_WARM_START;
+                }
+                cmd.agent_send_ns = stamp();
+                send(&cmd);
+            }
+            Some(RunControl::TAG) => {
+                if wire::decode::<RunControl>(&frame).is_some_and(|c| c.command == control::SHUTDOWN) {
+                    return Ok(());
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+type Down = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>;
+
+/// The next frame, waiting as the run's strategy says; `None` after 100 ms without one (or on
+/// termination).
+fn next(down: &Down, strategy: WaitStrategy, spin: Duration) -> Option<Sample> {
+    let budget = match strategy {
+        WaitStrategy::Block => Duration::ZERO,
+        WaitStrategy::SpinThenBlock => spin,
+        WaitStrategy::Yield => Duration::from_millis(100),
+    };
+    if !budget.is_zero() {
+        let start = Instant::now();
+        while start.elapsed() < budget {
+            if let Ok(Some(s)) = down.try_recv() {
+                return Some(s);
+            }
+            if wait::termination_requested() {
+                return None;
+            }
+            std::thread::yield_now();
+        }
+        if strategy == WaitStrategy::Yield {
+            return None;
+        }
+    }
+    down.recv_timeout(Duration::from_millis(100)).ok().flatten()
+}
+
+/// Entry point of `mrm agent --zenoh-connect`: reads the spec and runs until shutdown.
+pub fn main_with_spec(spec_path: &Path, link: &RemoteLink<'_>, bare: bool) -> ExitCode {
+    wait::install_termination_handler();
+    let spec: AgentSpec = match std::fs::read_to_string(spec_path)
+        .map_err(|e| e.to_string())
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+    {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {}: cannot read agent spec: {e}", spec_path.display());
+            return ExitCode::from(2);
+        }
+    };
+    let _span = tracing::info_span!("remote-agent", run = %spec.run_id, joint = spec.joint, name = %spec.name).entered();
+    for r in mrm_protocol::rt::apply(&spec.rt, &spec.rt.agent_cpus) {
+        eprintln!("warning: agent {}: real-time request refused: {r}", spec.joint);
+    }
+    match run(&spec, link, bare) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: agent {}: {e}", spec.joint);
+            ExitCode::from(1)
+        }
+    }
+}

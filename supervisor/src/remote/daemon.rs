@@ -1,0 +1,310 @@
+//! `mrm host`: the daemon of one machine that runs remote joint agents.
+//!
+//! It connects to a supervisor's endpoint (retrying until one listens), says hello with its
+//! build's protocol fingerprint, and waits to be welcomed into a run. Then it carries out the
+//! supervisor's orders: it writes each agent's spec (sent whole over zenoh) under its work
+//! directory, starts `mrm agent` from its own executable, reports each start and exit, and
+//! sends the signals of process faults (kill, stall). Agents die with the daemon
+//! (`PR_SET_PDEATHSIG`), and when the run ends, or its supervisor's liveliness token
+//! disappears, the daemon stops them and waits for the next run (`--once`: exits).
+//!
+//! | option | default | meaning |
+//! |---|---|---|
+//! | `--connect` | (required) | the supervisor's endpoint, e.g. `tcp/10.0.0.1:7447` |
+//! | `--name` | the machine's host name | the name `[[joint]] host` uses |
+//! | `--zenoh-config` | none | a zenoh configuration file (TLS, access control); the agents get it too |
+//! | `--work-dir` | `$TMPDIR/mrm-host-<name>` | specs and agent logs, per run |
+//! | `--once` | off | exit after one run |
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use zenoh::sample::SampleKind;
+use zenoh::{Session, Wait};
+
+use super::session::{self, Role, declare_error};
+use super::{
+    Hello, Order, RemoteError, Report, alive_key, boot_id, fingerprint, order_key, report_key, valid_host_name, version,
+};
+use crate::run::spawn::RunChild;
+
+/// The options of `mrm host`.
+#[derive(Clone, Debug)]
+pub struct HostOptions {
+    /// The supervisor's endpoint.
+    pub connect: String,
+    /// This host's name.
+    pub name: Option<String>,
+    /// A zenoh configuration file.
+    pub zenoh_config: Option<PathBuf>,
+    /// Where specs and logs go.
+    pub work_dir: Option<PathBuf>,
+    /// Exit after one run.
+    pub once: bool,
+}
+
+/// The machine's host name.
+pub fn hostname() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: the buffer is valid for its length; gethostname NUL-terminates within it.
+    let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+    if rc != 0 {
+        return "localhost".into();
+    }
+    let end = buf.iter().position(|b| *b == 0).unwrap_or(buf.len());
+    String::from_utf8_lossy(&buf[..end]).into_owned()
+}
+
+struct Agent {
+    token: u64,
+    child: RunChild,
+}
+
+struct Daemon {
+    opts: HostOptions,
+    name: String,
+    work_dir: PathBuf,
+    session: Session,
+    run_id: Option<String>,
+    agents: BTreeMap<usize, Agent>,
+}
+
+/// Runs the daemon until it is refused, interrupted, or (`--once`) its run ends.
+pub fn main(opts: HostOptions) -> ExitCode {
+    mrm_protocol::wait::install_termination_handler();
+    let name = opts.name.clone().unwrap_or_else(hostname);
+    if !valid_host_name(&name) {
+        eprintln!("error: host name `{name}`: use 1 to 64 of A-Z a-z 0-9 - _ . (give one with --name)");
+        return ExitCode::from(2);
+    }
+    let work_dir = opts.work_dir.clone().unwrap_or_else(|| default_work_dir(&name));
+    if let Err(e) = std::fs::create_dir_all(&work_dir) {
+        eprintln!("error: {}: {e}", work_dir.display());
+        return ExitCode::from(2);
+    }
+    let session = match connect(&opts) {
+        Ok(Some(s)) => s,
+        Ok(None) => return ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut d = Daemon { opts, name, work_dir, session, run_id: None, agents: BTreeMap::new() };
+    match d.serve() {
+        Ok(code) => code,
+        Err(e) => {
+            d.stop_agents(false);
+            eprintln!("error: host {}: {e}", d.name);
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Opens the client session, retrying every 500 ms until the supervisor listens (`None`:
+/// interrupted while waiting).
+fn connect(opts: &HostOptions) -> Result<Option<Session>, RemoteError> {
+    let mut said = false;
+    loop {
+        match session::open(Role::Connect, &opts.connect, opts.zenoh_config.as_deref()) {
+            Ok(s) => return Ok(Some(s)),
+            Err(RemoteError::Open { .. }) => {
+                if !said {
+                    eprintln!("waiting for a supervisor at {} ...", opts.connect);
+                    said = true;
+                }
+            }
+            Err(e) => return Err(e),
+        }
+        for _ in 0..10 {
+            if mrm_protocol::wait::termination_requested() {
+                return Ok(None);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Daemon {
+    fn report(&self, r: &Report) {
+        if let Ok(text) = serde_json::to_string(r) {
+            let _ = self.session.put(report_key(&self.name), text).wait();
+        }
+    }
+
+    fn hello(&self) -> Hello {
+        Hello {
+            name: self.name.clone(),
+            fingerprint: fingerprint(),
+            version: version(),
+            pid: std::process::id(),
+            hostname: hostname(),
+            boot_id: boot_id(),
+        }
+    }
+
+    fn serve(&mut self) -> Result<ExitCode, RemoteError> {
+        let _alive =
+            self.session.liveliness().declare_token(alive_key(&self.name)).wait().map_err(declare_error("host token"))?;
+        let orders = self.session.declare_subscriber(order_key(&self.name)).wait().map_err(declare_error("order subscriber"))?;
+        let supervisors = self
+            .session
+            .liveliness()
+            .declare_subscriber("mrm/run/*/supervisor")
+            .wait()
+            .map_err(declare_error("supervisor liveliness subscriber"))?;
+        eprintln!("host {} connected to {} ({}, protocol {})", self.name, self.opts.connect, version(), fingerprint());
+        let mut last_hello = Instant::now() - Duration::from_secs(10);
+        loop {
+            if mrm_protocol::wait::termination_requested() {
+                self.stop_agents(true);
+                return Ok(ExitCode::SUCCESS);
+            }
+            if self.run_id.is_none() && last_hello.elapsed() > Duration::from_millis(500) {
+                self.report(&Report::Hello(self.hello()));
+                last_hello = Instant::now();
+            }
+            if let Ok(Some(sample)) = orders.recv_timeout(Duration::from_millis(5)) {
+                match serde_json::from_slice::<Order>(&sample.payload().to_bytes()) {
+                    Ok(order) => {
+                        if let Some(code) = self.on_order(order) {
+                            return Ok(code);
+                        }
+                    }
+                    Err(e) => eprintln!("warning: host {}: an order that does not parse: {e}", self.name),
+                }
+            }
+            while let Ok(Some(s)) = supervisors.try_recv() {
+                let run = s.key_expr().as_str().strip_prefix("mrm/run/").and_then(|k| k.strip_suffix("/supervisor"));
+                if s.kind() == SampleKind::Delete && run.is_some() && run == self.run_id.as_deref() {
+                    eprintln!("host {}: the supervisor of run {} is gone; stopping its agents", self.name, run.unwrap_or(""));
+                    self.stop_agents(false);
+                    self.run_id = None;
+                    if self.opts.once {
+                        return Ok(ExitCode::from(1));
+                    }
+                }
+            }
+            self.reap();
+        }
+    }
+
+    /// Carries out one order; `Some(code)` ends the daemon.
+    fn on_order(&mut self, order: Order) -> Option<ExitCode> {
+        match order {
+            Order::Welcome { run_id } => {
+                if self.run_id.as_deref() != Some(run_id.as_str()) && self.agents.is_empty() {
+                    eprintln!("host {}: joined run {run_id}", self.name);
+                    self.run_id = Some(run_id);
+                }
+            }
+            Order::Refused { reason } => {
+                if self.run_id.is_none() {
+                    eprintln!("error: host {} refused by the supervisor: {reason}", self.name);
+                    return Some(ExitCode::from(3));
+                }
+            }
+            Order::Spawn { joint, token, spec, bare } => self.spawn(joint, token, &spec, bare),
+            Order::Signal { joint, token, signal } => {
+                if let Some(a) = self.agents.get(&joint).filter(|a| a.token == token) {
+                    a.child.signal(signal);
+                }
+            }
+            Order::EndRun { run_id } => {
+                if self.run_id.as_deref() == Some(run_id.as_str()) {
+                    self.stop_agents(true);
+                    self.run_id = None;
+                    eprintln!("host {}: run {run_id} ended", self.name);
+                    if self.opts.once {
+                        return Some(ExitCode::SUCCESS);
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    fn spawn(&mut self, joint: usize, token: u64, spec: &serde_json::Value, bare: bool) {
+        let Some(run_id) = self.run_id.clone() else { return };
+        if let Some(mut old) = self.agents.remove(&joint) {
+            old.child.signal(libc::SIGKILL);
+            let s = old.child.stop(Duration::from_secs(1));
+            self.report(&Report::Exited { joint, token: old.token, status: raw(s), log_tail: old.child.log_tail(8) });
+        }
+        match self.start(&run_id, joint, token, spec, bare) {
+            Ok(child) => {
+                self.report(&Report::Spawned { joint, token, pid: child.pid() });
+                self.agents.insert(joint, Agent { token, child });
+            }
+            Err(error) => self.report(&Report::SpawnFailed { joint, token, error }),
+        }
+    }
+
+    fn start(&self, run_id: &str, joint: usize, token: u64, spec: &serde_json::Value, bare: bool) -> Result<RunChild, String> {
+        let dir = self.work_dir.join(run_id);
+        let logs = dir.join("logs");
+        std::fs::create_dir_all(&logs).map_err(|e| format!("{}: {e}", logs.display()))?;
+        let spec_path = dir.join(format!("joint_{joint}.json"));
+        let text = serde_json::to_string_pretty(spec).map_err(|e| e.to_string())?;
+        std::fs::write(&spec_path, text).map_err(|e| format!("{}: {e}", spec_path.display()))?;
+        let exe = std::env::current_exe().map_err(|e| format!("own executable: {e}"))?;
+        let spec_arg = spec_path.display().to_string();
+        let token_arg = token.to_string();
+        let config_arg = self.opts.zenoh_config.as_ref().map(|p| p.display().to_string());
+        let mut args = vec![
+            "agent",
+            "--spec",
+            spec_arg.as_str(),
+            "--zenoh-connect",
+            self.opts.connect.as_str(),
+            "--token",
+            token_arg.as_str(),
+        ];
+        if let Some(c) = &config_arg {
+            args.extend(["--zenoh-config", c.as_str()]);
+        }
+        if bare {
+            args.push("--bare");
+        }
+        RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &logs.join(format!("agent-{joint}.log")), None)
+            .map_err(|e| format!("cannot start {}: {e}", exe.display()))
+    }
+
+    /// Reports the agents that exited.
+    fn reap(&mut self) {
+        let exited: Vec<usize> = self.agents.iter_mut().filter_map(|(j, a)| a.child.poll().map(|_| *j)).collect();
+        for j in exited {
+            let a = self.agents.remove(&j).expect("agent");
+            let status = a.child.exited.map(raw).unwrap_or(0);
+            self.report(&Report::Exited { joint: j, token: a.token, status, log_tail: a.child.log_tail(8) });
+        }
+    }
+
+    /// Stops every agent (continued first, in case a stall fault stopped it), reporting the
+    /// exits if `report`.
+    fn stop_agents(&mut self, report: bool) {
+        for a in self.agents.values() {
+            a.child.signal(libc::SIGCONT);
+            a.child.signal(libc::SIGTERM);
+        }
+        let agents = std::mem::take(&mut self.agents);
+        for (j, mut a) in agents {
+            let s = a.child.stop(Duration::from_secs(5));
+            if report {
+                self.report(&Report::Exited { joint: j, token: a.token, status: raw(s), log_tail: a.child.log_tail(8) });
+            }
+        }
+    }
+}
+
+fn raw(s: std::process::ExitStatus) -> i32 {
+    use std::os::unix::process::ExitStatusExt;
+    s.into_raw()
+}
+
+/// The work directory a daemon named `name` uses by default.
+pub fn default_work_dir(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("mrm-host-{name}"))
+}

@@ -1,0 +1,291 @@
+//! The supervisor's side of a remote joint: the plant's iceoryx2 services on one side, zenoh on
+//! the other, two threads per joint.
+//!
+//! - **down**: waits on the joint's wake event with the run's wait strategy (as a local agent
+//!   does) and forwards each restore, measurement and control message for this joint as a
+//!   [`wire`] frame on `mrm/run/<id>/joint/<i>/down`, in the order the plant sent them.
+//! - **up**: receives command frames on `.../up`, accepts those whose attachment is the
+//!   token of the joint's current incarnation (anything else, from a stale incarnation or a
+//!   second publisher, is refused and counted), publishes them on the joint's command service
+//!   and notifies the plant, exactly as the local agent would.
+//!
+//! Timestamps: when the host shares this machine's CLOCK_MONOTONIC (same boot id) the
+//! agent's receive and send stamps are kept as they are. Otherwise they are mapped onto the
+//! plant's clock assuming a symmetric path: the agent received the measurement half the
+//! network time (round trip minus compute) after it was published. Round trip and compute
+//! time are exact either way.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use mrm_protocol::ipc as mipc;
+use mrm_protocol::names::RunIdentity;
+use mrm_protocol::wait::{self, WaitStrategy};
+use mrm_protocol::wire::{self, FrameBuffer, MAX_FRAME};
+use mrm_protocol::{JointCommand, JointMeasurement, JointRestore, RunControl, clock};
+use zenoh::Session;
+use zenoh::Wait;
+
+use super::session::declare_error;
+use super::{RemoteError, down_key, up_key};
+
+/// What the supervisor shares with the gateway of one joint.
+#[derive(Clone, Debug)]
+pub struct JointGate {
+    /// The joint.
+    pub joint: usize,
+    /// The current incarnation's token (0: accept nobody).
+    pub token: Arc<AtomicU64>,
+    /// Whether the agent's host shares this machine's monotonic clock.
+    pub same_clock: Arc<AtomicBool>,
+    /// Commands refused (wrong or missing token, bad frame).
+    pub refused: Arc<AtomicU64>,
+}
+
+impl JointGate {
+    /// A gate that accepts nobody yet.
+    pub fn new(joint: usize) -> JointGate {
+        JointGate {
+            joint,
+            token: Arc::new(AtomicU64::new(0)),
+            same_clock: Arc::new(AtomicBool::new(true)),
+            refused: Arc::new(AtomicU64::new(0)),
+        }
+    }
+}
+
+/// The running gateway of a run's remote joints.
+pub struct Gateway {
+    stop: Arc<AtomicBool>,
+    threads: Vec<JoinHandle<()>>,
+}
+
+/// A gateway that could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum GatewayError {
+    /// The plant's services for the joint could not be opened.
+    #[error("gateway of joint {joint}: {source}")]
+    Ipc {
+        /// The joint.
+        joint: usize,
+        /// The iceoryx2 failure.
+        source: mipc::IpcError,
+    },
+    /// zenoh refused a declaration.
+    #[error("gateway of joint {joint}: {source}")]
+    Zenoh {
+        /// The joint.
+        joint: usize,
+        /// The zenoh failure.
+        source: RemoteError,
+    },
+}
+
+/// The wait settings of the gateway threads (the run's own).
+#[derive(Clone, Copy, Debug)]
+pub struct GatewayWait {
+    /// The strategy.
+    pub strategy: WaitStrategy,
+    /// Spin budget, us.
+    pub spin_us: u64,
+    /// How long to wait for the plant's services.
+    pub startup: Duration,
+}
+
+impl Gateway {
+    /// Opens the plant's services of every gate's joint and starts forwarding. Returns when
+    /// every thread is ready (or the first failure).
+    pub fn start(run: &RunIdentity, session: &Session, gates: &[JointGate], wait: GatewayWait) -> Result<Gateway, GatewayError> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut threads = Vec::new();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), GatewayError>>();
+        for gate in gates {
+            for direction in [Direction::Down, Direction::Up] {
+                let (run, session, gate, stop, ready) =
+                    (run.clone(), session.clone(), gate.clone(), stop.clone(), ready_tx.clone());
+                let name = format!("gateway-{}-{direction:?}", gate.joint).to_lowercase();
+                let t = std::thread::Builder::new()
+                    .name(name)
+                    .spawn(move || match direction {
+                        Direction::Down => down(&run, &session, &gate, &stop, wait, &ready),
+                        Direction::Up => up(&run, &session, &gate, &stop, wait, &ready),
+                    })
+                    .expect("spawn a gateway thread");
+                threads.push(t);
+            }
+        }
+        drop(ready_tx);
+        let gateway = Gateway { stop, threads };
+        for _ in 0..2 * gates.len() {
+            match ready_rx.recv() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(e),
+                Err(_) => break,
+            }
+        }
+        Ok(gateway)
+    }
+}
+
+impl Drop for Gateway {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Direction {
+    Down,
+    Up,
+}
+
+type Ready = std::sync::mpsc::Sender<Result<(), GatewayError>>;
+
+fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool, wait: GatewayWait, ready: &Ready) {
+    let j = gate.joint;
+    let ipc_err = |source| GatewayError::Ipc { joint: j, source };
+    let open = || -> Result<_, GatewayError> {
+        let node = mipc::node(run, &format!("gateway-{j}-down")).map_err(ipc_err)?;
+        let m_name = RunIdentity::measurement_service(j);
+        let r_name = RunIdentity::restore_service(j);
+        let w_name = RunIdentity::agent_wake_service(j);
+        let m = mipc::open_pubsub::<JointMeasurement>(&node, run, &m_name, wait.startup).map_err(ipc_err)?;
+        let r = mipc::open_pubsub::<JointRestore>(&node, run, &r_name, wait.startup).map_err(ipc_err)?;
+        let w = mipc::open_event(&node, run, &w_name, wait.startup).map_err(ipc_err)?;
+        let c = mipc::open_pubsub::<RunControl>(&node, run, RunIdentity::CONTROL_SERVICE, wait.startup).map_err(ipc_err)?;
+        let ports = (
+            mipc::subscriber(&m, &m_name).map_err(ipc_err)?,
+            mipc::subscriber(&r, &r_name).map_err(ipc_err)?,
+            mipc::listener(&w, &w_name).map_err(ipc_err)?,
+            mipc::subscriber(&c, RunIdentity::CONTROL_SERVICE).map_err(ipc_err)?,
+        );
+        let publisher = session
+            .declare_publisher(down_key(run.id(), j))
+            .express(true)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(|e| GatewayError::Zenoh {
+                joint: j,
+                source: declare_error(format!("{} publisher", down_key(run.id(), j)))(e),
+            })?;
+        Ok((node, ports, publisher))
+    };
+    let (_node, (measurements, restores, wake, controls), publisher) = match open() {
+        Ok(x) => x,
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    let _ = ready.send(Ok(()));
+    let mut buffer: FrameBuffer = [0; MAX_FRAME];
+    let spin = Duration::from_micros(wait.spin_us);
+    while !stop.load(Ordering::Relaxed) {
+        let _ = wait::wait_until(wait.strategy, spin, &wake, Duration::from_millis(50), || {
+            let mut sent = false;
+            // Restores first: the plant sends one before the measurement it precedes.
+            while let Ok(Some(r)) = restores.receive() {
+                let _ = publisher.put(wire::encode(r.payload(), &mut buffer)).wait();
+                sent = true;
+            }
+            while let Ok(Some(m)) = measurements.receive() {
+                let _ = publisher.put(wire::encode(m.payload(), &mut buffer)).wait();
+                sent = true;
+            }
+            sent
+        });
+        while let Ok(Some(c)) = controls.receive() {
+            let c = *c.payload();
+            if c.joint < 0 || c.joint as usize == j {
+                let _ = publisher.put(wire::encode(&c, &mut buffer)).wait();
+            }
+        }
+        if wait::termination_requested() {
+            break;
+        }
+    }
+}
+
+fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool, wait: GatewayWait, ready: &Ready) {
+    let j = gate.joint;
+    let ipc_err = |source| GatewayError::Ipc { joint: j, source };
+    let open = || -> Result<_, GatewayError> {
+        let node = mipc::node(run, &format!("gateway-{j}-up")).map_err(ipc_err)?;
+        let c_name = RunIdentity::command_service(j);
+        let c = mipc::open_pubsub::<JointCommand>(&node, run, &c_name, wait.startup).map_err(ipc_err)?;
+        let w = mipc::open_event(&node, run, RunIdentity::PLANT_WAKE_SERVICE, wait.startup).map_err(ipc_err)?;
+        let ports = (
+            mipc::publisher(&c, &c_name).map_err(ipc_err)?,
+            mipc::notifier(&w, RunIdentity::PLANT_WAKE_SERVICE).map_err(ipc_err)?,
+        );
+        let subscriber = session.declare_subscriber(up_key(run.id(), j)).wait().map_err(|e| GatewayError::Zenoh {
+            joint: j,
+            source: declare_error(format!("{} subscriber", up_key(run.id(), j)))(e),
+        })?;
+        Ok((node, ports, subscriber))
+    };
+    let (_node, (commands, plant_wake), subscriber) = match open() {
+        Ok(x) => x,
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return;
+        }
+    };
+    let _ = ready.send(Ok(()));
+    let event_id = iceoryx2::prelude::EventId::new(j);
+    while !stop.load(Ordering::Relaxed) {
+        let sample = match subscriber.recv_timeout(Duration::from_millis(50)) {
+            Ok(Some(s)) => s,
+            Ok(None) => continue,
+            Err(_) => break,
+        };
+        let arrived_ns = clock::monotonic_ns();
+        let token = sample.attachment().and_then(|a| <[u8; 8]>::try_from(a.to_bytes().as_ref()).ok()).map(u64::from_le_bytes);
+        let current = gate.token.load(Ordering::Acquire);
+        let command = wire::decode::<JointCommand>(&sample.payload().to_bytes());
+        let (Some(mut command), true) = (command, current != 0 && token == Some(current)) else {
+            gate.refused.fetch_add(1, Ordering::Relaxed);
+            continue;
+        };
+        if !gate.same_clock.load(Ordering::Relaxed) {
+            map_agent_stamps(&mut command, arrived_ns);
+        }
+        mipc::send(&commands, command);
+        let _ = plant_wake.notify_with_custom_event_id(event_id);
+    }
+}
+
+/// Maps a remote agent's receive and send stamps onto the plant's clock (symmetric path; see
+/// the module docs). Commands without stamps are left alone.
+pub fn map_agent_stamps(c: &mut JointCommand, arrived_ns: u64) {
+    if c.plant_publish_ns == 0 || c.agent_receive_ns == 0 || c.agent_send_ns < c.agent_receive_ns {
+        return;
+    }
+    let compute = c.agent_send_ns - c.agent_receive_ns;
+    let network = arrived_ns.saturating_sub(c.plant_publish_ns).saturating_sub(compute);
+    c.agent_receive_ns = c.plant_publish_ns + network / 2;
+    c.agent_send_ns = c.agent_receive_ns + compute;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn remote_stamps_keep_compute_time_and_split_the_network_time_evenly() {
+        // Published at 1000 (plant clock); the agent's clock is far off; it computed 30 ns; the
+        // answer arrived at 1230: 200 ns of network, 100 each way.
+        let mut c =
+            JointCommand { plant_publish_ns: 1000, agent_receive_ns: 5_000_000, agent_send_ns: 5_000_030, ..Default::default() };
+        map_agent_stamps(&mut c, 1230);
+        assert_eq!((c.agent_receive_ns, c.agent_send_ns), (1100, 1130));
+        let mut unstamped = JointCommand { plant_publish_ns: 0, agent_receive_ns: 7, agent_send_ns: 9, ..Default::default() };
+        map_agent_stamps(&mut unstamped, 1230);
+        assert_eq!((unstamped.agent_receive_ns, unstamped.agent_send_ns), (7, 9));
+    }
+}

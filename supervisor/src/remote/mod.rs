@@ -1,0 +1,223 @@
+//! Joint modules on other hosts, over zenoh (docs/multi-host.md).
+//!
+//! A joint with `[[joint]] host = "NAME"` runs its agent on the machine where `mrm host
+//! --name NAME --connect tcp/ADDR:PORT` runs; the supervisor listens on `runtime.listen`
+//! (`mrm run --listen`). Three parts:
+//!
+//! - [`gateway`] (in the supervisor): for each remote joint it opens the plant's iceoryx2
+//!   services exactly as a local agent would, and carries the joint's messages to and from
+//!   zenoh. The plant cannot tell a remote joint from a local one, so lockstep runs are
+//!   byte-identical and the plant's watchdog, fallback and restore work unchanged.
+//! - [`daemon`] (`mrm host`): receives each agent's spec over zenoh, spawns `mrm agent`
+//!   there, watches it, restarts it on the supervisor's order and carries out process faults.
+//! - [`agent`]: the agent loop over zenoh (the controller is the local agent's own
+//!   [`AgentCore`](joint_agent::agent::AgentCore)).
+//!
+//! The supervisor side of the hosts (hello, fingerprint check, orders, host loss) is
+//! [`hosts`]; the zenoh sessions are built by [`session`].
+//!
+//! # Key expressions
+//!
+//! | key | payload | from -> to |
+//! |---|---|---|
+//! | `mrm/host/<name>/report` | JSON [`Report`] | daemon -> supervisor |
+//! | `mrm/host/<name>/order` | JSON [`Order`] | supervisor -> daemon |
+//! | `mrm/host/<name>/alive` | liveliness token | daemon (its loss: the host is gone) |
+//! | `mrm/run/<run id>/supervisor` | liveliness token | supervisor (its loss: stop the agents) |
+//! | `mrm/run/<run id>/joint/<i>/down` | [`mrm_protocol::wire`] frames: restore, measurement, control | gateway -> agent i |
+//! | `mrm/run/<run id>/joint/<i>/up` | command frames, attachment = the agent's 8-byte token | agent i -> gateway |
+
+pub mod agent;
+pub mod daemon;
+pub mod gateway;
+pub mod hosts;
+pub mod session;
+
+use serde::{Deserialize, Serialize};
+
+pub use session::RemoteError;
+
+/// The protocol fingerprint as hosts print and compare it.
+pub fn fingerprint() -> String {
+    format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT)
+}
+
+/// This build's version, as hosts print it next to the fingerprint.
+pub fn version() -> String {
+    format!("mrm {}", env!("CARGO_PKG_VERSION"))
+}
+
+/// The kernel's boot id: two processes with the same one share CLOCK_MONOTONIC, so the
+/// agent's timestamps can be used as they are (else the gateway maps them, see
+/// [`gateway`]).
+pub fn boot_id() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/random/boot_id").map(|s| s.trim().to_string()).unwrap_or_default()
+}
+
+/// What a host daemon says about itself when it connects.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Hello {
+    /// The host's name (`mrm host --name`).
+    pub name: String,
+    /// Its [`fingerprint`].
+    pub fingerprint: String,
+    /// Its [`version`].
+    pub version: String,
+    /// The daemon's process id on its machine.
+    pub pid: u32,
+    /// The machine's host name.
+    pub hostname: String,
+    /// Its [`boot_id`].
+    pub boot_id: String,
+}
+
+/// What the supervisor asks a host daemon.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "order", rename_all = "snake_case")]
+pub enum Order {
+    /// The daemon is accepted for run `run_id`.
+    Welcome {
+        /// The run.
+        run_id: String,
+    },
+    /// The daemon is refused (another build, a name already taken); it exits.
+    Refused {
+        /// Why, for the daemon's user.
+        reason: String,
+    },
+    /// Start joint `joint`'s agent with this spec (the agent's JSON spec, whole: the host
+    /// needs no file from the supervisor's machine).
+    Spawn {
+        /// The joint.
+        joint: usize,
+        /// The incarnation's token: the gateway accepts commands carrying it only.
+        token: u64,
+        /// The agent spec.
+        spec: serde_json::Value,
+        /// Bare transport (echo, no controller).
+        bare: bool,
+    },
+    /// Send a signal to the agent of `joint` (its incarnation `token`).
+    Signal {
+        /// The joint.
+        joint: usize,
+        /// The incarnation.
+        token: u64,
+        /// The signal number.
+        signal: i32,
+    },
+    /// The run is over: stop every agent of it.
+    EndRun {
+        /// The run.
+        run_id: String,
+    },
+}
+
+/// What a host daemon tells the supervisor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "report", rename_all = "snake_case")]
+pub enum Report {
+    /// The daemon is up and waits for a run (sent until it is welcomed).
+    Hello(Hello),
+    /// An agent started.
+    Spawned {
+        /// The joint.
+        joint: usize,
+        /// Its incarnation.
+        token: u64,
+        /// Its process id on the host.
+        pid: u32,
+    },
+    /// An agent could not be started.
+    SpawnFailed {
+        /// The joint.
+        joint: usize,
+        /// Its incarnation.
+        token: u64,
+        /// Why.
+        error: String,
+    },
+    /// An agent exited.
+    Exited {
+        /// The joint.
+        joint: usize,
+        /// Its incarnation.
+        token: u64,
+        /// The raw wait status (`ExitStatusExt::from_raw`).
+        status: i32,
+        /// The last lines of its log on the host.
+        log_tail: String,
+    },
+}
+
+/// `mrm/host/<name>/report`.
+pub fn report_key(host: &str) -> String {
+    format!("mrm/host/{host}/report")
+}
+
+/// `mrm/host/<name>/order`.
+pub fn order_key(host: &str) -> String {
+    format!("mrm/host/{host}/order")
+}
+
+/// `mrm/host/<name>/alive`.
+pub fn alive_key(host: &str) -> String {
+    format!("mrm/host/{host}/alive")
+}
+
+/// `mrm/run/<run id>/supervisor`.
+pub fn supervisor_key(run_id: &str) -> String {
+    format!("mrm/run/{run_id}/supervisor")
+}
+
+/// `mrm/run/<run id>/joint/<i>/down`.
+pub fn down_key(run_id: &str, joint: usize) -> String {
+    format!("mrm/run/{run_id}/joint/{joint}/down")
+}
+
+/// `mrm/run/<run id>/joint/<i>/up`.
+pub fn up_key(run_id: &str, joint: usize) -> String {
+    format!("mrm/run/{run_id}/joint/{joint}/up")
+}
+
+pub use crate::config::valid_host_name;
+
+/// A fresh incarnation token (never 0, which means "nobody").
+pub fn new_token(joint: usize) -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u64(mrm_protocol::clock::monotonic_ns());
+    h.write_usize(joint);
+    h.write_u32(std::process::id());
+    h.finish().max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn orders_and_reports_are_tagged_json_that_reads_back() {
+        let o = Order::Signal { joint: 2, token: 7, signal: 9 };
+        let text = serde_json::to_string(&o).unwrap();
+        assert_eq!(text, r#"{"order":"signal","joint":2,"token":7,"signal":9}"#);
+        assert_eq!(serde_json::from_str::<Order>(&text).unwrap(), o);
+        let r = Report::Exited { joint: 1, token: 3, status: 9, log_tail: "x".into() };
+        assert_eq!(serde_json::from_str::<Report>(&serde_json::to_string(&r).unwrap()).unwrap(), r);
+    }
+
+    #[test]
+    fn host_names_that_would_change_a_key_expression_are_refused() {
+        assert!(valid_host_name("arm-b_2.lab"));
+        for bad in ["", "a/b", "a*", "**", "a$b", "a b", &"x".repeat(65)] {
+            assert!(!valid_host_name(bad), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn tokens_are_never_zero_and_differ_between_incarnations() {
+        let a = new_token(0);
+        let b = new_token(0);
+        assert!(a != 0 && b != 0 && a != b);
+    }
+}

@@ -1,0 +1,123 @@
+//! The zenoh side of a distributed run with remote joints: the listening session, the host
+//! directory and the gateway (`crate::remote`), owned by the supervisor for the run.
+
+use std::time::Duration;
+
+use joint_agent::agent::AgentSpec;
+use mrm_protocol::names::RunIdentity;
+use plant_sim::runtime::PlantRunSpec;
+
+use super::RunFailure;
+use super::Specs;
+use super::events::{Event, EventKind, EventLog};
+use super::proc::Proc;
+use super::summary::RemoteHost;
+use crate::remote::gateway::{Gateway, GatewayWait, JointGate};
+use crate::remote::hosts::{Directory, HostDirectory, HostNote};
+use crate::remote::session::{self, Role};
+
+/// The zenoh side of one run.
+pub(super) struct RemoteSide {
+    _session: zenoh::Session,
+    hosts: Directory,
+    gates: Vec<JointGate>,
+    gateway: Option<Gateway>,
+    placement: Vec<(usize, String)>,
+}
+
+impl RemoteSide {
+    /// Listens on `runtime.listen` and waits (`runtime.startup_timeout_s`) for every host the
+    /// configuration names.
+    pub fn open(run: &RunIdentity, specs: &Specs, log: &mut EventLog) -> Result<RemoteSide, RunFailure> {
+        let p = &specs.placement;
+        let endpoint = p.listen.clone().ok_or_else(|| RunFailure::Hosts("no `runtime.listen` endpoint".into()))?;
+        let session =
+            session::open(Role::Listen, &endpoint, p.zenoh_config.as_deref()).map_err(|e| RunFailure::Hosts(e.to_string()))?;
+        let placement: Vec<(usize, String)> = p.hosts.iter().enumerate().filter_map(|(j, h)| h.clone().map(|h| (j, h))).collect();
+        let gates: Vec<JointGate> = placement.iter().map(|(j, _)| JointGate::new(*j)).collect();
+        let with_gates: Vec<(usize, String, JointGate)> =
+            placement.iter().zip(&gates).map(|((j, h), g)| (*j, h.clone(), g.clone())).collect();
+        let hosts = HostDirectory::new(session.clone(), run.id(), &endpoint, &with_gates)
+            .map_err(|e| RunFailure::Hosts(e.to_string()))?;
+        let mut names: Vec<&str> = placement.iter().map(|(_, h)| h.as_str()).collect();
+        names.dedup();
+        log.write(&Event::supervisor(EventKind::RunStarted).detail(format!(
+            "listening on {endpoint} for host(s) {} (remote joints {:?})",
+            names.join(", "),
+            placement.iter().map(|(j, _)| *j).collect::<Vec<_>>()
+        )));
+        let side = RemoteSide { _session: session, hosts, gates, gateway: None, placement };
+        let waited = side.hosts.borrow_mut().wait_for_hosts(Duration::from_secs_f64(specs.plant.startup_timeout_s));
+        side.log_notes(log);
+        waited.map_err(|e| RunFailure::Hosts(e.to_string()))?;
+        Ok(side)
+    }
+
+    /// Starts the gateway of every remote joint (the plant's services exist).
+    pub fn start_gateway(&mut self, run: &RunIdentity, plant: &PlantRunSpec) -> Result<(), RunFailure> {
+        let wait = GatewayWait {
+            strategy: plant.wait,
+            spin_us: plant.spin_us,
+            startup: Duration::from_secs_f64(plant.startup_timeout_s),
+        };
+        let session = self.hosts.borrow().session().clone();
+        self.gateway = Some(Gateway::start(run, &session, &self.gates, wait).map_err(|e| RunFailure::Hosts(e.to_string()))?);
+        Ok(())
+    }
+
+    /// Orders joint `j`'s agent from its host, if `j` is remote.
+    pub fn spawn(&self, j: usize, spec: &AgentSpec, bare: bool) -> Option<Proc> {
+        self.placement.iter().find(|(k, _)| *k == j)?;
+        let value = serde_json::to_value(spec).expect("agent spec serialises");
+        self.hosts.borrow_mut().spawn(j, value, bare);
+        Some(Proc::Remote { name: format!("agent-{j}"), joint: j, hosts: self.hosts.clone() })
+    }
+
+    /// Writes what happened to the hosts since the last call.
+    pub fn log_notes(&self, log: &mut EventLog) {
+        let notes = {
+            let mut h = self.hosts.borrow_mut();
+            h.poll();
+            h.take_notes()
+        };
+        for n in notes {
+            let e = match n {
+                HostNote::Connected { host, hello } => Event::supervisor(EventKind::HostConnected).detail(format!(
+                    "host {host}: daemon pid {} on {} ({}, protocol {})",
+                    hello.pid, hello.hostname, hello.version, hello.fingerprint
+                )),
+                HostNote::Refused { host, reason } => {
+                    tracing::warn!(host = %host, "host refused: {reason}");
+                    Event::supervisor(EventKind::HostRefused).detail(format!("host {host}: {reason}"))
+                }
+                HostNote::Lost { host, joints } => {
+                    tracing::warn!(host = %host, ?joints, "host lost");
+                    Event::supervisor(EventKind::HostLost)
+                        .detail(format!("host {host}: session ended (daemon gone or link down); joints {joints:?}"))
+                }
+                HostNote::SpawnFailed { host, joint, error } => Event::supervisor(EventKind::ProcessDied)
+                    .joint(joint)
+                    .detail(format!("agent-{joint} on host {host}: {error}")),
+            };
+            log.write(&e);
+        }
+    }
+
+    /// Ends the run on every host (after the agents were stopped) and stops the gateway.
+    pub fn end(mut self, log: &mut EventLog) -> Vec<RemoteHost> {
+        self.gateway = None;
+        self.hosts.borrow().end_run();
+        self.log_notes(log);
+        let h = self.hosts.borrow();
+        h.host_counters()
+            .into_iter()
+            .map(|(name, losses, refused)| RemoteHost {
+                joints: self.placement.iter().filter(|(_, host)| *host == name).map(|(j, _)| *j).collect(),
+                connected_at_end: h.connected(&name),
+                name,
+                losses,
+                refused_commands: refused,
+            })
+            .collect()
+    }
+}
