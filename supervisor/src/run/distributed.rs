@@ -385,7 +385,12 @@ impl Supervisor<'_> {
         let mut detail = format!("{} {}", child.name(), spawn::describe(status));
         if child.local_pid().is_none() {
             // A remote agent: say where and why (its host's report, or the host's loss).
-            detail = format!("{detail} {} ({})", child.place(), child.log_tail(1));
+            let why = child.log_tail(1);
+            detail = if why.is_empty() {
+                format!("{detail} {}", child.place())
+            } else {
+                format!("{detail} {} ({why})", child.place())
+            };
         }
         self.log.write(&Event::supervisor(kind).joint(j).detail(detail));
         if verdict.notify_plant {

@@ -1,0 +1,453 @@
+//! Joints on other hosts (docs/multi-host.md), end to end.
+//!
+//! - Loopback (no namespaces): host daemons on 127.0.0.1; a lockstep run with remote joints is
+//!   byte-identical to the all-local run; another build's daemon is refused; commands from a
+//!   second publisher are refused.
+//! - Two network namespaces joined by a veth pair: the supervisor and the plant in one, a host
+//!   daemon in the other under its own mount namespace with fresh tmpfs over `/dev/shm` and
+//!   `/tmp` (nothing can pass through shared memory). Determinism, a remote agent SIGKILLed, the
+//!   daemon killed and started again, the link down for 200 ms, and what listens. These need
+//!   root and `ip`/`unshare` (as CI has); elsewhere they say so and pass.
+//!
+//! Traffic stays on the namespaces' own 10.213.x.0/24 addresses and on loopback.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use common::*;
+use supervisor::remote::session::{self, Role};
+use supervisor::remote::{Hello, Order, Report, order_key, report_key, up_key};
+use zenoh::Wait;
+
+static N: AtomicU32 = AtomicU32::new(0);
+
+fn unique() -> u32 {
+    (std::process::id() % 5000) * 8 + N.fetch_add(1, Ordering::Relaxed) % 8
+}
+
+fn port() -> u16 {
+    20000 + (unique() % 40000) as u16
+}
+
+fn ok(o: &std::process::Output) {
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+}
+
+fn events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+fn has_event(dir: &Path, kind: &str, joint: Option<usize>, detail: &str) -> bool {
+    events(dir).iter().any(|e| {
+        e["kind"] == kind && joint.is_none_or(|j| e["joint"] == j) && e["detail"].as_str().unwrap_or("").contains(detail)
+    })
+}
+
+fn same_log(a: &Path, b: &Path) {
+    for f in ["ticks.bin", "ticks.csv"] {
+        let (x, y) = (std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
+        assert!(x == y, "{f} of {} and {} differ ({} and {} bytes)", a.display(), b.display(), x.len(), y.len());
+    }
+}
+
+/// A daemon `mrm host` (killed when dropped).
+struct Daemon(Child);
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn daemon(prefix: &[&str], endpoint: &str, name: &str, work_dir: &str) -> Daemon {
+    let mut args: Vec<&str> = prefix.to_vec();
+    args.extend([mrm(), "host", "--connect", endpoint, "--name", name, "--work-dir", work_dir]);
+    let child =
+        Command::new(args[0]).args(&args[1..]).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    Daemon(child)
+}
+
+fn local_reference(config: &str, extra: &[&str]) -> TempDir {
+    let out = temp_dir("local");
+    ok(&run_config(config, &out, extra));
+    out
+}
+
+#[test]
+fn loopback_lockstep_with_joints_on_two_hosts_is_byte_identical_to_the_all_local_run() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let work = temp_dir("hosts");
+    let (wb, wc) = (work.join("b"), work.join("c"));
+    let _b = daemon(&[], &endpoint, "b", wb.to_str().unwrap());
+    let _c = daemon(&[], &endpoint, "c", wc.to_str().unwrap());
+    let out = temp_dir("remote");
+    let extra = ["--duration", "2", "--seed", "5"];
+    let mut args = extra.to_vec();
+    args.extend(["--listen", &endpoint, "--set", "joint[1].host=b", "--set", "joint[2].host=c"]);
+    ok(&run_config("three_dof.toml", &out, &args));
+    let local = local_reference("three_dof.toml", &extra);
+    same_log(&out, &local);
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["deterministic"], true);
+    let hosts = s["hosts"].as_array().unwrap();
+    assert_eq!(hosts.len(), 2);
+    assert_eq!(
+        (hosts[0]["name"].as_str(), hosts[0]["joints"][0].as_u64(), hosts[0]["losses"].as_u64()),
+        (Some("b"), Some(1), Some(0))
+    );
+    assert_eq!((hosts[1]["name"].as_str(), hosts[1]["joints"][0].as_u64()), (Some("c"), Some(2)));
+    assert!(has_event(&out, "host_connected", None, "host b: daemon pid"));
+    assert!(has_event(&out, "process_started", Some(2), "on host c"));
+    // The remote agents ran from the daemons' work directories, with the spec sent over zenoh.
+    assert!(std::fs::read_dir(&wb).unwrap().flatten().any(|run| run.path().join("joint_1.json").is_file()));
+}
+
+#[test]
+fn a_run_with_a_remote_joint_and_no_listen_endpoint_is_refused_at_the_joints_host_key() {
+    let out = temp_dir("nolisten");
+    let o = run_config("paper_2dof.toml", &out, &["--set", "joint[1].host=b"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("joint[1].host") && err.contains("runtime.listen") && err.contains("--listen"), "{err}");
+    let o = run_config("paper_2dof.toml", &out, &["--set", "joint[1].host=a/b", "--listen", "tcp/127.0.0.1:1"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("a host name is 1 to 64"), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Plays a daemon from this test: a client session that sends hellos as `name`.
+fn fake_host(
+    endpoint: &str,
+    name: &str,
+    fingerprint: &str,
+) -> (zenoh::Session, zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>, Hello) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let s = loop {
+        match session::open(Role::Connect, endpoint, None) {
+            Ok(s) => break s,
+            Err(e) if Instant::now() > deadline => panic!("{e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(100)),
+        }
+    };
+    let orders = s.declare_subscriber(order_key(name)).wait().unwrap();
+    let hello = Hello {
+        name: name.into(),
+        fingerprint: fingerprint.into(),
+        version: "mrm 0.0.9".into(),
+        pid: 4242,
+        hostname: "elsewhere".into(),
+        boot_id: "x".into(),
+    };
+    (s, orders, hello)
+}
+
+#[test]
+fn a_daemon_of_another_build_is_refused_with_both_fingerprints_and_the_run_says_so() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let out = temp_dir("refused");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let run = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+        .args(["--set", "joint[1].host=b"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (s, orders, hello) = fake_host(&endpoint, "b", "0123456789abcdef");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let reason = loop {
+        let _ = s.put(report_key("b"), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
+        if let Ok(Some(sample)) = orders.recv_timeout(Duration::from_millis(200))
+            && let Ok(Order::Refused { reason }) = serde_json::from_slice::<Order>(&sample.payload().to_bytes())
+        {
+            break reason;
+        }
+        assert!(Instant::now() < deadline, "no refusal");
+    };
+    let mine = format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT);
+    assert!(reason.contains("0123456789abcdef (mrm 0.0.9)") && reason.contains(&mine), "{reason}");
+    let o = run.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("host `b` was refused: protocol fingerprint 0123456789abcdef"), "{err}");
+    assert!(has_event(&out, "host_refused", None, "host b: protocol fingerprint 0123456789abcdef"));
+    assert_eq!(summary(&out)["status"], "failed");
+}
+
+#[test]
+fn commands_from_a_second_publisher_of_a_remote_joint_are_refused_and_counted() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let work = temp_dir("intruder");
+    let _b = daemon(&[], &endpoint, "b", work.join("b").to_str().unwrap());
+    let out = temp_dir("intruded");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let run = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+        .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
+    let id = run_id(&out);
+    let (s, _orders, _) = fake_host(&endpoint, "intruder", "");
+    let intruder = s.declare_publisher(up_key(&id, 1)).wait().unwrap();
+    let mut buf = [0u8; mrm_protocol::wire::MAX_FRAME];
+    for k in 0..200u64 {
+        // An absurd torque for every tick, without the incarnation's token (or with a wrong one).
+        let c = mrm_protocol::JointCommand { tick: 500 + k, joint: 1, torque_nm: 1e3, ..Default::default() };
+        let frame = mrm_protocol::wire::encode(&c, &mut buf);
+        if k % 2 == 0 {
+            intruder.put(frame).wait().unwrap();
+        } else {
+            intruder.put(frame).attachment(&7u64.to_le_bytes()[..]).wait().unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(run.wait_with_output().unwrap().status.success());
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["hosts"][0]["refused_commands"], 200);
+    assert_eq!(s["joints"][1]["rejected_commands"], 0, "none reached the plant");
+    assert!(s["joints"][1]["peak_torque_nm"].as_f64().unwrap() < 10.0);
+}
+
+// ---- two network namespaces ----
+
+/// Two network namespaces `a` (supervisor, plant) and `b` (a host daemon), joined by a veth
+/// pair with 10.213.x.1 and .2. Removed when dropped.
+struct Namespaces {
+    a: String,
+    b: String,
+    veth_a: String,
+    ip_a: String,
+}
+
+fn sh(args: &[&str]) -> bool {
+    Command::new(args[0]).args(&args[1..]).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
+}
+
+impl Namespaces {
+    fn create() -> Option<Namespaces> {
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } != 0 || !sh(&["ip", "-V"]) || !sh(&["unshare", "--version"]) {
+            eprintln!("skipped: the namespace tests need root, ip and unshare");
+            return None;
+        }
+        let id = unique();
+        let n = Namespaces {
+            a: format!("mrm-a-{id}"),
+            b: format!("mrm-b-{id}"),
+            veth_a: format!("mrmva{id}"),
+            ip_a: format!("10.213.{}.1", id % 250),
+        };
+        let veth_b = format!("mrmvb{id}");
+        let ip_b = format!("10.213.{}.2", id % 250);
+        let steps: Vec<Vec<String>> = vec![
+            vec!["ip", "netns", "add", &n.a],
+            vec!["ip", "netns", "add", &n.b],
+            vec!["ip", "link", "add", &n.veth_a, "type", "veth", "peer", "name", &veth_b],
+            vec!["ip", "link", "set", &n.veth_a, "netns", &n.a],
+            vec!["ip", "link", "set", &veth_b, "netns", &n.b],
+            vec!["ip", "-n", &n.a, "addr", "add", &format!("{}/24", n.ip_a), "dev", &n.veth_a],
+            vec!["ip", "-n", &n.b, "addr", "add", &format!("{ip_b}/24"), "dev", &veth_b],
+            vec!["ip", "-n", &n.a, "link", "set", &n.veth_a, "up"],
+            vec!["ip", "-n", &n.b, "link", "set", &veth_b, "up"],
+            vec!["ip", "-n", &n.a, "link", "set", "lo", "up"],
+            vec!["ip", "-n", &n.b, "link", "set", "lo", "up"],
+        ]
+        .into_iter()
+        .map(|v| v.into_iter().map(String::from).collect())
+        .collect();
+        for s in &steps {
+            let args: Vec<&str> = s.iter().map(String::as_str).collect();
+            assert!(sh(&args), "{}", args.join(" "));
+        }
+        Some(n)
+    }
+
+    fn endpoint(&self) -> String {
+        format!("tcp/{}:7447", self.ip_a)
+    }
+
+    /// A daemon in namespace `b`, in its own mount namespace with empty tmpfs over /dev/shm
+    /// and /tmp.
+    fn daemon_b(&self, work_dir: &str) -> Daemon {
+        let script = format!(
+            "mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp && exec {} host --connect {} --name b --work-dir {work_dir}",
+            mrm(),
+            self.endpoint()
+        );
+        let child = Command::new("ip")
+            .args(["netns", "exec", &self.b, "unshare", "--mount", "--propagation", "private", "sh", "-c", &script])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        Daemon(child)
+    }
+
+    fn run_in_a(&self, config: &str, out: &Path, extra: &[&str]) -> Command {
+        let cfg = repo().join("configs").join(config);
+        let endpoint = self.endpoint();
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &self.a, mrm(), "run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"])
+            .args(["--listen", &endpoint])
+            .args(extra)
+            .stdin(Stdio::null());
+        c
+    }
+
+    fn link(&self, up: bool) {
+        assert!(sh(&["ip", "-n", &self.a, "link", "set", &self.veth_a, if up { "up" } else { "down" }]));
+    }
+}
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        sh(&["ip", "netns", "del", &self.a]);
+        sh(&["ip", "netns", "del", &self.b]);
+    }
+}
+
+#[test]
+fn across_namespaces_a_lockstep_run_with_every_joint_remote_is_byte_identical() {
+    let _serial = serial();
+    let Some(ns) = Namespaces::create() else { return };
+    let work = format!("/tmp/mrm-host-b-{}", unique());
+    let _b = ns.daemon_b(&work);
+    let out = temp_dir("ns-remote");
+    let extra = ["--duration", "2", "--set", "joint[0].host=b", "--set", "joint[1].host=b"];
+    ok(&ns.run_in_a("paper_2dof.toml", &out, &extra).output().unwrap());
+    let local = local_reference("paper_2dof.toml", &["--duration", "2"]);
+    same_log(&out, &local);
+    assert_eq!(summary(&out)["deterministic"], true);
+    // The daemon's /tmp is its own tmpfs: its work directory is not on this side.
+    assert!(!Path::new(&work).exists());
+}
+
+/// The pid of the remote agent of `joint` run by the daemon with work directory `work`.
+fn remote_agent_pid(work: &str, joint: usize) -> Option<u32> {
+    processes_mentioning(&format!("joint_{joint}.json"))
+        .into_iter()
+        .find(|p| std::fs::read(format!("/proc/{p}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(work)))
+}
+
+#[test]
+fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its_host() {
+    let _serial = serial();
+    let Some(ns) = Namespaces::create() else { return };
+    let work = format!("/tmp/mrm-host-b-{}", unique());
+    let _b = ns.daemon_b(&work);
+    let out = temp_dir("ns-kill");
+    let run = ns
+        .run_in_a("paper_2dof.toml", &out, &["--mode", "realtime", "--duration", "4", "--set", "joint[1].host=b"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
+    std::thread::sleep(Duration::from_millis(1000));
+    let pid = remote_agent_pid(&work, 1).expect("the remote agent of joint 1");
+    // SAFETY: kill on a pid we just found.
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    let o = run.wait_with_output().unwrap();
+    assert!(o.status.success());
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["joints"][1]["restarts"], 1);
+    assert!(has_event(&out, "process_died", Some(1), "killed by signal 9 on host b"));
+    assert!(has_event(&out, "process_restarted", Some(1), "on host b"));
+    assert!(events(&out).iter().any(|e| e["kind"] == "joint_up" && e["joint"] == 1), "joint 1 rejoined");
+    assert!(s["joints"][1]["fallback_ticks"].as_u64().unwrap() > 0);
+    assert_eq!(s["hosts"][0]["losses"], 0);
+}
+
+#[test]
+fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_it_returns() {
+    let _serial = serial();
+    let Some(ns) = Namespaces::create() else { return };
+    let work = format!("/tmp/mrm-host-b-{}", unique());
+    let mut b = ns.daemon_b(&work);
+    let out = temp_dir("ns-daemon");
+    let run = ns
+        .run_in_a("paper_2dof.toml", &out, &["--mode", "realtime", "--duration", "5", "--set", "joint[1].host=b"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
+    std::thread::sleep(Duration::from_millis(1000));
+    // SIGKILL the daemon itself (the `mrm host` that `sh` exec'd into); its agent dies with it.
+    let _ = b.0.kill();
+    let _ = b.0.wait();
+    assert!(wait_for_event(&out, "host_lost", Duration::from_secs(5)), "the loss of host b is noticed");
+    std::thread::sleep(Duration::from_millis(300));
+    let _b2 = ns.daemon_b(&work);
+    let o = run.wait_with_output().unwrap();
+    assert!(o.status.success());
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert!(has_event(&out, "host_lost", None, "host b: session ended"));
+    assert!(has_event(&out, "process_died", Some(1), "host `b` lost"));
+    let connected = events(&out).iter().filter(|e| e["kind"] == "host_connected").count();
+    assert_eq!(connected, 2, "connected, lost, connected again");
+    assert!(events(&out).iter().any(|e| e["kind"] == "joint_up" && e["joint"] == 1), "joint 1 rejoined");
+    assert_eq!(s["hosts"][0]["losses"], 1);
+    assert_eq!(s["hosts"][0]["connected_at_end"], true);
+    assert!(s["joints"][1]["fallback_ticks"].as_u64().unwrap() > 100);
+}
+
+#[test]
+fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only_and_it_rejoins() {
+    let _serial = serial();
+    let Some(ns) = Namespaces::create() else { return };
+    let work = format!("/tmp/mrm-host-b-{}", unique());
+    let _b = ns.daemon_b(&work);
+    let out = temp_dir("ns-link");
+    let run = ns
+        .run_in_a("paper_2dof.toml", &out, &["--mode", "realtime", "--duration", "4", "--set", "joint[1].host=b"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
+    std::thread::sleep(Duration::from_millis(1000));
+    // What listens in namespace a while the run is up: the configured endpoint only.
+    let ss = Command::new("ip").args(["netns", "exec", &ns.a, "ss", "-H", "-ltnup"]).output().unwrap();
+    let listening = String::from_utf8_lossy(&ss.stdout).to_string();
+    for line in listening.lines().filter(|l| !l.trim().is_empty()) {
+        assert!(line.contains(&format!("{}:7447", ns.ip_a)), "something else listens: {line}");
+    }
+    ns.link(false);
+    std::thread::sleep(Duration::from_millis(200));
+    ns.link(true);
+    let o = run.wait_with_output().unwrap();
+    assert!(o.status.success());
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    let remote = s["joints"][1]["fallback_ticks"].as_u64().unwrap();
+    let local = s["joints"][0]["fallback_ticks"].as_u64().unwrap();
+    assert!(remote >= 150, "the remote joint held its fallback through the outage: {remote} ticks");
+    assert!(local * 4 < remote, "the local joint was not taken down with it: {local} against {remote}");
+    assert_eq!(s["hosts"][0]["losses"], 0, "200 ms is within zenoh's lease: the session survives");
+    let ev = events(&out);
+    let last_fallback_end =
+        ev.iter().filter(|e| e["kind"] == "fallback_end" && e["joint"] == 1).filter_map(|e| e["tick"].as_u64()).max();
+    assert!(
+        last_fallback_end.is_some_and(|t| t > 2000),
+        "joint 1 was served again after the link came back: {last_fallback_end:?}"
+    );
+}
