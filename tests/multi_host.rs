@@ -451,3 +451,158 @@ fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only
         "joint 1 was served again after the link came back: {last_fallback_end:?}"
     );
 }
+
+#[test]
+fn the_bare_zenoh_round_trip_to_a_loopback_daemon_is_measured() {
+    let _serial = serial();
+    let endpoint = std::env::var("PING_EP").unwrap_or_else(|_| format!("tcp/127.0.0.1:{}", port()));
+    let work = temp_dir("ping");
+    let _b = (std::env::var("PING_EP").is_err()).then(|| daemon(&[], &endpoint, "b", work.join("b").to_str().unwrap()));
+    let p = supervisor::remote::ping::bare_round_trip(&endpoint, "b", None, Some(1000.0), 300).unwrap();
+    assert_eq!(p.count, 300);
+    assert!(p.p50_us > 1.0 && p.p50_us < 50_000.0, "{p:?}");
+}
+
+fn openssl(dir: &Path, args: &[&str]) {
+    let o = Command::new("openssl").args(args).current_dir(dir).output().unwrap();
+    assert!(o.status.success(), "openssl {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
+}
+
+/// A CA, a server certificate for `localhost` and a client certificate, signed by the CA.
+fn certificates(dir: &Path) {
+    openssl(
+        dir,
+        &[
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            "ca-key.pem",
+            "-out",
+            "ca.pem",
+            "-days",
+            "2",
+            "-subj",
+            "/CN=mrm-test-ca",
+        ],
+    );
+    for (name, ext) in
+        [("server", "subjectAltName=DNS:localhost\n"), ("client", "subjectAltName=DNS:b\nextendedKeyUsage=clientAuth\n")]
+    {
+        std::fs::write(dir.join(format!("{name}.ext")), ext).unwrap();
+        openssl(
+            dir,
+            &[
+                "req",
+                "-newkey",
+                "rsa:2048",
+                "-nodes",
+                "-keyout",
+                &format!("{name}-key.pem"),
+                "-out",
+                &format!("{name}.csr"),
+                "-subj",
+                &format!("/CN={name}"),
+            ],
+        );
+        openssl(
+            dir,
+            &[
+                "x509",
+                "-req",
+                "-in",
+                &format!("{name}.csr"),
+                "-CA",
+                "ca.pem",
+                "-CAkey",
+                "ca-key.pem",
+                "-CAcreateserial",
+                "-out",
+                &format!("{name}.pem"),
+                "-days",
+                "2",
+                "-extfile",
+                &format!("{name}.ext"),
+            ],
+        );
+    }
+}
+
+#[test]
+fn mutual_tls_from_the_users_zenoh_files_carries_a_remote_joint_and_refuses_a_daemon_without_a_certificate() {
+    if !sh(&["openssl", "version"]) {
+        eprintln!("skipped: the TLS test needs openssl");
+        return;
+    }
+    let _serial = serial();
+    let d = temp_dir("tls");
+    certificates(&d);
+    let p = |f: &str| d.join(f).display().to_string();
+    let server = format!(
+        r#"{{ transport: {{ link: {{ tls: {{ root_ca_certificate: "{}", listen_certificate: "{}", listen_private_key: "{}", enable_mtls: true }} }} }} }}"#,
+        p("ca.pem"),
+        p("server.pem"),
+        p("server-key.pem")
+    );
+    let client = format!(
+        r#"{{ transport: {{ link: {{ tls: {{ root_ca_certificate: "{}", connect_certificate: "{}", connect_private_key: "{}", enable_mtls: true }} }} }} }}"#,
+        p("ca.pem"),
+        p("client.pem"),
+        p("client-key.pem")
+    );
+    let no_certificate = format!(r#"{{ transport: {{ link: {{ tls: {{ root_ca_certificate: "{}" }} }} }} }}"#, p("ca.pem"));
+    std::fs::write(d.join("server.json5"), server).unwrap();
+    std::fs::write(d.join("client.json5"), client).unwrap();
+    std::fs::write(d.join("anonymous.json5"), no_certificate).unwrap();
+    let endpoint = format!("tls/localhost:{}", port());
+    // A daemon without a client certificate cannot join; the one with it can.
+    let anonymous = Command::new(mrm())
+        .args(["host", "--connect", &endpoint, "--name", "b", "--zenoh-config", &p("anonymous.json5"), "--work-dir", &p("anon")])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _anonymous = Daemon(anonymous);
+    let with_cert = Command::new(mrm())
+        .args(["host", "--connect", &endpoint, "--name", "c", "--zenoh-config", &p("client.json5"), "--work-dir", &p("work")])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _c = Daemon(with_cert);
+    let out = temp_dir("tls-run");
+    let zenoh_config = format!("runtime.zenoh.config={}", p("server.json5"));
+    let o = run_config(
+        "paper_2dof.toml",
+        &out,
+        &["--duration", "1", "--listen", &endpoint, "--set", "joint[1].host=c", "--set", &zenoh_config],
+    );
+    ok(&o);
+    let s = summary(&out);
+    assert_eq!((s["status"].as_str(), s["ticks"].as_u64()), (Some("completed"), Some(1000)));
+    assert!(has_event(&out, "host_connected", None, "host c:"));
+    // The anonymous daemon's run: nobody named b ever got through.
+    let out2 = temp_dir("tls-anon");
+    let o = run_config(
+        "paper_2dof.toml",
+        &out2,
+        &[
+            "--duration",
+            "1",
+            "--listen",
+            &endpoint,
+            "--set",
+            "joint[1].host=b",
+            "--set",
+            &zenoh_config,
+            "--set",
+            "runtime.startup_timeout_s=3",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("host(s) b did not connect"), "{}", String::from_utf8_lossy(&o.stderr));
+}

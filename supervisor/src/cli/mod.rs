@@ -388,5 +388,18 @@ pub enum BenchCommand {
         /// No figures.
         #[arg(long)]
         no_plots: bool,
+        /// `shm` (every agent on this machine) or `zenoh` (every agent on the host daemon
+        /// `--host`, beside the bare zenoh round trip to it; needs `--listen` and `--host`).
+        #[arg(long, value_parser = ["shm", "zenoh"], default_value = "shm")]
+        transport: String,
+        /// `--transport zenoh`: the endpoint to listen on, e.g. `tcp/10.0.0.1:7447`.
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Option<String>,
+        /// `--transport zenoh`: the host daemon that runs the agents (`mrm host --name`).
+        #[arg(long)]
+        host: Option<String>,
+        /// `--transport zenoh`: a zenoh configuration file.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
     },
 }

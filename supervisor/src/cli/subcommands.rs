@@ -518,8 +518,17 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             out,
             json,
             no_plots,
+            transport,
+            listen,
+            host,
+            zenoh_config,
         } => {
-            use commands::bench::latency::{self, LatencyBenchOptions, Rate};
+            use commands::bench::latency::{self, LatencyBenchOptions, Rate, RemoteTransport};
+            let remote = match (transport.as_str(), listen, host) {
+                ("zenoh", Some(listen), Some(host)) => Some(RemoteTransport { listen, host, zenoh_config }),
+                ("zenoh", _, _) => return Err(CliError::input("--transport zenoh needs --listen ENDPOINT and --host NAME")),
+                _ => None,
+            };
             let rates = rates.iter().map(|r| Rate::parse(r)).collect::<Result<Vec<Rate>, _>>();
             let rates = rates.map_err(|e| CliError::input(format!("--rates {e}")))?;
             if !(duration.is_finite() && duration > 0.0) || ticks == 0 {
@@ -540,6 +549,7 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
                 timestamp_cost_repeats,
                 rt,
                 plots_dir: (!no_plots).then(|| out.clone()),
+                remote,
             };
             let mut progress = |m: &str| eprintln!("bench: {m}");
             let report = latency::latency(&opts, &mut progress).map_err(CliError::failed)?;

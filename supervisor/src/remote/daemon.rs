@@ -4,7 +4,8 @@
 //! build's protocol fingerprint, and waits to be welcomed into a run. Then it carries out the
 //! supervisor's orders: it writes each agent's spec (sent whole over zenoh) under its work
 //! directory, starts `mrm agent` from its own executable, reports each start and exit, and
-//! sends the signals of process faults (kill, stall). Agents die with the daemon
+//! sends the signals of process faults (kill, stall). It also answers the pings of `mrm bench
+//! latency --transport zenoh` (the bare zenoh round trip). Agents die with the daemon
 //! (`PR_SET_PDEATHSIG`), and when the run ends, or its supervisor's liveliness token
 //! disappears, the daemon stops them and waits for the next run (`--once`: exits).
 //!
@@ -148,6 +149,23 @@ impl Daemon {
     fn serve(&mut self) -> Result<ExitCode, RemoteError> {
         let _alive =
             self.session.liveliness().declare_token(alive_key(&self.name)).wait().map_err(declare_error("host token"))?;
+        // The bare zenoh round trip of `mrm bench latency --transport zenoh`: every ping comes
+        // straight back from zenoh's receive thread, nothing else on the path.
+        let pong = self
+            .session
+            .declare_publisher(super::pong_key(&self.name))
+            .express(true)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(declare_error("pong publisher"))?;
+        let _ping = self
+            .session
+            .declare_subscriber(super::ping_key(&self.name))
+            .callback(move |sample| {
+                let _ = pong.put(sample.payload().clone()).wait();
+            })
+            .wait()
+            .map_err(declare_error("ping subscriber"))?;
         let orders = self.session.declare_subscriber(order_key(&self.name)).wait().map_err(declare_error("order subscriber"))?;
         let supervisors = self
             .session

@@ -23,6 +23,7 @@
 //! | `mrm/host/<name>/report` | JSON [`Report`] | daemon -> supervisor |
 //! | `mrm/host/<name>/order` | JSON [`Order`] | supervisor -> daemon |
 //! | `mrm/host/<name>/alive` | liveliness token | daemon (its loss: the host is gone) |
+//! | `mrm/host/<name>/ping`, `.../pong` | any bytes, echoed | bench -> daemon -> bench (the bare zenoh round trip) |
 //! | `mrm/run/<run id>/supervisor` | liveliness token | supervisor (its loss: stop the agents) |
 //! | `mrm/run/<run id>/joint/<i>/down` | [`mrm_protocol::wire`] frames: restore, measurement, control | gateway -> agent i |
 //! | `mrm/run/<run id>/joint/<i>/up` | command frames, attachment = the agent's 8-byte token | agent i -> gateway |
@@ -31,6 +32,7 @@ pub mod agent;
 pub mod daemon;
 pub mod gateway;
 pub mod hosts;
+pub mod ping;
 pub mod session;
 
 use serde::{Deserialize, Serialize};
@@ -163,6 +165,17 @@ pub fn order_key(host: &str) -> String {
 /// `mrm/host/<name>/alive`.
 pub fn alive_key(host: &str) -> String {
     format!("mrm/host/{host}/alive")
+}
+
+/// `mrm/host/<name>/ping`: the bare round trip's outbound leg (the daemon answers on
+/// [`pong_key`]).
+pub fn ping_key(host: &str) -> String {
+    format!("mrm/host/{host}/ping")
+}
+
+/// `mrm/host/<name>/pong`.
+pub fn pong_key(host: &str) -> String {
+    format!("mrm/host/{host}/pong")
 }
 
 /// `mrm/run/<run id>/supervisor`.

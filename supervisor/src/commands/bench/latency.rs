@@ -100,6 +100,19 @@ pub struct LatencyBenchOptions {
     pub rt: bool,
     /// Where the plots go (none: no plots).
     pub plots_dir: Option<PathBuf>,
+    /// `--transport zenoh`: every joint on this host daemon, beside the bare zenoh round trip.
+    pub remote: Option<RemoteTransport>,
+}
+
+/// `--transport zenoh`: where the remote joints run.
+#[derive(Clone, Debug)]
+pub struct RemoteTransport {
+    /// The endpoint the runs listen on (`--listen`).
+    pub listen: String,
+    /// The host daemon of every joint (`--host`).
+    pub host: String,
+    /// A zenoh configuration file.
+    pub zenoh_config: Option<PathBuf>,
 }
 
 impl Default for LatencyBenchOptions {
@@ -114,6 +127,7 @@ impl Default for LatencyBenchOptions {
             timestamp_cost_repeats: 5,
             rt: false,
             plots_dir: None,
+            remote: None,
         }
     }
 }
@@ -160,6 +174,13 @@ pub struct LatencyCell {
     pub p50_full_over_bare: Option<f64>,
     /// Round-trip p99 of the full system over the bare transport's.
     pub p99_full_over_bare: Option<f64>,
+    /// `--transport zenoh`: the bare zenoh round trip to the host daemon at the same rate,
+    /// measured between the runs of the cell (median over the repeats).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zenoh_bare: Option<Percentiles>,
+    /// Round-trip p50 of the full system over the bare zenoh round trip's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p50_full_over_zenoh: Option<f64>,
     /// Why a side could not be measured.
     pub error: Option<String>,
 }
@@ -290,7 +311,14 @@ fn run_once(
     bare: bool,
     timestamps: bool,
 ) -> Result<(LatencyReport, Option<serde_json::Value>, f64), BenchError> {
-    let loaded = config::load(cell.config)?;
+    let mut loaded = config::load(cell.config)?;
+    if let Some(r) = &opts.remote {
+        let mut c = loaded.config.clone();
+        for j in &mut c.joints {
+            j.host = Some(r.host.clone());
+        }
+        loaded = config::resolve(c, &loaded.text, &loaded.path)?;
+    }
     let out = root.join(format!("run-{}-{}", if bare { "bare" } else { "full" }, mrm_protocol::clock::monotonic_ns()));
     let (mode, rate_hz, duration_s) = match cell.rate {
         Rate::Hz(h) => (RunMode::Realtime, h, opts.duration_s),
@@ -308,6 +336,7 @@ fn run_once(
         rt: opts.rt,
         no_reference: true,
         progress: false,
+        listen: opts.remote.as_ref().map(|r| r.listen.clone()),
         ..Default::default()
     };
     let outcome = run::run(loaded, &run_opts)?;
@@ -364,6 +393,7 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
                 let cell = Cell { config: &cfg, rate, wait };
                 let mut full = Vec::new();
                 let mut bare = Vec::new();
+                let mut zenoh_bare = Vec::new();
                 let mut error = None;
                 // Interleave the sides so that drifts of the machine hit both alike.
                 for _ in 0..opts.repeats.max(1) {
@@ -380,17 +410,30 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
                         }
                         Err(e) => error = Some(format!("full system: {e}")),
                     }
+                    if let Some(r) = &opts.remote {
+                        match bare_zenoh(r, rate, opts) {
+                            Ok(p) => zenoh_bare.push(p),
+                            Err(e) => error = Some(format!("bare zenoh: {e}")),
+                        }
+                    }
                 }
+                let zenoh_bare = (!zenoh_bare.is_empty()).then(|| median_percentiles(&zenoh_bare));
                 let full = (!full.is_empty()).then(|| combine(&full));
                 let bare = (!bare.is_empty()).then(|| combine(&bare));
                 let ratio = |f: fn(&Percentiles) -> f64| match (&full, &bare) {
                     (Some(a), Some(b)) if f(&b.round_trip) > 0.0 => Some(f(&a.round_trip) / f(&b.round_trip)),
                     _ => None,
                 };
+                let p50_full_over_zenoh = match (&full, &zenoh_bare) {
+                    (Some(a), Some(z)) if z.p50_us > 0.0 => Some(a.round_trip.p50_us / z.p50_us),
+                    _ => None,
+                };
                 cells.push(LatencyCell {
                     joints: n,
                     rate,
                     wait,
+                    zenoh_bare,
+                    p50_full_over_zenoh,
                     p50_full_over_bare: ratio(|p| p.p50_us),
                     p99_full_over_bare: ratio(|p| p.p99_us),
                     full,
@@ -399,7 +442,7 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
                 });
             }
         }
-        if opts.timestamp_cost_repeats > 0 {
+        if opts.timestamp_cost_repeats > 0 && opts.remote.is_none() {
             let wait = WaitStrategy::SpinThenBlock;
             progress(&format!("{n} joints: cost of timestamping ({} runs each way)", opts.timestamp_cost_repeats));
             let cfg = root.join(format!("bench_{n}dof_1sub.toml"));
@@ -433,6 +476,23 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
         cells,
         timestamp_cost,
     })
+}
+
+/// One bare zenoh round-trip measurement at the cell's rate: as many pings as the full
+/// system's ticks (at most 20000).
+#[cfg(feature = "zenoh")]
+fn bare_zenoh(r: &RemoteTransport, rate: Rate, opts: &LatencyBenchOptions) -> Result<Percentiles, BenchError> {
+    let (hz, samples) = match rate {
+        Rate::Hz(h) => (Some(h), (h * opts.duration_s) as usize),
+        Rate::BackToBack => (None, opts.back_to_back_ticks as usize),
+    };
+    crate::remote::ping::bare_round_trip(&r.listen, &r.host, r.zenoh_config.as_deref(), hz, samples.clamp(100, 20_000))
+        .map_err(|e| BenchError::Argument(e.to_string()))
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn bare_zenoh(_: &RemoteTransport, _: Rate, _: &LatencyBenchOptions) -> Result<Percentiles, BenchError> {
+    Err(BenchError::Argument("this mrm was built without the `zenoh` feature".into()))
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -500,6 +560,25 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
                 t.with_timestamps_ticks_per_s,
                 t.without_timestamps_ticks_per_s,
                 t.cost_percent
+            ));
+        }
+    }
+    if r.cells.iter().any(|c| c.zenoh_bare.is_some()) {
+        s.push_str("\nRemote joints over zenoh against the bare zenoh round trip to the same host daemon (us):\n\n| joints | rate | wait | full p50 | full p99 | bare zenoh p50 | bare zenoh p99 | p50 full/bare zenoh | deadline misses |\n|---|---|---|---|---|---|---|---|---|\n");
+        for c in r.cells.iter().filter(|c| c.zenoh_bare.is_some()) {
+            let f = c.full.as_ref();
+            let z = c.zenoh_bare.as_ref();
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                c.joints,
+                c.rate.label(),
+                wait_name(c.wait),
+                opt(f.map(|x| x.round_trip.p50_us), 1),
+                opt(f.map(|x| x.round_trip.p99_us), 1),
+                opt(z.map(|x| x.p50_us), 1),
+                opt(z.map(|x| x.p99_us), 1),
+                opt(c.p50_full_over_zenoh, 2),
+                f.and_then(|x| x.deadline_miss_fraction).map(|m| format!("{:.3} %", 100.0 * m)).unwrap_or_else(|| "n/a".into()),
             ));
         }
     }
