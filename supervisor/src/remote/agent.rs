@@ -84,10 +84,8 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool) -> Result<(), Re
                 cmd.agent_send_ns = stamp();
                 send(&cmd);
             }
-            Some(RunControl::TAG) => {
-                if wire::decode::<RunControl>(&frame).is_some_and(|c| c.command == control::SHUTDOWN) {
-                    return Ok(());
-                }
+            Some(RunControl::TAG) if wire::decode::<RunControl>(&frame).is_some_and(|c| c.command == control::SHUTDOWN) => {
+                return Ok(());
             }
             _ => {}
         }

@@ -59,6 +59,7 @@ pub(super) fn run(
         log,
         started: Instant::now(),
         rt_states: Vec::new(),
+        #[cfg(feature = "zenoh")]
         remote: None,
     };
     let plant_spec = plant_spec.to_string_lossy().to_string();
@@ -132,8 +133,6 @@ struct Supervisor<'a> {
     /// Remote joints: the zenoh side (none when every joint is local).
     #[cfg(feature = "zenoh")]
     remote: Option<super::remote_side::RemoteSide>,
-    #[cfg(not(feature = "zenoh"))]
-    remote: Option<()>,
 }
 
 fn failure_with_log(child: &Proc, what: impl Into<String>) -> RunFailure {

@@ -3,7 +3,9 @@
 //! same way, so the restart policy and the fault plan do not care where an agent runs.
 
 use std::process::ExitStatus;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+#[cfg(feature = "zenoh")]
+use std::time::Instant;
 
 use super::spawn::RunChild;
 
