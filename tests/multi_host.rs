@@ -138,7 +138,8 @@ fn fake_host(
             Err(_) => std::thread::sleep(Duration::from_millis(100)),
         }
     };
-    let orders = s.declare_subscriber(order_key(name)).wait().unwrap();
+    let instance = "00000000feedf00d";
+    let orders = s.declare_subscriber(order_key(name, instance)).wait().unwrap();
     let hello = Hello {
         name: name.into(),
         fingerprint: fingerprint.into(),
@@ -146,6 +147,7 @@ fn fake_host(
         pid: 4242,
         hostname: "elsewhere".into(),
         boot_id: "x".into(),
+        instance: instance.into(),
     };
     (s, orders, hello)
 }
@@ -168,7 +170,7 @@ fn a_daemon_of_another_build_is_refused_with_both_fingerprints_and_the_run_says_
     let reason = loop {
         let _ = s.put(report_key("b"), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
         if let Ok(Some(sample)) = orders.recv_timeout(Duration::from_millis(200))
-            && let Ok(Order::Refused { reason }) = serde_json::from_slice::<Order>(&sample.payload().to_bytes())
+            && let Ok(Order::Refused { reason, retry: false }) = serde_json::from_slice::<Order>(&sample.payload().to_bytes())
         {
             break reason;
         }
@@ -605,4 +607,82 @@ fn mutual_tls_from_the_users_zenoh_files_carries_a_remote_joint_and_refuses_a_da
     );
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("host(s) b did not connect"), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn a_second_daemon_taking_a_connected_hosts_name_is_refused_as_a_standby_and_the_run_goes_on() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let work = temp_dir("twin");
+    let _b = daemon(&[], &endpoint, "b", work.join("b").to_str().unwrap());
+    let out = temp_dir("twin-run");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let run = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+        .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
+    let (s, orders, hello) = fake_host(&endpoint, "b", &format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT));
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let reason = loop {
+        let _ = s.put(report_key("b"), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
+        if let Ok(Some(sample)) = orders.recv_timeout(Duration::from_millis(200))
+            && let Ok(Order::Refused { reason, retry: true }) = serde_json::from_slice::<Order>(&sample.payload().to_bytes())
+        {
+            break reason;
+        }
+        assert!(Instant::now() < deadline, "no refusal");
+    };
+    assert!(reason.contains("a daemon named `b` is already connected") && reason.contains("pid 4242 on elsewhere"), "{reason}");
+    assert!(run.wait_with_output().unwrap().status.success());
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["joints"][1]["restarts"], 0);
+    assert!(has_event(&out, "host_refused", None, "already connected"));
+}
+
+#[test]
+fn a_standby_daemon_of_the_same_name_takes_over_when_the_first_one_is_killed() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let work = temp_dir("standby");
+    let mut first = daemon(&[], &endpoint, "b", work.join("b1").to_str().unwrap());
+    let mut second = daemon(&[], &endpoint, "b", work.join("b2").to_str().unwrap());
+    let out = temp_dir("standby-run");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let run = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+        .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "4"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
+    std::thread::sleep(Duration::from_millis(800));
+    // Kill the daemon that was welcomed (the other one waits as a standby).
+    let welcomed = events(&out)
+        .iter()
+        .find(|e| e["kind"] == "host_connected")
+        .and_then(|e| e["detail"].as_str()?.split("daemon pid ").nth(1)?.split_whitespace().next()?.parse::<u32>().ok())
+        .unwrap();
+    let victim = if first.0.id() == welcomed { &mut first } else { &mut second };
+    assert_eq!(victim.0.id(), welcomed);
+    let _ = victim.0.kill();
+    let _ = victim.0.wait();
+    assert!(run.wait_with_output().unwrap().status.success());
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["hosts"][0]["losses"], 1);
+    assert_eq!(s["hosts"][0]["connected_at_end"], true);
+    let connected: Vec<String> = events(&out)
+        .iter()
+        .filter(|e| e["kind"] == "host_connected")
+        .map(|e| e["detail"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(connected.len(), 2, "{connected:?}");
+    assert!(!connected[1].contains(&format!("pid {welcomed} ")), "the standby took over: {connected:?}");
+    assert!(events(&out).iter().any(|e| e["kind"] == "joint_up" && e["joint"] == 1));
 }

@@ -70,6 +70,10 @@ struct Daemon {
     session: Session,
     run_id: Option<String>,
     agents: BTreeMap<usize, Agent>,
+    /// Refused because a connected daemon holds this name: keep saying hello.
+    standby: bool,
+    /// This process's random id (orders come on its own key).
+    instance: String,
 }
 
 /// Runs the daemon until it is refused, interrupted, or (`--once`) its run ends.
@@ -93,7 +97,8 @@ pub fn main(opts: HostOptions) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let mut d = Daemon { opts, name, work_dir, session, run_id: None, agents: BTreeMap::new() };
+    let instance = format!("{:016x}", super::new_token(std::process::id() as usize));
+    let mut d = Daemon { opts, name, work_dir, session, run_id: None, agents: BTreeMap::new(), standby: false, instance };
     match d.serve() {
         Ok(code) => code,
         Err(e) => {
@@ -107,14 +112,15 @@ pub fn main(opts: HostOptions) -> ExitCode {
 /// Opens the client session, retrying every 500 ms until the supervisor listens (`None`:
 /// interrupted while waiting).
 fn connect(opts: &HostOptions) -> Result<Option<Session>, RemoteError> {
-    let mut said = false;
+    let mut said: Option<Instant> = None;
     loop {
         match session::open(Role::Connect, &opts.connect, opts.zenoh_config.as_deref()) {
             Ok(s) => return Ok(Some(s)),
-            Err(RemoteError::Open { .. }) => {
-                if !said {
-                    eprintln!("waiting for a supervisor at {} ...", opts.connect);
-                    said = true;
+            Err(RemoteError::Open { message, .. }) => {
+                // Once, then every 30 s: the last reason zenoh gave (refused, TLS...).
+                if said.is_none_or(|t| t.elapsed() > Duration::from_secs(30)) {
+                    eprintln!("waiting for a supervisor at {} ... ({message})", opts.connect);
+                    said = Some(Instant::now());
                 }
             }
             Err(e) => return Err(e),
@@ -143,12 +149,17 @@ impl Daemon {
             pid: std::process::id(),
             hostname: hostname(),
             boot_id: boot_id(),
+            instance: self.instance.clone(),
         }
     }
 
     fn serve(&mut self) -> Result<ExitCode, RemoteError> {
-        let _alive =
-            self.session.liveliness().declare_token(alive_key(&self.name)).wait().map_err(declare_error("host token"))?;
+        let _alive = self
+            .session
+            .liveliness()
+            .declare_token(alive_key(&self.name, &self.instance))
+            .wait()
+            .map_err(declare_error("host token"))?;
         // The bare zenoh round trip of `mrm bench latency --transport zenoh`: every ping comes
         // straight back from zenoh's receive thread, nothing else on the path.
         let pong = self
@@ -166,7 +177,11 @@ impl Daemon {
             })
             .wait()
             .map_err(declare_error("ping subscriber"))?;
-        let orders = self.session.declare_subscriber(order_key(&self.name)).wait().map_err(declare_error("order subscriber"))?;
+        let orders = self
+            .session
+            .declare_subscriber(order_key(&self.name, &self.instance))
+            .wait()
+            .map_err(declare_error("order subscriber"))?;
         let supervisors = self
             .session
             .liveliness()
@@ -216,12 +231,17 @@ impl Daemon {
                 if self.run_id.as_deref() != Some(run_id.as_str()) && self.agents.is_empty() {
                     eprintln!("host {}: joined run {run_id}", self.name);
                     self.run_id = Some(run_id);
+                    self.standby = false;
                 }
             }
-            Order::Refused { reason } => {
-                if self.run_id.is_none() {
+            Order::Refused { reason, retry } => {
+                if self.run_id.is_none() && !retry {
                     eprintln!("error: host {} refused by the supervisor: {reason}", self.name);
                     return Some(ExitCode::from(3));
+                }
+                if self.run_id.is_none() && !self.standby {
+                    eprintln!("host {}: {reason}; waiting as a standby", self.name);
+                    self.standby = true;
                 }
             }
             Order::Spawn { joint, token, spec, bare } => self.spawn(joint, token, &spec, bare),

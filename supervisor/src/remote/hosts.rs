@@ -3,8 +3,9 @@
 //!
 //! Everything goes through [`HostDirectory::poll`], called from the supervisor's loop: it
 //! drains the daemons' reports and the hosts' liveliness, answers hellos (a build with another
-//! protocol fingerprint, or a second daemon taking a connected host's name, is refused with a
-//! message naming both), sends the spawn orders that waited for their host, and marks the
+//! protocol fingerprint is refused with a message naming both; a second daemon taking a
+//! connected host's name is refused too, and waits as a standby that takes over when the
+//! first one is gone), sends the spawn orders that waited for their host, and marks the
 //! agents of a lost host as dead (their commands are refused from then on). What the log
 //! should say comes out of [`HostDirectory::take_notes`].
 
@@ -84,6 +85,8 @@ struct Slot {
 struct HostState {
     hello: Option<Hello>,
     refused: Option<String>,
+    /// Daemons (pid, machine) refused for taking this connected host's name (logged once).
+    duplicates_refused: std::collections::BTreeSet<(u32, String)>,
 }
 
 /// The hosts of one run (see the module docs).
@@ -143,7 +146,7 @@ impl HostDirectory {
         let reports = session.declare_subscriber("mrm/host/*/report").wait().map_err(declare_error("host report subscriber"))?;
         let alive = session
             .liveliness()
-            .declare_subscriber("mrm/host/*/alive")
+            .declare_subscriber("mrm/host/*/alive/*")
             .history(true)
             .wait()
             .map_err(declare_error("host liveliness subscriber"))?;
@@ -205,9 +208,17 @@ impl HostDirectory {
         }
     }
 
+    /// Sends `order` to the welcomed daemon of `host`.
     fn send(&self, host: &str, order: &Order) {
+        if let Some(hello) = self.hosts.get(host).and_then(|h| h.hello.as_ref()) {
+            self.send_to(host, &hello.instance, order);
+        }
+    }
+
+    /// Sends `order` to one daemon process.
+    fn send_to(&self, host: &str, instance: &str, order: &Order) {
         if let Ok(text) = serde_json::to_string(order) {
-            let _ = self.session.put(order_key(host), text).wait();
+            let _ = self.session.put(order_key(host, instance), text).wait();
         }
     }
 
@@ -219,9 +230,9 @@ impl HostDirectory {
         }
         while let Ok(Some(sample)) = self.alive.try_recv() {
             let key = sample.key_expr().as_str();
-            let Some(host) = key.strip_prefix("mrm/host/").and_then(|k| k.strip_suffix("/alive")) else { continue };
+            let Some((host, instance)) = key.strip_prefix("mrm/host/").and_then(|k| k.split_once("/alive/")) else { continue };
             if sample.kind() == SampleKind::Delete {
-                self.host_lost(host.to_string());
+                self.host_lost(host.to_string(), instance);
             }
         }
     }
@@ -260,14 +271,22 @@ impl HostDirectory {
     fn on_hello(&mut self, host: String, hello: Hello) {
         let Some(state) = self.hosts.get_mut(&host) else { return };
         if let Some(current) = &state.hello {
-            if current.pid == hello.pid && current.hostname == hello.hostname {
-                return; // a repeated hello of the welcomed daemon
+            if current.instance == hello.instance {
+                // A repeated hello of the welcomed daemon: it did not hear the welcome yet.
+                let welcome = Order::Welcome { run_id: self.run_id.clone() };
+                self.send_to(&host, &hello.instance, &welcome);
+                return;
             }
             let reason = format!(
                 "a daemon named `{host}` is already connected (pid {} on {}); this one is pid {} on {}",
                 current.pid, current.hostname, hello.pid, hello.hostname
             );
-            self.send(&host, &Order::Refused { reason: reason.clone() });
+            if !state.duplicates_refused.insert((hello.pid, hello.hostname.clone())) {
+                // Said once already: it waits as a standby.
+                self.send_to(&host, &hello.instance, &Order::Refused { reason, retry: true });
+                return;
+            }
+            self.send_to(&host, &hello.instance, &Order::Refused { reason: reason.clone(), retry: true });
             self.notes.push(HostNote::Refused { host, reason });
             return;
         }
@@ -280,7 +299,7 @@ impl HostDirectory {
                 version()
             );
             state.refused = Some(reason.clone());
-            self.send(&host, &Order::Refused { reason: reason.clone() });
+            self.send_to(&host, &hello.instance, &Order::Refused { reason: reason.clone(), retry: false });
             self.notes.push(HostNote::Refused { host, reason });
             return;
         }
@@ -299,11 +318,14 @@ impl HostDirectory {
         }
     }
 
-    fn host_lost(&mut self, host: String) {
+    fn host_lost(&mut self, host: String, instance: &str) {
         let Some(state) = self.hosts.get_mut(&host) else { return };
-        if state.hello.take().is_none() {
+        // Only the welcomed daemon's loss counts (a standby of the same name may come and go).
+        if state.hello.as_ref().is_none_or(|h| h.instance != instance) {
             return;
         }
+        state.hello = None;
+        state.duplicates_refused.clear();
         *self.losses.entry(host.clone()).or_default() += 1;
         let mut joints = Vec::new();
         for (j, s) in self.slots.iter_mut().filter(|(_, s)| s.host == host) {

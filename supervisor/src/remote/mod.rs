@@ -21,8 +21,8 @@
 //! | key | payload | from -> to |
 //! |---|---|---|
 //! | `mrm/host/<name>/report` | JSON [`Report`] | daemon -> supervisor |
-//! | `mrm/host/<name>/order` | JSON [`Order`] | supervisor -> daemon |
-//! | `mrm/host/<name>/alive` | liveliness token | daemon (its loss: the host is gone) |
+//! | `mrm/host/<name>/order/<instance>` | JSON [`Order`] | supervisor -> that daemon process ([`Hello::instance`]) |
+//! | `mrm/host/<name>/alive/<instance>` | liveliness token | daemon (its loss: that daemon is gone) |
 //! | `mrm/host/<name>/ping`, `.../pong` | any bytes, echoed | bench -> daemon -> bench (the bare zenoh round trip) |
 //! | `mrm/run/<run id>/supervisor` | liveliness token | supervisor (its loss: stop the agents) |
 //! | `mrm/run/<run id>/joint/<i>/down` | [`mrm_protocol::wire`] frames: restore, measurement, control | gateway -> agent i |
@@ -71,6 +71,9 @@ pub struct Hello {
     pub hostname: String,
     /// Its [`boot_id`].
     pub boot_id: String,
+    /// This daemon process's random id: orders go to `mrm/host/<name>/order/<instance>`, so
+    /// that a standby daemon of the same name never acts on them.
+    pub instance: String,
 }
 
 /// What the supervisor asks a host daemon.
@@ -82,10 +85,14 @@ pub enum Order {
         /// The run.
         run_id: String,
     },
-    /// The daemon is refused (another build, a name already taken); it exits.
+    /// The daemon is refused: another build (it exits), or a name that a connected daemon
+    /// holds (`retry`: it waits and says hello again, and takes over when that one is gone).
     Refused {
         /// Why, for the daemon's user.
         reason: String,
+        /// Whether saying hello again later can succeed.
+        #[serde(default)]
+        retry: bool,
     },
     /// Start joint `joint`'s agent with this spec (the agent's JSON spec, whole: the host
     /// needs no file from the supervisor's machine).
@@ -157,14 +164,14 @@ pub fn report_key(host: &str) -> String {
     format!("mrm/host/{host}/report")
 }
 
-/// `mrm/host/<name>/order`.
-pub fn order_key(host: &str) -> String {
-    format!("mrm/host/{host}/order")
+/// `mrm/host/<name>/order/<instance>`.
+pub fn order_key(host: &str, instance: &str) -> String {
+    format!("mrm/host/{host}/order/{instance}")
 }
 
-/// `mrm/host/<name>/alive`.
-pub fn alive_key(host: &str) -> String {
-    format!("mrm/host/{host}/alive")
+/// `mrm/host/<name>/alive/<instance>`.
+pub fn alive_key(host: &str, instance: &str) -> String {
+    format!("mrm/host/{host}/alive/{instance}")
 }
 
 /// `mrm/host/<name>/ping`: the bare round trip's outbound leg (the daemon answers on

@@ -80,6 +80,9 @@ pub enum EventKind {
     ProcessExited,
     /// The run ended (`detail`: its status).
     RunFinished,
+    /// The supervisor listens for the host daemons of remote joints (`detail`: endpoint, hosts,
+    /// joints).
+    Listening,
     /// A host daemon of remote joints was accepted (`detail`: name, machine, pid, build).
     HostConnected,
     /// A host daemon was refused (`detail`: why: another build, a name taken).

@@ -41,7 +41,7 @@ impl RemoteSide {
             .map_err(|e| RunFailure::Hosts(e.to_string()))?;
         let mut names: Vec<&str> = placement.iter().map(|(_, h)| h.as_str()).collect();
         names.dedup();
-        log.write(&Event::supervisor(EventKind::RunStarted).detail(format!(
+        log.write(&Event::supervisor(EventKind::Listening).detail(format!(
             "listening on {endpoint} for host(s) {} (remote joints {:?})",
             names.join(", "),
             placement.iter().map(|(j, _)| *j).collect::<Vec<_>>()
