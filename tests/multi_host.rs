@@ -83,7 +83,7 @@ fn local_reference(config: &str, extra: &[&str]) -> TempDir {
 }
 
 #[test]
-fn loopback_lockstep_with_joints_on_two_hosts_is_byte_identical_to_the_all_local_run() {
+fn loopback_lockstep_with_joints_on_two_hosts_and_planned_faults_is_byte_identical_to_the_all_local_run() {
     let _serial = serial();
     let endpoint = format!("tcp/127.0.0.1:{}", port());
     let work = temp_dir("hosts");
@@ -91,7 +91,10 @@ fn loopback_lockstep_with_joints_on_two_hosts_is_byte_identical_to_the_all_local
     let _b = daemon(&[], &endpoint, "b", wb.to_str().unwrap());
     let _c = daemon(&[], &endpoint, "c", wc.to_str().unwrap());
     let out = temp_dir("remote");
-    let extra = ["--duration", "2", "--seed", "5"];
+    // Planned faults on the remote joints go through their daemons and keep the run
+    // deterministic, as locally.
+    let extra =
+        ["--duration", "2", "--seed", "5", "--fault", "kill:joint=1@0.6s", "--fault", "stall:joint=2@1s..1.2s", "--no-reference"];
     let mut args = extra.to_vec();
     args.extend(["--listen", &endpoint, "--set", "joint[1].host=b", "--set", "joint[2].host=c"]);
     ok(&run_config("three_dof.toml", &out, &args));
@@ -109,6 +112,10 @@ fn loopback_lockstep_with_joints_on_two_hosts_is_byte_identical_to_the_all_local
     assert_eq!((hosts[1]["name"].as_str(), hosts[1]["joints"][0].as_u64()), (Some("c"), Some(2)));
     assert!(has_event(&out, "host_connected", None, "host b: daemon pid"));
     assert!(has_event(&out, "process_started", Some(2), "on host c"));
+    assert!(has_event(&out, "signal_sent", Some(1), "SIGKILL to agent-1"));
+    assert!(has_event(&out, "process_killed", Some(1), "on host b"));
+    assert!(has_event(&out, "signal_sent", Some(2), "SIGSTOP to agent-2"));
+    assert_eq!(s["joints"][1]["restarts"], 1);
     // The remote agents ran from the daemons' work directories, with the spec sent over zenoh.
     assert!(std::fs::read_dir(&wb).unwrap().flatten().any(|run| run.path().join("joint_1.json").is_file()));
 }
@@ -284,11 +291,16 @@ impl Namespaces {
     }
 
     /// A daemon in namespace `b`, in its own mount namespace with empty tmpfs over /dev/shm
-    /// and /tmp.
+    /// and /tmp. The `mrm` under test may itself live under /tmp (a clone there): then it is
+    /// copied into the new /tmp at the same path, so the daemon can start its agents from it.
     fn daemon_b(&self, work_dir: &str) -> Daemon {
+        let exe = mrm();
         let script = format!(
-            "mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp && exec {} host --connect {} --name b --work-dir {work_dir}",
-            mrm(),
+            "set -e; mount -t tmpfs tmpfs /dev/shm; \
+             case {exe} in /tmp/*) cp {exe} /dev/shm/mrm; mount -t tmpfs tmpfs /tmp; \
+               mkdir -p \"$(dirname {exe})\"; cp /dev/shm/mrm {exe}; rm /dev/shm/mrm;; \
+             *) mount -t tmpfs tmpfs /tmp;; esac; \
+             exec {exe} host --connect {} --name b --work-dir {work_dir}",
             self.endpoint()
         );
         let child = Command::new("ip")

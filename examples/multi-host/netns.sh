@@ -27,8 +27,14 @@ up)
     ip -n mrm-b link set mrm-vb up
     ;;
 host)
+    # mrm itself may live under /tmp: then it is copied into the new /tmp at the same path.
+    EXE=$(command -v "$MRM")
     exec ip netns exec mrm-b unshare --mount --propagation private sh -c \
-        "mount -t tmpfs tmpfs /dev/shm && mount -t tmpfs tmpfs /tmp && exec $MRM host --connect tcp/10.213.250.1:7447 --name b"
+        "set -e; mount -t tmpfs tmpfs /dev/shm;
+         case $EXE in /tmp/*) cp $EXE /dev/shm/mrm; mount -t tmpfs tmpfs /tmp;
+           mkdir -p \$(dirname $EXE); cp /dev/shm/mrm $EXE; rm /dev/shm/mrm;;
+         *) mount -t tmpfs tmpfs /tmp;; esac;
+         exec $EXE host --connect tcp/10.213.250.1:7447 --name b"
     ;;
 down)
     ip netns del mrm-a 2>/dev/null || true

@@ -10,17 +10,16 @@
 
 use std::path::Path;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use joint_agent::agent::process::{Echo, Responder};
 use joint_agent::agent::{AgentCore, AgentSpec};
-use mrm_protocol::wait::{self, WaitStrategy};
+use mrm_protocol::wait;
 use mrm_protocol::wire::{self, FrameBuffer, MAX_FRAME, Wire};
 use mrm_protocol::{
     COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, RunControl, clock, control,
 };
 use zenoh::Wait;
-use zenoh::sample::Sample;
 
 use super::session::{self, Role, declare_error};
 use super::{RemoteError, down_key, up_key};
@@ -60,7 +59,7 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool) -> Result<(), Re
     let spin = Duration::from_micros(spec.spin_us);
     let mut warm = false;
     loop {
-        let Some(sample) = next(&down, spec.wait, spin) else {
+        let Some(sample) = super::receive(&down, spec.wait, spin) else {
             if wait::termination_requested() {
                 return Ok(());
             }
@@ -90,34 +89,6 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool) -> Result<(), Re
             _ => {}
         }
     }
-}
-
-type Down = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>;
-
-/// The next frame, waiting as the run's strategy says; `None` after 100 ms without one (or on
-/// termination).
-fn next(down: &Down, strategy: WaitStrategy, spin: Duration) -> Option<Sample> {
-    let budget = match strategy {
-        WaitStrategy::Block => Duration::ZERO,
-        WaitStrategy::SpinThenBlock => spin,
-        WaitStrategy::Yield => Duration::from_millis(100),
-    };
-    if !budget.is_zero() {
-        let start = Instant::now();
-        while start.elapsed() < budget {
-            if let Ok(Some(s)) = down.try_recv() {
-                return Some(s);
-            }
-            if wait::termination_requested() {
-                return None;
-            }
-            std::thread::yield_now();
-        }
-        if strategy == WaitStrategy::Yield {
-            return None;
-        }
-    }
-    down.recv_timeout(Duration::from_millis(100)).ok().flatten()
 }
 
 /// Entry point of `mrm agent --zenoh-connect`: reads the spec and runs until shutdown.

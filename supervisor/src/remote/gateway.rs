@@ -4,7 +4,7 @@
 //! - **down**: waits on the joint's wake event with the run's wait strategy (as a local agent
 //!   does) and forwards each restore, measurement and control message for this joint as a
 //!   [`wire`] frame on `mrm/run/<id>/joint/<i>/down`, in the order the plant sent them.
-//! - **up**: receives command frames on `.../up`, accepts those whose attachment is the
+//! - **up**: receives command frames on `.../up` (waiting with the run's strategy too), accepts those whose attachment is the
 //!   token of the joint's current incarnation (anything else, from a stale incarnation or a
 //!   second publisher, is refused and counted), publishes them on the joint's command service
 //!   and notifies the plant, exactly as the local agent would.
@@ -238,12 +238,9 @@ fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool,
     };
     let _ = ready.send(Ok(()));
     let event_id = iceoryx2::prelude::EventId::new(j);
-    while !stop.load(Ordering::Relaxed) {
-        let sample = match subscriber.recv_timeout(Duration::from_millis(50)) {
-            Ok(Some(s)) => s,
-            Ok(None) => continue,
-            Err(_) => break,
-        };
+    let spin = Duration::from_micros(wait.spin_us);
+    while !stop.load(Ordering::Relaxed) && !wait::termination_requested() {
+        let Some(sample) = super::receive(&subscriber, wait.strategy, spin) else { continue };
         let arrived_ns = clock::monotonic_ns();
         let token = sample.attachment().and_then(|a| <[u8; 8]>::try_from(a.to_bytes().as_ref()).ok()).map(u64::from_le_bytes);
         let current = gate.token.load(Ordering::Acquire);

@@ -382,6 +382,11 @@ impl HostDirectory {
         }
     }
 
+    /// Whether `joint`'s spawn order still waits for its host to connect.
+    pub fn is_pending(&self, joint: usize) -> bool {
+        self.slots.get(&joint).is_some_and(|s| matches!(s.phase, Phase::Pending))
+    }
+
     /// What to say about `joint`'s exit: the host's log tail, or why it is gone.
     pub fn exit_detail(&self, joint: usize) -> String {
         match self.slots.get(&joint).map(|s| &s.phase) {

@@ -202,6 +202,43 @@ pub fn up_key(run_id: &str, joint: usize) -> String {
 
 pub use crate::config::valid_host_name;
 
+/// A zenoh subscriber with the default FIFO channel.
+pub type FifoSubscriber = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// The next sample of `subscriber`, waiting as the run's strategy says (as the local processes
+/// wait on iceoryx2): `block` sleeps in the channel; `spin_then_block` polls for `spin`, then
+/// sleeps; `yield` polls with `sched_yield`. `None` after 100 ms without a sample, or on
+/// termination.
+pub fn receive(
+    subscriber: &FifoSubscriber,
+    strategy: mrm_protocol::wait::WaitStrategy,
+    spin: std::time::Duration,
+) -> Option<zenoh::sample::Sample> {
+    use mrm_protocol::wait::WaitStrategy;
+    use std::time::{Duration, Instant};
+    let budget = match strategy {
+        WaitStrategy::Block => Duration::ZERO,
+        WaitStrategy::SpinThenBlock => spin,
+        WaitStrategy::Yield => Duration::from_millis(100),
+    };
+    if !budget.is_zero() {
+        let start = Instant::now();
+        while start.elapsed() < budget {
+            if let Ok(Some(s)) = subscriber.try_recv() {
+                return Some(s);
+            }
+            if mrm_protocol::wait::termination_requested() {
+                return None;
+            }
+            std::thread::yield_now();
+        }
+        if strategy == WaitStrategy::Yield {
+            return None;
+        }
+    }
+    subscriber.recv_timeout(Duration::from_millis(100)).ok().flatten()
+}
+
 /// A fresh incarnation token (never 0, which means "nobody").
 pub fn new_token(joint: usize) -> u64 {
     use std::hash::{BuildHasher, Hasher};

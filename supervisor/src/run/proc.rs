@@ -86,7 +86,12 @@ impl Proc {
         match self {
             Proc::Local(c) => c.stop(timeout),
             #[cfg(feature = "zenoh")]
-            Proc::Remote { .. } => {
+            Proc::Remote { joint, hosts, .. } => {
+                use std::os::unix::process::ExitStatusExt;
+                if hosts.borrow().is_pending(*joint) {
+                    // Never started: its host did not come back.
+                    return ExitStatus::from_raw(libc::SIGKILL);
+                }
                 let deadline = Instant::now() + timeout;
                 while Instant::now() < deadline {
                     if let Some(s) = self.poll() {
@@ -102,7 +107,6 @@ impl Proc {
                     }
                     std::thread::sleep(Duration::from_millis(5));
                 }
-                use std::os::unix::process::ExitStatusExt;
                 ExitStatus::from_raw(libc::SIGKILL)
             }
         }
