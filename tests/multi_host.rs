@@ -68,11 +68,19 @@ impl Drop for Daemon {
     }
 }
 
-fn daemon(prefix: &[&str], endpoint: &str, name: &str, work_dir: &str) -> Daemon {
-    let mut args: Vec<&str> = prefix.to_vec();
-    args.extend([mrm(), "host", "--connect", endpoint, "--name", name, "--work-dir", work_dir]);
-    let child =
-        Command::new(args[0]).args(&args[1..]).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+fn daemon(endpoint: &str, name: &str, work_dir: &str) -> Daemon {
+    daemon_with(endpoint, name, work_dir, &[])
+}
+
+fn daemon_with(endpoint: &str, name: &str, work_dir: &str, extra: &[&str]) -> Daemon {
+    let child = Command::new(mrm())
+        .args(["host", "--connect", endpoint, "--name", name, "--work-dir", work_dir])
+        .args(extra)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
     Daemon(child)
 }
 
@@ -88,8 +96,8 @@ fn loopback_lockstep_with_joints_on_two_hosts_and_planned_faults_is_byte_identic
     let endpoint = format!("tcp/127.0.0.1:{}", port());
     let work = temp_dir("hosts");
     let (wb, wc) = (work.join("b"), work.join("c"));
-    let _b = daemon(&[], &endpoint, "b", wb.to_str().unwrap());
-    let _c = daemon(&[], &endpoint, "c", wc.to_str().unwrap());
+    let _b = daemon(&endpoint, "b", wb.to_str().unwrap());
+    let _c = daemon(&endpoint, "c", wc.to_str().unwrap());
     let out = temp_dir("remote");
     // Planned faults on the remote joints go through their daemons and keep the run
     // deterministic, as locally.
@@ -131,6 +139,35 @@ fn a_run_with_a_remote_joint_and_no_listen_endpoint_is_refused_at_the_joints_hos
     assert!(String::from_utf8_lossy(&o.stderr).contains("a host name is 1 to 64"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// `mrm run configs/paper_2dof.toml --listen ENDPOINT extra...` in the background.
+fn spawn_run(endpoint: &str, out: &Path, extra: &[&str]) -> Child {
+    let cfg = repo().join("configs/paper_2dof.toml");
+    Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", endpoint])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Says hello as `hello` until the supervisor refuses it; returns the refusal's reason and
+/// whether it may retry.
+fn await_refusal(s: &zenoh::Session, orders: &FakeOrders, hello: &Hello) -> (String, bool) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let _ = s.put(report_key(&hello.name), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
+        if let Ok(Some(sample)) = orders.recv_timeout(Duration::from_millis(200))
+            && let Ok(Order::Refused { reason, retry }) = serde_json::from_slice::<Order>(&sample.payload().to_bytes())
+        {
+            return (reason, retry);
+        }
+        assert!(Instant::now() < deadline, "no refusal");
+    }
+}
+
+type FakeOrders = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
 /// Plays a daemon from this test: a client session that sends hellos as `name`.
 fn fake_host(
     endpoint: &str,
@@ -164,25 +201,10 @@ fn a_daemon_of_another_build_is_refused_with_both_fingerprints_and_the_run_says_
     let _serial = serial();
     let endpoint = format!("tcp/127.0.0.1:{}", port());
     let out = temp_dir("refused");
-    let cfg = repo().join("configs/paper_2dof.toml");
-    let run = Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
-        .args(["--set", "joint[1].host=b"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let run = spawn_run(&endpoint, &out, &["--set", "joint[1].host=b"]);
     let (s, orders, hello) = fake_host(&endpoint, "b", "0123456789abcdef");
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let reason = loop {
-        let _ = s.put(report_key("b"), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
-        if let Ok(Some(sample)) = orders.recv_timeout(Duration::from_millis(200))
-            && let Ok(Order::Refused { reason, retry: false }) = serde_json::from_slice::<Order>(&sample.payload().to_bytes())
-        {
-            break reason;
-        }
-        assert!(Instant::now() < deadline, "no refusal");
-    };
+    let (reason, retry) = await_refusal(&s, &orders, &hello);
+    assert!(!retry, "another build cannot come back");
     let mine = format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT);
     assert!(reason.contains("0123456789abcdef (mrm 0.0.9)") && reason.contains(&mine), "{reason}");
     let o = run.wait_with_output().unwrap();
@@ -198,16 +220,9 @@ fn commands_from_a_second_publisher_of_a_remote_joint_are_refused_and_counted() 
     let _serial = serial();
     let endpoint = format!("tcp/127.0.0.1:{}", port());
     let work = temp_dir("intruder");
-    let _b = daemon(&[], &endpoint, "b", work.join("b").to_str().unwrap());
+    let _b = daemon(&endpoint, "b", work.join("b").to_str().unwrap());
     let out = temp_dir("intruded");
-    let cfg = repo().join("configs/paper_2dof.toml");
-    let run = Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
-        .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "2"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let run = spawn_run(&endpoint, &out, &["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "2"]);
     assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
     let id = run_id(&out);
     let (s, _orders, _) = fake_host(&endpoint, "intruder", "");
@@ -471,7 +486,7 @@ fn the_bare_zenoh_round_trip_to_a_loopback_daemon_is_measured() {
     let _serial = serial();
     let endpoint = std::env::var("PING_EP").unwrap_or_else(|_| format!("tcp/127.0.0.1:{}", port()));
     let work = temp_dir("ping");
-    let _b = (std::env::var("PING_EP").is_err()).then(|| daemon(&[], &endpoint, "b", work.join("b").to_str().unwrap()));
+    let _b = (std::env::var("PING_EP").is_err()).then(|| daemon(&endpoint, "b", work.join("b").to_str().unwrap()));
     let p = supervisor::remote::ping::bare_round_trip(&endpoint, "b", None, Some(1000.0), 300).unwrap();
     assert_eq!(p.count, 300);
     assert!(p.p50_us > 1.0 && p.p50_us < 50_000.0, "{p:?}");
@@ -572,22 +587,8 @@ fn mutual_tls_from_the_users_zenoh_files_carries_a_remote_joint_and_refuses_a_da
     std::fs::write(d.join("anonymous.json5"), no_certificate).unwrap();
     let endpoint = format!("tls/localhost:{}", port());
     // A daemon without a client certificate cannot join; the one with it can.
-    let anonymous = Command::new(mrm())
-        .args(["host", "--connect", &endpoint, "--name", "b", "--zenoh-config", &p("anonymous.json5"), "--work-dir", &p("anon")])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let _anonymous = Daemon(anonymous);
-    let with_cert = Command::new(mrm())
-        .args(["host", "--connect", &endpoint, "--name", "c", "--zenoh-config", &p("client.json5"), "--work-dir", &p("work")])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let _c = Daemon(with_cert);
+    let _anonymous = daemon_with(&endpoint, "b", &p("anon"), &["--zenoh-config", &p("anonymous.json5")]);
+    let _c = daemon_with(&endpoint, "c", &p("work"), &["--zenoh-config", &p("client.json5")]);
     let out = temp_dir("tls-run");
     let zenoh_config = format!("runtime.zenoh.config={}", p("server.json5"));
     let o = run_config(
@@ -626,28 +627,13 @@ fn a_second_daemon_taking_a_connected_hosts_name_is_refused_as_a_standby_and_the
     let _serial = serial();
     let endpoint = format!("tcp/127.0.0.1:{}", port());
     let work = temp_dir("twin");
-    let _b = daemon(&[], &endpoint, "b", work.join("b").to_str().unwrap());
+    let _b = daemon(&endpoint, "b", work.join("b").to_str().unwrap());
     let out = temp_dir("twin-run");
-    let cfg = repo().join("configs/paper_2dof.toml");
-    let run = Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
-        .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "2"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let run = spawn_run(&endpoint, &out, &["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "2"]);
     assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
     let (s, orders, hello) = fake_host(&endpoint, "b", &format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT));
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let reason = loop {
-        let _ = s.put(report_key("b"), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
-        if let Ok(Some(sample)) = orders.recv_timeout(Duration::from_millis(200))
-            && let Ok(Order::Refused { reason, retry: true }) = serde_json::from_slice::<Order>(&sample.payload().to_bytes())
-        {
-            break reason;
-        }
-        assert!(Instant::now() < deadline, "no refusal");
-    };
+    let (reason, retry) = await_refusal(&s, &orders, &hello);
+    assert!(retry, "a standby may come back");
     assert!(reason.contains("a daemon named `b` is already connected") && reason.contains("pid 4242 on elsewhere"), "{reason}");
     assert!(run.wait_with_output().unwrap().status.success());
     let s = summary(&out);
@@ -661,17 +647,10 @@ fn a_standby_daemon_of_the_same_name_takes_over_when_the_first_one_is_killed() {
     let _serial = serial();
     let endpoint = format!("tcp/127.0.0.1:{}", port());
     let work = temp_dir("standby");
-    let mut first = daemon(&[], &endpoint, "b", work.join("b1").to_str().unwrap());
-    let mut second = daemon(&[], &endpoint, "b", work.join("b2").to_str().unwrap());
+    let mut first = daemon(&endpoint, "b", work.join("b1").to_str().unwrap());
+    let mut second = daemon(&endpoint, "b", work.join("b2").to_str().unwrap());
     let out = temp_dir("standby-run");
-    let cfg = repo().join("configs/paper_2dof.toml");
-    let run = Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
-        .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "4"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let run = spawn_run(&endpoint, &out, &["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "4"]);
     assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
     std::thread::sleep(Duration::from_millis(800));
     // Kill the daemon that was welcomed (the other one waits as a standby).

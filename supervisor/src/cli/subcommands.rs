@@ -448,6 +448,16 @@ fn run(command: Command) -> Result<(), CliError> {
     if let Some(l) = crate::run::read_latency(&outcome.dir) {
         eprintln!("  latency: {}", l.one_line());
     }
+    for h in &s.hosts {
+        eprintln!(
+            "  host {:<12} joints {:?}, lost {} time(s), {} command(s) refused, {}",
+            h.name,
+            h.joints,
+            h.losses,
+            h.refused_commands,
+            if h.connected_at_end { "connected at the end" } else { "not connected at the end" }
+        );
+    }
     match outcome.exit {
         crate::run::RunExit::Completed => Ok(()),
         crate::run::RunExit::Failed(e) => Err(CliError::failed(e)),
