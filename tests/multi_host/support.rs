@@ -1,0 +1,244 @@
+//! Helpers of `tests/multi_host.rs`: host daemons, two network namespaces joined by a veth
+//! pair, test certificates.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use crate::common::*;
+
+static N: AtomicU32 = AtomicU32::new(0);
+
+pub fn unique() -> u32 {
+    (std::process::id() % 5000) * 8 + N.fetch_add(1, Ordering::Relaxed) % 8
+}
+
+pub fn port() -> u16 {
+    20000 + (unique() % 40000) as u16
+}
+
+pub fn ok(o: &std::process::Output) {
+    assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+}
+
+pub fn events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+pub fn has_event(dir: &Path, kind: &str, joint: Option<usize>, detail: &str) -> bool {
+    events(dir).iter().any(|e| {
+        e["kind"] == kind && joint.is_none_or(|j| e["joint"] == j) && e["detail"].as_str().unwrap_or("").contains(detail)
+    })
+}
+
+pub fn same_log(a: &Path, b: &Path) {
+    for f in ["ticks.bin", "ticks.csv"] {
+        let (x, y) = (std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
+        assert!(x == y, "{f} of {} and {} differ ({} and {} bytes)", a.display(), b.display(), x.len(), y.len());
+    }
+}
+
+/// A daemon `mrm host` (killed when dropped).
+pub struct Daemon(pub Child);
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+pub fn daemon(endpoint: &str, name: &str, work_dir: &str) -> Daemon {
+    daemon_with(endpoint, name, work_dir, &[])
+}
+
+pub fn daemon_with(endpoint: &str, name: &str, work_dir: &str, extra: &[&str]) -> Daemon {
+    let child = Command::new(mrm())
+        .args(["host", "--connect", endpoint, "--name", name, "--work-dir", work_dir])
+        .args(extra)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    Daemon(child)
+}
+
+pub fn local_reference(config: &str, extra: &[&str]) -> TempDir {
+    let out = temp_dir("local");
+    ok(&run_config(config, &out, extra));
+    out
+}
+
+/// Two network namespaces `a` (supervisor, plant) and `b` (a host daemon), joined by a veth
+/// pair with 10.213.x.1 and .2. Removed when dropped.
+pub struct Namespaces {
+    pub a: String,
+    pub b: String,
+    pub veth_a: String,
+    pub ip_a: String,
+}
+
+pub fn sh(args: &[&str]) -> bool {
+    Command::new(args[0]).args(&args[1..]).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
+}
+
+impl Namespaces {
+    pub fn create() -> Option<Namespaces> {
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } != 0 || !sh(&["ip", "-V"]) || !sh(&["unshare", "--version"]) {
+            eprintln!("skipped: the namespace tests need root, ip and unshare");
+            return None;
+        }
+        let id = unique();
+        let n = Namespaces {
+            a: format!("mrm-a-{id}"),
+            b: format!("mrm-b-{id}"),
+            veth_a: format!("mrmva{id}"),
+            ip_a: format!("10.213.{}.1", id % 250),
+        };
+        let veth_b = format!("mrmvb{id}");
+        let ip_b = format!("10.213.{}.2", id % 250);
+        let steps: Vec<Vec<String>> = vec![
+            vec!["ip", "netns", "add", &n.a],
+            vec!["ip", "netns", "add", &n.b],
+            vec!["ip", "link", "add", &n.veth_a, "type", "veth", "peer", "name", &veth_b],
+            vec!["ip", "link", "set", &n.veth_a, "netns", &n.a],
+            vec!["ip", "link", "set", &veth_b, "netns", &n.b],
+            vec!["ip", "-n", &n.a, "addr", "add", &format!("{}/24", n.ip_a), "dev", &n.veth_a],
+            vec!["ip", "-n", &n.b, "addr", "add", &format!("{ip_b}/24"), "dev", &veth_b],
+            vec!["ip", "-n", &n.a, "link", "set", &n.veth_a, "up"],
+            vec!["ip", "-n", &n.b, "link", "set", &veth_b, "up"],
+            vec!["ip", "-n", &n.a, "link", "set", "lo", "up"],
+            vec!["ip", "-n", &n.b, "link", "set", "lo", "up"],
+        ]
+        .into_iter()
+        .map(|v| v.into_iter().map(String::from).collect())
+        .collect();
+        for s in &steps {
+            let args: Vec<&str> = s.iter().map(String::as_str).collect();
+            assert!(sh(&args), "{}", args.join(" "));
+        }
+        Some(n)
+    }
+
+    pub fn endpoint(&self) -> String {
+        format!("tcp/{}:7447", self.ip_a)
+    }
+
+    /// A daemon in namespace `b`, in its own mount namespace with empty tmpfs over /dev/shm
+    /// and /tmp. The `mrm` under test may itself live under /tmp (a clone there): then it is
+    /// copied into the new /tmp at the same path, so the daemon can start its agents from it.
+    pub fn daemon_b(&self, work_dir: &str) -> Daemon {
+        let exe = mrm();
+        let script = format!(
+            "set -e; mount -t tmpfs tmpfs /dev/shm; \
+             case {exe} in /tmp/*) cp {exe} /dev/shm/mrm; mount -t tmpfs tmpfs /tmp; \
+               mkdir -p \"$(dirname {exe})\"; cp /dev/shm/mrm {exe}; rm /dev/shm/mrm;; \
+             *) mount -t tmpfs tmpfs /tmp;; esac; \
+             exec {exe} host --connect {} --name b --work-dir {work_dir}",
+            self.endpoint()
+        );
+        let child = Command::new("ip")
+            .args(["netns", "exec", &self.b, "unshare", "--mount", "--propagation", "private", "sh", "-c", &script])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        Daemon(child)
+    }
+
+    pub fn run_in_a(&self, config: &str, out: &Path, extra: &[&str]) -> Command {
+        let cfg = repo().join("configs").join(config);
+        let endpoint = self.endpoint();
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &self.a, mrm(), "run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"])
+            .args(["--listen", &endpoint])
+            .args(extra)
+            .stdin(Stdio::null());
+        c
+    }
+
+    pub fn link(&self, up: bool) {
+        assert!(sh(&["ip", "-n", &self.a, "link", "set", &self.veth_a, if up { "up" } else { "down" }]));
+    }
+}
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        sh(&["ip", "netns", "del", &self.a]);
+        sh(&["ip", "netns", "del", &self.b]);
+    }
+}
+
+pub fn openssl(dir: &Path, args: &[&str]) {
+    let o = Command::new("openssl").args(args).current_dir(dir).output().unwrap();
+    assert!(o.status.success(), "openssl {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
+}
+
+/// A CA, a server certificate for `localhost` and a client certificate, signed by the CA.
+pub fn certificates(dir: &Path) {
+    openssl(
+        dir,
+        &[
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            "ca-key.pem",
+            "-out",
+            "ca.pem",
+            "-days",
+            "2",
+            "-subj",
+            "/CN=mrm-test-ca",
+        ],
+    );
+    for (name, ext) in
+        [("server", "subjectAltName=DNS:localhost\n"), ("client", "subjectAltName=DNS:b\nextendedKeyUsage=clientAuth\n")]
+    {
+        std::fs::write(dir.join(format!("{name}.ext")), ext).unwrap();
+        openssl(
+            dir,
+            &[
+                "req",
+                "-newkey",
+                "rsa:2048",
+                "-nodes",
+                "-keyout",
+                &format!("{name}-key.pem"),
+                "-out",
+                &format!("{name}.csr"),
+                "-subj",
+                &format!("/CN={name}"),
+            ],
+        );
+        openssl(
+            dir,
+            &[
+                "x509",
+                "-req",
+                "-in",
+                &format!("{name}.csr"),
+                "-CA",
+                "ca.pem",
+                "-CAkey",
+                "ca-key.pem",
+                "-CAcreateserial",
+                "-out",
+                &format!("{name}.pem"),
+                "-days",
+                "2",
+                "-extfile",
+                &format!("{name}.ext"),
+            ],
+        );
+    }
+}
