@@ -214,14 +214,7 @@ fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let _b = ns.daemon_b(&work);
     let out = temp_dir("ns-kill");
-    let run = ns
-        .run_in_a("paper_2dof.toml", &out, &["--mode", "realtime", "--duration", "4", "--set", "joint[1].host=b"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
-    std::thread::sleep(Duration::from_millis(1000));
+    let run = ns.realtime_run_with_remote_joint_1(&out, "4");
     let pid = remote_agent_pid(&work, 1).expect("the remote agent of joint 1");
     // SAFETY: kill on a pid we just found.
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
@@ -244,14 +237,7 @@ fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_i
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let mut b = ns.daemon_b(&work);
     let out = temp_dir("ns-daemon");
-    let run = ns
-        .run_in_a("paper_2dof.toml", &out, &["--mode", "realtime", "--duration", "5", "--set", "joint[1].host=b"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
-    std::thread::sleep(Duration::from_millis(1000));
+    let run = ns.realtime_run_with_remote_joint_1(&out, "5");
     // SIGKILL the daemon itself (the `mrm host` that `sh` exec'd into); its agent dies with it.
     let _ = b.0.kill();
     let _ = b.0.wait();
@@ -279,14 +265,7 @@ fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let _b = ns.daemon_b(&work);
     let out = temp_dir("ns-link");
-    let run = ns
-        .run_in_a("paper_2dof.toml", &out, &["--mode", "realtime", "--duration", "4", "--set", "joint[1].host=b"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(15)));
-    std::thread::sleep(Duration::from_millis(1000));
+    let run = ns.realtime_run_with_remote_joint_1(&out, "4");
     // What listens in namespace a while the run is up: the configured endpoint only.
     let ss = Command::new("ip").args(["netns", "exec", &ns.a, "ss", "-H", "-ltnup"]).output().unwrap();
     let listening = String::from_utf8_lossy(&ss.stdout).to_string();

@@ -4,6 +4,7 @@
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
 
 use crate::common::*;
 
@@ -162,6 +163,20 @@ impl Namespaces {
             .args(extra)
             .stdin(Stdio::null());
         c
+    }
+
+    /// A realtime paper_2dof run of `duration_s` in namespace a with joint 1 on host b, 1 s
+    /// after every process reported ready.
+    pub fn realtime_run_with_remote_joint_1(&self, out: &Path, duration_s: &str) -> Child {
+        let run = self
+            .run_in_a("paper_2dof.toml", out, &["--mode", "realtime", "--duration", duration_s, "--set", "joint[1].host=b"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        assert!(wait_for_event(out, "all_ready", Duration::from_secs(15)));
+        std::thread::sleep(Duration::from_millis(1000));
+        run
     }
 
     pub fn link(&self, up: bool) {
