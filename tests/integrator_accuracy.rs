@@ -1,6 +1,6 @@
 //! The plant's integrators in closed loop: the paper experiment and six_dof (controllers in
-//! process, lockstep) under `rk4` x10 and `ros34pw2`, each log compared tick by tick with the
-//! same run under RK4 at 1000 substeps per tick. The measured tables are in docs/benchmarks.md
+//! process, lockstep) under `rk4` x10, `rk4_adaptive` and `ros34pw2`, each log compared tick
+//! by tick with the same run under RK4 at 1000 substeps per tick. The measured tables are in docs/benchmarks.md
 //! ("Integrators: cost against accuracy"); this test holds the shortened runs to them.
 
 mod common;
@@ -61,25 +61,64 @@ fn outcome(s: &serde_json::Value) -> Outcome {
 type Outcome = Vec<(f64, f64)>;
 
 /// Runs `config` for `duration` under the reference, RK4 x10 and ROS34PW2 at `tolerance`:
-/// the errors of RK4 x10 and of ROS34PW2, ROS34PW2's evaluations per tick, both outcomes.
-fn compare(config: &str, duration: &str, tolerance: &str) -> (Errors, Errors, f64, Outcome, Outcome) {
+/// the errors of RK4 x10 and of ROS34PW2, ROS34PW2's evaluations per tick, both outcomes; and
+/// the same for `rk4_adaptive` against the same reference.
+fn compare(config: &str, duration: &str, tolerance: &str) -> Compared {
     let root = temp_dir("integrators");
-    let (reference, rk4, ros) = (root.join("reference"), root.join("rk4"), root.join("ros"));
+    let (reference, rk4, ros, adaptive) = (root.join("reference"), root.join("rk4"), root.join("ros"), root.join("adaptive"));
     in_process(config, &reference, duration, &["plant.integrator=rk4", "plant.substeps=1000"]);
     let s_rk4 = in_process(config, &rk4, duration, &["plant.integrator=rk4", "plant.substeps=10"]);
     let tol = format!("plant.tolerance={tolerance}");
     let s_ros = in_process(config, &ros, duration, &["plant.integrator=ros34pw2", "plant.substeps=1", &tol]);
-    let evaluations = s_ros["physics"]["evaluations_per_tick"].as_f64().unwrap();
-    assert_eq!(s_rk4["physics"]["evaluations_per_tick"].as_f64().unwrap(), 40.0);
+    let s_adaptive = in_process(config, &adaptive, duration, &["plant.integrator=rk4_adaptive", "plant.substeps=10"]);
+    let evaluations = |s: &serde_json::Value| s["physics"]["evaluations_per_tick"].as_f64().unwrap();
+    assert_eq!(evaluations(&s_rk4), 40.0);
     assert_eq!(s_ros["physics"]["integrator"], "ros34pw2");
-    (errors(&rk4, &reference), errors(&ros, &reference), evaluations, outcome(&s_rk4), outcome(&s_ros))
+    assert_eq!(s_adaptive["physics"]["integrator"], "rk4_adaptive");
+    Compared {
+        rk4: errors(&rk4, &reference),
+        ros: errors(&ros, &reference),
+        ros_evaluations: evaluations(&s_ros),
+        o_rk4: outcome(&s_rk4),
+        o_ros: outcome(&s_ros),
+        adaptive: errors(&adaptive, &reference),
+        adaptive_evaluations: evaluations(&s_adaptive),
+        o_adaptive: outcome(&s_adaptive),
+    }
+}
+
+struct Compared {
+    rk4: Errors,
+    ros: Errors,
+    ros_evaluations: f64,
+    o_rk4: Outcome,
+    o_ros: Outcome,
+    adaptive: Errors,
+    adaptive_evaluations: f64,
+    o_adaptive: Outcome,
+}
+
+/// `rk4_adaptive` against RK4 x10, both against the same reference: every maximum and RMS
+/// within `margin` of RK4 x10's, fewer than `most` evaluations per tick, the same outcome.
+fn assert_adaptive_matches_rk4(c: &Compared, most: f64, margin: f64) {
+    let (rk4, o_rk4, e, evaluations, o) = (&c.rk4, &c.o_rk4, &c.adaptive, c.adaptive_evaluations, &c.o_adaptive);
+    eprintln!("rk4_adaptive max {:?} rms {:?}, {evaluations} evaluations/tick", e.max, e.rms);
+    for k in 0..3 {
+        assert!(e.max[k] <= margin * rk4.max[k], "max[{k}]: rk4_adaptive {:.3e} vs rk4 x10 {:.3e}", e.max[k], rk4.max[k]);
+        assert!(e.rms[k] <= margin * rk4.rms[k], "rms[{k}]: rk4_adaptive {:.3e} vs rk4 x10 {:.3e}", e.rms[k], rk4.rms[k]);
+    }
+    assert!(evaluations < most, "{evaluations} evaluations per tick");
+    for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(o) {
+        assert!((e1 - e2).abs() <= 1e-4 * e1 && (p1 - p2).abs() <= 1e-4 * p1, "{o_rk4:?} vs {o:?}");
+    }
 }
 
 #[test]
 fn paper_experiment_ros34pw2_at_tolerance_1_matches_rk4_x10_against_the_reference() {
     let _serial = serial();
     // 11 s: the collision at 10 s is inside.
-    let (rk4, ros, evaluations, o_rk4, o_ros) = compare("paper_2dof.toml", "11", "1");
+    let c = compare("paper_2dof.toml", "11", "1");
+    let (rk4, ros, evaluations, o_rk4, o_ros) = (&c.rk4, &c.ros, c.ros_evaluations, &c.o_rk4, &c.o_ros);
     eprintln!(
         "rk4 x10 max {:?} rms {:?}; ros34pw2 max {:?} rms {:?}, {evaluations} evaluations/tick",
         rk4.max, rk4.rms, ros.max, ros.rms
@@ -93,22 +132,29 @@ fn paper_experiment_ros34pw2_at_tolerance_1_matches_rk4_x10_against_the_referenc
     assert!(rk4.max[0] < 1e-7 && rk4.max[2] < 1e-4, "RK4 x10 itself: {:?}", rk4.max);
     assert!(evaluations < 30.0, "{evaluations} evaluations per tick");
     // The outcome does not move: RMS tracking errors and peak torques to 1e-4 relative.
-    for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(&o_ros) {
+    for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(o_ros) {
         assert!((e1 - e2).abs() <= 1e-4 * e1 && (p1 - p2).abs() <= 1e-4 * p1, "{o_rk4:?} vs {o_ros:?}");
     }
+    // rk4_adaptive: measured over 20 s, every error within 0.2 % of RK4 x10's or below it, at
+    // 7.9 evaluations per tick.
+    assert_adaptive_matches_rk4(&c, 10.0, 1.05);
 }
 
 #[test]
 fn six_dof_ros34pw2_at_tolerance_100_keeps_the_outcome_at_a_few_evaluations_per_tick() {
     let _serial = serial();
-    let (rk4, ros, evaluations, o_rk4, o_ros) = compare("six_dof.toml", "3.5", "100");
+    let c = compare("six_dof.toml", "3.5", "100");
+    let (rk4, ros, evaluations, o_rk4, o_ros) = (&c.rk4, &c.ros, c.ros_evaluations, &c.o_rk4, &c.o_ros);
     eprintln!("rk4 x10 max {:?}; ros34pw2 tolerance 100 max {:?}, {evaluations} evaluations/tick", rk4.max, ros.max);
     // About one step per tick (measured 5.2 evaluations over 10 s).
     assert!(evaluations < 7.0, "{evaluations} evaluations per tick");
     // Far from RK4 x10 pointwise (measured up to 1.3e-4 rad at breakaway instants) ...
     assert!(ros.max[0] < 1e-3, "q {:?}", ros.max);
     // ... but the outcome holds within 1 % (measured 0.6 % at most).
-    for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(&o_ros) {
+    for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(o_ros) {
         assert!((e1 - e2).abs() <= 0.01 * e1 && (p1 - p2).abs() <= 0.01 * p1, "{o_rk4:?} vs {o_ros:?}");
     }
+    // rk4_adaptive: measured over 10 s, every error at or below RK4 x10's, at 16.2
+    // evaluations per tick.
+    assert_adaptive_matches_rk4(&c, 20.0, 1.05);
 }

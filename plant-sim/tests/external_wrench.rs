@@ -106,3 +106,29 @@ fn every_forward_dynamics_accelerates_under_an_external_wrench_as_under_its_join
         }
     }
 }
+
+/// The CRBA forward dynamics takes the transmitted (sensor) torques from its own solve and the
+/// rotor rows of `M` instead of a second RNEA: they must equal what RNEA gives for the solved
+/// acceleration, for every rotor model, with and without an external wrench.
+#[test]
+fn forward_dynamics_transmitted_torques_equal_rnea_at_the_solved_acceleration() {
+    for urdf in ROBOTS {
+        for rotor in [RotorModel::None, RotorModel::Armature, RotorModel::Exact] {
+            let mut d = Dynamics::new(model(urdf, rotor));
+            let n = d.dof();
+            for k in 0..n {
+                let (q, qd, _) = state(n, k + 11);
+                let tau: Vec<f64> = (0..n).map(|i| 0.7 * (1.0 - i as f64)).collect();
+                let f = wrench_on(n, k, k + 5);
+                for ext in [None, Some(f.as_slice())] {
+                    let qdd = d.forward_dynamics_cholesky(&q, &qd, &tau, ext).to_vec();
+                    let sensed = d.transmitted_torques().to_vec();
+                    let (_, link) = d.rnea(&q, &qd, &qdd, true, ext);
+                    let err = max_abs_diff(&sensed, link);
+                    let scale = link.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+                    assert!(err < 1e-10 * scale, "{urdf} {rotor:?}, wrench {}: {err:e}", ext.is_some());
+                }
+            }
+        }
+    }
+}

@@ -1,5 +1,5 @@
-//! The plant's two integrators against each other and against physics: `ros34pw2` (with error
-//! control) and `rk4`, checked against RK4 at 1000 substeps per tick (the reference), energy
+//! The plant's integrators against each other and against physics: `ros34pw2` (with error
+//! control), `rk4_adaptive` and `rk4`, checked against RK4 at 1000 substeps per tick (the reference), energy
 //! conservation, dissipation, determinism and no allocation per step.
 
 use std::cell::Cell;
@@ -114,6 +114,57 @@ fn ros34pw2_at_tolerance_1_against_rk4_at_1000_substeps_and_rk4_at_10() {
 }
 
 #[test]
+fn rk4_adaptive_against_rk4_at_1000_substeps_and_rk4_at_10() {
+    let sensor = TorqueSensorParams { noise_std_nm: 0.0, ..Default::default() };
+    let ticks = 1500;
+    let reference = trace(&spec("three_dof_mixed.urdf", Integrator::Rk4, 1000, FrictionParams::default(), sensor), ticks);
+    let rk4 = trace(&spec("three_dof_mixed.urdf", Integrator::Rk4, 10, FrictionParams::default(), sensor), ticks);
+    let adaptive = trace(&spec("three_dof_mixed.urdf", Integrator::Rk4Adaptive, 10, FrictionParams::default(), sensor), ticks);
+    let errors =
+        |t: &Trace| [max_error(&t.q, &reference.q), max_error(&t.qd, &reference.qd), max_error(&t.tau_s, &reference.tau_s)];
+    let (e_rk4, e_adaptive) = (errors(&rk4), errors(&adaptive));
+    eprintln!(
+        "max error q, qd, tau_s: rk4 x10 {e_rk4:?} ({} evaluations/tick), rk4_adaptive {e_adaptive:?} ({:.1})",
+        rk4.evaluations_per_tick, adaptive.evaluations_per_tick
+    );
+    // Open loop, fast swings (up to 5 rad/s and 40 rad/s^2 through the layer): velocities and
+    // sensor readings as close to the reference as RK4 x10's (measured: 8.74e-6 rad/s, 1.8e-4
+    // N m, both within 5 %), and the ticks inside the layer are RK4 x10's own. Positions drift
+    // further (measured 1.4e-7 rad against 1.3e-9 after 1.5 s): a tick far from the layer is
+    // one 1 ms RK4 step, which at these accelerations is the accuracy limit, and nothing pulls
+    // the positions back in open loop (docs/physics.md, "Integrator").
+    for k in [1, 2] {
+        assert!(e_adaptive[k] <= 1.05 * e_rk4[k], "[{k}]: rk4_adaptive {e_adaptive:?} vs rk4 x10 {e_rk4:?}");
+    }
+    assert!(e_adaptive[0] < 3e-7, "q drift {:.2e}", e_adaptive[0]);
+    assert!(adaptive.evaluations_per_tick < rk4.evaluations_per_tick, "{} evaluations per tick", adaptive.evaluations_per_tick);
+}
+
+#[test]
+fn rk4_adaptive_takes_one_step_per_tick_away_from_the_layer_and_all_substeps_inside_it() {
+    // Held at rest by its own gravity command (inside the layer): every tick takes the full 10
+    // substeps. Spinning fast with no friction slope left to reach: one substep per tick.
+    let s = spec("two_dof_planar.urdf", Integrator::Rk4Adaptive, 10, FrictionParams::default(), TorqueSensorParams::IDEAL);
+    let mut at_rest = Plant::new(&s).unwrap();
+    let (_, link) = at_rest.dynamics_mut().rnea(&s.initial_q_rad, &[0.0; 2], &[0.0; 2], true, None);
+    let hold: Vec<f64> = link.iter().map(|t| t / 100.0).collect();
+    for _ in 0..50 {
+        at_rest.step(&hold);
+    }
+    assert_eq!(at_rest.integrator_steps().0, 500, "inside the layer: 10 substeps per tick");
+    let mut level = s.clone();
+    level.model.gravity = nalgebra::Vector3::zeros();
+    level.initial_qd_rad_s = vec![2.0, -3.0];
+    let mut spinning = Plant::new(&level).unwrap();
+    for _ in 0..50 {
+        spinning.step(&[0.0, 0.0]);
+    }
+    assert_eq!(spinning.integrator_steps().0, 50, "far from the layer: one substep per tick");
+    // Four per step, and one at the end of each tick for the unfiltered (ideal) sensors.
+    assert_eq!(spinning.evaluations(), 250);
+}
+
+#[test]
 fn a_looser_tolerance_takes_fewer_evaluations_and_errs_more() {
     let sensor = TorqueSensorParams { noise_std_nm: 0.0, ..Default::default() };
     let ticks = 1000;
@@ -176,6 +227,57 @@ fn frictionless_passive_energy_is_conserved_and_friction_only_dissipates() {
         prev = e;
     }
     assert!(prev < e0 - 1e-3);
+}
+
+#[test]
+fn rk4_adaptive_frictionless_passive_energy_is_conserved_and_friction_only_dissipates() {
+    // No friction: no layer, one RK4 step of 1 ms per tick.
+    let mut free =
+        Plant::new(&spec("two_dof_planar.urdf", Integrator::Rk4Adaptive, 10, FrictionParams::NONE, TorqueSensorParams::IDEAL))
+            .unwrap();
+    let e0 = free.mechanical_energy();
+    for _ in 0..2000 {
+        free.step(&[0.0, 0.0]);
+    }
+    let drift = (free.mechanical_energy() - e0) / e0.abs();
+    eprintln!("rk4_adaptive passive 2 s relative energy drift {drift:.2e} ({} steps)", free.integrator_steps().0);
+    assert_eq!(free.integrator_steps().0, 2000);
+    assert!(drift.abs() < 1e-6, "drift {drift}");
+    assert!(free.qd().iter().any(|v| v.abs() > 0.1), "the arm fell");
+
+    let mut damped = Plant::new(&spec(
+        "two_dof_planar.urdf",
+        Integrator::Rk4Adaptive,
+        10,
+        FrictionParams::default(),
+        TorqueSensorParams::IDEAL,
+    ))
+    .unwrap();
+    let mut prev = damped.mechanical_energy();
+    for _ in 0..2000 {
+        damped.step(&[0.0, 0.0]);
+        let e = damped.mechanical_energy();
+        assert!(e <= prev + 1e-9, "friction created energy: {prev} -> {e}");
+        prev = e;
+    }
+    assert!(prev < e0 - 1e-3);
+}
+
+#[test]
+fn rk4_adaptive_is_deterministic_and_does_not_allocate() {
+    let s = spec("six_dof_modular.urdf", Integrator::Rk4Adaptive, 10, FrictionParams::default(), TorqueSensorParams::default());
+    let a = trace(&s, 300);
+    let b = trace(&s, 300);
+    assert!(a.q.iter().zip(&b.q).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(a.tau_s.iter().zip(&b.tau_s).all(|(x, y)| x.to_bits() == y.to_bits()));
+    let mut plant = Plant::new(&s).unwrap();
+    let cmd = [0.01; 6];
+    plant.step(&cmd);
+    let before = ALLOCATIONS.with(|c| c.get());
+    for _ in 0..200 {
+        plant.step(&cmd);
+    }
+    assert_eq!(ALLOCATIONS.with(|c| c.get()) - before, 0);
 }
 
 #[test]

@@ -49,6 +49,11 @@ pub struct Dynamics {
     tau_link: Vec<f64>,
     qdd: Vec<f64>,
     mass: DMatrix<f64>,
+    /// [`RotorModel::Exact`]: row i holds rotor i's own part of row i of `M` (its spin, on the
+    /// diagonal and towards the joints below it), the part of `M qdd` that the gearbox output
+    /// does not transmit to link i. Filled by the CRBA.
+    rotor_rows: DMatrix<f64>,
+    applied_minus_bias: Vec<f64>,
     rhs: DVector<f64>,
     poses: Vec<Pose>,
     jacobian: DMatrix<f64>,
@@ -87,6 +92,8 @@ impl Dynamics {
             tau_link: vec![0.0; n],
             qdd: vec![0.0; n],
             mass: DMatrix::zeros(n, n),
+            rotor_rows: DMatrix::zeros(n, n),
+            applied_minus_bias: vec![0.0; n],
             rhs: DVector::zeros(n),
             poses: vec![Pose::IDENTITY; n],
             jacobian: DMatrix::zeros(6, n),
@@ -244,13 +251,19 @@ impl Dynamics {
             }
             match self.model.rotor_model {
                 RotorModel::None => {}
-                RotorModel::Armature => self.mass[(i, i)] += self.model.joints[i].rotor.armature(),
+                RotorModel::Armature => {
+                    let armature = self.model.joints[i].rotor.armature();
+                    self.mass[(i, i)] += armature;
+                    self.rotor_rows[(i, i)] = armature;
+                }
                 RotorModel::Exact => {
                     // Rotor i's own column: S_r = gamma z (in link i-1), momentum I_r S_r.
                     let gamma = self.model.joints[i].rotor.gear_ratio;
                     let z = self.rotor_axis[i];
                     let n_r = self.rotor_inertia[i] * z * gamma;
-                    self.mass[(i, i)] += gamma * z.dot(&n_r);
+                    let spin = gamma * z.dot(&n_r);
+                    self.mass[(i, i)] += spin;
+                    self.rotor_rows[(i, i)] = spin;
                     if i > 0 {
                         let mut fr = Force { ang: n_r, lin: Vec3::zeros() };
                         let mut j = i - 1;
@@ -258,6 +271,7 @@ impl Dynamics {
                             let m = self.model.joints[j].axis.dot(&fr.ang);
                             self.mass[(i, j)] += m;
                             self.mass[(j, i)] += m;
+                            self.rotor_rows[(i, j)] = m;
                             if j == 0 {
                                 break;
                             }
@@ -291,16 +305,26 @@ impl Dynamics {
         self.zeros = z;
         self.crba_with_transforms();
         for i in 0..n {
-            self.rhs[i] = tau[i] - self.tau[i];
+            self.applied_minus_bias[i] = tau[i] - self.tau[i];
+            self.rhs[i] = self.applied_minus_bias[i];
         }
         cholesky_solve_in_place(&mut self.mass, &mut self.rhs);
         for i in 0..n {
             self.qdd[i] = self.rhs[i];
         }
-        // Transmitted (sensor) torques for this acceleration: RNEA with the transforms of q.
-        let qdd = std::mem::take(&mut self.qdd);
-        self.rnea_with_transforms(qd, &qdd, true, f_ext);
-        self.qdd = qdd;
+        // Transmitted (sensor) torques for this acceleration without a second RNEA: RNEA is
+        // affine in qdd, and the generalized force it returns, `bias + M qdd`, differs from the
+        // transmitted one only by rotor i's own inertial torque on row i, whose qdd part is
+        // rotor i's row of M. So `tau_link = tau_link(qdd = 0) + (M qdd) - R qdd` with
+        // `M qdd = tau - bias` (the solve) and `R` the rotor rows (lower triangular).
+        for i in 0..n {
+            let mut own = 0.0;
+            for j in 0..=i {
+                own += self.rotor_rows[(i, j)] * self.qdd[j];
+            }
+            self.tau_link[i] += self.applied_minus_bias[i] - own;
+            self.tau[i] = tau[i];
+        }
         &self.qdd
     }
 

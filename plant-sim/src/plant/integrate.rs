@@ -32,6 +32,42 @@ impl Plant {
         }
     }
 
+    /// RK4 over the tick in `ceil(substeps * min(1, 2 s))` equal substeps (at least one), `s`
+    /// the largest fraction over the joints of the friction layer's peak slope that the
+    /// joint's slope can reach during the tick (its bound over `qd_i +- 2 |qdd_i| h`, as for
+    /// ROS34PW2). A substep's stiffness product `h_sub gamma_i f_i'` is therefore at most half
+    /// the one RK4 at `substeps` has at the layer's peak (which the plant checked at the
+    /// start); a tick that can reach half the peak slope takes all `substeps`. The sensor
+    /// filters are integrated by exponential quadrature ([`Rk4::step_with_relaxing_aux`]), so
+    /// their rate does not limit the substep. Every decision depends on the state at the
+    /// tick's start only: deterministic.
+    ///
+    /// [`Rk4::step_with_relaxing_aux`]: crate::physics::integrator::Rk4::step_with_relaxing_aux
+    pub(super) fn integrate_rk4_adaptive(&mut self, t0: f64) {
+        let mut fraction: f64 = 0.0;
+        for i in 0..self.q.len() {
+            let reach = 2.0 * self.qdd_scratch[i].abs() * self.period;
+            let friction = &self.physics.friction[i];
+            let peak = friction.max_slope_nm_s_per_rad();
+            if peak > 0.0 {
+                let slope = friction.slope_bound_nm_s_per_rad(self.qd[i] - reach, self.qd[i] + reach, t0);
+                fraction = fraction.max(slope / peak);
+            }
+        }
+        let substeps = ((self.substeps as f64 * (2.0 * fraction).min(1.0)).ceil() as u32).clamp(1, self.substeps);
+        let h = self.period / substeps as f64;
+        self.steps += substeps as u64;
+        for s in 0..substeps {
+            let t = t0 + s as f64 * h;
+            let (physics, cmd) = (&mut self.physics, &self.cmd);
+            let f = |t, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zdot: &mut [f64]| {
+                physics.derivatives(t, q, qd, z, cmd, qdd, zdot)
+            };
+            let first = if s == 0 { Some((self.qdd_scratch.as_slice(), self.zdot_scratch.as_slice())) } else { None };
+            self.rk4.step_with_relaxing_aux(t, &mut self.q, &mut self.qd, &mut self.filtered, h, first, &self.filter_rate, f);
+        }
+    }
+
     /// ROS34PW2 from `(t0, x_k)` to the next tick, whose derivatives at the start are in the
     /// scratch buffers: steps of at most `period / substeps`, each accepted when its embedded
     /// error estimate is within the plant's tolerance, else retried shorter (standard

@@ -302,7 +302,7 @@ impl Plant {
         }
         let (rate, worst) = friction_layer_rate(&m0, spec)
             .ok_or_else(|| err("robot", "mass matrix is not positive definite at the initial pose"))?;
-        if spec.integrator == Integrator::Rk4 && rate * h > 2.0 {
+        if matches!(spec.integrator, Integrator::Rk4 | Integrator::Rk4Adaptive) && rate * h > 2.0 {
             return Err(err(
                 format!("joint[{worst}].friction.regularization_velocity_rad_s"),
                 format!(
@@ -513,6 +513,7 @@ impl Plant {
         match self.integrator {
             Integrator::Rk4 => self.integrate_rk4(t0, h),
             Integrator::Ros34pw2 => self.integrate_rosenbrock(t0),
+            Integrator::Rk4Adaptive => self.integrate_rk4_adaptive(t0),
         }
         self.tick += 1;
         if self.any_unfiltered {

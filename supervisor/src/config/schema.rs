@@ -62,11 +62,14 @@ fn default_rotor_model() -> RotorModel {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
-    /// Integration method: `rk4` (explicit, the default) or `ros34pw2` (linearly implicit
-    /// Rosenbrock-W with error control; docs/physics.md, "Integrator").
+    /// Integration method: `rk4` (explicit, fixed substeps, the default and the reference),
+    /// `rk4_adaptive` (RK4 with substeps only in ticks that can reach the friction layer,
+    /// filters by exponential quadrature) or `ros34pw2` (linearly implicit Rosenbrock-W with
+    /// error control); docs/physics.md, "Integrator".
     #[serde(default)]
     pub integrator: Integrator,
-    /// Integrator steps per control period (default: 10 for `rk4`; for `ros34pw2` the longest
+    /// Integrator steps per control period (default: 10 for `rk4`; for `rk4_adaptive` the
+    /// substeps of a tick inside the friction layer, default 10; for `ros34pw2` the longest
     /// step is the period over this, default 1).
     #[serde(default)]
     pub substeps: Option<u32>,

@@ -24,6 +24,10 @@ pub enum Integrator {
     /// ROS34PW2 (Rosenbrock-W, order 3): the friction layer and the sensor filters implicit,
     /// steps chosen by its error control within each tick.
     Ros34pw2,
+    /// RK4 with as many substeps per tick as the friction layer needs at that tick (up to
+    /// `substeps`, one when no joint can reach the layer), and the sensor filters integrated
+    /// by exponential quadrature.
+    Rk4Adaptive,
 }
 
 impl Integrator {
@@ -31,7 +35,7 @@ impl Integrator {
     pub fn default_substeps(self) -> u32 {
         match self {
             Integrator::Ros34pw2 => 1,
-            Integrator::Rk4 => 10,
+            Integrator::Rk4 | Integrator::Rk4Adaptive => 10,
         }
     }
 }
