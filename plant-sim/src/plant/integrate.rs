@@ -1,5 +1,6 @@
-//! The plant's two integration drivers over one control period: RK4 at fixed substeps, and
-//! ROS34PW2 with its error control (docs/physics.md, "Integrator").
+//! The plant's integration drivers over one control period: RK4 at fixed substeps, RK4 with
+//! substeps where the friction layer needs them, and ROS34PW2 with its error control
+//! (docs/physics.md, "Integrator").
 
 use super::Plant;
 use crate::physics::integrator::StiffPart;

@@ -14,7 +14,7 @@ use crate::physics::integrator::Integrator;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct PhysicsCost {
-    /// The integration method (`ros34pw2` or `rk4`).
+    /// The integration method (`rk4`, `rk4_adaptive` or `ros34pw2`).
     pub integrator: Option<Integrator>,
     /// Ticks measured.
     pub ticks: u64,

@@ -311,15 +311,20 @@ pub enum BenchCommand {
     },
     /// Lockstep ticks/s of the full system beside the bare transport and the in-process runner.
     Throughput {
-        /// Joint counts of the synthetic chains (`--joints ''` for none).
-        #[arg(long, value_delimiter = ',', default_value = "1,2,6,12")]
-        joints: Vec<usize>,
+        /// Joint counts of the synthetic chains (`--joints ''` or `--joints none` for none).
+        #[arg(long, value_delimiter = ',', default_value = "1,2,6,12", value_parser = joint_count_or_none)]
+        joints: Vec<Option<usize>>,
         /// A real configuration to measure as well (repeatable), e.g. `configs/six_dof.toml`.
         #[arg(long = "config")]
         configs: Vec<PathBuf>,
         /// A change applied to every `--config`, `KEY=VALUE` as in `mrm run --set` (repeatable).
         #[arg(long = "set")]
         sets: Vec<String>,
+        /// A variant of every `--config` measured beside it in the same invocation, `KEY=VALUE`
+        /// on top of the `--set` changes (repeatable: one variant each), e.g.
+        /// `--variant plant.integrator=rk4_adaptive`.
+        #[arg(long = "variant")]
+        variants: Vec<String>,
         /// Draw cost against robot size of the synthetic chains (log-log, fitted exponents) to
         /// this PNG.
         #[arg(long)]
@@ -402,4 +407,12 @@ pub enum BenchCommand {
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
     },
+}
+
+/// One entry of `mrm bench throughput --joints`: a joint count, or nothing (`''`, `none`).
+fn joint_count_or_none(s: &str) -> Result<Option<usize>, String> {
+    match s.trim() {
+        "" | "none" => Ok(None),
+        n => n.parse().map(Some).map_err(|e| format!("`{n}`: {e} (a joint count, or `none`)")),
+    }
 }

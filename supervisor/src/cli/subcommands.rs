@@ -486,11 +486,22 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             print(md);
             Ok(())
         }
-        BenchCommand::Throughput { joints, configs, sets, plot, wait, ticks, repeats, json } => {
+        BenchCommand::Throughput { joints, configs, sets, variants, plot, wait, ticks, repeats, json } => {
             let waits = wait;
             let mut progress = |m: &str| eprintln!("bench: {m}");
-            let configs: Vec<_> =
-                configs.into_iter().map(|path| commands::bench::ConfigUnderTest { path, sets: sets.clone() }).collect();
+            // Each config as the --sets leave it, then once per --variant on top of them.
+            let configs: Vec<_> = configs
+                .into_iter()
+                .flat_map(|path| {
+                    let base = sets.clone();
+                    std::iter::once(None).chain(variants.iter().map(Some)).map(move |variant| {
+                        let mut sets = base.clone();
+                        sets.extend(variant.cloned());
+                        commands::bench::ConfigUnderTest { path: path.clone(), sets }
+                    })
+                })
+                .collect();
+            let joints: Vec<usize> = joints.into_iter().flatten().collect();
             let report = commands::bench::throughput(&joints, &configs, &waits, ticks, repeats.max(1), &mut progress)
                 .map_err(CliError::failed)?;
             print(commands::bench::throughput_table(&report));

@@ -3,6 +3,7 @@
 //! | `[plant] integrator` | method | steps per period (`substeps`) | right-hand sides per step |
 //! |---|---|---|---|
 //! | `rk4` (default) | [`Rk4`]: classic explicit Runge-Kutta, order 4 | 10 (the friction layer needs `lambda h <= 2`) | 4 |
+//! | `rk4_adaptive` | [`Rk4`], filters by exponential quadrature ([`Rk4::step_with_relaxing_aux`]) | per tick, from 1 (no joint near zero velocity) to `substeps` (inside the friction layer) | 4 |
 //! | `ros34pw2` | [`RosenbrockW`]: linearly implicit, order 3, L-stable in the friction layer and the sensor filters, with error control | at most `substeps` = 1 per period, as many as `[plant] tolerance` needs | 4 (3 more per rejected step) |
 
 pub mod rk4;
