@@ -202,23 +202,21 @@ fn ros34pw2_runs_a_friction_layer_that_rk4_refuses_and_converges_there() {
     assert!(fine.0 < coarse.0 / 10.0, "no convergence: {coarse:?} -> {fine:?}");
 }
 
-#[test]
-fn frictionless_passive_energy_is_conserved_and_friction_only_dissipates() {
-    let mut free =
-        Plant::new(&spec("two_dof_planar.urdf", Integrator::Ros34pw2, 1, FrictionParams::NONE, TorqueSensorParams::IDEAL))
-            .unwrap();
+/// A frictionless passive 2 s run conserves the mechanical energy to `bound` (relative drift,
+/// returned), and with friction the energy never grows.
+fn passive_energy(integrator: Integrator, substeps: u32, bound: f64) -> f64 {
+    let spec_with = |friction| spec("two_dof_planar.urdf", integrator, substeps, friction, TorqueSensorParams::IDEAL);
+    let mut free = Plant::new(&spec_with(FrictionParams::NONE)).unwrap();
     let e0 = free.mechanical_energy();
     for _ in 0..2000 {
         free.step(&[0.0, 0.0]);
     }
     let drift = (free.mechanical_energy() - e0) / e0.abs();
-    eprintln!("ros34pw2 passive 2 s relative energy drift {drift:.2e}");
-    assert!(drift.abs() < 1e-6, "drift {drift}");
+    eprintln!("{integrator:?} passive 2 s relative energy drift {drift:.2e} ({} steps)", free.integrator_steps().0);
+    assert!(drift.abs() < bound, "drift {drift}");
     assert!(free.qd().iter().any(|v| v.abs() > 0.1), "the arm fell");
 
-    let mut damped =
-        Plant::new(&spec("two_dof_planar.urdf", Integrator::Ros34pw2, 1, FrictionParams::default(), TorqueSensorParams::IDEAL))
-            .unwrap();
+    let mut damped = Plant::new(&spec_with(FrictionParams::default())).unwrap();
     let mut prev = damped.mechanical_energy();
     for _ in 0..2000 {
         damped.step(&[0.0, 0.0]);
@@ -227,72 +225,50 @@ fn frictionless_passive_energy_is_conserved_and_friction_only_dissipates() {
         prev = e;
     }
     assert!(prev < e0 - 1e-3);
+    drift
+}
+
+#[test]
+fn frictionless_passive_energy_is_conserved_and_friction_only_dissipates() {
+    passive_energy(Integrator::Ros34pw2, 1, 1e-6);
 }
 
 #[test]
 fn rk4_adaptive_frictionless_passive_energy_is_conserved_and_friction_only_dissipates() {
-    // No friction: no layer, one RK4 step of 1 ms per tick.
+    // No friction: no layer, one RK4 step of 1 ms per tick (measured drift 1e-12).
+    passive_energy(Integrator::Rk4Adaptive, 10, 1e-6);
     let mut free =
         Plant::new(&spec("two_dof_planar.urdf", Integrator::Rk4Adaptive, 10, FrictionParams::NONE, TorqueSensorParams::IDEAL))
             .unwrap();
-    let e0 = free.mechanical_energy();
-    for _ in 0..2000 {
+    for _ in 0..100 {
         free.step(&[0.0, 0.0]);
     }
-    let drift = (free.mechanical_energy() - e0) / e0.abs();
-    eprintln!("rk4_adaptive passive 2 s relative energy drift {drift:.2e} ({} steps)", free.integrator_steps().0);
-    assert_eq!(free.integrator_steps().0, 2000);
-    assert!(drift.abs() < 1e-6, "drift {drift}");
-    assert!(free.qd().iter().any(|v| v.abs() > 0.1), "the arm fell");
+    assert_eq!(free.integrator_steps().0, 100);
+}
 
-    let mut damped = Plant::new(&spec(
-        "two_dof_planar.urdf",
-        Integrator::Rk4Adaptive,
-        10,
-        FrictionParams::default(),
-        TorqueSensorParams::IDEAL,
-    ))
-    .unwrap();
-    let mut prev = damped.mechanical_energy();
-    for _ in 0..2000 {
-        damped.step(&[0.0, 0.0]);
-        let e = damped.mechanical_energy();
-        assert!(e <= prev + 1e-9, "friction created energy: {prev} -> {e}");
-        prev = e;
+/// Two runs of the same spec are bit-identical, and a step allocates nothing.
+fn deterministic_and_allocation_free(integrator: Integrator, substeps: u32) {
+    let s = spec("six_dof_modular.urdf", integrator, substeps, FrictionParams::default(), TorqueSensorParams::default());
+    let a = trace(&s, 300);
+    let b = trace(&s, 300);
+    assert!(a.q.iter().zip(&b.q).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(a.tau_s.iter().zip(&b.tau_s).all(|(x, y)| x.to_bits() == y.to_bits()));
+    let mut plant = Plant::new(&s).unwrap();
+    let cmd = [0.01; 6];
+    plant.step(&cmd);
+    let before = ALLOCATIONS.with(|c| c.get());
+    for _ in 0..200 {
+        plant.step(&cmd);
     }
-    assert!(prev < e0 - 1e-3);
+    assert_eq!(ALLOCATIONS.with(|c| c.get()) - before, 0);
 }
 
 #[test]
 fn rk4_adaptive_is_deterministic_and_does_not_allocate() {
-    let s = spec("six_dof_modular.urdf", Integrator::Rk4Adaptive, 10, FrictionParams::default(), TorqueSensorParams::default());
-    let a = trace(&s, 300);
-    let b = trace(&s, 300);
-    assert!(a.q.iter().zip(&b.q).all(|(x, y)| x.to_bits() == y.to_bits()));
-    assert!(a.tau_s.iter().zip(&b.tau_s).all(|(x, y)| x.to_bits() == y.to_bits()));
-    let mut plant = Plant::new(&s).unwrap();
-    let cmd = [0.01; 6];
-    plant.step(&cmd);
-    let before = ALLOCATIONS.with(|c| c.get());
-    for _ in 0..200 {
-        plant.step(&cmd);
-    }
-    assert_eq!(ALLOCATIONS.with(|c| c.get()) - before, 0);
+    deterministic_and_allocation_free(Integrator::Rk4Adaptive, 10);
 }
 
 #[test]
 fn ros34pw2_is_deterministic_and_does_not_allocate() {
-    let s = spec("six_dof_modular.urdf", Integrator::Ros34pw2, 1, FrictionParams::default(), TorqueSensorParams::default());
-    let a = trace(&s, 300);
-    let b = trace(&s, 300);
-    assert!(a.q.iter().zip(&b.q).all(|(x, y)| x.to_bits() == y.to_bits()));
-    assert!(a.tau_s.iter().zip(&b.tau_s).all(|(x, y)| x.to_bits() == y.to_bits()));
-    let mut plant = Plant::new(&s).unwrap();
-    let cmd = [0.01; 6];
-    plant.step(&cmd);
-    let before = ALLOCATIONS.with(|c| c.get());
-    for _ in 0..200 {
-        plant.step(&cmd);
-    }
-    assert_eq!(ALLOCATIONS.with(|c| c.get()) - before, 0);
+    deterministic_and_allocation_free(Integrator::Ros34pw2, 1);
 }

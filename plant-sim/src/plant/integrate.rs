@@ -6,9 +6,13 @@ use super::Plant;
 use crate::physics::integrator::StiffPart;
 
 impl Plant {
-    /// `substeps` RK4 steps from `(t0, x_k)`, whose derivatives are in the scratch buffers.
-    pub(super) fn integrate_rk4(&mut self, t0: f64, h: f64) {
-        let substeps = self.substeps;
+    /// `substeps` equal RK4 steps over the tick from `(t0, x_k)`, whose derivatives are in the
+    /// scratch buffers; with `relaxing_filters` the sensor filters by exponential quadrature
+    /// ([`Rk4::step_with_relaxing_aux`]) instead of as RK4 states.
+    ///
+    /// [`Rk4::step_with_relaxing_aux`]: crate::physics::integrator::Rk4::step_with_relaxing_aux
+    pub(super) fn integrate_rk4(&mut self, t0: f64, substeps: u32, relaxing_filters: bool) {
+        let h = self.period / substeps as f64;
         self.steps += substeps as u64;
         for s in 0..substeps {
             let t = t0 + s as f64 * h;
@@ -16,35 +20,26 @@ impl Plant {
             let f = |t, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zdot: &mut [f64]| {
                 physics.derivatives(t, q, qd, z, cmd, qdd, zdot)
             };
-            if s == 0 {
-                self.rk4.step_with_aux_first_stage(
-                    t,
-                    &mut self.q,
-                    &mut self.qd,
-                    &mut self.filtered,
-                    h,
-                    &self.qdd_scratch,
-                    &self.zdot_scratch,
-                    f,
-                );
-            } else {
-                self.rk4.step_with_aux(t, &mut self.q, &mut self.qd, &mut self.filtered, h, f);
+            let first = (s == 0).then_some((self.qdd_scratch.as_slice(), self.zdot_scratch.as_slice()));
+            let (q, qd, z) = (&mut self.q, &mut self.qd, &mut self.filtered);
+            match (relaxing_filters, first) {
+                (true, _) => self.rk4.step_with_relaxing_aux(t, q, qd, z, h, first, &self.filter_rate, f),
+                (false, Some((qdd0, zdot0))) => self.rk4.step_with_aux_first_stage(t, q, qd, z, h, qdd0, zdot0, f),
+                (false, None) => self.rk4.step_with_aux(t, q, qd, z, h, f),
             }
         }
     }
 
-    /// RK4 over the tick in `ceil(substeps * min(1, 2 s))` equal substeps (at least one), `s`
-    /// the largest fraction over the joints of the friction layer's peak slope that the
-    /// joint's slope can reach during the tick (its bound over `qd_i +- 2 |qdd_i| h`, as for
-    /// ROS34PW2). A substep's stiffness product `h_sub gamma_i f_i'` is therefore at most half
-    /// the one RK4 at `substeps` has at the layer's peak (which the plant checked at the
-    /// start); a tick that can reach half the peak slope takes all `substeps`. The sensor
-    /// filters are integrated by exponential quadrature ([`Rk4::step_with_relaxing_aux`]), so
-    /// their rate does not limit the substep. Every decision depends on the state at the
-    /// tick's start only: deterministic.
-    ///
-    /// [`Rk4::step_with_relaxing_aux`]: crate::physics::integrator::Rk4::step_with_relaxing_aux
-    pub(super) fn integrate_rk4_adaptive(&mut self, t0: f64) {
+    /// `rk4_adaptive`'s substeps for the tick starting at `t0`: `ceil(substeps * min(1, 2 s))`
+    /// (at least one), `s` the largest fraction over the joints of the friction layer's peak
+    /// slope that the joint's slope can reach during the tick (its bound over
+    /// `qd_i +- 2 |qdd_i| h`, as for ROS34PW2). A substep's stiffness product
+    /// `h_sub gamma_i f_i'` is therefore at most half the one RK4 at `substeps` has at the
+    /// layer's peak (which the plant checked at the start); a tick that can reach half the
+    /// peak slope takes all `substeps`. The sensor filters are integrated by exponential
+    /// quadrature, so their rate does not limit the substep. The count depends on the state
+    /// at the tick's start only: deterministic.
+    pub(super) fn layer_substeps(&self, t0: f64) -> u32 {
         let mut fraction: f64 = 0.0;
         for i in 0..self.q.len() {
             let reach = 2.0 * self.qdd_scratch[i].abs() * self.period;
@@ -55,18 +50,7 @@ impl Plant {
                 fraction = fraction.max(slope / peak);
             }
         }
-        let substeps = ((self.substeps as f64 * (2.0 * fraction).min(1.0)).ceil() as u32).clamp(1, self.substeps);
-        let h = self.period / substeps as f64;
-        self.steps += substeps as u64;
-        for s in 0..substeps {
-            let t = t0 + s as f64 * h;
-            let (physics, cmd) = (&mut self.physics, &self.cmd);
-            let f = |t, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zdot: &mut [f64]| {
-                physics.derivatives(t, q, qd, z, cmd, qdd, zdot)
-            };
-            let first = if s == 0 { Some((self.qdd_scratch.as_slice(), self.zdot_scratch.as_slice())) } else { None };
-            self.rk4.step_with_relaxing_aux(t, &mut self.q, &mut self.qd, &mut self.filtered, h, first, &self.filter_rate, f);
-        }
+        ((self.substeps as f64 * (2.0 * fraction).min(1.0)).ceil() as u32).clamp(1, self.substeps)
     }
 
     /// ROS34PW2 from `(t0, x_k)` to the next tick, whose derivatives at the start are in the

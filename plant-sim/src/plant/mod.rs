@@ -493,7 +493,6 @@ impl Plant {
             self.truth[i].motor_torque_applied_nm = c;
             self.truth[i].saturated = saturated;
         }
-        let h = self.period / self.substeps as f64;
         let t0 = self.time_s();
         // The dynamics at (t_k, x_k, u_k): the truth of this tick, and RK4's first stage.
         {
@@ -511,9 +510,9 @@ impl Plant {
             tr.contact_torque_nm = if self.physics.has_contact_now { self.physics.contact_total[i] } else { 0.0 };
         }
         match self.integrator {
-            Integrator::Rk4 => self.integrate_rk4(t0, h),
+            Integrator::Rk4 => self.integrate_rk4(t0, self.substeps, false),
             Integrator::Ros34pw2 => self.integrate_rosenbrock(t0),
-            Integrator::Rk4Adaptive => self.integrate_rk4_adaptive(t0),
+            Integrator::Rk4Adaptive => self.integrate_rk4(t0, self.layer_substeps(t0), true),
         }
         self.tick += 1;
         if self.any_unfiltered {
