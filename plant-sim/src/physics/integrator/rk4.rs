@@ -317,6 +317,31 @@ mod tests {
     }
 
     #[test]
+    fn a_relaxing_step_given_its_first_stage_equals_one_that_evaluates_it() {
+        // The plant hands over the derivatives at the start (its logged truth); the step must
+        // be the same as one that evaluates them itself, bit for bit, filtered or not.
+        let f = |t: f64, q: &[f64], qd: &[f64], z: &[f64], qdd: &mut [f64], zd: &mut [f64]| {
+            for i in 0..2 {
+                qdd[i] = -q[i].sin() - 0.3 * qd[i] + t.cos();
+                zd[i] = [900.0, 0.0][i] * (q[i] + qd[i] - z[i]);
+            }
+        };
+        let rate = [900.0, 0.0];
+        let start = ([0.4, -0.2], [1.0, 0.5], [0.1, 7.0]);
+        let (mut qdd0, mut zdot0) = ([0.0; 2], [0.0; 2]);
+        f(0.2, &start.0, &start.1, &start.2, &mut qdd0, &mut zdot0);
+        let mut given = start;
+        let mut own = start;
+        let mut rk = Rk4::with_aux(2, 2);
+        rk.step_with_relaxing_aux(0.2, &mut given.0, &mut given.1, &mut given.2, 1e-3, Some((&qdd0, &zdot0)), &rate, f);
+        rk.step_with_relaxing_aux(0.2, &mut own.0, &mut own.1, &mut own.2, 1e-3, None, &rate, f);
+        assert_eq!(given, own);
+        // The unfiltered state (rate 0) is left as it was; the filtered one moved.
+        assert_eq!(own.2[1], 7.0);
+        assert!((own.2[0] - 0.1).abs() > 1e-3, "{:?}", own.2);
+    }
+
+    #[test]
     fn a_time_dependent_force_is_evaluated_at_each_stage_time() {
         // qdd = cos t from t0 = 0.3 with q(t0) = 1 - cos t0, qd(t0) = sin t0: q = 1 - cos t. A
         // stage evaluated at the wrong time (t0 + h instead of t0 + h/2, ...) breaks the order.
