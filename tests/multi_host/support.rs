@@ -58,15 +58,16 @@ pub fn daemon(endpoint: &str, name: &str, work_dir: &str) -> Daemon {
 }
 
 pub fn daemon_with(endpoint: &str, name: &str, work_dir: &str, extra: &[&str]) -> Daemon {
-    let child = Command::new(mrm())
-        .args(["host", "--connect", endpoint, "--name", name, "--work-dir", work_dir])
-        .args(extra)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    Daemon(child)
+    let mut c = Command::new(mrm());
+    c.args(["host", "--connect", endpoint, "--name", name, "--work-dir", work_dir]).args(extra);
+    Daemon::spawn(c)
+}
+
+impl Daemon {
+    /// Starts `command` (an `mrm host`, possibly inside a namespace) with no stdio.
+    fn spawn(mut command: Command) -> Daemon {
+        Daemon(command.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap())
+    }
 }
 
 pub fn local_reference(config: &str, extra: &[&str]) -> TempDir {
@@ -144,14 +145,9 @@ impl Namespaces {
              exec {exe} host --connect {} --name b --work-dir {work_dir}",
             self.endpoint()
         );
-        let child = Command::new("ip")
-            .args(["netns", "exec", &self.b, "unshare", "--mount", "--propagation", "private", "sh", "-c", &script])
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        Daemon(child)
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &self.b, "unshare", "--mount", "--propagation", "private", "sh", "-c", &script]);
+        Daemon::spawn(c)
     }
 
     pub fn run_in_a(&self, config: &str, out: &Path, extra: &[&str]) -> Command {
