@@ -27,6 +27,7 @@ for cfg in "$repo"/configs/*.toml; do
     cases+=("$name|$cfg|")
     cases+=("$name-in-process|$cfg|--in-process")
     cases+=("$name-faults|$cfg|--duration 1.5 ${faults[*]}")
+    cases+=("$name-faults-in-process|$cfg|--in-process --duration 1.5 ${faults[*]}")
 done
 
 failed=0

@@ -358,6 +358,12 @@ fn corpus() -> Vec<Case> {
             expect: vec!["config.toml:", "2 [[joint]] entries", "3 moving joints"],
         },
         Case { name: "missing_config_file", files: vec![], extra: vec![], expect: vec!["config.toml", "No such file"] },
+        Case {
+            name: "realtime_in_process",
+            files: vec![("config.toml", p.clone())],
+            extra: vec!["--in-process", "--mode", "realtime"],
+            expect: vec!["config.toml", "run.mode", "lockstep only", "drop `--in-process`"],
+        },
     ]
 }
 

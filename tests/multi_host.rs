@@ -53,11 +53,18 @@ fn loopback_lockstep_with_joints_on_two_hosts_and_planned_faults_is_byte_identic
         (Some("b"), Some(1), Some(0))
     );
     assert_eq!((hosts[1]["name"].as_str(), hosts[1]["joints"][0].as_u64()), (Some("c"), Some(2)));
-    assert!(has_event(&out, "host_connected", None, "host b: daemon pid"));
-    assert!(has_event(&out, "process_started", Some(2), "on host c"));
-    assert!(has_event(&out, "signal_sent", Some(1), "SIGKILL to agent-1"));
-    assert!(has_event(&out, "process_killed", Some(1), "on host b"));
-    assert!(has_event(&out, "signal_sent", Some(2), "SIGSTOP to agent-2"));
+    assert!(has_event(&out, |e| matches!(e, RunEvent::HostConnected { host, pid, .. } if host == "b" && *pid > 0)));
+    assert!(has_event(
+        &out,
+        |e| matches!(e, RunEvent::ProcessStarted { joint: Some(2), command, .. } if command.contains("on host c"))
+    ));
+    assert!(has_event(&out, |e| matches!(e,
+        RunEvent::SignalSent { joint: 1, process, signal: AgentSignal::Kill, .. } if process == "agent-1")));
+    assert!(has_event(
+        &out,
+        |e| matches!(e, RunEvent::ProcessKilled { joint: 1, place: Some(p), .. } if p.contains("on host b"))
+    ));
+    assert!(has_event(&out, |e| matches!(e, RunEvent::SignalSent { joint: 2, signal: AgentSignal::Stop, .. })));
     assert_eq!(s["joints"][1]["restarts"], 1);
     // The remote agents ran from the daemons' work directories, with the spec sent over zenoh.
     assert!(std::fs::read_dir(&wb).unwrap().flatten().any(|run| run.path().join("joint_1.json").is_file()));
@@ -146,7 +153,8 @@ fn a_daemon_of_another_build_is_refused_with_both_fingerprints_and_the_run_says_
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("host `b` was refused: protocol fingerprint 0123456789abcdef"), "{err}");
-    assert!(has_event(&out, "host_refused", None, "host b: protocol fingerprint 0123456789abcdef"));
+    assert!(has_event(&out, |e| matches!(e,
+        RunEvent::HostRefused { host, reason } if host == "b" && reason.contains("protocol fingerprint 0123456789abcdef"))));
     assert_eq!(summary(&out)["status"], "failed");
 }
 
@@ -223,9 +231,11 @@ fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its
     let s = summary(&out);
     assert_eq!(s["status"], "completed");
     assert_eq!(s["joints"][1]["restarts"], 1);
-    assert!(has_event(&out, "process_died", Some(1), "killed by signal 9 on host b"));
-    assert!(has_event(&out, "process_restarted", Some(1), "on host b"));
-    assert!(events(&out).iter().any(|e| e["kind"] == "joint_up" && e["joint"] == 1), "joint 1 rejoined");
+    assert!(has_event(&out, |e| matches!(e,
+        RunEvent::ProcessDied { joint: Some(1), status, place: Some(p), .. }
+            if status.contains("killed by signal 9") && p.contains("on host b"))));
+    assert!(has_event(&out, |e| matches!(e, RunEvent::ProcessRestarted { joint: 1, place, .. } if place.contains("on host b"))));
+    assert!(has_event(&out, |e| matches!(e, RunEvent::JointUp { joint: 1, .. })), "joint 1 rejoined");
     assert!(s["joints"][1]["fallback_ticks"].as_u64().unwrap() > 0);
     assert_eq!(s["hosts"][0]["losses"], 0);
 }
@@ -248,11 +258,12 @@ fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_i
     assert!(o.status.success());
     let s = summary(&out);
     assert_eq!(s["status"], "completed");
-    assert!(has_event(&out, "host_lost", None, "host b: session ended"));
-    assert!(has_event(&out, "process_died", Some(1), "host `b` lost"));
-    let connected = events(&out).iter().filter(|e| e["kind"] == "host_connected").count();
+    assert!(has_event(&out, |e| matches!(e, RunEvent::HostLost { host, joints } if host == "b" && joints == &[1])));
+    assert!(has_event(&out, |e| matches!(e,
+        RunEvent::ProcessDied { joint: Some(1), place: Some(p), .. } if p.contains("host `b` lost"))));
+    let connected = events(&out).iter().filter(|e| matches!(e, RunEvent::HostConnected { .. })).count();
     assert_eq!(connected, 2, "connected, lost, connected again");
-    assert!(events(&out).iter().any(|e| e["kind"] == "joint_up" && e["joint"] == 1), "joint 1 rejoined");
+    assert!(has_event(&out, |e| matches!(e, RunEvent::JointUp { joint: 1, .. })), "joint 1 rejoined");
     assert_eq!(s["hosts"][0]["losses"], 1);
     assert_eq!(s["hosts"][0]["connected_at_end"], true);
     assert!(s["joints"][1]["fallback_ticks"].as_u64().unwrap() > 100);
@@ -284,9 +295,11 @@ fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only
     assert!(remote >= 150, "the remote joint held its fallback through the outage: {remote} ticks");
     assert!(local * 4 < remote, "the local joint was not taken down with it: {local} against {remote}");
     assert_eq!(s["hosts"][0]["losses"], 0, "200 ms is within zenoh's lease: the session survives");
-    let ev = events(&out);
-    let last_fallback_end =
-        ev.iter().filter(|e| e["kind"] == "fallback_end" && e["joint"] == 1).filter_map(|e| e["tick"].as_u64()).max();
+    let last_fallback_end = mrm_protocol::events::read_events(&out)
+        .iter()
+        .filter(|e| matches!(e.event, RunEvent::FallbackEnd { joint: 1, .. }))
+        .filter_map(|e| e.tick)
+        .max();
     assert!(
         last_fallback_end.is_some_and(|t| t > 2000),
         "joint 1 was served again after the link came back: {last_fallback_end:?}"
@@ -344,7 +357,7 @@ fn mutual_tls_from_the_users_zenoh_files_carries_a_remote_joint_and_refuses_a_da
     ok(&o);
     let s = summary(&out);
     assert_eq!((s["status"].as_str(), s["ticks"].as_u64()), (Some("completed"), Some(1000)));
-    assert!(has_event(&out, "host_connected", None, "host c:"));
+    assert!(has_event(&out, |e| matches!(e, RunEvent::HostConnected { host, .. } if host == "c")));
     // The anonymous daemon's run: nobody named b ever got through.
     let out2 = temp_dir("tls-anon");
     let o = run_config(
@@ -384,7 +397,7 @@ fn a_second_daemon_taking_a_connected_hosts_name_is_refused_as_a_standby_and_the
     let s = summary(&out);
     assert_eq!(s["status"], "completed");
     assert_eq!(s["joints"][1]["restarts"], 0);
-    assert!(has_event(&out, "host_refused", None, "already connected"));
+    assert!(has_event(&out, |e| matches!(e, RunEvent::HostRefused { reason, .. } if reason.contains("already connected"))));
 }
 
 #[test]
@@ -401,8 +414,10 @@ fn a_standby_daemon_of_the_same_name_takes_over_when_the_first_one_is_killed() {
     // Kill the daemon that was welcomed (the other one waits as a standby).
     let welcomed = events(&out)
         .iter()
-        .find(|e| e["kind"] == "host_connected")
-        .and_then(|e| e["detail"].as_str()?.split("daemon pid ").nth(1)?.split_whitespace().next()?.parse::<u32>().ok())
+        .find_map(|e| match e {
+            RunEvent::HostConnected { pid, .. } => Some(*pid),
+            _ => None,
+        })
         .unwrap();
     let victim = if first.0.id() == welcomed { &mut first } else { &mut second };
     assert_eq!(victim.0.id(), welcomed);
@@ -413,12 +428,14 @@ fn a_standby_daemon_of_the_same_name_takes_over_when_the_first_one_is_killed() {
     assert_eq!(s["status"], "completed");
     assert_eq!(s["hosts"][0]["losses"], 1);
     assert_eq!(s["hosts"][0]["connected_at_end"], true);
-    let connected: Vec<String> = events(&out)
+    let connected: Vec<u32> = events(&out)
         .iter()
-        .filter(|e| e["kind"] == "host_connected")
-        .map(|e| e["detail"].as_str().unwrap().to_string())
+        .filter_map(|e| match e {
+            RunEvent::HostConnected { pid, .. } => Some(*pid),
+            _ => None,
+        })
         .collect();
     assert_eq!(connected.len(), 2, "{connected:?}");
-    assert!(!connected[1].contains(&format!("pid {welcomed} ")), "the standby took over: {connected:?}");
-    assert!(events(&out).iter().any(|e| e["kind"] == "joint_up" && e["joint"] == 1));
+    assert_ne!(connected[1], welcomed, "the standby took over: {connected:?}");
+    assert!(has_event(&out, |e| matches!(e, RunEvent::JointUp { joint: 1, .. })));
 }

@@ -81,9 +81,9 @@ pub struct LatencyReport {
     /// [`LATENCY_REPORT_VERSION`].
     pub version: u32,
     /// `lockstep` or `realtime`.
-    pub mode: String,
+    pub mode: crate::RunMode,
     /// Wait strategy of the run.
-    pub wait: String,
+    pub wait: crate::wait::WaitStrategy,
     /// Control rate, Hz (in lockstep the simulated rate; ticks run back to back).
     pub control_rate_hz: f64,
     /// Whether the processes timestamped the hops (`runtime.timestamps`). When false every

@@ -5,6 +5,7 @@
 //!   layout: a layout change must bump the version in the name);
 //! - [`names`]: the service naming scheme and the per-run iceoryx2 prefix;
 //! - [`clock`]: CLOCK_MONOTONIC timestamps;
+//! - [`events`]: what happens in a run ([`events::RunEvent`]), its log line and its wire form;
 //! - [`record`]: the per-tick run log record (simulated quantities only);
 //! - [`latency`]: the latency report of a run;
 //! - [`layout`]: the run directory's files;
@@ -15,6 +16,7 @@
 //! Byte layouts are documented in `docs/protocol.md`.
 
 pub mod clock;
+pub mod events;
 pub mod faults;
 pub mod invalid;
 #[cfg(feature = "ipc")]
@@ -60,7 +62,7 @@ pub fn config_text<T: serde::Serialize + ?Sized>(value: &T) -> String {
 
 /// Bumped by hand when a format that is not a message layout changes: the service naming
 /// scheme, the run-log record, the spec files (faults, references) the supervisor writes.
-pub const PROTOCOL_REVISION: u32 = 1;
+pub const PROTOCOL_REVISION: u32 = 2;
 
 /// A fingerprint of the protocol, fixed at compile time: every message's name, size, alignment
 /// and field offsets, [`PROTOCOL_REVISION`] and the crate version. Binaries with different
@@ -155,7 +157,7 @@ pub const PROTOCOL_FINGERPRINT: u64 = {
     h = layout!(h, JointRestore, tick, joint, flags, checkpoint_tick, checkpoint);
     h = layout!(h, PlantStatus, tick, sim_time_s, state, joints_up, monotonic_ns, deadline_misses, fallback_ticks);
     h = layout!(h, RunControl, seq, command, joint);
-    h = layout!(h, PlantEvent, tick, monotonic_ns, kind, joint, value);
+    h = layout!(h, EventSample, tick, monotonic_ns, code, joint, detail, fault, value);
     h = number(h, PROTOCOL_REVISION as usize);
     h = fnv(h, env!("CARGO_PKG_VERSION").as_bytes());
     h

@@ -215,50 +215,27 @@ pub struct RunControl {
     pub joint: i32,
 }
 
-/// `PlantEvent::kind`.
-pub mod event_kind {
-    /// A joint's command missed its deadline (realtime) or was missing; `value` = consecutive ticks.
-    pub const FALLBACK_START: u32 = 1;
-    /// The joint's commands are back; `value` = ticks spent in fallback.
-    pub const FALLBACK_END: u32 = 2;
-    /// A command was rejected (bad joint id, stale tick, non-finite or absurd torque); `value` = torque.
-    pub const COMMAND_REJECTED: u32 = 3;
-    /// The joint's agent stopped answering (watchdog); `value` = silence in ms.
-    pub const JOINT_DOWN: u32 = 4;
-    /// The joint's agent is back; `value` = 1 for a warm restart.
-    pub const JOINT_UP: u32 = 5;
-    /// The fallback moved from holding the last command to the safe action.
-    pub const FALLBACK_SAFE_ACTION: u32 = 6;
-    /// A realtime tick started late; `value` = lateness in us.
-    pub const TICK_LATE: u32 = 7;
-    /// A planned fault begins; `value` = fault id.
-    pub const FAULT_START: u32 = 8;
-    /// A planned fault's window ends; `value` = fault id.
-    pub const FAULT_END: u32 = 9;
-    /// Plant asks the supervisor to SIGKILL the joint's agent now; `value` = fault id.
-    pub const ACTION_KILL: u32 = 10;
-    /// Plant asks the supervisor to SIGSTOP the joint's agent now; `value` = fault id.
-    pub const ACTION_STOP: u32 = 11;
-    /// Plant asks the supervisor to SIGCONT the joint's agent now; `value` = fault id.
-    pub const ACTION_CONT: u32 = 12;
-    /// The plant waits for the restarted agent of the joint (planned kill); `value` = ticks down.
-    pub const AWAITING_RESTART: u32 = 13;
-}
-
-/// Something the plant observed, for the run's event log.
+/// A plant event as it travels over iceoryx2 (`mrm/plant/events`): the fixed-size form of a
+/// [`RunEvent`](crate::events::RunEvent) of the plant's. Only
+/// [`RunEvent::to_sample`](crate::events::RunEvent::to_sample) writes one and
+/// [`RunEvent::from_sample`](crate::events::RunEvent::from_sample) reads one.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.PlantEvent.v1"))]
-pub struct PlantEvent {
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.EventSample.v1"))]
+pub struct EventSample {
     /// Tick at which it happened.
     pub tick: u64,
     /// CLOCK_MONOTONIC, ns.
     pub monotonic_ns: u64,
-    /// One of [`event_kind`].
-    pub kind: u32,
+    /// The event's kind (private to `events`).
+    pub code: u32,
     /// Joint index or -1.
     pub joint: i32,
-    /// Kind-specific value.
+    /// A kind-specific code (reject reason, signal, fault kind, how a joint came back).
+    pub detail: u32,
+    /// The fault id, for the events of a fault.
+    pub fault: u32,
+    /// A kind-specific number (ticks, ms, us, N m).
     pub value: f64,
 }
 

@@ -13,7 +13,7 @@
 //! | `mrm/joint/<i>/wake` | event | plant -> agent i |
 //! | `mrm/plant/wake` | event | agents -> plant (event id = joint) |
 //! | `mrm/plant/status` | pub-sub `PlantStatus` | plant -> supervisor |
-//! | `mrm/plant/events` | pub-sub `PlantEvent` | plant -> supervisor |
+//! | `mrm/plant/events` | pub-sub `EventSample` | plant -> supervisor |
 //! | `mrm/run/control` | pub-sub `RunControl` | supervisor -> everyone |
 
 #[cfg(feature = "ipc")]

@@ -22,7 +22,7 @@ use iceoryx2::prelude::ipc;
 use serde::{Deserialize, Serialize};
 
 /// The wait strategy of a process.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum), value(rename_all = "snake_case"))]
 pub enum WaitStrategy {
@@ -30,7 +30,8 @@ pub enum WaitStrategy {
     Block,
     /// Poll with `sched_yield` between polls.
     Yield,
-    /// Poll with `sched_yield` for `spin_us`, then block.
+    /// Poll with `sched_yield` for `spin_us`, then block (the default).
+    #[default]
     #[cfg_attr(feature = "clap", value(alias = "spin-then-block"))]
     SpinThenBlock,
 }

@@ -78,9 +78,13 @@ pub fn summary(dir: &Path) -> serde_json::Value {
 
 /// The run id of a run directory (from its event log).
 pub fn run_id(dir: &Path) -> String {
-    let text = std::fs::read_to_string(dir.join("events.jsonl")).unwrap();
-    let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
-    first["detail"].as_str().unwrap().split_whitespace().nth(1).unwrap().to_string()
+    mrm_protocol::events::read_events(dir)
+        .into_iter()
+        .find_map(|e| match e.event {
+            mrm_protocol::events::RunEvent::RunStarted { run_id, .. } => Some(run_id),
+            _ => None,
+        })
+        .expect("a run_started event")
 }
 
 /// Processes whose command line mentions `needle` (a run directory).
@@ -156,11 +160,9 @@ pub fn wait_for_event(dir: &Path, kind: &str, timeout: Duration) -> bool {
 
 /// The pid of a child process of a run, from its `process_started` event.
 pub fn child_pid(dir: &Path, name: &str) -> Option<u32> {
-    let text = std::fs::read_to_string(dir.join("events.jsonl")).ok()?;
-    text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()).find_map(|v| {
-        let d = v["detail"].as_str()?;
-        let rest = d.strip_prefix(&format!("{name} pid "))?;
-        (v["kind"] == "process_started").then(|| rest.split_whitespace().next()?.parse().ok())?
+    mrm_protocol::events::read_events(dir).into_iter().find_map(|e| match e.event {
+        mrm_protocol::events::RunEvent::ProcessStarted { process, pid, .. } if process == name => pid,
+        _ => None,
     })
 }
 

@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
 use crate::common::*;
+pub use mrm_protocol::events::{AgentSignal, RunEvent};
 
 static N: AtomicU32 = AtomicU32::new(0);
 
@@ -22,18 +23,12 @@ pub fn ok(o: &std::process::Output) {
     assert!(o.status.success(), "{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
 }
 
-pub fn events(dir: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(dir.join("events.jsonl"))
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect()
+pub fn events(dir: &Path) -> Vec<RunEvent> {
+    mrm_protocol::events::read_events(dir).into_iter().map(|r| r.event).collect()
 }
 
-pub fn has_event(dir: &Path, kind: &str, joint: Option<usize>, detail: &str) -> bool {
-    events(dir).iter().any(|e| {
-        e["kind"] == kind && joint.is_none_or(|j| e["joint"] == j) && e["detail"].as_str().unwrap_or("").contains(detail)
-    })
+pub fn has_event(dir: &Path, is: impl Fn(&RunEvent) -> bool) -> bool {
+    events(dir).iter().any(is)
 }
 
 pub fn same_log(a: &Path, b: &Path) {

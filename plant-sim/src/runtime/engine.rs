@@ -4,29 +4,16 @@
 //! Shared by the plant process and the supervisor's in-process runner: both feed it the same
 //! commands in the same order, so both write the same log bit for bit.
 
+pub use mrm_protocol::events::RejectReason;
+use mrm_protocol::events::RunEvent;
 use mrm_protocol::record::{JointRecord, TickRecord, status};
 use mrm_protocol::reference::Reference;
-use mrm_protocol::{JointCommand, JointMeasurement, MEASUREMENT_HAS_VELOCITY, event_kind};
+use mrm_protocol::{JointCommand, JointMeasurement, MEASUREMENT_HAS_VELOCITY};
 
 use super::physics_cost::{PhysicsCost, PhysicsMeter};
 use super::{FallbackConfig, SafeAction};
 use crate::physics::sensors::VelocityOutput;
 use crate::{Plant, PlantError, PlantSpec};
-
-/// Why a command was refused.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum RejectReason {
-    /// It names another joint.
-    WrongJoint(u32),
-    /// It answers another tick.
-    WrongTick(u64),
-    /// Its torque is NaN or infinite.
-    NotFinite,
-    /// Its torque is beyond `reject_above_limit_factor` times the motor limit.
-    Absurd(f64),
-    /// The agent flagged its own measurement as bad.
-    AgentRefusedMeasurement,
-}
 
 /// What arrived for a joint at a tick (a command is 368 bytes; slots live in one reused
 /// array, so the size difference between variants costs nothing).
@@ -37,23 +24,15 @@ pub enum Slot {
     Command(JointCommand),
     /// Nothing in time (realtime deadline miss, or a planned drop/stall).
     Missing,
-    /// A command that failed validation.
-    Rejected(RejectReason),
+    /// A command that failed validation: why, and the torque it carried, N m.
+    Rejected {
+        /// Why.
+        reason: RejectReason,
+        /// The command's torque (motor side).
+        torque_nm: f64,
+    },
     /// The joint's agent is down.
     Down,
-}
-
-/// An event for the run's event log.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct EngineEvent {
-    /// Tick.
-    pub tick: u64,
-    /// One of `mrm_protocol::event_kind`.
-    pub kind: u32,
-    /// Joint.
-    pub joint: i32,
-    /// Kind-specific value.
-    pub value: f64,
 }
 
 /// Per-joint counters.
@@ -89,7 +68,7 @@ pub struct TickEngine {
     counters: Vec<JointCounters>,
     commands: Vec<f64>,
     record: TickRecord,
-    events: Vec<EngineEvent>,
+    events: Vec<RunEvent>,
     meter: PhysicsMeter,
 }
 
@@ -178,10 +157,10 @@ impl TickEngine {
     /// older tick than the current one).
     pub fn validate_at(&self, j: usize, cmd: &JointCommand, tick: u64) -> Result<(), RejectReason> {
         if cmd.joint as usize != j {
-            return Err(RejectReason::WrongJoint(cmd.joint));
+            return Err(RejectReason::WrongJoint);
         }
         if cmd.tick != tick || tick > self.plant.tick() {
-            return Err(RejectReason::WrongTick(cmd.tick));
+            return Err(RejectReason::WrongTick);
         }
         if cmd.flags & mrm_protocol::COMMAND_BAD_MEASUREMENT != 0 {
             return Err(RejectReason::AgentRefusedMeasurement);
@@ -190,7 +169,7 @@ impl TickEngine {
             return Err(RejectReason::NotFinite);
         }
         if cmd.torque_nm.abs() > self.reject_above[j] {
-            return Err(RejectReason::Absurd(cmd.torque_nm));
+            return Err(RejectReason::Absurd);
         }
         Ok(())
     }
@@ -205,27 +184,24 @@ impl TickEngine {
     pub fn classify_at(&self, j: usize, cmd: &JointCommand, tick: u64) -> Slot {
         match self.validate_at(j, cmd, tick) {
             Ok(()) => Slot::Command(*cmd),
-            Err(r) => Slot::Rejected(r),
+            Err(reason) => Slot::Rejected { reason, torque_nm: cmd.torque_nm },
         }
     }
 
-    /// Events since the last call.
-    pub fn drain_events(&mut self) -> std::vec::Drain<'_, EngineEvent> {
+    /// Events since the last call (of the tick the last [`TickEngine::step`] consumed).
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, RunEvent> {
         self.events.drain(..)
     }
 
     /// The command of joint `j`'s slot, if it is one; counts and flags the others.
-    fn admit(&mut self, j: usize, tick: u64, slot: Slot, st: &mut u32) -> Option<JointCommand> {
+    fn admit(&mut self, j: usize, slot: Slot, st: &mut u32) -> Option<JointCommand> {
         match slot {
             Slot::Command(c) => Some(c),
-            Slot::Rejected(reason) => {
+            Slot::Rejected { reason, torque_nm } => {
                 *st |= status::REJECTED;
                 self.counters[j].rejected += 1;
-                let value = match reason {
-                    RejectReason::Absurd(v) => v,
-                    _ => f64::NAN,
-                };
-                self.events.push(EngineEvent { tick, kind: event_kind::COMMAND_REJECTED, joint: j as i32, value });
+                let torque_nm = torque_nm.is_finite().then_some(torque_nm);
+                self.events.push(RunEvent::CommandRejected { joint: j, reason, torque_nm });
                 None
             }
             Slot::Missing => {
@@ -241,9 +217,9 @@ impl TickEngine {
     }
 
     /// Joint `j` applies command `c`: ends a fallback streak; returns the torque.
-    fn apply(&mut self, j: usize, tick: u64, c: JointCommand, st: &mut u32) -> f64 {
+    fn apply(&mut self, j: usize, c: JointCommand, st: &mut u32) -> f64 {
         if self.streak[j] > 0 {
-            self.events.push(EngineEvent { tick, kind: event_kind::FALLBACK_END, joint: j as i32, value: self.streak[j] as f64 });
+            self.events.push(RunEvent::FallbackEnd { joint: j, ticks: u64::from(self.streak[j]) });
         }
         self.streak[j] = 0;
         self.last_good[j] = c;
@@ -254,23 +230,18 @@ impl TickEngine {
     }
 
     /// Joint `j` has no good command: hold the last one for `hold_ticks`, then the safe action.
-    fn fall_back(&mut self, j: usize, tick: u64, qd_now: f64, st: &mut u32) -> f64 {
+    fn fall_back(&mut self, j: usize, qd_now: f64, st: &mut u32) -> f64 {
         self.streak[j] += 1;
         self.counters[j].fallback_ticks += 1;
         if self.streak[j] == 1 {
-            self.events.push(EngineEvent { tick, kind: event_kind::FALLBACK_START, joint: j as i32, value: 1.0 });
+            self.events.push(RunEvent::FallbackStart { joint: j });
         }
         if self.streak[j] <= self.fallback.hold_ticks && self.has_good[j] {
             *st |= status::FALLBACK_HOLD;
             return self.last_good[j].torque_nm;
         }
         if self.streak[j] == self.fallback.hold_ticks + 1 {
-            self.events.push(EngineEvent {
-                tick,
-                kind: event_kind::FALLBACK_SAFE_ACTION,
-                joint: j as i32,
-                value: self.streak[j] as f64,
-            });
+            self.events.push(RunEvent::FallbackSafeAction { joint: j, ticks: u64::from(self.streak[j]) });
         }
         *st |= status::FALLBACK_SAFE;
         self.counters[j].safe_action_ticks += 1;
@@ -294,10 +265,10 @@ impl TickEngine {
             let qd_now = self.plant.qd()[j];
             let reference = self.references[j].sample(t);
             let mut st = 0u32;
-            let good = self.admit(j, tick, slots[j], &mut st);
+            let good = self.admit(j, slots[j], &mut st);
             let (torque, cmd_torque, source) = match good {
-                Some(c) => (self.apply(j, tick, c, &mut st), c.torque_nm, Some(c)),
-                None => (self.fall_back(j, tick, qd_now, &mut st), f64::NAN, None),
+                Some(c) => (self.apply(j, c, &mut st), c.torque_nm, Some(c)),
+                None => (self.fall_back(j, qd_now, &mut st), f64::NAN, None),
             };
             let limit = self.plant.motor_torque_limits()[j];
             let applied = torque.clamp(-limit, limit);

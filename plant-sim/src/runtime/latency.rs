@@ -331,8 +331,8 @@ impl LatencyHistograms {
         };
         LatencyReport {
             version: LATENCY_REPORT_VERSION,
-            mode: run.mode.into(),
-            wait: run.wait.into(),
+            mode: run.mode,
+            wait: run.wait,
             control_rate_hz: 1e9 / self.period_ns.max(1) as f64,
             timestamps: self.enabled,
             bare_transport: run.bare_transport,
@@ -398,10 +398,10 @@ impl LatencyHistograms {
 /// What [`LatencyHistograms::report`] needs to know about the run.
 #[derive(Clone, Copy, Debug)]
 pub struct ReportContext<'a> {
-    /// `lockstep` or `realtime`.
-    pub mode: &'a str,
-    /// Wait strategy name.
-    pub wait: &'a str,
+    /// The time domain.
+    pub mode: mrm_protocol::RunMode,
+    /// The wait strategy.
+    pub wait: mrm_protocol::wait::WaitStrategy,
     /// Ticks run.
     pub ticks: u64,
     /// Joint names.
@@ -427,8 +427,8 @@ mod tests {
         let mut h = LatencyHistograms::new(1, 1e-3, true);
         h.record_command(0, &cmd(1_000, 11_000, 12_000), 20_000);
         let r = h.report(ReportContext {
-            mode: "lockstep",
-            wait: "block",
+            mode: mrm_protocol::RunMode::Lockstep,
+            wait: mrm_protocol::wait::WaitStrategy::Block,
             ticks: 1,
             joint_names: &["a".into()],
             deadline_misses: None,
@@ -476,8 +476,8 @@ mod tests {
         assert!(!h.interval_ends_at(7));
         h.close_interval(7, misses);
         let r = h.report(ReportContext {
-            mode: "realtime",
-            wait: "block",
+            mode: mrm_protocol::RunMode::Realtime,
+            wait: mrm_protocol::wait::WaitStrategy::Block,
             ticks: 7,
             joint_names: &["a".into()],
             deadline_misses: Some(&[misses]),
@@ -500,8 +500,8 @@ mod tests {
         h.record_command(0, &cmd(1, 2, 3), 2_000_000);
         h.record_command(0, &cmd(1, 2, 3), 500_000);
         let r = h.report(ReportContext {
-            mode: "realtime",
-            wait: "block",
+            mode: mrm_protocol::RunMode::Realtime,
+            wait: mrm_protocol::wait::WaitStrategy::Block,
             ticks: 2,
             joint_names: &[],
             deadline_misses: Some(&[1]),

@@ -5,12 +5,15 @@
 //! - [`coordination`]: the pure coordination core (presence, fault schedule, drop/delay shims,
 //!   watchdog, restarts), shared with the supervisor's in-process runner;
 //! - [`recorder`]: the run log writer thread;
+//! - [`tick_core`]: what a tick consumes: the physics with its log, or the bare transport;
+//! - [`conductor`]: the one lockstep driver every runner uses (over [`conductor::Peers`]);
 //! - [`latency`]: per-hop latency histograms;
 //! - [`process`]: the thin iceoryx2 shell driving both for either time domain, over
 //!   `ports` and a tick core (physics or bare transport), failing with a
 //!   [`process_error::PlantProcessError`];
 //! - [`plant_summary`]: what the plant reports at the end.
 
+pub mod conductor;
 pub mod coordination;
 pub mod engine;
 pub mod latency;
@@ -23,8 +26,9 @@ pub mod process;
 #[cfg(feature = "process")]
 mod process_error;
 pub mod recorder;
-#[cfg(feature = "process")]
-mod tick_core;
+pub mod tick_core;
+
+pub use plant_summary::{PlantCollateral, PlantState, PlantSummary};
 
 use std::path::PathBuf;
 

@@ -8,7 +8,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use mrm_protocol::ipc::{self as mipc, IpcError, PubSubQos};
 use mrm_protocol::names::RunIdentity;
-use mrm_protocol::{JointCommand, JointMeasurement, JointRestore, PlantEvent, PlantStatus, RunControl};
+use mrm_protocol::{EventSample, JointCommand, JointMeasurement, JointRestore, PlantStatus, RunControl};
 
 /// The plant side of every service.
 pub(crate) struct Ports {
@@ -18,7 +18,7 @@ pub(crate) struct Ports {
     pub agent_wake: Vec<Notifier<ipc::Service>>,
     pub plant_wake: Option<Listener<ipc::Service>>,
     pub status: Publisher<ipc::Service, PlantStatus, ()>,
-    pub events: Publisher<ipc::Service, PlantEvent, ()>,
+    pub events: Publisher<ipc::Service, EventSample, ()>,
     pub control: Subscriber<ipc::Service, RunControl, ()>,
     // Keep the services alive for the whole run.
     _services: Vec<Box<dyn std::any::Any>>,
@@ -75,7 +75,7 @@ pub(crate) fn create_ports(node: &iceoryx2::node::Node<ipc::Service>, run: &RunI
     )?;
     let status = mipc::publisher(&s, RunIdentity::STATUS_SERVICE)?;
     services.push(Box::new(s));
-    let s = mipc::create_pubsub::<PlantEvent>(
+    let s = mipc::create_pubsub::<EventSample>(
         node,
         run,
         RunIdentity::EVENTS_SERVICE,

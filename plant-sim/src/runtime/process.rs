@@ -1,5 +1,6 @@
 //! The plant process: a thin shell that drives the [coordination core](super::coordination)
-//! and the tick core (`runtime::tick_core`, private) over the run's iceoryx2 services.
+//! and the [tick core](super::tick_core) over the run's iceoryx2 services, through the one
+//! lockstep driver ([`super::conductor`]) and its own realtime loop.
 //!
 //! - **lockstep**: tick k = publish every joint's measurement, wait until every live agent has
 //!   answered, step. A joint silent for `watchdog_ms` is declared down (fallback applies, the run
@@ -15,33 +16,31 @@ use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use mrm_protocol::events::RunEvent;
 use mrm_protocol::ipc as mipc;
 use mrm_protocol::names::RunIdentity;
 use mrm_protocol::wait::{self, WaitOutcome};
 use mrm_protocol::{
-    COMMAND_READY, JointRestore, PlantEvent, PlantStatus, RESTORE_WARM, RunMode, clock, control, event_kind, plant_state,
+    COMMAND_READY, JointCommand, JointMeasurement, JointRestore, PlantStatus, RunMode, clock, control, plant_state,
 };
 
 use super::PlantRunSpec;
-use super::coordination::{Arrival, Coordinator, Presence, RestoreDue};
-use super::engine::{Slot, TickEngine};
+use super::conductor::{self, Hub, LockstepParams, Peers, Progress};
+use super::coordination::{Coordinator, Presence};
+use super::engine::Slot;
 use super::latency::{LatencyHistograms, ReportContext, TickPhase};
 pub use super::plant_summary::{PlantCollateral, PlantState, PlantSummary};
 use super::ports::{Ports, create_ports};
 pub use super::process_error::PlantProcessError;
-use super::recorder::Recorder;
 use super::tick_core::{BareCore, PhysicsCore, TickCore};
 
-/// How often the shell looks at the control service and publishes its status (lockstep: in
-/// ticks; both: at most one status per `STATUS_PERIOD`).
-const CONTROL_EVERY_TICKS: u64 = 64;
+/// At most one status per `STATUS_PERIOD`.
 const STATUS_PERIOD: Duration = Duration::from_millis(50);
 
-struct Runner<'a, C: TickCore> {
+/// The plant's side of every service, as the driver's [`Peers`].
+struct PlantPeers<'a> {
     spec: &'a PlantRunSpec,
     ports: Ports,
-    core: C,
-    coord: Coordinator,
     shutdown: bool,
     last_status: Instant,
     max_late_us: f64,
@@ -49,78 +48,112 @@ struct Runner<'a, C: TickCore> {
     latency: LatencyHistograms,
 }
 
-impl<C: TickCore> Runner<'_, C> {
-    fn event(&self, kind: u32, joint: i32, value: f64) {
-        mipc::send(
-            &self.ports.events,
-            PlantEvent { tick: self.core.tick(), monotonic_ns: clock::monotonic_ns(), kind, joint, value },
-        );
+/// The plant process stops early only on a shutdown (control message or signal).
+struct Shutdown;
+
+impl Peers for PlantPeers<'_> {
+    type Stop = Shutdown;
+
+    fn event(&mut self, tick: u64, event: &RunEvent, _: &mut Coordinator) -> Result<(), Shutdown> {
+        if let RunEvent::JointDown { joint, silent_ms } = *event {
+            tracing::warn!(joint, silent_ms, "agent declared down");
+        }
+        send_event(&self.ports, tick, event);
+        Ok(())
     }
 
-    /// Sends the coordinator's notices as plant events, in order.
-    fn flush(&mut self) {
-        let tick = self.core.tick();
-        for n in self.coord.drain_notices() {
-            if n.kind == event_kind::JOINT_DOWN {
-                tracing::warn!(joint = n.joint, silent_ms = n.value, "agent declared down");
-            }
-            mipc::send(
-                &self.ports.events,
-                PlantEvent { tick, monotonic_ns: clock::monotonic_ns(), kind: n.kind, joint: n.joint, value: n.value },
-            );
+    fn poll(&mut self, progress: Progress, coord: &mut Coordinator) -> Result<(), Shutdown> {
+        self.check_control(coord);
+        if self.shutdown {
+            return Err(Shutdown);
+        }
+        if self.last_status.elapsed() > STATUS_PERIOD {
+            self.publish_status(plant_state::RUNNING, progress, coord);
+        }
+        Ok(())
+    }
+
+    fn restore(&mut self, restore: &JointRestore) {
+        mipc::send(&self.ports.restores[restore.joint as usize], *restore);
+    }
+
+    fn publish(&mut self, j: usize, m: &JointMeasurement) {
+        mipc::send(&self.ports.measurements[j], *m);
+        let _ = self.ports.agent_wake[j].notify();
+    }
+
+    fn receive(&mut self, j: usize) -> Option<JointCommand> {
+        match self.ports.commands[j].receive() {
+            Ok(Some(sample)) => Some(*sample.payload()),
+            _ => None,
         }
     }
 
-    fn publish_status(&mut self, state: u32) {
-        let counters = self.core.counters();
-        let tick = self.core.tick();
+    fn now_ns(&self) -> u64 {
+        clock::monotonic_ns()
+    }
+
+    fn accepted(&mut self, j: usize, cmd: &JointCommand, seen_ns: u64) {
+        let lockstep = self.spec.mode == RunMode::Lockstep;
+        let stamp_ns = if lockstep && !self.spec.timestamps { 0 } else { seen_ns };
+        self.latency.record_command(j, cmd, stamp_ns);
+    }
+
+    fn wait(&mut self, timeout: Duration, ready: &mut dyn FnMut(&mut Self) -> bool) -> WaitOutcome {
+        // The listener is taken out of `self` for the wait, so that the poll closure can
+        // borrow the rest of `self` mutably.
+        let listener = self.ports.plant_wake.take().expect("plant wake listener");
+        let spin = Duration::from_micros(self.spec.spin_us);
+        let outcome = wait::wait_until(self.spec.wait, spin, &listener, timeout, || ready(self));
+        self.ports.plant_wake = Some(listener);
+        outcome
+    }
+
+    fn nap(&mut self, deadline: Instant) -> bool {
+        if Instant::now() >= deadline {
+            return false;
+        }
+        self.sleep(Duration::from_millis(10));
+        true
+    }
+}
+
+impl PlantPeers<'_> {
+    fn publish_status(&mut self, state: u32, progress: Progress, coord: &Coordinator) {
         mipc::send(
             &self.ports.status,
             PlantStatus {
-                tick,
-                sim_time_s: tick as f64 * self.spec.plant.control_period_s,
+                tick: progress.tick,
+                sim_time_s: progress.tick as f64 * self.spec.plant.control_period_s,
                 state,
-                joints_up: self.coord.joints_up_mask(),
+                joints_up: coord.joints_up_mask(),
                 monotonic_ns: clock::monotonic_ns(),
-                deadline_misses: self.coord.deadline_misses().sum(),
-                fallback_ticks: counters.iter().map(|c| c.fallback_ticks).sum(),
+                deadline_misses: coord.deadline_misses().sum(),
+                fallback_ticks: progress.fallback_ticks,
             },
         );
         self.last_status = Instant::now();
     }
 
-    fn check_control(&mut self) {
+    /// Reads the control service: a shutdown, or the death of a joint's agent.
+    fn check_control(&mut self, coord: &mut Coordinator) {
         while let Ok(Some(c)) = self.ports.control.receive() {
             let c = *c.payload();
             match c.command {
                 control::SHUTDOWN if c.joint < 0 => self.shutdown = true,
-                control::JOINT_DIED if c.joint >= 0 && (c.joint as usize) < self.coord.joints() => {
-                    self.coord.agent_died(c.joint as usize);
+                control::JOINT_DIED if c.joint >= 0 && (c.joint as usize) < coord.joints() => {
+                    coord.agent_died(c.joint as usize);
                 }
                 _ => {}
             }
         }
-        self.flush();
         if wait::termination_requested() {
             self.shutdown = true;
         }
     }
 
-    /// Reads the control service and publishes a status if one is due. Returns whether the
-    /// run must stop.
-    fn poll_control(&mut self) -> bool {
-        self.check_control();
-        if self.shutdown {
-            return true;
-        }
-        if self.last_status.elapsed() > STATUS_PERIOD {
-            self.publish_status(plant_state::RUNNING);
-        }
-        false
-    }
-
     /// Sleeps on the plant's wake listener (returns early when an agent notifies).
-    fn nap(&self, d: Duration) {
+    fn sleep(&self, d: Duration) {
         match &self.ports.plant_wake {
             Some(l) => {
                 let _ = l.timed_wait(|_| {}, d);
@@ -129,294 +162,144 @@ impl<C: TickCore> Runner<'_, C> {
         }
     }
 
-    /// The planned faults of tick `k`, then the restores due.
-    fn begin_tick(&mut self, k: u64) {
-        self.coord.begin_tick(k, clock::monotonic_ns());
-        self.flush();
-        self.serve_restores(k);
-    }
-
-    fn send_restore(&mut self, j: usize) {
-        let mut r = JointRestore { tick: self.core.tick(), joint: j as u32, ..Default::default() };
-        if self.spec.warm_restart
-            && let Some(c) = self.core.last_good(j)
-        {
-            r.flags = RESTORE_WARM;
-            r.checkpoint = c.checkpoint;
-            r.checkpoint_tick = c.tick;
-        }
-        mipc::send(&self.ports.restores[j], r);
-        self.coord.restored(j, r.flags & RESTORE_WARM != 0, clock::monotonic_ns());
-        self.flush();
-    }
-
-    /// Restarted agents: unplanned ones as soon as they report ready; planned kills (lockstep)
-    /// exactly at their resume tick, waiting for the agent if it is not up yet.
-    fn serve_restores(&mut self, k: u64) {
-        for j in 0..self.coord.joints() {
-            match self.coord.restore_due(j, k) {
-                RestoreDue::No => {}
-                RestoreDue::Now => self.send_restore(j),
-                RestoreDue::AwaitAgent => {
-                    let ready = self.await_restarted_agent(j, k);
-                    if self.shutdown {
-                        return;
-                    }
-                    if ready {
-                        self.send_restore(j);
-                    } else {
-                        // The supervisor did not restart it (policy or failure): stay down.
-                        self.coord.restart_missed(j);
-                    }
-                }
-            }
-        }
-    }
-
-    /// Waits (bounded) for the READY of joint `j`'s restarted agent. Returns whether it came.
-    fn await_restarted_agent(&mut self, j: usize, k: u64) -> bool {
-        self.event(event_kind::AWAITING_RESTART, j as i32, 0.0);
-        self.publish_status(plant_state::RUNNING);
-        let deadline = Instant::now() + Duration::from_secs_f64(self.spec.startup_timeout_s.max(5.0));
-        while !self.coord.is_ready(j) && Instant::now() < deadline {
-            self.drain(j, k, true);
-            self.check_control();
-            if self.shutdown {
-                return false;
-            }
-            self.nap(Duration::from_millis(10));
-        }
-        self.coord.is_ready(j)
-    }
-
-    fn timestamp(&self) -> u64 {
-        if self.spec.timestamps { clock::monotonic_ns() } else { 0 }
-    }
-
-    fn publish_measurements(&mut self, scheduled_ns: u64) {
-        for j in 0..self.coord.joints() {
-            if !self.coord.receives_measurements(j) {
-                continue;
-            }
-            let m = self.core.measurement(j, self.timestamp(), scheduled_ns);
-            mipc::send(&self.ports.measurements[j], m);
-            let _ = self.ports.agent_wake[j].notify();
-        }
-    }
-
-    fn startup(&mut self) -> Result<(), PlantProcessError> {
-        let n = self.coord.joints();
+    /// Waits until every agent has announced READY.
+    fn startup<C: TickCore>(&mut self, hub: &mut Hub<C>) -> Result<(), PlantProcessError> {
+        let n = hub.coord.joints();
         let deadline = Instant::now() + Duration::from_secs_f64(self.spec.startup_timeout_s);
         loop {
             for j in 0..n {
-                while let Ok(Some(s)) = self.ports.commands[j].receive() {
-                    if s.flags & COMMAND_READY != 0 {
-                        self.coord.ready_at_startup(j);
+                while let Some(c) = self.receive(j) {
+                    if c.flags & COMMAND_READY != 0 {
+                        hub.coord.ready_at_startup(j);
                     }
                 }
             }
-            if self.coord.all_ready() {
+            if hub.coord.all_ready() {
                 break;
             }
-            self.check_control();
+            self.check_control(&mut hub.coord);
+            let _ = hub.flush(self);
             if self.shutdown {
                 return Err(PlantProcessError::ShutdownDuringStartup);
             }
             if Instant::now() > deadline {
-                let missing =
-                    (0..n).filter(|j| !self.coord.is_ready(*j)).map(|j| (j, self.spec.joint_names[j].clone())).collect();
+                let missing = (0..n).filter(|j| !hub.coord.is_ready(*j)).map(|j| (j, self.spec.joint_names[j].clone())).collect();
                 return Err(PlantProcessError::AgentsNotReady { missing, after_s: self.spec.startup_timeout_s });
             }
             if self.last_status.elapsed() > STATUS_PERIOD {
-                self.publish_status(plant_state::STARTING);
+                self.publish_status(plant_state::STARTING, hub.progress(), &hub.coord);
             }
-            self.nap(Duration::from_millis(10));
+            self.sleep(Duration::from_millis(10));
         }
-        self.coord.start(clock::monotonic_ns());
-        self.publish_status(plant_state::READY);
+        hub.coord.start(clock::monotonic_ns());
+        self.publish_status(plant_state::READY, hub.progress(), &hub.coord);
         Ok(())
     }
+}
 
-    /// Drains joint j's command queue. Lockstep: the first answer after the measurement is the
-    /// answer for tick `tick`. Realtime: every command goes through the drop/delay shims into
-    /// the delay line; [`Coordinator::pick_realtime`] chooses.
-    fn drain(&mut self, j: usize, tick: u64, lockstep: bool) {
-        while let Ok(Some(sample)) = self.ports.commands[j].receive() {
-            let cmd = *sample.payload();
-            let seen_ns = clock::monotonic_ns();
-            if self.coord.arrival(j, &cmd, tick, seen_ns) != Arrival::Accepted {
-                continue;
-            }
-            let stamp_ns = if lockstep && !self.spec.timestamps { 0 } else { seen_ns };
-            self.latency.record_command(j, &cmd, stamp_ns);
-            if !lockstep {
-                self.coord.offer_realtime(j, cmd, seen_ns);
-            } else if self.coord.awaits_answer(j) {
-                let slot = self.core.classify(j, &cmd);
-                self.coord.answer_lockstep(j, tick, slot);
+/// Realtime: tick k starts at `t0 + k T`; the commands that answered tick k - 1 in time are
+/// applied over it (deadline misses otherwise), then tick k's measurements go out.
+fn realtime<C: TickCore>(hub: &mut Hub<C>, peers: &mut PlantPeers<'_>) -> Result<(), Shutdown> {
+    let spec = peers.spec;
+    let ticks = spec.ticks;
+    let period_ns = (spec.plant.control_period_s * 1e9).round() as u64;
+    let restart_wait = restart_wait(spec);
+    // The default timer slack (50 us) would make every tick start that much late.
+    clock::minimize_timer_slack();
+    let t0 = clock::monotonic_ns() + 20_000_000;
+    for k in 0..=ticks {
+        let scheduled = t0 + k * period_ns;
+        clock::sleep_until_ns(scheduled);
+        let started = clock::monotonic_ns();
+        peers.latency.record_tick_start(scheduled, started);
+        let late_us = started.saturating_sub(scheduled) as f64 / 1e3;
+        peers.max_late_us = peers.max_late_us.max(late_us);
+        if late_us > period_ns as f64 / 1e3 {
+            peers.ticks_late += 1;
+            hub.emit(peers, RunEvent::TickLate { late_us })?;
+        }
+        if k > 0 {
+            realtime_step(hub, peers, k - 1)?;
+        }
+        if peers.latency.interval_ends_at(k) {
+            let misses = hub.coord.deadline_misses().sum();
+            peers.latency.close_interval(k, misses);
+        }
+        let stepped = clock::monotonic_ns();
+        peers.latency.record_phase(TickPhase::Step, stepped - started);
+        if k == ticks {
+            break;
+        }
+        if k.is_multiple_of(conductor::POLL_EVERY_TICKS) {
+            hub.poll(peers)?;
+        }
+        hub.begin_tick(peers, k, restart_wait)?;
+        peers.latency.set_window(hub.coord.disturbing().map(|i| (i, hub.coord.fault_joint(i))));
+        hub.publish_measurements(peers, scheduled, spec.timestamps);
+        let published = clock::monotonic_ns();
+        peers.latency.record_phase(TickPhase::Publish, published - stepped);
+        collect_realtime(hub, peers, k, scheduled + period_ns)?;
+        peers.latency.record_phase(TickPhase::Collect, clock::monotonic_ns() - published);
+    }
+    Ok(())
+}
+
+/// Realtime: applies over tick `prev` the newest available command of each up joint (a
+/// deadline miss unless it answers `prev`), after the realtime watchdog; then steps.
+fn realtime_step<C: TickCore>(hub: &mut Hub<C>, peers: &mut PlantPeers<'_>, prev: u64) -> Result<(), Shutdown> {
+    let watchdog_ns = peers.spec.watchdog_ms * 1_000_000;
+    for j in 0..hub.coord.joints() {
+        hub.drain(peers, j, prev, false)?;
+        let slot = if hub.coord.presence(j) == Presence::Up {
+            let picked = hub.coord.pick_realtime(j, prev, clock::monotonic_ns());
+            // A late command is validated against its own tick.
+            let slot = picked.map_or(Slot::Missing, |c| hub.core.classify_at(j, &c, c.tick));
+            if hub.coord.watchdog_realtime(j, clock::monotonic_ns(), watchdog_ns) { Slot::Down } else { slot }
+        } else {
+            Slot::Down
+        };
+        hub.coord.set_realtime_slot(j, slot);
+    }
+    hub.flush(peers)?;
+    hub.step(peers)
+}
+
+/// Realtime: receives the answers to tick `k` as they arrive (with the run's wait strategy)
+/// until every live joint has answered or the next tick is due at `deadline_ns`, so that
+/// each command is stamped when it arrives rather than at the next tick.
+fn collect_realtime<C: TickCore>(hub: &mut Hub<C>, peers: &mut PlantPeers<'_>, k: u64, deadline_ns: u64) -> Result<(), Shutdown> {
+    // Leave the last 50 us of the period for the wake-up of the next tick.
+    let deadline_ns = deadline_ns.saturating_sub(50_000);
+    let now = clock::monotonic_ns();
+    if now >= deadline_ns {
+        return Ok(());
+    }
+    let mut stopped = false;
+    let outcome = peers.wait(Duration::from_nanos(deadline_ns - now), &mut |peers| {
+        for j in 0..hub.coord.joints() {
+            if hub.coord.realtime_awaits(j, k) && hub.drain(peers, j, k, false).is_err() {
+                stopped = true;
+                return true;
             }
         }
-        self.flush();
+        hub.coord.realtime_all_received(k) || clock::monotonic_ns() >= deadline_ns
+    });
+    if stopped || outcome == WaitOutcome::Terminated {
+        peers.shutdown = true;
+        return Err(Shutdown);
     }
+    Ok(())
+}
 
-    /// Steps the tick core with the coordinator's slots; engine events go to the log.
-    fn step(&mut self) {
-        let events = &self.ports.events;
-        self.core.step(self.coord.slots(), |e| {
-            mipc::send(
-                events,
-                PlantEvent { tick: e.tick, monotonic_ns: clock::monotonic_ns(), kind: e.kind, joint: e.joint, value: e.value },
-            );
-        });
-    }
+/// How long the lockstep plant waits for the restarted agent of a planned kill.
+fn restart_wait(spec: &PlantRunSpec) -> Duration {
+    Duration::from_secs_f64(spec.startup_timeout_s.max(5.0))
+}
 
-    fn lockstep(&mut self) {
-        while self.core.tick() < self.spec.ticks {
-            let k = self.core.tick();
-            if k.is_multiple_of(CONTROL_EVERY_TICKS) && self.poll_control() {
-                return;
-            }
-            self.begin_tick(k);
-            if self.shutdown {
-                return;
-            }
-            self.coord.begin_lockstep_tick();
-            let tick_start = self.timestamp();
-            self.publish_measurements(tick_start);
-            if !self.await_answers(k) {
-                return;
-            }
-            self.step();
-        }
-    }
-
-    /// Lockstep: waits until every up joint has answered tick `k`, or the watchdog declares the
-    /// silent ones down. Returns false when the run must stop.
-    fn await_answers(&mut self, k: u64) -> bool {
-        let watchdog = Duration::from_millis(self.spec.watchdog_ms);
-        let spin = Duration::from_micros(self.spec.spin_us);
-        let started = Instant::now();
-        loop {
-            // The listener is taken out of `self` for the wait, so that the poll closure can
-            // borrow the rest of `self` mutably.
-            let listener = self.ports.plant_wake.take().expect("plant wake listener");
-            let outcome = wait::wait_until(self.spec.wait, spin, &listener, STATUS_PERIOD, || {
-                for j in 0..self.coord.joints() {
-                    if self.coord.needs_reading(j) {
-                        self.drain(j, k, true);
-                    }
-                }
-                self.coord.all_answered()
-            });
-            self.ports.plant_wake = Some(listener);
-            match outcome {
-                WaitOutcome::Ready => return true,
-                WaitOutcome::Terminated => {
-                    self.shutdown = true;
-                    return false;
-                }
-                WaitOutcome::Timeout => {
-                    if self.poll_control() {
-                        return false;
-                    }
-                    if started.elapsed() >= watchdog {
-                        self.coord.watchdog_lockstep(started.elapsed().as_secs_f64() * 1e3);
-                        self.flush();
-                        return true;
-                    }
-                }
-            }
-        }
-    }
-
-    fn realtime(&mut self) {
-        let ticks = self.spec.ticks;
-        let period_ns = (self.spec.plant.control_period_s * 1e9).round() as u64;
-        // The default timer slack (50 us) would make every tick start that much late.
-        clock::minimize_timer_slack();
-        let t0 = clock::monotonic_ns() + 20_000_000;
-        for k in 0..=ticks {
-            let scheduled = t0 + k * period_ns;
-            clock::sleep_until_ns(scheduled);
-            let started = clock::monotonic_ns();
-            self.latency.record_tick_start(scheduled, started);
-            let late_us = started.saturating_sub(scheduled) as f64 / 1e3;
-            self.max_late_us = self.max_late_us.max(late_us);
-            if late_us > period_ns as f64 / 1e3 {
-                self.ticks_late += 1;
-                self.event(event_kind::TICK_LATE, -1, late_us);
-            }
-            if k > 0 {
-                self.realtime_step(k - 1);
-            }
-            if self.latency.interval_ends_at(k) {
-                let misses = self.coord.deadline_misses().sum();
-                self.latency.close_interval(k, misses);
-            }
-            let stepped = clock::monotonic_ns();
-            self.latency.record_phase(TickPhase::Step, stepped - started);
-            if k == ticks {
-                break;
-            }
-            if k.is_multiple_of(CONTROL_EVERY_TICKS) && self.poll_control() {
-                return;
-            }
-            self.begin_tick(k);
-            self.latency.set_window(self.coord.disturbing().map(|i| (i, self.coord.fault_joint(i))));
-            self.publish_measurements(scheduled);
-            let published = clock::monotonic_ns();
-            self.latency.record_phase(TickPhase::Publish, published - stepped);
-            if self.collect_realtime(k, scheduled + period_ns) {
-                self.shutdown = true;
-                return;
-            }
-            self.latency.record_phase(TickPhase::Collect, clock::monotonic_ns() - published);
-        }
-    }
-
-    /// Realtime: applies over tick `prev` the newest available command of each up joint (a
-    /// deadline miss unless it answers `prev`), after the realtime watchdog; then steps.
-    fn realtime_step(&mut self, prev: u64) {
-        let watchdog_ns = self.spec.watchdog_ms * 1_000_000;
-        for j in 0..self.coord.joints() {
-            self.drain(j, prev, false);
-            let slot = if self.coord.presence(j) == Presence::Up {
-                let picked = self.coord.pick_realtime(j, prev, clock::monotonic_ns());
-                // A late command is validated against its own tick.
-                let slot = picked.map_or(Slot::Missing, |c| self.core.classify_at(j, &c, c.tick));
-                if self.coord.watchdog_realtime(j, clock::monotonic_ns(), watchdog_ns) { Slot::Down } else { slot }
-            } else {
-                Slot::Down
-            };
-            self.coord.set_realtime_slot(j, slot);
-        }
-        self.flush();
-        self.step();
-    }
-
-    /// Realtime: receives the answers to tick `k` as they arrive (with the run's wait strategy)
-    /// until every live joint has answered or the next tick is due at `deadline_ns`, so that
-    /// each command is stamped when it arrives rather than at the next tick. Returns true on
-    /// termination.
-    fn collect_realtime(&mut self, k: u64, deadline_ns: u64) -> bool {
-        let spin = Duration::from_micros(self.spec.spin_us);
-        // Leave the last 50 us of the period for the wake-up of the next tick.
-        let deadline_ns = deadline_ns.saturating_sub(50_000);
-        let now = clock::monotonic_ns();
-        if now >= deadline_ns {
-            return false;
-        }
-        let listener = self.ports.plant_wake.take().expect("plant wake listener");
-        let outcome = wait::wait_until(self.spec.wait, spin, &listener, Duration::from_nanos(deadline_ns - now), || {
-            for j in 0..self.coord.joints() {
-                if self.coord.realtime_awaits(j, k) {
-                    self.drain(j, k, false);
-                }
-            }
-            self.coord.realtime_all_received(k) || clock::monotonic_ns() >= deadline_ns
-        });
-        self.ports.plant_wake = Some(listener);
-        outcome == WaitOutcome::Terminated
+/// Sends a plant event over `mrm/plant/events`, in its wire form.
+fn send_event(ports: &Ports, tick: u64, event: &RunEvent) {
+    if let Some(sample) = event.to_sample(tick, clock::monotonic_ns()) {
+        mipc::send(&ports.events, sample);
     }
 }
 
@@ -438,20 +321,13 @@ pub fn run_plant(spec: &PlantRunSpec) -> PlantSummary {
     for r in &summary.rt_refused {
         tracing::warn!("real-time request refused: {r}");
     }
-    let n = spec.plant.model.dof();
     if spec.bare_transport {
-        return drive(spec, BareCore { tick: 0, n }, summary);
+        return drive(spec, BareCore { tick: 0, n: spec.plant.model.dof() }, summary);
     }
-    let engine = match TickEngine::new(&spec.plant, &spec.references, spec.fallback, spec.reject_above_limit_factor) {
-        Ok(e) => e,
-        Err(e) => return fail(summary, e),
-    };
-    let header = mrm_protocol::record::log_header(&spec.joint_names, spec.plant.control_period_s);
-    let recorder = match Recorder::spawn(&spec.out_dir, &header, n, &spec.record) {
-        Ok(r) => r,
-        Err(source) => return fail(summary, PlantProcessError::RunLog { dir: spec.out_dir.display().to_string(), source }),
-    };
-    drive(spec, PhysicsCore { engine: Box::new(engine), recorder }, summary)
+    match PhysicsCore::create(spec, &spec.out_dir) {
+        Ok(core) => drive(spec, core, summary),
+        Err(e) => fail(summary, e),
+    }
 }
 
 /// Opens the services and runs the tick loop of `spec.mode` over `core`.
@@ -469,63 +345,64 @@ fn drive<C: TickCore>(spec: &PlantRunSpec, core: C, mut summary: PlantSummary) -
         Ok(p) => p,
         Err(e) => return fail(summary, e),
     };
-    let mut runner = Runner {
+    let realtime_mode = spec.mode == RunMode::Realtime;
+    let mut peers = PlantPeers {
         spec,
         ports,
-        core,
-        coord: Coordinator::new(n, spec.mode, spec.plant.control_period_s, spec.plant.seed, &spec.faults),
         shutdown: false,
         last_status: Instant::now() - Duration::from_secs(1),
         max_late_us: 0.0,
         ticks_late: 0,
         latency: LatencyHistograms::new(n, spec.plant.control_period_s, spec.timestamps)
-            .with_fault_windows(if spec.mode == RunMode::Realtime { spec.faults.faults.len() } else { 0 })
-            .with_intervals(if spec.mode == RunMode::Realtime {
+            .with_fault_windows(if realtime_mode { spec.faults.faults.len() } else { 0 })
+            .with_intervals(if realtime_mode {
                 (spec.latency_interval_s / spec.plant.control_period_s).round().max(0.0) as u64
             } else {
                 0
             }),
     };
-    runner.publish_status(plant_state::STARTING);
-    if let Err(e) = runner.startup() {
-        runner.publish_status(plant_state::FAILED);
+    let coord = Coordinator::new(n, spec.mode, spec.plant.control_period_s, spec.plant.seed, &spec.faults);
+    let mut hub = Hub::new(coord, core, spec.warm_restart);
+    peers.publish_status(plant_state::STARTING, hub.progress(), &hub.coord);
+    if let Err(e) = peers.startup(&mut hub) {
+        peers.publish_status(plant_state::FAILED, hub.progress(), &hub.coord);
         let s = fail(summary, e);
-        return finish(runner, s);
+        return finish(hub, peers, s);
     }
     let start = Instant::now();
     let cpu_before = mrm_protocol::rt::cpu_times();
-    match spec.mode {
-        RunMode::Lockstep => runner.lockstep(),
-        RunMode::Realtime => runner.realtime(),
-    }
+    let ran = match spec.mode {
+        RunMode::Lockstep => {
+            let params = LockstepParams {
+                ticks: spec.ticks,
+                watchdog: Duration::from_millis(spec.watchdog_ms),
+                restart_wait: restart_wait(spec),
+                timestamps: spec.timestamps,
+            };
+            conductor::run_lockstep(&mut hub, &mut peers, &params)
+        }
+        RunMode::Realtime => realtime(&mut hub, &mut peers),
+    };
     summary.wall_s = start.elapsed().as_secs_f64();
     summary.cpu_steal_percent = mrm_protocol::rt::steal_percent(cpu_before, mrm_protocol::rt::cpu_times());
-    summary.state = if runner.shutdown { PlantState::Stopped } else { PlantState::Finished };
-    finish(runner, summary)
+    summary.state = if ran.is_err() { PlantState::Stopped } else { PlantState::Finished };
+    finish(hub, peers, summary)
 }
 
-fn finish<C: TickCore>(mut runner: Runner<'_, C>, mut summary: PlantSummary) -> PlantSummary {
-    summary.ticks = runner.core.tick();
-    summary.joints = runner.core.counters();
-    summary.physics = runner.core.physics_cost();
-    summary.deadline_misses = runner.coord.deadline_misses().collect();
-    if runner.spec.mode == RunMode::Realtime && !runner.spec.faults.faults.is_empty() {
-        let (windows, outside) = runner.coord.miss_ledgers();
-        summary.collateral = Some(PlantCollateral { outside_faults: outside.clone(), fault_windows: windows.to_vec() });
-    }
-    summary.deterministic = runner.coord.deterministic();
-    summary.max_tick_late_us = runner.max_late_us;
-    summary.ticks_late = runner.ticks_late;
-    let misses = summary.deadline_misses.iter().sum();
-    runner.latency.close_interval(summary.ticks, misses);
-    let spec = runner.spec;
+fn finish<C: TickCore>(hub: Hub<C>, mut peers: PlantPeers<'_>, mut summary: PlantSummary) -> PlantSummary {
+    let spec = peers.spec;
+    summary.max_tick_late_us = peers.max_late_us;
+    summary.ticks_late = peers.ticks_late;
+    let ticks = hub.core.tick();
+    let misses: Vec<u64> = hub.coord.deadline_misses().collect();
+    peers.latency.close_interval(ticks, misses.iter().sum());
     let lockstep = spec.mode == RunMode::Lockstep;
-    let report = runner.latency.report(ReportContext {
-        mode: if lockstep { "lockstep" } else { "realtime" },
-        wait: wait_name(spec.wait),
-        ticks: summary.ticks,
+    let report = peers.latency.report(ReportContext {
+        mode: spec.mode,
+        wait: spec.wait,
+        ticks,
         joint_names: &spec.joint_names,
-        deadline_misses: (!lockstep).then_some(summary.deadline_misses.as_slice()),
+        deadline_misses: (!lockstep).then_some(misses.as_slice()),
         bare_transport: spec.bare_transport,
         cpu_steal_percent: summary.cpu_steal_percent,
     });
@@ -533,20 +410,11 @@ fn finish<C: TickCore>(mut runner: Runner<'_, C>, mut summary: PlantSummary) -> 
         let _ = write_atomic(&mrm_protocol::layout::latency(&spec.out_dir), text.as_bytes());
     }
     if spec.timestamps {
-        let _ = runner.latency.write_interval_log(
-            &mrm_protocol::layout::latency_hlog(&spec.out_dir),
-            summary.ticks as f64 * spec.plant.control_period_s,
-        );
+        let _ = peers
+            .latency
+            .write_interval_log(&mrm_protocol::layout::latency_hlog(&spec.out_dir), ticks as f64 * spec.plant.control_period_s);
     }
-    let Runner { core, ports, shutdown, .. } = runner;
-    match core.finish() {
-        Ok(records) => summary.records = records,
-        Err(e) => {
-            summary.state = PlantState::Failed;
-            summary.log_storage_full = e.kind() == std::io::ErrorKind::StorageFull;
-            summary.error = Some(format!("run log: {e}"));
-        }
-    }
+    let (summary, _) = hub.finish(summary, spec.mode);
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
         let _ = write_atomic(&mrm_protocol::layout::plant_summary(&spec.out_dir), text.as_bytes());
     }
@@ -557,8 +425,9 @@ fn finish<C: TickCore>(mut runner: Runner<'_, C>, mut summary: PlantSummary) -> 
         monotonic_ns: clock::monotonic_ns(),
         ..Default::default()
     };
+    let ports = &peers.ports;
     mipc::send(&ports.status, status);
-    if !shutdown {
+    if !peers.shutdown {
         let deadline = Instant::now() + Duration::from_secs(10);
         'wait: while Instant::now() < deadline && !wait::termination_requested() {
             while let Ok(Some(c)) = ports.control.receive() {
@@ -607,14 +476,5 @@ pub fn main_with_spec(spec_path: &Path) -> ExitCode {
             eprintln!("error: plant: {}", summary.error.unwrap_or_default());
             ExitCode::from(1)
         }
-    }
-}
-
-/// The config name of a wait strategy.
-pub fn wait_name(w: wait::WaitStrategy) -> &'static str {
-    match w {
-        wait::WaitStrategy::Block => "block",
-        wait::WaitStrategy::Yield => "yield",
-        wait::WaitStrategy::SpinThenBlock => "spin_then_block",
     }
 }

@@ -4,17 +4,9 @@
 /// (`error`) and the plant's log.
 #[derive(Debug, thiserror::Error)]
 pub enum PlantProcessError {
-    /// The plant specification cannot be simulated.
+    /// The physics or its run log could not be set up.
     #[error(transparent)]
-    Plant(#[from] crate::plant::PlantError),
-    /// The run log cannot be created.
-    #[error("{dir}: cannot write the run log: {source}")]
-    RunLog {
-        /// The run directory.
-        dir: String,
-        /// The file-system error.
-        source: std::io::Error,
-    },
+    Core(#[from] super::tick_core::CoreSetupError),
     /// The spec's run id is not a run id.
     #[error(transparent)]
     RunId(#[from] mrm_protocol::names::RunIdError),

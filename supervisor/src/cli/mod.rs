@@ -74,11 +74,15 @@ pub enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
-    /// Print the JSON Schema of the configuration file (or of a run's summary.json).
+    /// Print the JSON Schema of the configuration file (or of a run's summary.json, or of one
+    /// line of its events.jsonl).
     Schema {
         /// The schema of `summary.json` instead.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "events")]
         summary: bool,
+        /// The schema of one line of `events.jsonl` instead (every event kind and its fields).
+        #[arg(long)]
+        events: bool,
     },
     /// Run a configuration: a plant process and one agent process per joint (or in-process).
     Run {

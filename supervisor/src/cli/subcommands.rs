@@ -89,8 +89,14 @@ pub fn dispatch(cli: Cli) -> ExitCode {
         Command::Dynamics { urdf, locks, rotor_inertia, gear_ratio, config } => {
             dynamics(urdf, &locks, rotor_inertia, gear_ratio, config)
         }
-        Command::Schema { summary } => {
-            let schema = if summary { crate::run::summary::json_schema() } else { config::json_schema() };
+        Command::Schema { summary, events } => {
+            let schema = if summary {
+                crate::run::summary::json_schema()
+            } else if events {
+                serde_json::to_value(schemars::schema_for!(mrm_protocol::events::EventRecord)).expect("schema serialises")
+            } else {
+                config::json_schema()
+            };
             println(serde_json::to_string_pretty(&schema).expect("schema"));
             Ok(())
         }

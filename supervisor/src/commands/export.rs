@@ -350,8 +350,8 @@ fn write_mcap(
         let mut last_time = 0u64;
         for line in std::io::BufReader::new(file).lines() {
             let line = line.map_err(write_err)?;
-            let Ok(event) = serde_json::from_str::<serde_json::Value>(&line) else { continue };
-            if let Some(tick) = event.get("tick").and_then(serde_json::Value::as_u64) {
+            let Ok(event) = serde_json::from_str::<mrm_protocol::events::EventRecord>(&line) else { continue };
+            if let Some(tick) = event.tick {
                 last_time = (tick as f64 * period * 1e9).round() as u64;
             }
             let t = last_time as f64 / 1e9;

@@ -204,10 +204,10 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
         marks.lines.push((c.start_s, format!("collision {} N on {} (kappa {})", c.peak_n, c.link, c.measured_fraction)));
     }
     // A kill lasts until the agent is back (its joint_up event), the others their window.
-    let events = crate::run::events::read(run_dir);
+    let events = crate::run::events::read_events(run_dir);
     for f in &spec.faults.faults {
         let end_tick = if f.kind == mrm_protocol::faults::FaultKind::Kill {
-            crate::run::fault_metrics::plant_event(&events, crate::run::events::EventKind::JointUp, f.joint, f.start_tick)
+            crate::run::fault_metrics::plant_event(&events, f.joint, f.start_tick, crate::run::fault_metrics::is_joint_up)
                 .and_then(|e| e.tick)
                 .unwrap_or(f.end_tick)
         } else {

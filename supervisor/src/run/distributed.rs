@@ -9,14 +9,16 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
+use mrm_protocol::events::RunEvent;
 use mrm_protocol::ipc as mipc;
 use mrm_protocol::names::RunIdentity;
 use mrm_protocol::wait;
-use mrm_protocol::{PlantEvent, PlantStatus, RunControl, control, plant_state};
+use mrm_protocol::{EventSample, PlantStatus, RunControl, control, plant_state};
 use plant_sim::runtime::process::PlantSummary;
 
 use super::RunFailure;
-use super::events::{Event, EventKind, EventLog};
+use super::events::{self, EventLog};
+use super::failure::exit_failure;
 use super::policy::{ExitAction, SupervisorPolicy};
 use super::proc::Proc;
 use super::spawn::{self, RunChild};
@@ -56,6 +58,7 @@ pub(super) fn run(
         exe,
         children: Vec::new(),
         policy: SupervisorPolicy::new(&specs.plant.faults, agent_specs.len(), specs.plant.mode),
+        respawn_at_s: vec![None; agent_specs.len()],
         log,
         started: Instant::now(),
         rt_states: Vec::new(),
@@ -65,7 +68,7 @@ pub(super) fn run(
     let plant_spec = plant_spec.to_string_lossy().to_string();
     let exit = match sup.connect_hosts() {
         Err(e) => RunExit::Failed(e),
-        Ok(()) => match sup.spawn("plant", &["--spec", plant_spec.as_str()]) {
+        Ok(()) => match sup.spawn("plant", None, &["--spec", plant_spec.as_str()]) {
             Ok(c) => {
                 sup.children.push(c);
                 sup.supervise(progress)
@@ -101,7 +104,7 @@ fn same_protocol(binary: &Path) -> bool {
 
 struct SupervisorPorts {
     status: Subscriber<ipc::Service, PlantStatus, ()>,
-    events: Subscriber<ipc::Service, PlantEvent, ()>,
+    events: Subscriber<ipc::Service, EventSample, ()>,
     control: Publisher<ipc::Service, RunControl, ()>,
     seq: u64,
 }
@@ -127,6 +130,8 @@ struct Supervisor<'a> {
     /// The plant first, then agent j at `1 + j`.
     children: Vec<Proc>,
     policy: SupervisorPolicy,
+    /// Per agent, when its granted respawn is due (the policy's clock, s).
+    respawn_at_s: Vec<Option<f64>>,
     log: &'a mut EventLog,
     started: Instant,
     rt_states: Vec<super::summary::RtProcess>,
@@ -140,7 +145,7 @@ fn failure_with_log(child: &Proc, what: impl Into<String>) -> RunFailure {
 }
 
 impl Supervisor<'_> {
-    fn spawn(&mut self, name: &str, args: &[&str]) -> Result<Proc, RunFailure> {
+    fn spawn(&mut self, name: &str, joint: Option<usize>, args: &[&str]) -> Result<Proc, RunFailure> {
         let (program, mut full): (&Path, Vec<&str>) = match (name == "plant", &self.plant_exe, &self.agent_exe) {
             (true, Some(p), _) | (false, _, Some(p)) => (p.as_path(), vec![]),
             (true, None, _) => (self.exe, vec!["plant"]),
@@ -149,12 +154,12 @@ impl Supervisor<'_> {
         full.extend_from_slice(args);
         let c = RunChild::spawn(name, program, &full, &layout::child_log(self.dir, name), None)
             .map_err(|source| RunFailure::Spawn { process: name.to_string(), source })?;
-        self.log.write(&Event::supervisor(EventKind::ProcessStarted).detail(format!(
-            "{name} pid {} ({} {})",
-            c.pid(),
-            program.display(),
-            full.join(" ")
-        )));
+        self.log.supervisor(RunEvent::ProcessStarted {
+            process: name.to_string(),
+            joint,
+            pid: Some(c.pid()),
+            command: format!("{} {}", program.display(), full.join(" ")),
+        });
         Ok(Proc::Local(c))
     }
 
@@ -163,7 +168,12 @@ impl Supervisor<'_> {
         if let Some(remote) = &self.remote
             && let Some(p) = remote.spawn(j, &self.specs.agents[j], self.specs.plant.bare_transport)
         {
-            self.log.write(&Event::supervisor(EventKind::ProcessStarted).joint(j).detail(format!("agent-{j} {}", p.place())));
+            self.log.supervisor(RunEvent::ProcessStarted {
+                process: format!("agent-{j}"),
+                joint: Some(j),
+                pid: None,
+                command: p.place(),
+            });
             return Ok(p);
         }
         let spec = self.agent_specs[j].to_string_lossy().to_string();
@@ -171,7 +181,7 @@ impl Supervisor<'_> {
         if self.specs.plant.bare_transport {
             args.push("--bare");
         }
-        self.spawn(&format!("agent-{j}"), &args)
+        self.spawn(&format!("agent-{j}"), Some(j), &args)
     }
 
     fn agents(&self) -> usize {
@@ -195,7 +205,7 @@ impl Supervisor<'_> {
             }
         };
         let open = || -> Result<SupervisorPorts, mipc::IpcError> {
-            let events = mipc::open_pubsub::<PlantEvent>(node, run, RunIdentity::EVENTS_SERVICE, startup)?;
+            let events = mipc::open_pubsub::<EventSample>(node, run, RunIdentity::EVENTS_SERVICE, startup)?;
             let control = mipc::open_pubsub::<RunControl>(node, run, RunIdentity::CONTROL_SERVICE, startup)?;
             Ok(SupervisorPorts {
                 status: mipc::subscriber(&status_service, RunIdentity::STATUS_SERVICE)?,
@@ -276,34 +286,32 @@ impl Supervisor<'_> {
     /// Plant events go into the log; the signals they ask for are sent.
     fn handle_plant_events(&mut self, ports: &mut SupervisorPorts) {
         while let Ok(Some(sample)) = ports.events.receive() {
-            let e = *sample.payload();
-            self.log.write(&Event::from_plant(&e));
-            let Some(request) = self.policy.on_plant_event(e.kind, e.joint) else { continue };
+            let Some(record) = events::from_sample(sample.payload()) else { continue };
+            self.log.write(&record);
+            let Some(request) = self.policy.on_event(&record.event) else { continue };
             let child = &self.children[1 + request.joint];
             if request.continue_first {
                 child.signal(libc::SIGCONT);
             }
             child.signal(request.signal.number());
-            self.log.write(&Event::supervisor(EventKind::SignalSent).joint(request.joint).tick(e.tick).detail(format!(
-                "{} to {} (fault {})",
-                request.signal.name(),
-                child.name(),
-                e.value
-            )));
+            let mut sent = events::supervisor(RunEvent::SignalSent {
+                joint: request.joint,
+                process: child.name().to_string(),
+                signal: request.signal,
+                fault: request.fault,
+            });
+            sent.tick = record.tick;
+            self.log.write(&sent);
         }
     }
 
     fn all_ready(&mut self) {
-        self.log.write(&Event::supervisor(EventKind::AllReady).detail(format!(
-            "plant and {} agents ready after {:.0} ms",
-            self.agents(),
-            self.started.elapsed().as_secs_f64() * 1e3
-        )));
+        let after_ms = self.started.elapsed().as_secs_f64() * 1e3;
+        self.log.supervisor(RunEvent::AllReady { agents: self.agents(), after_ms });
         // What the kernel granted each process (runtime.rt), observed from outside.
         for c in &self.children {
             if let Some(state) = c.local_pid().and_then(mrm_protocol::rt::observe) {
-                let detail = serde_json::json!({ "process": c.name(), "state": state }).to_string();
-                self.log.write(&Event::supervisor(EventKind::RtState).detail(detail));
+                self.log.supervisor(RunEvent::RtState { process: c.name().to_string(), state: state.clone() });
                 self.rt_states.push(super::summary::RtProcess { process: c.name().to_string(), state });
             }
         }
@@ -314,17 +322,15 @@ impl Supervisor<'_> {
         match state {
             plant_state::FINISHED => {
                 for c in &self.children {
-                    if let Some((rss, pss)) = c.local_pid().and_then(super::memory_kb) {
-                        self.log.write(
-                            &Event::supervisor(EventKind::ProcessMemory)
-                                .detail(format!("{} rss_kb {rss} pss_kb {pss}", c.name()))
-                                .value(rss as f64),
-                        );
+                    if let Some((rss_kb, pss_kb)) = c.local_pid().and_then(super::memory_kb) {
+                        self.log.supervisor(RunEvent::ProcessMemory { process: c.name().to_string(), rss_kb, pss_kb });
                     }
                 }
                 ports.shutdown();
                 while let Ok(Some(e)) = ports.events.receive() {
-                    self.log.write(&Event::from_plant(e.payload()));
+                    if let Some(record) = events::from_sample(e.payload()) {
+                        self.log.write(&record);
+                    }
                 }
                 return Some(RunExit::Completed);
             }
@@ -351,26 +357,28 @@ impl Supervisor<'_> {
             &self.children[0],
             format!("exited unexpectedly ({}); the run log holds what it flushed", spawn::describe(s)),
         );
-        self.log.write(&Event::supervisor(EventKind::ProcessDied).detail(format!("plant {}", spawn::describe(s))));
+        self.log.supervisor(RunEvent::ProcessDied {
+            process: "plant".into(),
+            joint: None,
+            status: spawn::describe(s),
+            place: None,
+        });
         Some(RunExit::Failed(m))
     }
 
-    /// Agents: deaths (planned or not), restart policies, respawns.
+    /// Agents: deaths (planned or not), restart policies, respawns when they are due.
     fn watch_agents(&mut self, ports: &mut SupervisorPorts) -> Result<(), RunFailure> {
         for j in 0..self.agents() {
-            if !self.policy.awaits_respawn(j)
+            if self.respawn_at_s[j].is_none()
                 && let Some(status) = self.children[1 + j].poll()
             {
                 self.agent_exited(ports, j, status)?;
             }
-            if self.policy.take_respawn_due(j, self.started.elapsed().as_secs_f64()) {
+            if self.respawn_at_s[j].is_some_and(|at| self.started.elapsed().as_secs_f64() >= at) {
+                self.respawn_at_s[j] = None;
                 let c = self.spawn_agent(j)?;
-                let restarts = self.policy.restarts()[j];
-                self.log.write(
-                    &Event::supervisor(EventKind::ProcessRestarted)
-                        .joint(j)
-                        .detail(format!("agent-{j} restart {restarts} {}", c.place())),
-                );
+                let restart = self.policy.restarts()[j];
+                self.log.supervisor(RunEvent::ProcessRestarted { joint: j, restart, place: c.place() });
                 self.children[1 + j] = c;
             }
         }
@@ -380,33 +388,30 @@ impl Supervisor<'_> {
     fn agent_exited(&mut self, ports: &mut SupervisorPorts, j: usize, status: ExitStatus) -> Result<(), RunFailure> {
         let verdict = self.policy.on_agent_exit(j, !status.success(), self.started.elapsed().as_secs_f64());
         let child = &self.children[1 + j];
-        let kind = if verdict.planned { EventKind::ProcessKilled } else { EventKind::ProcessDied };
-        let mut detail = format!("{} {}", child.name(), spawn::describe(status));
-        if child.local_pid().is_none() {
-            // A remote agent: say where and why (its host's report, or the host's loss).
-            let why = child.log_tail(1);
-            detail = if why.is_empty() {
-                format!("{detail} {}", child.place())
-            } else {
-                format!("{detail} {} ({why})", child.place())
-            };
-        }
-        self.log.write(&Event::supervisor(kind).joint(j).detail(detail));
+        let process = child.name().to_string();
+        let described = spawn::describe(status);
+        // A remote agent: say where and why (its host's report, or the host's loss).
+        let place = child.local_pid().is_none().then(|| match child.log_tail(1) {
+            why if why.is_empty() => child.place(),
+            why => format!("{} ({why})", child.place()),
+        });
+        self.log.supervisor(if verdict.planned {
+            RunEvent::ProcessKilled { joint: j, process: process.clone(), status: described.clone(), place }
+        } else {
+            RunEvent::ProcessDied { process: process.clone(), joint: Some(j), status: described.clone(), place }
+        });
         if verdict.notify_plant {
             ports.send(control::JOINT_DIED, j as i32);
         }
-        let why = if verdict.planned {
-            "was killed by a planned fault".to_string()
-        } else {
-            format!("exited unexpectedly ({})", spawn::describe(status))
-        };
-        match verdict.action {
-            ExitAction::Respawn { .. } => Ok(()),
-            ExitAction::FailUnsupervised => Err(failure_with_log(child, why)),
-            ExitAction::FailPolicy(p) => Err(failure_with_log(child, format!("{why} and its restart policy is {p:?}"))),
-            ExitAction::FailLimit { max_restarts, window_s } => {
-                let failure = RunFailure::RestartLimit { process: child.name().to_string(), what: why, max_restarts, window_s };
-                self.log.write(&Event::supervisor(EventKind::RestartLimitExceeded).joint(j).detail(failure.to_string()));
+        if let ExitAction::Respawn { at_s, .. } = verdict.action {
+            self.respawn_at_s[j] = Some(at_s);
+        }
+        match exit_failure(verdict, process, described, child.log_tail(8)) {
+            None => Ok(()),
+            Some(failure) => {
+                if matches!(failure, RunFailure::RestartLimit { .. }) {
+                    self.log.supervisor(RunEvent::RestartLimitExceeded { joint: j, message: failure.to_string() });
+                }
                 Err(failure)
             }
         }
@@ -455,7 +460,7 @@ impl Supervisor<'_> {
 
     /// SIGINT/SIGTERM: continue stopped agents, ask the plant to stop and let it flush its log.
     fn interrupt(&mut self, ports: &mut SupervisorPorts) {
-        self.log.write(&Event::supervisor(EventKind::Interrupted));
+        self.log.supervisor(RunEvent::Interrupted);
         for j in self.policy.stopped() {
             self.children[1 + j].signal(libc::SIGCONT);
         }
@@ -477,7 +482,7 @@ impl Supervisor<'_> {
         }
         for c in &mut self.children {
             let s = c.stop(Duration::from_secs(5));
-            self.log.write(&Event::supervisor(EventKind::ProcessExited).detail(format!("{} {}", c.name(), spawn::describe(s))));
+            self.log.supervisor(RunEvent::ProcessExited { process: c.name().to_string(), status: spawn::describe(s) });
         }
     }
 }

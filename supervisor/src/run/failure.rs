@@ -5,6 +5,8 @@ use std::time::Duration;
 
 use mrm_protocol::ipc::IpcError;
 
+use super::policy::{ExitAction, ExitVerdict};
+
 /// Why a run failed. Messages that involve a child process end with the last lines of its log.
 #[derive(Debug, thiserror::Error)]
 pub enum RunFailure {
@@ -61,15 +63,33 @@ pub enum RunFailure {
     /// The plant stopped before the end without being asked to.
     #[error("the plant stopped early")]
     PlantStoppedEarly,
-    /// The in-process runner could not build the plant.
+    /// The in-process runner could not build the plant or its run log.
     #[error("{0}")]
-    Plant(#[from] plant_sim::plant::PlantError),
+    Core(#[from] plant_sim::runtime::tick_core::CoreSetupError),
     /// The run log could not be written.
     #[error("cannot write the run log: {0}")]
     RunLog(#[source] std::io::Error),
     /// Remote joints: the zenoh session, a host daemon or a gateway could not be set up.
     #[error("remote joints: {0}")]
     Hosts(String),
+}
+
+/// The run's failure an agent's exit means under the policy's `verdict`, if any: `process`
+/// names the agent, `status` how it ended when that was not a planned kill, `log_tail` the
+/// last lines of its log. The distributed and the in-process runner both end runs by it.
+pub fn exit_failure(verdict: ExitVerdict, process: String, status: String, log_tail: String) -> Option<RunFailure> {
+    let what =
+        if verdict.planned { "was killed by a planned fault".to_string() } else { format!("exited unexpectedly ({status})") };
+    match verdict.action {
+        ExitAction::Respawn { .. } => None,
+        ExitAction::FailUnsupervised => Some(RunFailure::Process { process, what, log_tail }),
+        ExitAction::FailPolicy(p) => {
+            Some(RunFailure::Process { process, what: format!("{what} and its restart policy is {p:?}"), log_tail })
+        }
+        ExitAction::FailLimit { max_restarts, window_s } => {
+            Some(RunFailure::RestartLimit { process, what, max_restarts, window_s })
+        }
+    }
 }
 
 fn log_suffix(tail: &str) -> String {

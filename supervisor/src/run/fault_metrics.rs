@@ -11,7 +11,7 @@ use mrm_protocol::faults::{FaultKind, FaultPlan};
 use mrm_protocol::record::{TickRecord, status};
 use serde::{Deserialize, Serialize};
 
-use super::events::{Event, EventKind, EventSource};
+use super::events::{EventRecord, EventSource, RunEvent};
 
 /// The metrics of one fault.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -104,11 +104,22 @@ pub fn collateral(
     })
 }
 
-/// The first plant event of `kind` about `joint` at or after `from_tick`.
-pub fn plant_event(events: &[Event], kind: EventKind, joint: usize, from_tick: u64) -> Option<&Event> {
+/// The first plant event about `joint` at or after `from_tick` that `is` picks.
+pub fn plant_event(events: &[EventRecord], joint: usize, from_tick: u64, is: impl Fn(&RunEvent) -> bool) -> Option<&EventRecord> {
     events.iter().find(|e| {
-        e.source == EventSource::Plant && e.kind == kind && e.joint == Some(joint) && e.tick.is_some_and(|t| t >= from_tick)
+        e.source == EventSource::Plant && e.event.joint() == Some(joint) && e.tick.is_some_and(|t| t >= from_tick) && is(&e.event)
     })
+}
+
+/// Whether `e` shows a fault's effect on its joint: a fallback, a rejected command, a joint
+/// declared down.
+fn detects(e: &RunEvent) -> bool {
+    matches!(e, RunEvent::FallbackStart { .. } | RunEvent::CommandRejected { .. } | RunEvent::JointDown { .. })
+}
+
+/// Whether `e` is a joint served again.
+pub fn is_joint_up(e: &RunEvent) -> bool {
+    matches!(e, RunEvent::JointUp { .. })
 }
 
 /// Computes the metrics of every fault of `plan` from the run log `run_log` and, when there is
@@ -117,7 +128,7 @@ pub fn compute(
     plan: &FaultPlan,
     names: &[String],
     period: f64,
-    events: &[Event],
+    events: &[EventRecord],
     run_log: &std::path::Path,
     reference_log: Option<&std::path::Path>,
 ) -> Result<Vec<FaultMetrics>, mrm_protocol::record::RecordFileError> {
@@ -157,7 +168,7 @@ pub fn compute_from(
     plan: &FaultPlan,
     names: &[String],
     period: f64,
-    events: &[Event],
+    events: &[EventRecord],
     first_pass: impl Iterator<Item = (TickRecord, Option<TickRecord>)>,
     second_pass: impl Iterator<Item = (TickRecord, Option<TickRecord>)>,
 ) -> Vec<FaultMetrics> {
@@ -205,17 +216,15 @@ pub fn compute_from(
     for ((f, w), &next) in plan.faults.iter().zip(&windows).zip(&next_start) {
         let start_mono = events
             .iter()
-            .find(|e| e.source == EventSource::Plant && e.kind == EventKind::FaultStart && e.value == Some(f.id as f64))
+            .find(|e| e.source == EventSource::Plant && matches!(e.event, RunEvent::FaultStarted { fault, .. } if fault == f.id))
             .map(|e| e.monotonic_ns);
-        let detection = [EventKind::FallbackStart, EventKind::CommandRejected, EventKind::JointDown]
-            .into_iter()
-            .filter_map(|k| plant_event(events, k, f.joint, f.start_tick))
-            .min_by_key(|e| e.tick.unwrap_or(u64::MAX));
+        // Events of one tick are in order, so the first one is the earliest.
+        let detection = plant_event(events, f.joint, f.start_tick, detects);
         let detection_delay_ticks = detection.and_then(|e| e.tick).map(|t| t - f.start_tick);
-        let since_start_ms = |e: &Event| start_mono.map(|s| e.monotonic_ns.saturating_sub(s) as f64 / 1e6);
+        let since_start_ms = |e: &EventRecord| start_mono.map(|s| e.monotonic_ns.saturating_sub(s) as f64 / 1e6);
         let detection_delay_ms = detection.and_then(since_start_ms);
         let restart_ms = if f.kind == FaultKind::Kill {
-            plant_event(events, EventKind::JointUp, f.joint, f.start_tick).and_then(since_start_ms)
+            plant_event(events, f.joint, f.start_tick, is_joint_up).and_then(since_start_ms)
         } else {
             None
         };

@@ -33,7 +33,8 @@ use plant_sim::runtime::process::{PlantSummary, write_atomic};
 
 use crate::clean::{self, RunLock};
 use crate::config::{self, ConfigError, Loaded};
-use events::{Event, EventKind, EventLog};
+use events::EventLog;
+use mrm_protocol::events::RunEvent;
 use summary::Summary;
 
 /// Command-line overrides and options of a run.
@@ -297,6 +298,16 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
 /// returned; everything after the run directory exists ends in a [`RunOutcome`] with a summary.
 pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupError> {
     let loaded = apply_overrides(loaded, opts)?;
+    if opts.in_process && loaded.config.run.mode == RunMode::Realtime {
+        return Err(ConfigError::at_key(
+            &loaded.path,
+            &loaded.text,
+            "run.mode",
+            "an in-process run has no wall clock and runs lockstep only: drop `--in-process` for a realtime run, \
+             or run it with `--mode lockstep`",
+        )
+        .into());
+    }
     if !opts.in_process
         && loaded.config.runtime.listen.is_none()
         && let Some(i) = loaded.config.joints.iter().position(|j| j.host.is_some())
@@ -358,13 +369,13 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         write_atomic(&mrm_protocol::layout::summary(&dir), text.as_bytes())
             .map_err(|e| dir_error(&mrm_protocol::layout::summary(&dir), e))?;
     }
-    log.write(&Event::supervisor(EventKind::RunStarted).detail(format!(
-        "run {} of {} ({} mode, {})",
-        run,
-        loaded.config.name,
-        mode_name(specs.plant.mode),
-        if opts.in_process { "in-process" } else { "distributed" }
-    )));
+    log.supervisor(RunEvent::RunStarted {
+        run_id: run.id().to_string(),
+        config: loaded.config.name.clone(),
+        mode: specs.plant.mode,
+        runner: if opts.in_process { "in_process" } else { "distributed" }.into(),
+        joints: specs.agents.len(),
+    });
     let started = Instant::now();
     let csv = (!specs.plant.bare_transport && !opts.no_csv)
         .then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(&dir), &dir, specs.plant.joint_names.clone()));
@@ -396,7 +407,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         }
     }
     if !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport {
-        let events = events::read(&dir);
+        let events = events::read_events(&dir);
         let metrics = fault_metrics::compute(
             &specs.plant.faults,
             &specs.plant.joint_names,
@@ -436,7 +447,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     if let Ok(text) = serde_json::to_string_pretty(&summary) {
         let _ = write_atomic(&mrm_protocol::layout::summary(&dir), text.as_bytes());
     }
-    log.write(&Event::supervisor(EventKind::RunFinished).detail(summary.status.to_string()));
+    log.supervisor(RunEvent::RunFinished { status: summary.status.to_string() });
     drop(lock);
     clean::remove_run_resources(&run);
     Ok(RunOutcome { dir, summary, exit })
@@ -508,13 +519,6 @@ mod erased {
         fn json(&self) -> String {
             serde_json::to_string_pretty(self).expect("spec serialises")
         }
-    }
-}
-
-fn mode_name(m: RunMode) -> &'static str {
-    match m {
-        RunMode::Lockstep => "lockstep",
-        RunMode::Realtime => "realtime",
     }
 }
 

@@ -1,50 +1,23 @@
-//! The supervisor's policy, pure: a plant event or an agent's exit in, an action out. The
+//! The supervisor's policy, pure: an event or an agent's exit in, an action out. The
 //! distributed supervisor carries the actions out with signals and spawns; the in-process
 //! runner with its controller cores. No clock: time comes in as seconds (wall time for the
-//! distributed run, simulated time in process).
+//! distributed run, simulated time in process), and a respawn comes out with the time it is
+//! due at, which the shell keeps.
 
 use mrm_protocol::RunMode;
-use mrm_protocol::event_kind;
+pub use mrm_protocol::events::AgentSignal;
+use mrm_protocol::events::RunEvent;
 use mrm_protocol::faults::{FaultPlan, RestartBudget, RestartDecision, RestartPolicy};
 
-/// A signal for an agent process.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum AgentSignal {
-    /// SIGKILL (a planned kill).
-    Kill,
-    /// SIGSTOP (a stall starts).
-    Stop,
-    /// SIGCONT (a stall ends).
-    Continue,
-}
-
-impl AgentSignal {
-    /// The POSIX signal.
-    pub fn number(self) -> libc::c_int {
-        match self {
-            AgentSignal::Kill => libc::SIGKILL,
-            AgentSignal::Stop => libc::SIGSTOP,
-            AgentSignal::Continue => libc::SIGCONT,
-        }
-    }
-
-    /// Its name in the event log.
-    pub fn name(self) -> &'static str {
-        match self {
-            AgentSignal::Kill => "SIGKILL",
-            AgentSignal::Stop => "SIGSTOP",
-            AgentSignal::Continue => "SIGCONT",
-        }
-    }
-}
-
-/// What a plant event asks of an agent process.
+/// What an event asks of an agent process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SignalRequest {
     /// The agent.
     pub joint: usize,
     /// The signal.
     pub signal: AgentSignal,
+    /// The fault that asks for it.
+    pub fault: usize,
     /// Continue the process first (a stopped process is killed only once continued).
     pub continue_first: bool,
 }
@@ -52,10 +25,11 @@ pub struct SignalRequest {
 /// What to do after an agent's exit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ExitAction {
-    /// Start it again after `delay_s`; `restart` counts the restarts of the run.
+    /// Start it again at `at_s` (the policy's clock); `restart` counts the restarts of the run.
     Respawn {
-        /// Delay, s (0 in lockstep: the plant holds the joint down in simulated time).
-        delay_s: f64,
+        /// When, s (the exit's time in lockstep: the plant holds the joint down in simulated
+        /// time; later by the backed-off delay in realtime).
+        at_s: f64,
         /// The restart's number over the run (1 = first).
         restart: u32,
     },
@@ -88,7 +62,6 @@ struct AgentWatch {
     planned_kill: bool,
     stopped: bool,
     budget: Option<RestartBudget>,
-    respawn_at_s: Option<f64>,
 }
 
 /// See the module documentation.
@@ -106,32 +79,30 @@ impl SupervisorPolicy {
                 planned_kill: false,
                 stopped: false,
                 budget: plan.restart.get(j).copied().map(RestartBudget::new),
-                respawn_at_s: None,
             })
             .collect();
         SupervisorPolicy { agents, lockstep: mode == RunMode::Lockstep }
     }
 
-    /// A plant event of `kind` about `joint`: the signal it asks for, if any.
-    pub fn on_plant_event(&mut self, kind: u32, joint: i32) -> Option<SignalRequest> {
-        let j = usize::try_from(joint).ok().filter(|j| *j < self.agents.len())?;
-        let a = &mut self.agents[j];
-        let (signal, continue_first) = match kind {
-            event_kind::ACTION_KILL => {
+    /// An event of the run: the signal it asks for, if any.
+    pub fn on_event(&mut self, event: &RunEvent) -> Option<SignalRequest> {
+        let RunEvent::RequestSignal { joint, signal, fault } = *event else { return None };
+        let a = self.agents.get_mut(joint)?;
+        let continue_first = match signal {
+            AgentSignal::Kill => {
                 a.planned_kill = true;
-                (AgentSignal::Kill, std::mem::take(&mut a.stopped))
+                std::mem::take(&mut a.stopped)
             }
-            event_kind::ACTION_STOP => {
+            AgentSignal::Stop => {
                 a.stopped = true;
-                (AgentSignal::Stop, false)
+                false
             }
-            event_kind::ACTION_CONT => {
+            AgentSignal::Continue => {
                 a.stopped = false;
-                (AgentSignal::Continue, false)
+                false
             }
-            _ => return None,
         };
-        Some(SignalRequest { joint: j, signal, continue_first })
+        Some(SignalRequest { joint, signal, fault, continue_first })
     }
 
     /// Agent `j` exited at `now_s`, `abnormally` (a signal or a non-zero status).
@@ -151,29 +122,11 @@ impl SupervisorPolicy {
                     // Lockstep: the plant holds the joint down for the restart delay in
                     // simulated time, so the agent may come back at once.
                     let delay_s = if lockstep { 0.0 } else { delay_s };
-                    a.respawn_at_s = Some(now_s + delay_s);
-                    ExitAction::Respawn { delay_s, restart: b.total() }
+                    ExitAction::Respawn { at_s: now_s + delay_s, restart: b.total() }
                 }
             },
         };
         ExitVerdict { planned, notify_plant: !planned, action }
-    }
-
-    /// Whether agent `j` is waiting for its respawn (its exit was handled).
-    pub fn awaits_respawn(&self, j: usize) -> bool {
-        self.agents[j].respawn_at_s.is_some()
-    }
-
-    /// Whether agent `j`'s respawn is due at `now_s`; if so, it is no longer pending.
-    pub fn take_respawn_due(&mut self, j: usize, now_s: f64) -> bool {
-        let a = &mut self.agents[j];
-        match a.respawn_at_s {
-            Some(at) if now_s >= at => {
-                a.respawn_at_s = None;
-                true
-            }
-            _ => false,
-        }
     }
 
     /// Agents stopped by a stall now (they must be continued before they can terminate).
@@ -197,49 +150,47 @@ mod tests {
         SupervisorPolicy::new(&FaultPlan { faults: vec![], restart: vec![spec; 2] }, 2, mode)
     }
 
+    fn request(joint: usize, signal: AgentSignal) -> RunEvent {
+        RunEvent::RequestSignal { joint, signal, fault: 3 }
+    }
+
     #[test]
     fn stall_and_kill_events_become_signals_and_a_stopped_agent_is_continued_before_its_kill() {
         let mut p = policy(RestartPolicy::OnFailure, RunMode::Realtime);
-        let stop = p.on_plant_event(event_kind::ACTION_STOP, 1).unwrap();
-        assert_eq!((stop.joint, stop.signal, stop.continue_first), (1, AgentSignal::Stop, false));
+        let stop = p.on_event(&request(1, AgentSignal::Stop)).unwrap();
+        assert_eq!((stop.joint, stop.signal, stop.fault, stop.continue_first), (1, AgentSignal::Stop, 3, false));
         assert_eq!(p.stopped().collect::<Vec<_>>(), vec![1]);
-        let kill = p.on_plant_event(event_kind::ACTION_KILL, 1).unwrap();
+        let kill = p.on_event(&request(1, AgentSignal::Kill)).unwrap();
         assert_eq!((kill.signal, kill.continue_first), (AgentSignal::Kill, true));
         assert_eq!(p.stopped().count(), 0);
-        p.on_plant_event(event_kind::ACTION_STOP, 0);
-        assert_eq!(p.on_plant_event(event_kind::ACTION_CONT, 0).unwrap().signal, AgentSignal::Continue);
+        p.on_event(&request(0, AgentSignal::Stop));
+        assert_eq!(p.on_event(&request(0, AgentSignal::Continue)).unwrap().signal, AgentSignal::Continue);
         assert_eq!(p.stopped().count(), 0);
-        assert_eq!(p.on_plant_event(event_kind::JOINT_DOWN, 0), None, "not an action");
-        assert_eq!(p.on_plant_event(event_kind::ACTION_KILL, 7), None, "no such agent");
-        assert_eq!(p.on_plant_event(event_kind::ACTION_KILL, -1), None);
+        assert_eq!(p.on_event(&RunEvent::JointDown { joint: 0, silent_ms: 1.0 }), None, "not an action");
+        assert_eq!(p.on_event(&request(7, AgentSignal::Kill)), None, "no such agent");
         assert_eq!(AgentSignal::Kill.number(), libc::SIGKILL);
     }
 
     #[test]
     fn a_planned_kill_is_expected_and_an_unplanned_death_is_reported_to_the_plant() {
         let mut p = policy(RestartPolicy::OnFailure, RunMode::Realtime);
-        p.on_plant_event(event_kind::ACTION_KILL, 0);
+        p.on_event(&request(0, AgentSignal::Kill));
         let planned = p.on_agent_exit(0, true, 1.0);
         assert!(planned.planned && !planned.notify_plant);
-        assert_eq!(planned.action, ExitAction::Respawn { delay_s: 0.5, restart: 1 });
+        assert_eq!(planned.action, ExitAction::Respawn { at_s: 1.5, restart: 1 });
         let unplanned = p.on_agent_exit(1, true, 1.0);
         assert!(!unplanned.planned && unplanned.notify_plant, "the kill flag belongs to one agent and one exit");
     }
 
     #[test]
-    fn realtime_respawns_wait_the_backed_off_delay_and_lockstep_ones_do_not() {
+    fn realtime_respawns_are_due_after_the_backed_off_delay_and_lockstep_ones_at_once() {
         let mut p = policy(RestartPolicy::Always, RunMode::Realtime);
-        assert_eq!(p.on_agent_exit(0, false, 1.0).action, ExitAction::Respawn { delay_s: 0.5, restart: 1 });
-        assert!(p.awaits_respawn(0));
-        assert!(!p.take_respawn_due(0, 1.49));
-        assert!(p.take_respawn_due(0, 1.5));
-        assert!(!p.awaits_respawn(0) && !p.take_respawn_due(0, 9.0), "once");
-        assert_eq!(p.on_agent_exit(0, false, 2.0).action, ExitAction::Respawn { delay_s: 1.0, restart: 2 });
+        assert_eq!(p.on_agent_exit(0, false, 1.0).action, ExitAction::Respawn { at_s: 1.5, restart: 1 });
+        assert_eq!(p.on_agent_exit(0, false, 2.0).action, ExitAction::Respawn { at_s: 3.0, restart: 2 });
         assert_eq!(p.on_agent_exit(0, false, 3.0).action, ExitAction::FailLimit { max_restarts: 2, window_s: 10.0 });
         assert_eq!(p.restarts(), vec![2, 0]);
         let mut l = policy(RestartPolicy::Always, RunMode::Lockstep);
-        assert_eq!(l.on_agent_exit(1, true, 4.0).action, ExitAction::Respawn { delay_s: 0.0, restart: 1 });
-        assert!(l.take_respawn_due(1, 4.0));
+        assert_eq!(l.on_agent_exit(1, true, 4.0).action, ExitAction::Respawn { at_s: 4.0, restart: 1 });
     }
 
     #[test]

@@ -9,12 +9,13 @@ use plant_sim::runtime::PlantRunSpec;
 
 use super::RunFailure;
 use super::Specs;
-use super::events::{Event, EventKind, EventLog};
+use super::events::EventLog;
 use super::proc::Proc;
 use super::summary::RemoteHost;
 use crate::remote::gateway::{Gateway, GatewayWait, JointGate};
 use crate::remote::hosts::{Directory, HostDirectory, HostNote};
 use crate::remote::session::{self, Role};
+use mrm_protocol::events::RunEvent;
 
 /// The zenoh side of one run.
 pub(super) struct RemoteSide {
@@ -39,13 +40,13 @@ impl RemoteSide {
             placement.iter().zip(&gates).map(|((j, h), g)| (*j, h.clone(), g.clone())).collect();
         let hosts = HostDirectory::new(session.clone(), run.id(), &endpoint, &with_gates)
             .map_err(|e| RunFailure::Hosts(e.to_string()))?;
-        let mut names: Vec<&str> = placement.iter().map(|(_, h)| h.as_str()).collect();
+        let mut names: Vec<String> = placement.iter().map(|(_, h)| h.clone()).collect();
         names.dedup();
-        log.write(&Event::supervisor(EventKind::Listening).detail(format!(
-            "listening on {endpoint} for host(s) {} (remote joints {:?})",
-            names.join(", "),
-            placement.iter().map(|(j, _)| *j).collect::<Vec<_>>()
-        )));
+        log.supervisor(RunEvent::Listening {
+            endpoint: endpoint.clone(),
+            hosts: names,
+            joints: placement.iter().map(|(j, _)| *j).collect(),
+        });
         let side = RemoteSide { _session: session, hosts, gates, gateway: None, placement };
         let waited = side.hosts.borrow_mut().wait_for_hosts(Duration::from_secs_f64(specs.plant.startup_timeout_s));
         side.log_notes(log);
@@ -82,24 +83,29 @@ impl RemoteSide {
         };
         for n in notes {
             let e = match n {
-                HostNote::Connected { host, hello } => Event::supervisor(EventKind::HostConnected).detail(format!(
-                    "host {host}: daemon pid {} on {} ({}, protocol {})",
-                    hello.pid, hello.hostname, hello.version, hello.fingerprint
-                )),
+                HostNote::Connected { host, hello } => RunEvent::HostConnected {
+                    host,
+                    pid: hello.pid,
+                    machine: hello.hostname,
+                    version: hello.version,
+                    fingerprint: hello.fingerprint,
+                },
                 HostNote::Refused { host, reason } => {
                     tracing::warn!(host = %host, "host refused: {reason}");
-                    Event::supervisor(EventKind::HostRefused).detail(format!("host {host}: {reason}"))
+                    RunEvent::HostRefused { host, reason }
                 }
                 HostNote::Lost { host, joints } => {
-                    tracing::warn!(host = %host, ?joints, "host lost");
-                    Event::supervisor(EventKind::HostLost)
-                        .detail(format!("host {host}: session ended (daemon gone or link down); joints {joints:?}"))
+                    tracing::warn!(host = %host, ?joints, "host lost: session ended (daemon gone or link down)");
+                    RunEvent::HostLost { host, joints }
                 }
-                HostNote::SpawnFailed { host, joint, error } => Event::supervisor(EventKind::ProcessDied)
-                    .joint(joint)
-                    .detail(format!("agent-{joint} on host {host}: {error}")),
+                HostNote::SpawnFailed { host, joint, error } => RunEvent::ProcessDied {
+                    process: format!("agent-{joint}"),
+                    joint: Some(joint),
+                    status: error,
+                    place: Some(format!("host {host}")),
+                },
             };
-            log.write(&e);
+            log.supervisor(e);
         }
     }
 

@@ -3,8 +3,8 @@
 //! and when a restarted one is served again.
 //!
 //! Pure: no I/O, no clock, no process. Time comes in as arguments (`now_ns`, monotonic), and
-//! what the shells must do goes out as [`Notice`]s (events for the log and the supervisor) and
-//! as return values. Three shells drive the same [`Coordinator`]: the plant's lockstep and
+//! what the shells must do goes out as [`RunEvent`]s (for the log, and
+//! [`RunEvent::RequestSignal`] for the supervisor) and as return values. Three shells drive the same [`Coordinator`]: the plant's lockstep and
 //! realtime loops over iceoryx2 (`runtime::process`) and the supervisor's in-process runner.
 //!
 //! Per joint, [`Presence`] is the state machine:
@@ -19,12 +19,13 @@
 //! ```
 //!
 //! Allocation: everything is sized at construction ([`Coordinator::new`]); the per-tick calls
-//! allocate nothing while the notice queue stays within its capacity.
+//! allocate nothing while the event queue stays within its capacity.
 
 pub mod shims;
 
+use mrm_protocol::events::{AgentSignal, Comeback, RunEvent};
 use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, RestartBudget, RestartDecision};
-use mrm_protocol::{COMMAND_READY, JointCommand, RunMode, event_kind};
+use mrm_protocol::{COMMAND_READY, JointCommand, RunMode};
 
 use super::engine::Slot;
 use shims::{DelayLine, Delayed, Transit};
@@ -44,18 +45,6 @@ pub enum Presence {
     },
     /// Unplanned: watchdog or death. Resumes on a READY (restart) or a current answer (recovery).
     Down,
-}
-
-/// Something the shell reports: an event of the run log (and, for the `ACTION_*` kinds, a
-/// signal the supervisor sends). `value` is kind-specific as in `mrm_protocol::event_kind`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Notice {
-    /// One of `mrm_protocol::event_kind`.
-    pub kind: u32,
-    /// Joint, or -1 for the run.
-    pub joint: i32,
-    /// Kind-specific value.
-    pub value: f64,
 }
 
 /// What a command (or a READY) that arrived for a joint means.
@@ -122,7 +111,7 @@ pub struct Coordinator {
     /// being stepped (realtime); the engine consumes it as is.
     slots: Vec<Slot>,
     deterministic: bool,
-    notices: Vec<Notice>,
+    events: Vec<RunEvent>,
     /// The fault whose window the current tick is in (realtime collateral accounting).
     disturbing: Option<usize>,
     /// Whether the joint of that fault has been seen not up since it started (a kill's window
@@ -177,7 +166,7 @@ impl Coordinator {
             joints,
             slots: vec![Slot::Missing; n],
             deterministic: true,
-            notices: Vec::with_capacity(16 * n + 64),
+            events: Vec::with_capacity(16 * n + 64),
             disturbing: None,
             window_left_up: false,
             windows: vec![MissLedger { ticks: 0, misses: vec![0; n] }; plan.faults.len()],
@@ -249,13 +238,13 @@ impl Coordinator {
         self.joints.iter().enumerate().filter(|(j, s)| s.presence == Presence::Up && *j < 64).fold(0, |m, (j, _)| m | 1 << j)
     }
 
-    /// The notices since the last call, in order.
-    pub fn drain_notices(&mut self) -> std::vec::Drain<'_, Notice> {
-        self.notices.drain(..)
+    /// The events since the last call, in order.
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, RunEvent> {
+        self.events.drain(..)
     }
 
-    fn notice(&mut self, kind: u32, joint: usize, value: f64) {
-        self.notices.push(Notice { kind, joint: joint as i32, value });
+    fn emit(&mut self, event: RunEvent) {
+        self.events.push(event);
     }
 
     /// Whether the plant publishes joint `j`'s measurements.
@@ -277,8 +266,8 @@ impl Coordinator {
         }
     }
 
-    /// Starts and ends the planned faults of tick `k` (call once per tick, in order): notices
-    /// for the log, `ACTION_*` notices for the supervisor's signals, and (lockstep) the planned
+    /// Starts and ends the planned faults of tick `k` (call once per tick, in order): events
+    /// for the log, [`RunEvent::RequestSignal`]s for the supervisor, and (lockstep) the planned
     /// presence of the joint. A kill consults the joint's restart budget in simulated time.
     pub fn begin_tick(&mut self, k: u64, now_ns: u64) {
         let lockstep = self.mode == RunMode::Lockstep;
@@ -289,20 +278,21 @@ impl Coordinator {
             self.next_edge += 1;
             let f = self.faults[i];
             let j = f.joint;
+            let signal = |signal| RunEvent::RequestSignal { joint: j, signal, fault: f.id };
             match edge {
                 Edge::Start => {
                     self.disturbing = Some(i);
                     self.window_left_up = false;
-                    self.notice(event_kind::FAULT_START, j, f.id as f64);
+                    self.emit(RunEvent::FaultStarted { fault: f.id, joint: j, fault_kind: f.kind });
                     match f.kind {
                         FaultKind::Kill => {
-                            self.notice(event_kind::ACTION_KILL, j, f.id as f64);
+                            self.emit(signal(AgentSignal::Kill));
                             if lockstep {
                                 self.plan_restart(j, k);
                             }
                         }
                         FaultKind::Stall => {
-                            self.notice(event_kind::ACTION_STOP, j, f.id as f64);
+                            self.emit(signal(AgentSignal::Stop));
                             if lockstep && self.joints[j].presence == Presence::Up {
                                 self.joints[j].presence = Presence::Stalled;
                             }
@@ -311,9 +301,9 @@ impl Coordinator {
                     }
                 }
                 Edge::End => {
-                    self.notice(event_kind::FAULT_END, j, f.id as f64);
+                    self.emit(RunEvent::FaultEnded { fault: f.id, joint: j, fault_kind: f.kind });
                     if f.kind == FaultKind::Stall {
-                        self.notice(event_kind::ACTION_CONT, j, f.id as f64);
+                        self.emit(signal(AgentSignal::Continue));
                         let s = &mut self.joints[j];
                         if s.presence == Presence::Stalled {
                             s.presence = Presence::Up;
@@ -363,7 +353,7 @@ impl Coordinator {
         s.ready = false;
         s.last_seen_ns = now_ns;
         s.delay.clear();
-        self.notice(event_kind::JOINT_UP, j, if warm { 1.0 } else { 0.0 });
+        self.emit(RunEvent::JointUp { joint: j, how: if warm { Comeback::Warm } else { Comeback::Cold } });
         self.mark_back(j);
     }
 
@@ -389,7 +379,7 @@ impl Coordinator {
             s.presence = Presence::Down;
             s.ready = false;
             self.deterministic = false;
-            self.notice(event_kind::JOINT_DOWN, j, 0.0);
+            self.emit(RunEvent::JointDown { joint: j, silent_ms: 0.0 });
         }
     }
 
@@ -412,7 +402,7 @@ impl Coordinator {
             Presence::Down if cmd.tick >= tick.saturating_sub(1) => {
                 // A hung agent answering again: recovered.
                 s.presence = Presence::Up;
-                self.notice(event_kind::JOINT_UP, j, 2.0);
+                self.emit(RunEvent::JointUp { joint: j, how: Comeback::Recovered });
                 self.mark_back(j);
                 Arrival::Accepted
             }
@@ -476,7 +466,7 @@ impl Coordinator {
     }
 
     /// Lockstep: the watchdog fired after `silent_ms` without every answer: each up joint that
-    /// has not answered is declared down (one `JOINT_DOWN` notice each, value `silent_ms`).
+    /// has not answered is declared down (one [`RunEvent::JointDown`] each).
     pub fn watchdog_lockstep(&mut self, silent_ms: f64) {
         for j in 0..self.joints.len() {
             let s = &mut self.joints[j];
@@ -484,7 +474,7 @@ impl Coordinator {
                 s.presence = Presence::Down;
                 self.slots[j] = Slot::Down;
                 self.deterministic = false;
-                self.notice(event_kind::JOINT_DOWN, j, silent_ms);
+                self.emit(RunEvent::JointDown { joint: j, silent_ms });
             }
         }
     }
@@ -553,8 +543,7 @@ impl Coordinator {
     }
 
     /// Realtime: the realtime watchdog for an up joint `j` at `now_ns`: silent longer than
-    /// `watchdog_ns` means down (a `JOINT_DOWN` notice with the silence in ms). Returns whether
-    /// it fired.
+    /// `watchdog_ns` means down (a [`RunEvent::JointDown`]). Returns whether it fired.
     pub fn watchdog_realtime(&mut self, j: usize, now_ns: u64, watchdog_ns: u64) -> bool {
         let s = &mut self.joints[j];
         let silent = now_ns.saturating_sub(s.last_seen_ns);
@@ -563,7 +552,7 @@ impl Coordinator {
         }
         s.presence = Presence::Down;
         self.deterministic = false;
-        self.notice(event_kind::JOINT_DOWN, j, silent as f64 / 1e6);
+        self.emit(RunEvent::JointDown { joint: j, silent_ms: silent as f64 / 1e6 });
         true
     }
 

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::runtime::engine::RejectReason;
+use mrm_protocol::events::{AgentSignal, Comeback};
 use mrm_protocol::faults::{CorruptValue, RestartPolicy, RestartSpec};
 
 const PERIOD: f64 = 1e-3;
@@ -37,8 +38,22 @@ fn ready(j: usize) -> JointCommand {
     JointCommand { tick: u64::MAX, joint: j as u32, flags: COMMAND_READY, ..Default::default() }
 }
 
-fn kinds(c: &mut Coordinator) -> Vec<(u32, i32)> {
-    c.drain_notices().map(|n| (n.kind, n.joint)).collect()
+fn events(c: &mut Coordinator) -> Vec<RunEvent> {
+    c.drain_events().collect()
+}
+
+/// The events of fault `f` starting (with the signal it asks for, if any).
+fn starts(f: usize, joint: usize, fault_kind: FaultKind, signal: Option<AgentSignal>) -> Vec<RunEvent> {
+    let mut e = vec![RunEvent::FaultStarted { fault: f, joint, fault_kind }];
+    e.extend(signal.map(|signal| RunEvent::RequestSignal { joint, signal, fault: f }));
+    e
+}
+
+/// The events of fault `f` ending.
+fn ends(f: usize, joint: usize, fault_kind: FaultKind, signal: Option<AgentSignal>) -> Vec<RunEvent> {
+    let mut e = vec![RunEvent::FaultEnded { fault: f, joint, fault_kind }];
+    e.extend(signal.map(|signal| RunEvent::RequestSignal { joint, signal, fault: f }));
+    e
 }
 
 /// One lockstep tick in which every joint that receives a measurement answers at once (as the
@@ -76,11 +91,11 @@ fn a_lockstep_stall_withholds_measurements_for_its_window_and_signals_stop_and_c
         joint1.push((applied(lockstep_tick(&mut c, k)[1]), c.receives_measurements(1)));
         if k == 3 {
             assert_eq!(c.presence(1), Presence::Stalled);
-            assert_eq!(kinds(&mut c), vec![(event_kind::FAULT_START, 1), (event_kind::ACTION_STOP, 1)]);
+            assert_eq!(events(&mut c), starts(0, 1, FaultKind::Stall, Some(AgentSignal::Stop)));
             assert_eq!(c.joints_up_mask(), 0b01);
         }
         if k == 6 {
-            assert_eq!(kinds(&mut c), vec![(event_kind::FAULT_END, 1), (event_kind::ACTION_CONT, 1)]);
+            assert_eq!(events(&mut c), ends(0, 1, FaultKind::Stall, Some(AgentSignal::Continue)));
         }
     }
     let expected: Vec<(Option<u64>, bool)> =
@@ -97,15 +112,10 @@ fn a_realtime_stall_only_signals_the_supervisor() {
         c.begin_tick(k, 0);
         assert_eq!(c.presence(0), Presence::Up, "realtime: the watchdog and deadlines see the stall");
     }
-    assert_eq!(
-        kinds(&mut c),
-        vec![
-            (event_kind::FAULT_START, 0),
-            (event_kind::ACTION_STOP, 0),
-            (event_kind::FAULT_END, 0),
-            (event_kind::ACTION_CONT, 0)
-        ]
-    );
+    let expected =
+        [starts(0, 0, FaultKind::Stall, Some(AgentSignal::Stop)), ends(0, 0, FaultKind::Stall, Some(AgentSignal::Continue))]
+            .concat();
+    assert_eq!(events(&mut c), expected);
 }
 
 #[test]
@@ -118,7 +128,7 @@ fn a_lockstep_kill_holds_the_joint_down_for_the_restart_delay_and_resumes_it_war
     c.begin_tick(5, 0);
     // 10 ms at 1 ms per tick.
     assert_eq!(c.presence(0), Presence::Killed { resume_at: Some(15) });
-    assert_eq!(kinds(&mut c), vec![(event_kind::FAULT_START, 0), (event_kind::ACTION_KILL, 0)]);
+    assert_eq!(events(&mut c), starts(0, 0, FaultKind::Kill, Some(AgentSignal::Kill)));
     for k in 6..15 {
         assert_eq!(c.restore_due(0, k), RestoreDue::No);
     }
@@ -129,7 +139,7 @@ fn a_lockstep_kill_holds_the_joint_down_for_the_restart_delay_and_resumes_it_war
     assert_eq!(c.restore_due(0, 15), RestoreDue::Now);
     c.restored(0, true, 0);
     assert_eq!(c.presence(0), Presence::Up);
-    assert_eq!(c.drain_notices().next(), Some(Notice { kind: event_kind::JOINT_UP, joint: 0, value: 1.0 }));
+    assert_eq!(events(&mut c), vec![RunEvent::JointUp { joint: 0, how: Comeback::Warm }]);
     assert!(c.deterministic());
 }
 
@@ -210,10 +220,14 @@ fn a_rejected_answer_passes_the_delay_shim_unchanged() {
     c.begin_tick(0, 0);
     c.begin_lockstep_tick();
     c.arrival(0, &cmd(0, 0), 0, 0);
-    c.answer_lockstep(0, 0, Slot::Rejected(RejectReason::NotFinite));
-    assert_eq!(c.slots()[0], Slot::Rejected(RejectReason::NotFinite));
+    c.answer_lockstep(0, 0, Slot::Rejected { reason: RejectReason::NotFinite, torque_nm: f64::INFINITY });
+    assert_eq!(c.slots()[0], Slot::Rejected { reason: RejectReason::NotFinite, torque_nm: f64::INFINITY });
     c.answer_lockstep(0, 0, Slot::Command(cmd(0, 0)));
-    assert_eq!(c.slots()[0], Slot::Rejected(RejectReason::NotFinite), "only the first answer of a tick counts");
+    assert_eq!(
+        c.slots()[0],
+        Slot::Rejected { reason: RejectReason::NotFinite, torque_nm: f64::INFINITY },
+        "only the first answer of a tick counts"
+    );
 }
 
 #[test]
@@ -222,7 +236,7 @@ fn a_corrupt_fault_is_the_agents_business_and_only_marks_its_window() {
     let mut c = started(RunMode::Lockstep, &p);
     let got: Vec<Option<u64>> = (0..4).map(|k| applied(lockstep_tick(&mut c, k)[0])).collect();
     assert_eq!(got, vec![Some(0), Some(1), Some(2), Some(3)]);
-    assert_eq!(kinds(&mut c), vec![(event_kind::FAULT_START, 0), (event_kind::FAULT_END, 0)]);
+    assert_eq!(events(&mut c), [starts(0, 0, FaultKind::Corrupt, None), ends(0, 0, FaultKind::Corrupt, None)].concat());
 }
 
 #[test]
@@ -236,7 +250,7 @@ fn the_lockstep_watchdog_declares_silent_joints_down_and_a_current_answer_brings
     assert!(!c.all_answered() && c.needs_reading(1) && !c.needs_reading(0));
     c.watchdog_lockstep(500.0);
     assert_eq!(c.slots()[1], Slot::Down);
-    assert_eq!(c.drain_notices().collect::<Vec<_>>(), vec![Notice { kind: event_kind::JOINT_DOWN, joint: 1, value: 500.0 }]);
+    assert_eq!(events(&mut c), vec![RunEvent::JointDown { joint: 1, silent_ms: 500.0 }]);
     assert!(!c.deterministic());
     // Next tick: joint 1 still gets measurements and is read, but not awaited.
     c.begin_lockstep_tick();
@@ -244,7 +258,7 @@ fn the_lockstep_watchdog_declares_silent_joints_down_and_a_current_answer_brings
     assert_eq!(c.arrival(1, &cmd(1, 0), 2, 0), Arrival::Ignored, "an answer two ticks old");
     assert_eq!(c.arrival(1, &cmd(1, 1), 2, 0), Arrival::Accepted, "answering the previous tick: recovered");
     assert_eq!(c.presence(1), Presence::Up);
-    assert_eq!(c.drain_notices().next().map(|n| (n.kind, n.value)), Some((event_kind::JOINT_UP, 2.0)));
+    assert_eq!(events(&mut c), vec![RunEvent::JointUp { joint: 1, how: Comeback::Recovered }]);
     assert_eq!(c.slots()[1], Slot::Down, "it rejoins with the next tick");
 }
 
@@ -258,7 +272,7 @@ fn an_unplanned_restart_is_served_as_soon_as_the_agent_is_ready() {
     assert!(!c.deterministic());
     assert_eq!(c.restore_due(0, 3), RestoreDue::Now);
     c.restored(0, false, 0);
-    assert_eq!(c.drain_notices().next().map(|n| n.value), Some(0.0), "cold");
+    assert_eq!(events(&mut c), vec![RunEvent::JointUp { joint: 0, how: Comeback::Cold }]);
     // A death reported by the supervisor.
     c.agent_died(1);
     assert_eq!(c.presence(1), Presence::Down);
@@ -371,9 +385,8 @@ fn the_realtime_watchdog_fires_after_the_silence_and_only_for_up_joints() {
     assert!(!c.watchdog_realtime(0, 1_000 + 500_000_000, 500_000_000), "exactly the watchdog: not yet");
     assert!(c.watchdog_realtime(0, 1_001 + 500_000_000, 500_000_000));
     assert_eq!(c.presence(0), Presence::Down);
-    let n = c.drain_notices().next().expect("JOINT_DOWN");
-    assert_eq!((n.kind, n.joint), (event_kind::JOINT_DOWN, 0));
-    assert!((n.value - 500.000001).abs() < 1e-9, "silence in ms: {}", n.value);
+    let Some(RunEvent::JointDown { joint: 0, silent_ms }) = c.drain_events().next() else { panic!("no joint_down") };
+    assert!((silent_ms - 500.000001).abs() < 1e-9, "silence in ms: {silent_ms}");
     assert!(!c.watchdog_realtime(0, u64::MAX, 1), "already down");
     assert!(!c.deterministic());
 }
@@ -385,16 +398,12 @@ fn faults_of_the_same_tick_are_scheduled_in_plan_order() {
     for k in 0..10 {
         c.begin_tick(k, 0);
     }
-    let got: Vec<(u32, i32, f64)> = c.drain_notices().map(|n| (n.kind, n.joint, n.value)).collect();
-    assert_eq!(
-        got,
-        vec![
-            (event_kind::FAULT_START, 0, 1.0),
-            (event_kind::ACTION_STOP, 0, 1.0),
-            (event_kind::FAULT_START, 1, 0.0),
-            (event_kind::FAULT_END, 0, 1.0),
-            (event_kind::ACTION_CONT, 0, 1.0),
-            (event_kind::FAULT_END, 1, 0.0),
-        ]
-    );
+    let expected = [
+        starts(1, 0, FaultKind::Stall, Some(AgentSignal::Stop)),
+        starts(0, 1, FaultKind::Drop, None),
+        ends(1, 0, FaultKind::Stall, Some(AgentSignal::Continue)),
+        ends(0, 1, FaultKind::Drop, None),
+    ]
+    .concat();
+    assert_eq!(events(&mut c), expected);
 }

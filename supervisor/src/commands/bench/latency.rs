@@ -20,9 +20,9 @@
 use std::path::{Path, PathBuf};
 
 use mrm_protocol::RunMode;
+use mrm_protocol::config_text;
 use mrm_protocol::latency::{LatencyReport, Percentiles};
 use mrm_protocol::wait::WaitStrategy;
-use plant_sim::runtime::process::wait_name;
 use serde::{Deserialize, Serialize};
 
 use super::{BenchError, median, synthetic_config_substeps};
@@ -389,7 +389,7 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
             std::fs::write(&cfg, synthetic_config_substeps(n, 1000, substeps)).map_err(BenchError::io(&cfg))?;
             for &wait in &opts.waits {
                 done += 1;
-                progress(&format!("[{done}/{total}] {n} joints, {}, {}", rate.label(), wait_name(wait)));
+                progress(&format!("[{done}/{total}] {n} joints, {}, {}", rate.label(), config_text(&wait)));
                 let cell = Cell { config: &cfg, rate, wait };
                 let mut full = Vec::new();
                 let mut bare = Vec::new();
@@ -518,7 +518,7 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             c.joints,
             c.rate.label(),
-            wait_name(c.wait),
+            config_text(&c.wait),
             rt(f, |p| p.p50_us),
             rt(f, |p| p.p90_us),
             rt(f, |p| p.p99_us),
@@ -543,7 +543,7 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
                 "| {} | {} | {} | {} | {} | {} |\n",
                 c.joints,
                 c.rate.label(),
-                wait_name(c.wait),
+                config_text(&c.wait),
                 h(&f.plant_to_agent),
                 h(&f.agent_compute),
                 h(&f.agent_to_plant)
@@ -556,7 +556,7 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
             s.push_str(&format!(
                 "| {} | {} | {:.0} | {:.0} | {:+.1} % |\n",
                 t.joints,
-                wait_name(t.wait),
+                config_text(&t.wait),
                 t.with_timestamps_ticks_per_s,
                 t.without_timestamps_ticks_per_s,
                 t.cost_percent
@@ -572,7 +572,7 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
                 "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 c.joints,
                 c.rate.label(),
-                wait_name(c.wait),
+                config_text(&c.wait),
                 opt(f.map(|x| x.round_trip.p50_us), 1),
                 opt(f.map(|x| x.round_trip.p99_us), 1),
                 opt(z.map(|x| x.p50_us), 1),
@@ -587,7 +587,7 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
             "\nnote: {} joints, {}, {}: {}\n",
             c.joints,
             c.rate.label(),
-            wait_name(c.wait),
+            config_text(&c.wait),
             c.error.as_deref().unwrap_or("")
         ));
     }
@@ -614,10 +614,10 @@ pub fn plots(r: &LatencyBenchReport, dir: &Path) -> Result<Vec<PathBuf>, crate::
             Rate::Hz(h) => vec![(1e6 / h, "control period".into())],
             Rate::BackToBack => vec![],
         };
-        let path = dir.join("cdf").join(format!("{}j_{}_{}.png", c.joints, c.rate.slug(), wait_name(c.wait)));
+        let path = dir.join("cdf").join(format!("{}j_{}_{}.png", c.joints, c.rate.slug(), config_text(&c.wait)));
         plot::cdf_figure(
             &path,
-            &format!("Round trip, {} joints, {}, {}", c.joints, c.rate.label(), wait_name(c.wait)),
+            &format!("Round trip, {} joints, {}, {}", c.joints, c.rate.label(), config_text(&c.wait)),
             "round trip (us)",
             &series,
             &marks,
@@ -673,10 +673,10 @@ pub fn plots(r: &LatencyBenchReport, dir: &Path) -> Result<Vec<PathBuf>, crate::
         };
         let panels = panels_vs(&by_rate);
         if panels.iter().any(|p| !p.series.is_empty()) {
-            let path = dir.join(format!("percentiles_vs_rate_{}.png", wait_name(w)));
+            let path = dir.join(format!("percentiles_vs_rate_{}.png", config_text(&w)));
             plot::log_log_figure(
                 &path,
-                &format!("Round trip against control rate ({})", wait_name(w)),
+                &format!("Round trip against control rate ({})", config_text(&w)),
                 "control rate (Hz)",
                 &panels,
             )?;
@@ -702,8 +702,8 @@ pub fn plots(r: &LatencyBenchReport, dir: &Path) -> Result<Vec<PathBuf>, crate::
         };
         let panels = panels_vs(&by_joints);
         if panels.iter().any(|p| !p.series.is_empty()) {
-            let path = dir.join(format!("percentiles_vs_joints_{}.png", wait_name(w)));
-            plot::log_log_figure(&path, &format!("Round trip against joint count ({})", wait_name(w)), "joints", &panels)?;
+            let path = dir.join(format!("percentiles_vs_joints_{}.png", config_text(&w)));
+            plot::log_log_figure(&path, &format!("Round trip against joint count ({})", config_text(&w)), "joints", &panels)?;
             written.push(path);
         }
     }

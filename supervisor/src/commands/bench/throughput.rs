@@ -9,6 +9,7 @@
 //! (repeatable, with `--set KEY=VALUE` applied to each), real configurations as they are, their
 //! physics cost per tick (from `plant_summary.json`) beside their ticks per second.
 
+use mrm_protocol::events::RunEvent;
 use std::path::{Path, PathBuf};
 
 use mrm_protocol::wait::WaitStrategy;
@@ -120,19 +121,12 @@ fn measure(
             us_p99.push(p.us_per_tick_p99);
             evaluations = Some(p.evaluations_per_tick);
         }
-        if let Ok(text) = std::fs::read_to_string(mrm_protocol::layout::events(&out)) {
-            for line in text.lines().filter(|l| l.contains("process_memory") && l.contains("agent-")) {
-                if let Ok(v) = serde_json::from_str::<serde_json::Value>(line) {
-                    let d = v["detail"].as_str().unwrap_or("");
-                    let num =
-                        |key: &str| d.split_whitespace().skip_while(|w| *w != key).nth(1).and_then(|x| x.parse::<u64>().ok());
-                    if let Some(x) = num("rss_kb") {
-                        rss = Some(rss.unwrap_or(0).max(x));
-                    }
-                    if let Some(x) = num("pss_kb") {
-                        pss = Some(pss.unwrap_or(0).max(x));
-                    }
-                }
+        for e in mrm_protocol::events::read_events(&out) {
+            if let RunEvent::ProcessMemory { process, rss_kb, pss_kb } = e.event
+                && process.starts_with("agent-")
+            {
+                rss = Some(rss.unwrap_or(0).max(rss_kb));
+                pss = Some(pss.unwrap_or(0).max(pss_kb));
             }
         }
         let _ = std::fs::remove_dir_all(&out);
