@@ -16,6 +16,8 @@
 //! `docs/controller.md` maps each equation of the paper to the function that implements it
 //! and the test that checks it.
 
+#![forbid(unsafe_code)]
+
 pub mod agent;
 pub mod controller;
 pub mod estimator;

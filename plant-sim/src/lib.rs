@@ -11,6 +11,8 @@
 //! - [`runtime`]: the plant in a run: the tick engine, the pure coordination core (faults,
 //!   presence, watchdog, restarts), the run log writer, and the iceoryx2 process shell.
 
+#![forbid(unsafe_code)]
+
 pub mod dynamics;
 pub mod model;
 pub mod physics;

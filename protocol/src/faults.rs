@@ -22,16 +22,10 @@ pub enum FaultKind {
     Corrupt,
 }
 
-impl FaultKind {
-    /// The name used in specs and logs.
-    pub fn name(self) -> &'static str {
-        match self {
-            FaultKind::Kill => "kill",
-            FaultKind::Stall => "stall",
-            FaultKind::Delay => "delay",
-            FaultKind::Drop => "drop",
-            FaultKind::Corrupt => "corrupt",
-        }
+impl std::fmt::Display for FaultKind {
+    /// The name used in specs and logs (the serde name).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&crate::config_text(self))
     }
 }
 

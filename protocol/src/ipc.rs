@@ -148,6 +148,15 @@ pub enum IpcError {
 }
 
 impl IpcError {
+    /// Whether the service did not exist (yet): its owner has not created it.
+    pub fn is_absent(&self) -> bool {
+        matches!(
+            self,
+            IpcError::OpenPubSub { source: PublishSubscribeOpenError::DoesNotExist, .. }
+                | IpcError::OpenEvent { source: EventOpenError::DoesNotExist, .. }
+        )
+    }
+
     /// The service (or `node`) the failure is about.
     pub fn service(&self) -> &str {
         match self {

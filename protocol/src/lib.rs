@@ -4,6 +4,7 @@
 //!   payloads with versioned type names (iceoryx2 compares type name, size and alignment, not the
 //!   layout: a layout change must bump the version in the name);
 //! - [`names`]: the service naming scheme and the per-run iceoryx2 prefix;
+//! - [`ports`]: the typed port bundle of each role (plant, joint module, supervisor);
 //! - [`clock`]: CLOCK_MONOTONIC timestamps;
 //! - [`events`]: what happens in a run ([`events::RunEvent`]), its log line and its wire form;
 //! - [`record`]: the per-tick run log record (simulated quantities only);
@@ -26,6 +27,8 @@ pub mod layout;
 pub mod logging;
 pub mod messages;
 pub mod names;
+#[cfg(feature = "ipc")]
+pub mod ports;
 pub mod record;
 pub mod reference;
 pub mod rt;
@@ -64,10 +67,12 @@ pub fn config_text<T: serde::Serialize + ?Sized>(value: &T) -> String {
 /// scheme, the run-log record, the spec files (faults, references) the supervisor writes.
 pub const PROTOCOL_REVISION: u32 = 2;
 
-/// A fingerprint of the protocol, fixed at compile time: every message's name, size, alignment
-/// and field offsets, [`PROTOCOL_REVISION`] and the crate version. Binaries with different
-/// fingerprints never talk to each other: the supervisor starts a sibling `plant-sim` /
-/// `joint-agent` only if it reports the same one. Comments and formatting do not change it.
+/// A fingerprint of the protocol, fixed at compile time: every message's name, size, alignment,
+/// and each field's name, offset and type (checked against the field: a type written here that
+/// is not the field's does not compile), the byte order, [`PROTOCOL_REVISION`] and the crate
+/// version. Binaries with different fingerprints never talk to each other: the supervisor
+/// starts a sibling `plant-sim` / `joint-agent` only if it reports the same one. Comments and
+/// formatting do not change it.
 pub const PROTOCOL_FINGERPRINT: u64 = {
     const fn fnv(mut h: u64, bytes: &[u8]) -> u64 {
         let mut i = 0;
@@ -82,82 +87,110 @@ pub const PROTOCOL_FINGERPRINT: u64 = {
         fnv(h, &(n as u64).to_le_bytes())
     }
     macro_rules! layout {
-        ($h:expr, $t:ty, $($field:ident),+) => {{
+        ($h:expr, $t:ty { $($field:ident: $ty:ty),+ $(,)? }) => {{
+            // The declared type is the field's, or this does not compile.
+            $(
+                const _: () = {
+                    const fn field(m: &$t) -> &$ty {
+                        &m.$field
+                    }
+                    let _ = field;
+                };
+            )+
             let mut h = fnv($h, stringify!($t).as_bytes());
             h = number(h, core::mem::size_of::<$t>());
             h = number(h, core::mem::align_of::<$t>());
             $(
                 h = fnv(h, stringify!($field).as_bytes());
                 h = number(h, core::mem::offset_of!($t, $field));
+                h = fnv(h, stringify!($ty).as_bytes());
+                h = number(h, core::mem::size_of::<$ty>());
             )+
             h
         }};
     }
     let mut h = 0xcbf2_9ce4_8422_2325;
+    h = fnv(h, if cfg!(target_endian = "little") { b"little-endian" } else { b"big-endian" });
     h = layout!(
         h,
-        JointMeasurement,
-        tick,
-        sim_time_s,
-        joint,
-        flags,
-        encoder_position_rad,
-        velocity_rad_s,
-        torque_sensor_nm,
-        plant_publish_ns,
-        tick_scheduled_ns
+        JointMeasurement {
+            tick: u64,
+            sim_time_s: f64,
+            joint: u32,
+            flags: u32,
+            encoder_position_rad: f64,
+            velocity_rad_s: f64,
+            torque_sensor_nm: f64,
+            plant_publish_ns: u64,
+            tick_scheduled_ns: u64,
+        }
     );
     h = layout!(
         h,
-        ControllerTerms,
-        e,
-        e_dot,
-        s,
-        u1,
-        u2f,
-        u2h,
-        u3,
-        probe,
-        p_hat,
-        s_dot,
-        hji_residual,
-        velocity_rad_s,
-        reference_position_rad,
-        reference_velocity_rad_s
+        ControllerTerms {
+            e: f64,
+            e_dot: f64,
+            s: f64,
+            u1: f64,
+            u2f: f64,
+            u2h: f64,
+            u3: f64,
+            probe: f64,
+            p_hat: f64,
+            s_dot: f64,
+            hji_residual: f64,
+            velocity_rad_s: f64,
+            reference_position_rad: f64,
+            reference_velocity_rad_s: f64,
+        }
     );
     h = layout!(
         h,
-        ControllerCheckpoint,
-        friction_integral,
-        coupling_u_integral,
-        coupling_v_integral,
-        critic_weights,
-        actor_weights,
-        disturbance_weights,
-        estimator_previous_position_rad,
-        estimator_velocity_rad_s,
-        previous_s,
-        steps,
-        flags,
-        reserved
+        ControllerCheckpoint {
+            friction_integral: [f64; 4],
+            coupling_u_integral: f64,
+            coupling_v_integral: f64,
+            critic_weights: [f64; 5],
+            actor_weights: [f64; 5],
+            disturbance_weights: [f64; 5],
+            estimator_previous_position_rad: f64,
+            estimator_velocity_rad_s: f64,
+            previous_s: f64,
+            steps: u64,
+            flags: u32,
+            reserved: u32,
+        }
     );
     h = layout!(
         h,
-        JointCommand,
-        tick,
-        joint,
-        flags,
-        torque_nm,
-        plant_publish_ns,
-        agent_receive_ns,
-        agent_send_ns,
-        terms,
-        checkpoint
+        JointCommand {
+            tick: u64,
+            joint: u32,
+            flags: u32,
+            torque_nm: f64,
+            plant_publish_ns: u64,
+            agent_receive_ns: u64,
+            agent_send_ns: u64,
+            terms: ControllerTerms,
+            checkpoint: ControllerCheckpoint,
+        }
     );
-    h = layout!(h, JointRestore, tick, joint, flags, checkpoint_tick, checkpoint);
-    h = layout!(h, PlantStatus, tick, sim_time_s, state, joints_up, monotonic_ns, deadline_misses, fallback_ticks);
-    h = layout!(h, RunControl, seq, command, joint);
-    h = layout!(h, EventSample, tick, monotonic_ns, code, joint, detail, fault, value);
+    h = layout!(h, JointRestore { tick: u64, joint: u32, flags: u32, checkpoint_tick: u64, checkpoint: ControllerCheckpoint });
+    h = layout!(
+        h,
+        PlantStatus {
+            tick: u64,
+            sim_time_s: f64,
+            state: u32,
+            reserved: u32,
+            joints_up: u64,
+            monotonic_ns: u64,
+            deadline_misses: u64,
+            fallback_ticks: u64,
+        }
+    );
+    h = layout!(h, RunControl { seq: u64, command: u32, joint: i32 });
+    h = layout!(h, EventSample { tick: u64, monotonic_ns: u64, code: u32, joint: i32, detail: u32, fault: u32, value: f64 });
     h = number(h, PROTOCOL_REVISION as usize);
     h = fnv(h, env!("CARGO_PKG_VERSION").as_bytes());
     h

@@ -1,16 +1,23 @@
 //! The payloads of every service. All are `#[repr(C)]`, fixed-size, little-endian on the
 //! supported targets, with a versioned iceoryx2 type name. `docs/protocol.md` gives the byte
 //! offsets.
+//!
+//! Their layouts are checked by the compiler, not asserted by hand: `zerocopy`'s derives refuse
+//! a type with padding (`IntoBytes`) or with a field that not every bit pattern is a value of
+//! (`FromBytes`: a `bool` or an enum), and the constant assertions below pin each size and the
+//! documented offsets. [`crate::PROTOCOL_FINGERPRINT`] hashes every field's name, offset and
+//! type, and the byte order.
 
 #[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// `JointMeasurement::flags`: the velocity field is valid (the module reports its velocity).
 pub const MEASUREMENT_HAS_VELOCITY: u32 = 1;
 
 /// What the plant publishes to joint i's agent at each tick: that module's sensors only.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointMeasurement.v1"))]
 pub struct JointMeasurement {
     /// Tick index k (simulated time k T).
@@ -43,7 +50,7 @@ pub const COMMAND_BAD_MEASUREMENT: u32 = 4;
 
 /// Every internal term of one controller step (for the run log).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 pub struct ControllerTerms {
     /// Position error e, rad.
@@ -83,7 +90,7 @@ pub const CHECKPOINT_HAS_PREVIOUS_S: u32 = 2;
 
 /// The complete evolving state of a joint controller: enough to resume it bit for bit.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 pub struct ControllerCheckpoint {
     /// `int Y s dt` of eq. (25).
@@ -114,7 +121,7 @@ pub struct ControllerCheckpoint {
 
 /// What joint i's agent sends back for tick k.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointCommand.v1"))]
 pub struct JointCommand {
     /// The tick this command answers (`u64::MAX` with `COMMAND_READY`).
@@ -142,7 +149,7 @@ pub const RESTORE_WARM: u32 = 1;
 
 /// Sent by the plant to a (re)started agent before its first measurement.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointRestore.v1"))]
 pub struct JointRestore {
     /// The tick of the next measurement.
@@ -175,7 +182,7 @@ pub mod plant_state {
 
 /// The plant's periodic status for the supervisor (progress, readiness, end).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.PlantStatus.v2"))]
 pub struct PlantStatus {
     /// Last completed tick.
@@ -184,6 +191,8 @@ pub struct PlantStatus {
     pub sim_time_s: f64,
     /// One of [`plant_state`].
     pub state: u32,
+    /// Zero (the four bytes before `joints_up`, explicit so that the message has no padding).
+    pub reserved: u32,
     /// Bit i set: joint i's agent is connected and answering (joints 0..64).
     pub joints_up: u64,
     /// CLOCK_MONOTONIC at publication, ns.
@@ -204,7 +213,7 @@ pub mod control {
 
 /// Supervisor to every process of the run.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.RunControl.v1"))]
 pub struct RunControl {
     /// Increasing sequence number.
@@ -220,7 +229,7 @@ pub struct RunControl {
 /// [`RunEvent::to_sample`](crate::events::RunEvent::to_sample) writes one and
 /// [`RunEvent::from_sample`](crate::events::RunEvent::from_sample) reads one.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.EventSample.v1"))]
 pub struct EventSample {
     /// Tick at which it happened.
@@ -239,24 +248,18 @@ pub struct EventSample {
     pub value: f64,
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn layouts_are_fixed() {
-        // docs/protocol.md documents these sizes and offsets; a change must bump the versions.
-        assert_eq!(std::mem::size_of::<JointMeasurement>(), 64);
-        assert_eq!(std::mem::align_of::<JointMeasurement>(), 8);
-        assert_eq!(std::mem::size_of::<ControllerTerms>(), 14 * 8);
-        assert_eq!(std::mem::size_of::<ControllerCheckpoint>(), 25 * 8 + 8);
-        assert_eq!(std::mem::size_of::<JointCommand>(), 48 + 14 * 8 + 25 * 8 + 8);
-        assert_eq!(std::mem::size_of::<PlantStatus>(), 56);
-        assert_eq!(std::mem::offset_of!(PlantStatus, joints_up), 24);
-        assert_eq!(std::mem::size_of::<JointRestore>(), 24 + 208);
-        assert_eq!(std::mem::offset_of!(JointMeasurement, encoder_position_rad), 24);
-        assert_eq!(std::mem::offset_of!(JointMeasurement, torque_sensor_nm), 40);
-        assert_eq!(std::mem::offset_of!(JointCommand, torque_nm), 16);
-        assert_eq!(std::mem::offset_of!(JointCommand, terms), 48);
-    }
-}
+// The sizes and offsets of docs/protocol.md; a change must bump the type's version.
+const _: () = {
+    use std::mem::{align_of, offset_of, size_of};
+    assert!(size_of::<JointMeasurement>() == 64 && align_of::<JointMeasurement>() == 8);
+    assert!(offset_of!(JointMeasurement, encoder_position_rad) == 24);
+    assert!(offset_of!(JointMeasurement, torque_sensor_nm) == 40);
+    assert!(size_of::<ControllerTerms>() == 14 * 8);
+    assert!(size_of::<ControllerCheckpoint>() == 25 * 8 + 8);
+    assert!(size_of::<JointCommand>() == 48 + 14 * 8 + 25 * 8 + 8);
+    assert!(offset_of!(JointCommand, torque_nm) == 16 && offset_of!(JointCommand, terms) == 48);
+    assert!(size_of::<JointRestore>() == 24 + 208);
+    assert!(size_of::<PlantStatus>() == 56 && offset_of!(PlantStatus, joints_up) == 24);
+    assert!(size_of::<RunControl>() == 16);
+    assert!(size_of::<EventSample>() == 40);
+};

@@ -11,33 +11,27 @@
 //! | 3 | `RunControl` | 17 |
 //! | 4 | `JointCommand` | 369 |
 
+use zerocopy::{FromBytes, Immutable, IntoBytes};
+
 use crate::{JointCommand, JointMeasurement, JointRestore, RunControl};
 
-/// A message that travels as its raw bytes.
-///
-/// # Safety
-/// The type is `#[repr(C)]`, has no padding bytes and every bit pattern of its size is a value
-/// of it (only integers and floats inside), so its bytes can be read and written as they are.
-pub unsafe trait Wire: Copy {
+/// A message that travels as its raw bytes: `zerocopy` proves at compile time that it has no
+/// padding and that every bit pattern of its size is a value of it.
+pub trait Wire: Copy + IntoBytes + FromBytes + Immutable {
     /// The frame's first byte.
     const TAG: u8;
 }
 
-// SAFETY: the layouts are pinned (no padding, integers and floats only) by
-// `messages::tests::layouts_are_fixed`.
-unsafe impl Wire for JointMeasurement {
+impl Wire for JointMeasurement {
     const TAG: u8 = 1;
 }
-// SAFETY: as above.
-unsafe impl Wire for JointRestore {
+impl Wire for JointRestore {
     const TAG: u8 = 2;
 }
-// SAFETY: as above.
-unsafe impl Wire for RunControl {
+impl Wire for RunControl {
     const TAG: u8 = 3;
 }
-// SAFETY: as above.
-unsafe impl Wire for JointCommand {
+impl Wire for JointCommand {
     const TAG: u8 = 4;
 }
 
@@ -49,12 +43,10 @@ pub type FrameBuffer = [u8; MAX_FRAME];
 
 /// Writes `message`'s frame into `buffer`; returns the frame.
 pub fn encode<'b, T: Wire>(message: &T, buffer: &'b mut FrameBuffer) -> &'b [u8] {
-    let n = std::mem::size_of::<T>();
+    let bytes = message.as_bytes();
     buffer[0] = T::TAG;
-    // SAFETY: `T: Wire` has no padding, so all its `n` bytes are initialised.
-    let bytes = unsafe { std::slice::from_raw_parts((message as *const T).cast::<u8>(), n) };
-    buffer[1..1 + n].copy_from_slice(bytes);
-    &buffer[..1 + n]
+    buffer[1..1 + bytes.len()].copy_from_slice(bytes);
+    &buffer[..1 + bytes.len()]
 }
 
 /// The tag of a frame (`None` for an empty one).
@@ -62,15 +54,12 @@ pub fn tag(frame: &[u8]) -> Option<u8> {
     frame.first().copied()
 }
 
-/// The message of a frame, if it is a `T` frame of the right length.
+/// The message of a frame, if it is a `T` frame of the right length (any alignment).
 pub fn decode<T: Wire>(frame: &[u8]) -> Option<T> {
-    let n = std::mem::size_of::<T>();
-    if frame.len() != 1 + n || frame[0] != T::TAG {
-        return None;
+    match frame.split_first() {
+        Some((&tag, body)) if tag == T::TAG => T::read_from_bytes(body).ok(),
+        _ => None,
     }
-    // SAFETY: the length is checked and every bit pattern is a `T` (`Wire`'s contract); the
-    // read does not assume alignment.
-    Some(unsafe { std::ptr::read_unaligned(frame[1..].as_ptr().cast::<T>()) })
 }
 
 #[cfg(test)]

@@ -9,10 +9,9 @@ use std::time::Duration;
 
 use mrm_protocol::ipc::{self, IpcError};
 use mrm_protocol::names::RunIdentity;
+use mrm_protocol::ports::JointPorts;
 use mrm_protocol::wait::{self, WaitOutcome};
-use mrm_protocol::{
-    COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, RunControl, clock, control,
-};
+use mrm_protocol::{COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, clock};
 
 use super::{AgentCore, AgentSpec};
 
@@ -89,27 +88,8 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSet
     let j = spec.joint;
     let node = ipc::node(&run, &format!("agent-{j}"))?;
     let timeout = Duration::from_secs_f64(spec.startup_timeout_s);
-    let m_name = RunIdentity::measurement_service(j);
-    let c_name = RunIdentity::command_service(j);
-    let r_name = RunIdentity::restore_service(j);
-    let w_name = RunIdentity::agent_wake_service(j);
-    let measurement_service = ipc::open_pubsub::<JointMeasurement>(&node, &run, &m_name, timeout)?;
-    let command_service = ipc::open_pubsub::<JointCommand>(&node, &run, &c_name, timeout)?;
-    let restore_service = ipc::open_pubsub::<JointRestore>(&node, &run, &r_name, timeout)?;
-    let wake_service = ipc::open_event(&node, &run, &w_name, timeout)?;
-    let plant_wake_service = ipc::open_event(&node, &run, RunIdentity::PLANT_WAKE_SERVICE, timeout)?;
-    let control_service = ipc::open_pubsub::<RunControl>(&node, &run, RunIdentity::CONTROL_SERVICE, timeout)?;
-    let measurements = ipc::subscriber(&measurement_service, &m_name)?;
-    let restores = ipc::subscriber(&restore_service, &r_name)?;
-    let commands = ipc::publisher(&command_service, &c_name)?;
-    let wake = ipc::listener(&wake_service, &w_name)?;
-    let plant_wake = ipc::notifier(&plant_wake_service, RunIdentity::PLANT_WAKE_SERVICE)?;
-    let controls = ipc::subscriber(&control_service, RunIdentity::CONTROL_SERVICE)?;
-    let event_id = iceoryx2::prelude::EventId::new(j);
-
-    let ready = JointCommand { tick: u64::MAX, joint: j as u32, flags: COMMAND_READY, ..Default::default() };
-    ipc::send(&commands, ready);
-    let _ = plant_wake.notify_with_custom_event_id(event_id);
+    let JointPorts { inbox, outbox } = JointPorts::open(&node, &run, j, timeout)?;
+    outbox.send(JointCommand { tick: u64::MAX, joint: j as u32, flags: COMMAND_READY, ..Default::default() });
     tracing::info!(joint = j, "agent ready");
 
     let spin = Duration::from_micros(spec.spin_us);
@@ -119,12 +99,12 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSet
     let mut receive_ns = 0;
     let mut handled: u64 = 0;
     loop {
-        let outcome = wait::wait_until(spec.wait, spin, &wake, Duration::from_millis(100), || {
-            if let Some(r) = ipc::receive_latest(&restores) {
+        let outcome = wait::wait_until(spec.wait, spin, &inbox.wake, Duration::from_millis(100), || {
+            if let Some(r) = ipc::receive_latest(&inbox.restores) {
                 responder.restore(&r);
                 warm = r.flags & RESTORE_WARM != 0;
             }
-            if let Some(m) = ipc::receive_latest(&measurements) {
+            if let Some(m) = ipc::receive_latest(&inbox.measurements) {
                 receive_ns = stamp();
                 pending = Some(m);
                 return true;
@@ -134,7 +114,7 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSet
         match outcome {
             WaitOutcome::Terminated => return Ok(()),
             WaitOutcome::Timeout => {
-                if shutdown_requested(&controls, j) {
+                if inbox.shutdown_requested(j) || wait::termination_requested() {
                     return Ok(());
                 }
                 continue;
@@ -147,26 +127,12 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSet
             cmd.flags |= COMMAND_WARM_START;
         }
         cmd.agent_send_ns = stamp();
-        ipc::send(&commands, cmd);
-        let _ = plant_wake.notify_with_custom_event_id(event_id);
+        outbox.send(cmd);
         handled += 1;
-        if handled.is_multiple_of(256) && shutdown_requested(&controls, j) {
+        if handled.is_multiple_of(256) && (inbox.shutdown_requested(j) || wait::termination_requested()) {
             return Ok(());
         }
     }
-}
-
-fn shutdown_requested(
-    controls: &iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, RunControl, ()>,
-    joint: usize,
-) -> bool {
-    let mut stop = false;
-    while let Ok(Some(c)) = controls.receive() {
-        if c.command == control::SHUTDOWN && (c.joint < 0 || c.joint as usize == joint) {
-            stop = true;
-        }
-    }
-    stop || wait::termination_requested()
 }
 
 /// Entry point of `mrm agent` / `joint-agent`: reads the spec file and runs the controller.

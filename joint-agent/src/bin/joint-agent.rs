@@ -1,6 +1,8 @@
 //! `joint-agent --spec FILE [--bare]`: one joint module's agent process, as the supervisor starts
 //! it (`mrm run` prefers this small binary; `mrm agent` is the same code in the big one).
 
+#![forbid(unsafe_code)]
+
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

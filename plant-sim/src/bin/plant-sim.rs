@@ -1,6 +1,8 @@
 //! `plant-sim --spec FILE`: the plant process of an mrm run (FILE is spec/plant.json of the run
 //! directory). `mrm plant` is the same code in the big binary.
 
+#![forbid(unsafe_code)]
+
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

@@ -8,9 +8,9 @@
 //! - [`tick_core`]: what a tick consumes: the physics with its log, or the bare transport;
 //! - [`conductor`]: the one lockstep driver every runner uses (over [`conductor::Peers`]);
 //! - [`latency`]: per-hop latency histograms;
-//! - [`process`]: the thin iceoryx2 shell driving both for either time domain, over
-//!   `ports` and a tick core (physics or bare transport), failing with a
-//!   [`process_error::PlantProcessError`];
+//! - [`process`]: the thin iceoryx2 shell driving both for either time domain, over the
+//!   plant's port bundle (`mrm_protocol::ports::PlantPorts`) and a tick core (physics or bare
+//!   transport), failing with a [`process_error::PlantProcessError`];
 //! - [`plant_summary`]: what the plant reports at the end.
 
 pub mod conductor;
@@ -19,8 +19,6 @@ pub mod engine;
 pub mod latency;
 pub mod physics_cost;
 pub mod plant_summary;
-#[cfg(feature = "process")]
-mod ports;
 #[cfg(feature = "process")]
 pub mod process;
 #[cfg(feature = "process")]

@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 use mrm_protocol::events::RunEvent;
 use mrm_protocol::ipc as mipc;
 use mrm_protocol::names::RunIdentity;
+use mrm_protocol::ports::PlantPorts;
 use mrm_protocol::wait::{self, WaitOutcome};
 use mrm_protocol::{
     COMMAND_READY, JointCommand, JointMeasurement, JointRestore, PlantStatus, RunMode, clock, control, plant_state,
@@ -30,7 +31,6 @@ use super::coordination::{Coordinator, Presence};
 use super::engine::Slot;
 use super::latency::{LatencyHistograms, ReportContext, TickPhase};
 pub use super::plant_summary::{PlantCollateral, PlantState, PlantSummary};
-use super::ports::{Ports, create_ports};
 pub use super::process_error::PlantProcessError;
 use super::tick_core::{BareCore, PhysicsCore, TickCore};
 
@@ -40,7 +40,7 @@ const STATUS_PERIOD: Duration = Duration::from_millis(50);
 /// The plant's side of every service, as the driver's [`Peers`].
 struct PlantPeers<'a> {
     spec: &'a PlantRunSpec,
-    ports: Ports,
+    ports: PlantPorts,
     shutdown: bool,
     last_status: Instant,
     max_late_us: f64,
@@ -126,6 +126,7 @@ impl PlantPeers<'_> {
                 tick: progress.tick,
                 sim_time_s: progress.tick as f64 * self.spec.plant.control_period_s,
                 state,
+                reserved: 0,
                 joints_up: coord.joints_up_mask(),
                 monotonic_ns: clock::monotonic_ns(),
                 deadline_misses: coord.deadline_misses().sum(),
@@ -297,7 +298,7 @@ fn restart_wait(spec: &PlantRunSpec) -> Duration {
 }
 
 /// Sends a plant event over `mrm/plant/events`, in its wire form.
-fn send_event(ports: &Ports, tick: u64, event: &RunEvent) {
+fn send_event(ports: &PlantPorts, tick: u64, event: &RunEvent) {
     if let Some(sample) = event.to_sample(tick, clock::monotonic_ns()) {
         mipc::send(&ports.events, sample);
     }
@@ -341,7 +342,7 @@ fn drive<C: TickCore>(spec: &PlantRunSpec, core: C, mut summary: PlantSummary) -
         Err(e) => return fail(summary, e),
     };
     let n = spec.plant.model.dof();
-    let ports = match create_ports(&node, &run, n) {
+    let ports = match PlantPorts::create(&node, &run, n) {
         Ok(p) => p,
         Err(e) => return fail(summary, e),
     };

@@ -537,7 +537,7 @@ fn resolve_faults(config: &Config, model: &RobotModel, text: &str, path: &Path) 
                 if matches!(f.kind, FaultKind::Stall | FaultKind::Delay | FaultKind::Drop) {
                     return Err(err(
                         "at_s",
-                        format!("a {} fault needs a window: start_s and end_s (START..END in a spec)", f.kind.name()),
+                        format!("a {} fault needs a window: start_s and end_s (START..END in a spec)", f.kind),
                     ));
                 }
                 (t, t + period)
@@ -607,7 +607,7 @@ fn resolve_faults(config: &Config, model: &RobotModel, text: &str, path: &Path) 
             ("value", f.value.is_some(), f.kind == FaultKind::Corrupt),
         ] {
             if present && !allowed {
-                return Err(err(field, format!("does not apply to a {} fault", f.kind.name())));
+                return Err(err(field, format!("does not apply to a {} fault", f.kind)));
             }
         }
         if let Some(other) =
@@ -618,7 +618,7 @@ fn resolve_faults(config: &Config, model: &RobotModel, text: &str, path: &Path) 
                 format!(
                     "overlaps fault[{}] ({} on the same joint, {:.3}..{:.3} s)",
                     other.id,
-                    other.kind.name(),
+                    other.kind,
                     other.start_tick as f64 * period,
                     other.end_tick as f64 * period
                 ),

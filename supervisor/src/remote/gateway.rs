@@ -22,9 +22,10 @@ use std::time::Duration;
 
 use mrm_protocol::ipc as mipc;
 use mrm_protocol::names::RunIdentity;
+use mrm_protocol::ports::{JointInbox, JointOutbox};
 use mrm_protocol::wait::{self, WaitStrategy};
 use mrm_protocol::wire::{self, FrameBuffer, MAX_FRAME};
-use mrm_protocol::{JointCommand, JointMeasurement, JointRestore, RunControl, clock};
+use mrm_protocol::{JointCommand, clock};
 use zenoh::Session;
 use zenoh::Wait;
 
@@ -151,19 +152,7 @@ fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBoo
     let ipc_err = |source| GatewayError::Ipc { joint: j, source };
     let open = || -> Result<_, GatewayError> {
         let node = mipc::node(run, &format!("gateway-{j}-down")).map_err(ipc_err)?;
-        let m_name = RunIdentity::measurement_service(j);
-        let r_name = RunIdentity::restore_service(j);
-        let w_name = RunIdentity::agent_wake_service(j);
-        let m = mipc::open_pubsub::<JointMeasurement>(&node, run, &m_name, wait.startup).map_err(ipc_err)?;
-        let r = mipc::open_pubsub::<JointRestore>(&node, run, &r_name, wait.startup).map_err(ipc_err)?;
-        let w = mipc::open_event(&node, run, &w_name, wait.startup).map_err(ipc_err)?;
-        let c = mipc::open_pubsub::<RunControl>(&node, run, RunIdentity::CONTROL_SERVICE, wait.startup).map_err(ipc_err)?;
-        let ports = (
-            mipc::subscriber(&m, &m_name).map_err(ipc_err)?,
-            mipc::subscriber(&r, &r_name).map_err(ipc_err)?,
-            mipc::listener(&w, &w_name).map_err(ipc_err)?,
-            mipc::subscriber(&c, RunIdentity::CONTROL_SERVICE).map_err(ipc_err)?,
-        );
+        let inbox = JointInbox::open(&node, run, j, wait.startup).map_err(ipc_err)?;
         let publisher = session
             .declare_publisher(down_key(run.id(), j))
             .express(true)
@@ -173,9 +162,9 @@ fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBoo
                 joint: j,
                 source: declare_error(format!("{} publisher", down_key(run.id(), j)))(e),
             })?;
-        Ok((node, ports, publisher))
+        Ok((node, inbox, publisher))
     };
-    let (_node, (measurements, restores, wake, controls), publisher) = match open() {
+    let (_node, inbox, publisher) = match open() {
         Ok(x) => x,
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -186,20 +175,20 @@ fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBoo
     let mut buffer: FrameBuffer = [0; MAX_FRAME];
     let spin = Duration::from_micros(wait.spin_us);
     while !stop.load(Ordering::Relaxed) {
-        let _ = wait::wait_until(wait.strategy, spin, &wake, Duration::from_millis(50), || {
+        let _ = wait::wait_until(wait.strategy, spin, &inbox.wake, Duration::from_millis(50), || {
             let mut sent = false;
             // Restores first: the plant sends one before the measurement it precedes.
-            while let Ok(Some(r)) = restores.receive() {
+            while let Ok(Some(r)) = inbox.restores.receive() {
                 let _ = publisher.put(wire::encode(r.payload(), &mut buffer)).wait();
                 sent = true;
             }
-            while let Ok(Some(m)) = measurements.receive() {
+            while let Ok(Some(m)) = inbox.measurements.receive() {
                 let _ = publisher.put(wire::encode(m.payload(), &mut buffer)).wait();
                 sent = true;
             }
             sent
         });
-        while let Ok(Some(c)) = controls.receive() {
+        while let Ok(Some(c)) = inbox.controls.receive() {
             let c = *c.payload();
             if c.joint < 0 || c.joint as usize == j {
                 let _ = publisher.put(wire::encode(&c, &mut buffer)).wait();
@@ -216,20 +205,14 @@ fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool,
     let ipc_err = |source| GatewayError::Ipc { joint: j, source };
     let open = || -> Result<_, GatewayError> {
         let node = mipc::node(run, &format!("gateway-{j}-up")).map_err(ipc_err)?;
-        let c_name = RunIdentity::command_service(j);
-        let c = mipc::open_pubsub::<JointCommand>(&node, run, &c_name, wait.startup).map_err(ipc_err)?;
-        let w = mipc::open_event(&node, run, RunIdentity::PLANT_WAKE_SERVICE, wait.startup).map_err(ipc_err)?;
-        let ports = (
-            mipc::publisher(&c, &c_name).map_err(ipc_err)?,
-            mipc::notifier(&w, RunIdentity::PLANT_WAKE_SERVICE).map_err(ipc_err)?,
-        );
+        let outbox = JointOutbox::open(&node, run, j, wait.startup).map_err(ipc_err)?;
         let subscriber = session.declare_subscriber(up_key(run.id(), j)).wait().map_err(|e| GatewayError::Zenoh {
             joint: j,
             source: declare_error(format!("{} subscriber", up_key(run.id(), j)))(e),
         })?;
-        Ok((node, ports, subscriber))
+        Ok((node, outbox, subscriber))
     };
-    let (_node, (commands, plant_wake), subscriber) = match open() {
+    let (_node, outbox, subscriber) = match open() {
         Ok(x) => x,
         Err(e) => {
             let _ = ready.send(Err(e));
@@ -237,7 +220,6 @@ fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool,
         }
     };
     let _ = ready.send(Ok(()));
-    let event_id = iceoryx2::prelude::EventId::new(j);
     let spin = Duration::from_micros(wait.spin_us);
     while !stop.load(Ordering::Relaxed) && !wait::termination_requested() {
         let Some(sample) = super::receive(&subscriber, wait.strategy, spin) else { continue };
@@ -252,8 +234,7 @@ fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool,
         if !gate.same_clock.load(Ordering::Relaxed) {
             map_agent_stamps(&mut command, arrived_ns);
         }
-        mipc::send(&commands, command);
-        let _ = plant_wake.notify_with_custom_event_id(event_id);
+        outbox.send(command);
     }
 }
 

@@ -6,14 +6,13 @@ use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use mrm_protocol::events::RunEvent;
 use mrm_protocol::ipc as mipc;
 use mrm_protocol::names::RunIdentity;
+use mrm_protocol::ports::SupervisorPorts;
 use mrm_protocol::wait;
-use mrm_protocol::{EventSample, PlantStatus, RunControl, control, plant_state};
+use mrm_protocol::{PlantStatus, control, plant_state};
 use plant_sim::runtime::process::PlantSummary;
 
 use super::RunFailure;
@@ -102,23 +101,6 @@ fn same_protocol(binary: &Path) -> bool {
     same
 }
 
-struct SupervisorPorts {
-    status: Subscriber<ipc::Service, PlantStatus, ()>,
-    events: Subscriber<ipc::Service, EventSample, ()>,
-    control: Publisher<ipc::Service, RunControl, ()>,
-    seq: u64,
-}
-
-impl SupervisorPorts {
-    fn send(&mut self, command: u32, joint: i32) {
-        self.seq += 1;
-        mipc::send(&self.control, RunControl { seq: self.seq, command, joint });
-    }
-    fn shutdown(&mut self) {
-        self.send(control::SHUTDOWN, -1);
-    }
-}
-
 struct Supervisor<'a> {
     run: &'a RunIdentity,
     specs: &'a Specs,
@@ -194,27 +176,17 @@ impl Supervisor<'_> {
         let run = self.run;
         // The plant creates every service; wait for it (or for its death).
         let deadline = Instant::now() + startup;
-        let status_service = loop {
+        let mut ports = loop {
             if let Some(s) = self.children[0].poll() {
                 return Err(failure_with_log(&self.children[0], format!("exited during start-up ({})", spawn::describe(s))));
             }
-            match mipc::open_pubsub::<PlantStatus>(node, run, RunIdentity::STATUS_SERVICE, Duration::from_millis(50)) {
-                Ok(s) => break s,
-                Err(source) if Instant::now() > deadline => return Err(RunFailure::PlantNotUp { after: startup, source }),
-                Err(_) => {}
+            match SupervisorPorts::open(node, run, Duration::from_millis(50)) {
+                Ok(p) => break p,
+                Err(e) if e.is_absent() && Instant::now() <= deadline => {}
+                Err(e) if e.is_absent() => return Err(RunFailure::PlantNotUp { after: startup, source: e }),
+                Err(e) => return Err(e.into()),
             }
         };
-        let open = || -> Result<SupervisorPorts, mipc::IpcError> {
-            let events = mipc::open_pubsub::<EventSample>(node, run, RunIdentity::EVENTS_SERVICE, startup)?;
-            let control = mipc::open_pubsub::<RunControl>(node, run, RunIdentity::CONTROL_SERVICE, startup)?;
-            Ok(SupervisorPorts {
-                status: mipc::subscriber(&status_service, RunIdentity::STATUS_SERVICE)?,
-                events: mipc::subscriber(&events, RunIdentity::EVENTS_SERVICE)?,
-                control: mipc::publisher(&control, RunIdentity::CONTROL_SERVICE)?,
-                seq: 0,
-            })
-        };
-        let mut ports = open()?;
         if let Err(e) = self.start_gateway() {
             ports.shutdown();
             return Err(e);
