@@ -367,7 +367,8 @@ fn corpus() -> Vec<Case> {
     ]
 }
 
-fn check(case: &Case, dir: &Path) -> Result<(), String> {
+/// What is wrong with how `case` was refused, if anything.
+fn failure_of(case: &Case, dir: &Path) -> Option<String> {
     for (name, text) in &case.files {
         std::fs::write(dir.join(name), text).unwrap();
     }
@@ -397,7 +398,7 @@ fn check(case: &Case, dir: &Path) -> Result<(), String> {
     if !processes_mentioning(dir.to_str().unwrap()).is_empty() {
         problems.push("a process was spawned".into());
     }
-    if problems.is_empty() { Ok(()) } else { Err(format!("{}: {}\n--- stderr:\n{err}", case.name, problems.join("; "))) }
+    (!problems.is_empty()).then(|| format!("{}: {}\n--- stderr:\n{err}", case.name, problems.join("; ")))
 }
 
 #[test]
@@ -409,7 +410,7 @@ fn every_broken_input_of_the_corpus_is_refused_clearly_and_quickly() {
     let mut failures = Vec::new();
     for case in &corpus {
         let dir = temp_dir(case.name);
-        if let Err(e) = check(case, &dir) {
+        if let Some(e) = failure_of(case, &dir) {
             failures.push(e);
         }
     }

@@ -45,8 +45,7 @@ fn the_collision_experiment_runs_distributed_and_its_figures_and_claims_hold() {
     let metrics_md = std::fs::read_to_string(out.join("metrics.md")).unwrap();
     assert!(metrics_md.contains("Collision at t = 10 s") && metrics_md.contains("| joint1 |"), "{metrics_md}");
 
-    let s = summary(&out);
-    let m = &s["metrics"];
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(f(&m["collision_s"]), 10.0);
     let limit = 0.5; // motor_torque_limit_nm of the paper module
     for (j, joint) in m["joints"].as_array().unwrap().iter().enumerate() {

@@ -208,25 +208,30 @@ impl PlantSpec {
     }
 }
 
-impl Plant {
-    /// Builds the plant, checking every setting. Errors name the offending key.
-    pub fn new(spec: &PlantSpec) -> Result<Plant, PlantError> {
-        let model = &spec.model;
+impl PlantSpec {
+    /// Checks every value of the spec: one entry per joint, finite and positive numbers where
+    /// they must be, each joint's friction and torque sensor, collision pulses and obstacles,
+    /// and links that exist. Errors name the key in the spec's terms (`joint[1].friction.x`).
+    /// The configuration makes the same checks with keys in the file's terms (a module's
+    /// friction is `modules.NAME.friction.x` there); [`Plant::new`] makes them for every spec,
+    /// whether built by hand or read from a file.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        let model = &self.model;
         let n = model.dof();
         model.check_physical().map_err(|e| err("robot", e.to_string()))?;
-        if spec.joints.len() != n {
-            return Err(err("joint", format!("{} joint modules configured for a {n}-DOF robot", spec.joints.len())));
+        if self.joints.len() != n {
+            return Err(err("joint", format!("{} joint modules configured for a {n}-DOF robot", self.joints.len())));
         }
-        if !(spec.control_period_s.is_finite() && spec.control_period_s > 0.0) {
-            return Err(err("run.control_rate_hz", format!("control period {} s is not positive", spec.control_period_s)));
+        if !(self.control_period_s.is_finite() && self.control_period_s > 0.0) {
+            return Err(err("run.control_rate_hz", format!("control period {} s is not positive", self.control_period_s)));
         }
-        if spec.substeps == 0 {
+        if self.substeps == 0 {
             return Err(err("plant.substeps", "must be at least 1"));
         }
-        if !(spec.tolerance.is_finite() && spec.tolerance > 0.0) {
-            return Err(err("plant.tolerance", format!("must be a finite number > 0, got {}", spec.tolerance)));
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(err("plant.tolerance", format!("must be a finite number > 0, got {}", self.tolerance)));
         }
-        for (key, v) in [("plant.initial_q_rad", &spec.initial_q_rad), ("plant.initial_qd_rad_s", &spec.initial_qd_rad_s)] {
+        for (key, v) in [("plant.initial_q_rad", &self.initial_q_rad), ("plant.initial_qd_rad_s", &self.initial_qd_rad_s)] {
             if v.len() != n {
                 return Err(err(key, format!("has {} entries for a {n}-DOF robot", v.len())));
             }
@@ -234,7 +239,7 @@ impl Plant {
                 return Err(err(key, "entries must be finite"));
             }
         }
-        for (i, j) in spec.joints.iter().enumerate() {
+        for (i, j) in self.joints.iter().enumerate() {
             j.friction
                 .validate()
                 .map_err(|InvalidParameter { key: k, message: m }| err(format!("joint[{i}].friction.{k}"), m))?;
@@ -252,12 +257,23 @@ impl Plant {
                 return Err(err(format!("joint[{i}].gear_ratio"), format!("must be > 0, got {}", r.gear_ratio)));
             }
         }
+        for (c, p) in self.collisions.iter().enumerate() {
+            p.validate().map_err(|InvalidParameter { key: k, message: m }| err(format!("collision[{c}].{k}"), m))?;
+        }
+        for (o, ob) in self.obstacles.iter().enumerate() {
+            ob.validate().map_err(|InvalidParameter { key: k, message: m }| err(format!("obstacle[{o}].{k}"), m))?;
+        }
+        Ok(())
+    }
+
+    /// The collision pulses and obstacles with their links resolved to joints.
+    fn environment(&self) -> Result<(Vec<ResolvedPulse>, Vec<ResolvedObstacle>), PlantError> {
+        let model = &self.model;
         let find = |name: &str, key: String| {
             model.joint_index(name).ok_or_else(|| err(key, format!("no joint named '{name}' (joints: {})", joint_names(model))))
         };
         let mut pulses = Vec::new();
-        for (c, p) in spec.collisions.iter().enumerate() {
-            p.validate().map_err(|InvalidParameter { key: k, message: m }| err(format!("collision[{c}].{k}"), m))?;
+        for (c, p) in self.collisions.iter().enumerate() {
             let joint = find(&p.link, format!("collision[{c}].link"))?;
             pulses.push(ResolvedPulse {
                 pulse: p.clone(),
@@ -267,10 +283,9 @@ impl Plant {
             });
         }
         let mut obstacles = Vec::new();
-        for (o, ob) in spec.obstacles.iter().enumerate() {
-            ob.validate().map_err(|InvalidParameter { key: k, message: m }| err(format!("obstacle[{o}].{k}"), m))?;
+        for (o, ob) in self.obstacles.iter().enumerate() {
             let probes = if ob.probes().is_empty() {
-                let mut v: Vec<(usize, Vec3)> = (0..n).map(|k| (k, Vec3::zeros())).collect();
+                let mut v: Vec<(usize, Vec3)> = (0..model.dof()).map(|k| (k, Vec3::zeros())).collect();
                 v.extend(model.frames.iter().filter_map(|f| f.joint.map(|k| (k, f.placement.translation))));
                 v
             } else {
@@ -282,13 +297,22 @@ impl Plant {
             };
             obstacles.push(ResolvedObstacle { obstacle: ob.clone(), law: ob.law(), probes });
         }
+        Ok((pulses, obstacles))
+    }
 
+    /// What only the dynamics can tell, at the initial pose: a finite, positive definite mass
+    /// matrix (rotors included), a friction regularisation the integrator's step can take, and
+    /// a gravity load within the motor limits. Returns the dynamics and the link-side torques
+    /// at the initial state (the torque sensors start from them).
+    fn check_dynamics(&self) -> Result<(Dynamics, Vec<f64>), PlantError> {
+        let model = &self.model;
+        let n = model.dof();
         let mut dynamics = Dynamics::new(model.clone());
         // Stability of the regularised friction at the RK4 step (see physics::friction): the
         // in-layer linearisation is qdd = -M^-1 D qd with D = diag(gamma_i f_i'(0)); its rate is
         // lambda_max(D^1/2 M^-1 D^1/2), evaluated at the initial pose.
-        let h = spec.control_period_s / spec.substeps as f64;
-        let m0 = dynamics.mass_matrix(&spec.initial_q_rad).clone();
+        let h = self.control_period_s / self.substeps as f64;
+        let m0 = dynamics.mass_matrix(&self.initial_q_rad).clone();
         if m0.iter().any(|x| !x.is_finite()) {
             // Found by supervisor/tests/config_fuzz.rs: a gear ratio of 1e308 passed every
             // per-key check and gave an infinite reflected inertia.
@@ -297,26 +321,26 @@ impl Plant {
                 "mass matrix at the initial pose is not finite: a mass, inertia, length, rotor inertia or gear ratio is far too large",
             ));
         }
-        if let Err(e) = dynamics.check_mass_matrix(&spec.initial_q_rad) {
+        if let Err(e) = dynamics.check_mass_matrix(&self.initial_q_rad) {
             return Err(err("robot", format!("at the initial pose (rotors included), {e}")));
         }
-        let (rate, worst) = friction_layer_rate(&m0, spec)
+        let (rate, worst) = friction_layer_rate(&m0, self)
             .ok_or_else(|| err("robot", "mass matrix is not positive definite at the initial pose"))?;
-        if matches!(spec.integrator, Integrator::Rk4 | Integrator::Rk4Adaptive) && rate * h > 2.0 {
+        if matches!(self.integrator, Integrator::Rk4 | Integrator::Rk4Adaptive) && rate * h > 2.0 {
             return Err(err(
                 format!("joint[{worst}].friction.regularization_velocity_rad_s"),
                 format!(
                     "friction regularisation too stiff for the integrator: rate {rate:.0} 1/s x step {h:.2e} s = {:.2} > 2 \
                      (joint {worst} dominates); increase plant.substeps to at least {} or the regularisation velocity, or use plant.integrator = \"ros34pw2\"",
                     rate * h,
-                    (rate * spec.control_period_s / 2.0).ceil()
+                    (rate * self.control_period_s / 2.0).ceil()
                 ),
             ));
         }
         // Gravity load at the start must be within the motor limits.
-        let (_, static_link) = dynamics.rnea(&spec.initial_q_rad, &vec![0.0; n], &vec![0.0; n], true, None);
+        let (_, static_link) = dynamics.rnea(&self.initial_q_rad, &vec![0.0; n], &vec![0.0; n], true, None);
         let static_link = static_link.to_vec();
-        for (i, j) in spec.joints.iter().enumerate() {
+        for (i, j) in self.joints.iter().enumerate() {
             let needed = static_link[i].abs() / model.joints[i].rotor.gear_ratio;
             if needed > j.motor_torque_limit_nm {
                 return Err(err(
@@ -328,9 +352,23 @@ impl Plant {
                 ));
             }
         }
-        let (_, start_link) = dynamics.rnea(&spec.initial_q_rad, &spec.initial_qd_rad_s, &vec![0.0; n], true, None);
+        let (_, start_link) = dynamics.rnea(&self.initial_q_rad, &self.initial_qd_rad_s, &vec![0.0; n], true, None);
         let start_link = start_link.to_vec();
+        Ok((dynamics, start_link))
+    }
+}
 
+impl Plant {
+    /// Builds the plant: the spec's values ([`PlantSpec::validate`]), its links, and what only
+    /// the dynamics can check (a positive definite mass matrix, friction stiffness within the
+    /// integrator's stability, the gravity load within the motor limits). Errors name the
+    /// offending key.
+    pub fn new(spec: &PlantSpec) -> Result<Plant, PlantError> {
+        spec.validate()?;
+        let (pulses, obstacles) = spec.environment()?;
+        let (dynamics, start_link) = spec.check_dynamics()?;
+        let model = &spec.model;
+        let n = model.dof();
         let physics = Physics {
             friction: spec.joints.iter().map(|j| j.friction).collect(),
             gear: model.joints.iter().map(|j| j.rotor.gear_ratio).collect(),

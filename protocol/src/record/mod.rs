@@ -187,10 +187,19 @@ pub struct LogHeader {
     pub joints: Vec<String>,
 }
 
+/// The bytes of one joint's [`JointRecord`] in a frame (`docs/protocol.md`).
+pub const JOINT_RECORD_BYTES: usize = 308;
+
 impl LogHeader {
     /// Parses the JSON header [`read_log`] returns.
     pub fn parse(json: &str) -> Result<LogHeader, LogReadError> {
         serde_json::from_str(json).map_err(|_| LogReadError::BadHeader)
+    }
+
+    /// The length of every frame of the log: tick, time and joint count (8 bytes each), then
+    /// [`JOINT_RECORD_BYTES`] per joint.
+    pub fn frame_bytes(&self) -> usize {
+        24 + JOINT_RECORD_BYTES * self.joints.len()
     }
 }
 
@@ -226,6 +235,17 @@ pub enum LogReadError {
     /// The header is not `MRMLOG v1 ...`.
     #[error("not an mrm tick log (bad header)")]
     BadHeader,
+    /// A frame announces another length than the header's record size: the log is corrupt
+    /// there (the reader stops; nothing of that length is allocated).
+    #[error("record {index}: frame of {length} bytes where every record has {expected}: the log is corrupt from here")]
+    BadLength {
+        /// Record index.
+        index: usize,
+        /// The length the frame announces.
+        length: usize,
+        /// The record size of this log.
+        expected: usize,
+    },
     /// A complete frame failed to decode.
     #[error("record {index}: {message}")]
     BadRecord {
@@ -369,7 +389,9 @@ mod tests {
                 bytes.extend_from_slice(&body);
             }
             if half_frame {
-                bytes.extend_from_slice(&[200, 1, 0, 0, 7, 7]);
+                // A frame cut after its length and two bytes.
+                bytes.extend_from_slice(&(24 + JOINT_RECORD_BYTES as u32).to_le_bytes());
+                bytes.extend_from_slice(&[7, 7]);
             }
             let mut file = std::fs::File::create(&path).unwrap();
             for piece in bytes.chunks(997) {
@@ -395,9 +417,37 @@ mod tests {
             let rec = TickRecord { tick: 3, t: 0.003, joints: vec![JointRecord { status: 1, ..Default::default() }; n] };
             let bytes = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
             assert_eq!(bytes.len(), 24 + 308 * n);
+            let header = LogHeader { record: LOG_RECORD.into(), control_period_s: 1e-3, joints: vec![String::new(); n] };
+            assert_eq!(header.frame_bytes(), bytes.len());
             let (back, _): (TickRecord, usize) = bincode::serde::decode_from_slice(&bytes, bincode_config()).unwrap();
             assert_eq!(back, rec);
         }
+    }
+
+    /// Regression: a corrupt length field (here 4 GiB - 1) made the reader allocate whatever it
+    /// announced; a frame of another length than the header's record size is corruption.
+    #[test]
+    fn a_frame_of_another_length_than_the_records_is_reported_as_corruption_without_allocating_it() {
+        let dir = std::env::temp_dir().join(format!("mrm-corrupt-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = crate::layout::ticks_bin(&dir);
+        let mut bytes = format!("MRMLOG v1 {}\n", log_header(&["a".into()], 1e-3)).into_bytes();
+        let rec = TickRecord { tick: 0, t: 0.0, joints: vec![JointRecord::default()] };
+        let frame = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+        bytes.extend_from_slice(&(frame.len() as u32).to_le_bytes());
+        bytes.extend_from_slice(&frame);
+        bytes.extend_from_slice(&u32::MAX.to_le_bytes());
+        bytes.extend_from_slice(&[0u8; 64]);
+        std::fs::write(&path, &bytes).unwrap();
+        let mut reader = LogReader::open(&path).unwrap();
+        assert_eq!(reader.next().unwrap().unwrap(), rec);
+        match reader.next() {
+            Some(Err(LogReadError::BadLength { index: 1, length, expected })) => {
+                assert_eq!((length, expected), (u32::MAX as usize, frame.len()));
+            }
+            other => panic!("expected a corruption report, got {other:?}"),
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -59,6 +59,8 @@ impl Read for Source {
 pub struct LogReader {
     input: Box<dyn BufRead + Send>,
     header: String,
+    /// The length every frame of this log has (from its header).
+    frame_bytes: usize,
     frame: Vec<u8>,
     index: usize,
     truncated: bool,
@@ -113,7 +115,16 @@ impl LogReader {
         line.pop();
         let text = std::str::from_utf8(&line).map_err(|_| LogReadError::BadHeader)?;
         let header = text.strip_prefix("MRMLOG v1 ").ok_or(LogReadError::BadHeader)?.to_string();
-        Ok(LogReader { input, header, frame: Vec::with_capacity(4096), index: 0, truncated: false, compressed })
+        let frame_bytes = super::LogHeader::parse(&header)?.frame_bytes();
+        Ok(LogReader {
+            input,
+            header,
+            frame_bytes,
+            frame: Vec::with_capacity(frame_bytes),
+            index: 0,
+            truncated: false,
+            compressed,
+        })
     }
 
     /// The JSON header ([`super::LogHeader::parse`] reads it).
@@ -179,6 +190,12 @@ impl Iterator for LogReader {
             return None;
         }
         let len = u32::from_le_bytes(self.frame[..4].try_into().expect("4 bytes")) as usize;
+        if len != self.frame_bytes {
+            // Every frame of a log has the header's size: anything else is corruption, and is
+            // never allocated.
+            let index = self.index;
+            return Some(Err(LogReadError::BadLength { index, length: len, expected: self.frame_bytes }));
+        }
         match self.read_full(len) {
             Ok(g) if g == len => {}
             Ok(_) => {

@@ -492,37 +492,7 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             print(md);
             Ok(())
         }
-        BenchCommand::Throughput { joints, configs, sets, variants, plot, wait, ticks, repeats, json } => {
-            let waits = wait;
-            let mut progress = |m: &str| eprintln!("bench: {m}");
-            // Each config as the --sets leave it, then once per --variant on top of them.
-            let configs: Vec<_> = configs
-                .into_iter()
-                .flat_map(|path| {
-                    let base = sets.clone();
-                    std::iter::once(None).chain(variants.iter().map(Some)).map(move |variant| {
-                        let mut sets = base.clone();
-                        sets.extend(variant.cloned());
-                        commands::bench::ConfigUnderTest { path: path.clone(), sets }
-                    })
-                })
-                .collect();
-            let joints: Vec<usize> = joints.into_iter().flatten().collect();
-            let report = commands::bench::throughput(&joints, &configs, &waits, ticks, repeats.max(1), &mut progress)
-                .map_err(CliError::failed)?;
-            print(commands::bench::throughput_table(&report));
-            if let Some(path) = plot {
-                let exponents = commands::bench::throughput::size_plot(&report, &path).map_err(CliError::failed)?;
-                for (series, p) in exponents {
-                    println(format_args!("{series}: ~ joints^{p:.2}"));
-                }
-                println(format_args!("plot: {}", path.display()));
-            }
-            if let Some(path) = json {
-                write_file(&path, &serde_json::to_string_pretty(&report).expect("report"))?;
-            }
-            Ok(())
-        }
+        throughput @ BenchCommand::Throughput { .. } => bench_throughput(throughput),
         BenchCommand::Controllers { joints, ticks, repeats } => {
             if let Some(n) = joints.iter().find(|n| **n < 2 || **n > crate::config::MAX_JOINTS) {
                 return Err(CliError::input(format!("--joints {n}: between 2 and {} joints", crate::config::MAX_JOINTS)));
@@ -533,62 +503,105 @@ fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
             print(commands::bench::parallel::controllers_table(&cells));
             Ok(())
         }
-        BenchCommand::Latency {
-            joints,
-            rates,
-            wait,
-            duration,
-            ticks,
-            repeats,
-            timestamp_cost_repeats,
-            rt,
-            out,
-            json,
-            no_plots,
-            transport,
-            listen,
-            host,
-            zenoh_config,
-        } => {
-            use commands::bench::latency::{self, LatencyBenchOptions, Rate, RemoteTransport};
-            let remote = match (transport.as_str(), listen, host) {
-                ("zenoh", Some(listen), Some(host)) => Some(RemoteTransport { listen, host, zenoh_config }),
-                ("zenoh", _, _) => return Err(CliError::input("--transport zenoh needs --listen ENDPOINT and --host NAME")),
-                _ => None,
-            };
-            let rates = rates.iter().map(|r| Rate::parse(r)).collect::<Result<Vec<Rate>, _>>();
-            let rates = rates.map_err(|e| CliError::input(format!("--rates {e}")))?;
-            if !(duration.is_finite() && duration > 0.0) || ticks == 0 {
-                return Err(CliError::input("--duration and --ticks must be > 0"));
-            }
-            if let Some(n) = joints.iter().find(|n| **n == 0 || **n > crate::config::MAX_JOINTS) {
-                return Err(CliError::input(format!("--joints {n}: between 1 and {} joints", crate::config::MAX_JOINTS)));
-            }
-            let out = default_out(out, "bench-latency");
-            std::fs::create_dir_all(&out).map_err(|e| CliError::failed(format!("{}: {e}", out.display())))?;
-            let opts = LatencyBenchOptions {
-                joints,
-                rates,
-                waits: wait,
-                duration_s: duration,
-                back_to_back_ticks: ticks,
-                repeats: repeats.max(1),
-                timestamp_cost_repeats,
-                rt,
-                plots_dir: (!no_plots).then(|| out.clone()),
-                remote,
-            };
-            let mut progress = |m: &str| eprintln!("bench: {m}");
-            let report = latency::latency(&opts, &mut progress).map_err(CliError::failed)?;
-            let table = latency::latency_table(&report);
-            print(&table);
-            let text = serde_json::to_string_pretty(&report).expect("report");
-            for path in std::iter::once(out.join("latency_bench.json")).chain(json) {
-                write_file(&path, &text)?;
-            }
-            write_file(&out.join("latency_bench.md"), &table)?;
-            eprintln!("bench: report in {}", out.display());
-            Ok(())
-        }
+        latency @ BenchCommand::Latency { .. } => bench_latency(latency),
     }
+}
+
+/// `mrm bench throughput`.
+fn bench_throughput(command: BenchCommand) -> Result<(), CliError> {
+    let BenchCommand::Throughput { joints, configs, sets, variants, plot, wait, ticks, repeats, json } = command else {
+        unreachable!()
+    };
+    let waits = wait;
+    let mut progress = |m: &str| eprintln!("bench: {m}");
+    // Each config as the --sets leave it, then once per --variant on top of them.
+    let configs: Vec<_> = configs
+        .into_iter()
+        .flat_map(|path| {
+            let base = sets.clone();
+            std::iter::once(None).chain(variants.iter().map(Some)).map(move |variant| {
+                let mut sets = base.clone();
+                sets.extend(variant.cloned());
+                commands::bench::ConfigUnderTest { path: path.clone(), sets }
+            })
+        })
+        .collect();
+    let joints: Vec<usize> = joints.into_iter().flatten().collect();
+    let report =
+        commands::bench::throughput(&joints, &configs, &waits, ticks, repeats.max(1), &mut progress).map_err(CliError::failed)?;
+    print(commands::bench::throughput_table(&report));
+    if let Some(path) = plot {
+        let exponents = commands::bench::throughput::size_plot(&report, &path).map_err(CliError::failed)?;
+        for (series, p) in exponents {
+            println(format_args!("{series}: ~ joints^{p:.2}"));
+        }
+        println(format_args!("plot: {}", path.display()));
+    }
+    if let Some(path) = json {
+        write_file(&path, &serde_json::to_string_pretty(&report).expect("report"))?;
+    }
+    Ok(())
+}
+
+/// `mrm bench latency`.
+fn bench_latency(command: BenchCommand) -> Result<(), CliError> {
+    let BenchCommand::Latency {
+        joints,
+        rates,
+        wait,
+        duration,
+        ticks,
+        repeats,
+        timestamp_cost_repeats,
+        rt,
+        out,
+        json,
+        no_plots,
+        transport,
+        listen,
+        host,
+        zenoh_config,
+    } = command
+    else {
+        unreachable!()
+    };
+    use commands::bench::latency::{self, LatencyBenchOptions, Rate, RemoteTransport};
+    let remote = match (transport.as_str(), listen, host) {
+        ("zenoh", Some(listen), Some(host)) => Some(RemoteTransport { listen, host, zenoh_config }),
+        ("zenoh", _, _) => return Err(CliError::input("--transport zenoh needs --listen ENDPOINT and --host NAME")),
+        _ => None,
+    };
+    let rates = rates.iter().map(|r| Rate::parse(r)).collect::<Result<Vec<Rate>, _>>();
+    let rates = rates.map_err(|e| CliError::input(format!("--rates {e}")))?;
+    if !(duration.is_finite() && duration > 0.0) || ticks == 0 {
+        return Err(CliError::input("--duration and --ticks must be > 0"));
+    }
+    if let Some(n) = joints.iter().find(|n| **n == 0 || **n > crate::config::MAX_JOINTS) {
+        return Err(CliError::input(format!("--joints {n}: between 1 and {} joints", crate::config::MAX_JOINTS)));
+    }
+    let out = default_out(out, "bench-latency");
+    std::fs::create_dir_all(&out).map_err(|e| CliError::failed(format!("{}: {e}", out.display())))?;
+    let opts = LatencyBenchOptions {
+        joints,
+        rates,
+        waits: wait,
+        duration_s: duration,
+        back_to_back_ticks: ticks,
+        repeats: repeats.max(1),
+        timestamp_cost_repeats,
+        rt,
+        plots_dir: (!no_plots).then(|| out.clone()),
+        remote,
+    };
+    let mut progress = |m: &str| eprintln!("bench: {m}");
+    let report = latency::latency(&opts, &mut progress).map_err(CliError::failed)?;
+    let table = latency::latency_table(&report);
+    print(&table);
+    let text = serde_json::to_string_pretty(&report).expect("report");
+    for path in std::iter::once(out.join("latency_bench.json")).chain(json) {
+        write_file(&path, &text)?;
+    }
+    write_file(&out.join("latency_bench.md"), &table)?;
+    eprintln!("bench: report in {}", out.display());
+    Ok(())
 }

@@ -30,6 +30,22 @@ use super::{
     Hello, Order, RemoteError, Report, alive_key, boot_id, fingerprint, order_key, report_key, valid_host_name, version,
 };
 use crate::run::spawn::RunChild;
+use joint_agent::agent::AgentSpec;
+
+/// Why a host could not start an agent it was ordered to (reported to the supervisor as
+/// [`Report::SpawnFailed`]).
+#[derive(Debug, thiserror::Error)]
+enum StartError {
+    /// The run's directory, the spec or the log file cannot be written.
+    #[error("{}: {source}", path.display())]
+    Write { path: PathBuf, source: std::io::Error },
+    /// The daemon cannot find its own executable (`mrm agent` is started from it).
+    #[error("own executable: {0}")]
+    OwnExecutable(std::io::Error),
+    /// The agent process cannot be started.
+    #[error("cannot start {}: {source}", exe.display())]
+    Spawn { exe: PathBuf, source: std::io::Error },
+}
 
 /// The options of `mrm host`.
 #[derive(Clone, Debug)]
@@ -264,7 +280,7 @@ impl Daemon {
         None
     }
 
-    fn spawn(&mut self, joint: usize, token: u64, spec: &serde_json::Value, bare: bool) {
+    fn spawn(&mut self, joint: usize, token: u64, spec: &AgentSpec, bare: bool) {
         let Some(run_id) = self.run_id.clone() else { return };
         if let Some(mut old) = self.agents.remove(&joint) {
             old.child.signal(libc::SIGKILL);
@@ -276,18 +292,19 @@ impl Daemon {
                 self.report(&Report::Spawned { joint, token, pid: child.pid() });
                 self.agents.insert(joint, Agent { token, child });
             }
-            Err(error) => self.report(&Report::SpawnFailed { joint, token, error }),
+            Err(error) => self.report(&Report::SpawnFailed { joint, token, error: error.to_string() }),
         }
     }
 
-    fn start(&self, run_id: &str, joint: usize, token: u64, spec: &serde_json::Value, bare: bool) -> Result<RunChild, String> {
+    /// Writes the spec and starts `mrm agent` on it, its output to `logs/agent-<joint>.log`.
+    fn start(&self, run_id: &str, joint: usize, token: u64, spec: &AgentSpec, bare: bool) -> Result<RunChild, StartError> {
         let dir = self.work_dir.join(run_id);
         let logs = dir.join("logs");
-        std::fs::create_dir_all(&logs).map_err(|e| format!("{}: {e}", logs.display()))?;
+        std::fs::create_dir_all(&logs).map_err(|source| StartError::Write { path: logs.clone(), source })?;
         let spec_path = dir.join(format!("joint_{joint}.json"));
-        let text = serde_json::to_string_pretty(spec).map_err(|e| e.to_string())?;
-        std::fs::write(&spec_path, text).map_err(|e| format!("{}: {e}", spec_path.display()))?;
-        let exe = std::env::current_exe().map_err(|e| format!("own executable: {e}"))?;
+        let text = serde_json::to_string_pretty(spec).expect("an agent spec serialises");
+        std::fs::write(&spec_path, text).map_err(|source| StartError::Write { path: spec_path.clone(), source })?;
+        let exe = std::env::current_exe().map_err(StartError::OwnExecutable)?;
         let spec_arg = spec_path.display().to_string();
         let token_arg = token.to_string();
         let config_arg = self.opts.zenoh_config.as_ref().map(|p| p.display().to_string());
@@ -307,7 +324,7 @@ impl Daemon {
             args.push("--bare");
         }
         RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &logs.join(format!("agent-{joint}.log")), None)
-            .map_err(|e| format!("cannot start {}: {e}", exe.display()))
+            .map_err(|source| StartError::Spawn { exe, source })
     }
 
     /// Reports the agents that exited.

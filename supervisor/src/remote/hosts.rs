@@ -77,7 +77,8 @@ struct Slot {
     gate: JointGate,
     token: u64,
     phase: Phase,
-    spec: serde_json::Value,
+    /// The spec of the current incarnation (none before the first spawn).
+    spec: Option<Box<joint_agent::agent::AgentSpec>>,
     bare: bool,
 }
 
@@ -166,7 +167,7 @@ impl HostDirectory {
                     gate: gate.clone(),
                     token: 0,
                     phase: Phase::Exited { status: 0, log_tail: String::new(), why: Some("not started".into()) },
-                    spec: serde_json::Value::Null,
+                    spec: None,
                     bare: false,
                 },
             );
@@ -313,7 +314,8 @@ impl HostDirectory {
         for j in pending {
             let s = &self.slots[&j];
             s.gate.same_clock.store(same_clock, Ordering::Relaxed);
-            self.send(&host, &Order::Spawn { joint: j, token: s.token, spec: s.spec.clone(), bare: s.bare });
+            let Some(spec) = s.spec.clone() else { continue };
+            self.send(&host, &Order::Spawn { joint: j, token: s.token, spec, bare: s.bare });
             self.slots.get_mut(&j).expect("slot").phase = Phase::Ordered;
         }
     }
@@ -348,11 +350,11 @@ impl HostDirectory {
     }
 
     /// Starts a new incarnation of joint `joint`'s agent (now, or when its host connects).
-    pub fn spawn(&mut self, joint: usize, spec: serde_json::Value, bare: bool) {
+    pub fn spawn(&mut self, joint: usize, spec: &joint_agent::agent::AgentSpec, bare: bool) {
         let token = new_token(joint);
         let Some(s) = self.slots.get_mut(&joint) else { return };
         s.token = token;
-        s.spec = spec;
+        s.spec = Some(Box::new(spec.clone()));
         s.bare = bare;
         s.gate.token.store(token, Ordering::Release);
         let host = s.host.clone();
@@ -360,7 +362,7 @@ impl HostDirectory {
             Some(hello) => {
                 s.gate.same_clock.store(hello.boot_id == boot_id(), Ordering::Relaxed);
                 s.phase = Phase::Ordered;
-                let order = Order::Spawn { joint, token, spec: s.spec.clone(), bare };
+                let order = Order::Spawn { joint, token, spec: Box::new(spec.clone()), bare };
                 self.send(&host, &order);
             }
             None => s.phase = Phase::Pending,

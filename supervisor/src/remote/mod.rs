@@ -102,7 +102,7 @@ pub enum Order {
         /// The incarnation's token: the gateway accepts commands carrying it only.
         token: u64,
         /// The agent spec.
-        spec: serde_json::Value,
+        spec: Box<joint_agent::agent::AgentSpec>,
         /// Bare transport (echo, no controller).
         bare: bool,
     },

@@ -6,7 +6,7 @@
 //!   collision instants marked, fault windows shaded;
 //! - `deviation.png` when a reference run is available (`--against`, else `RUN_DIR/reference/`
 //!   for runs with faults, else `RUN_DIR/collision_free/` for runs with collisions);
-//! - `metrics.md`, and the same numbers in `summary.json` under `metrics`.
+//! - `metrics.md`, and the same numbers in `metrics.json`.
 //!
 //! Metrics per joint: peak |e| and |e_dot| after the (first) collision, the peak deviation from the
 //! collision-free run and the time until it stays below 10 % of that peak, RMS e before and after
@@ -186,7 +186,7 @@ impl Iterator for StreamPass {
     }
 }
 
-/// Writes the figures, `metrics.md` and the `metrics` section of `summary.json` of a run. The
+/// Writes the figures, `metrics.md` and `metrics.json` of a run. The
 /// log is streamed (three passes: two for the metrics, one for the decimated curves), so a run
 /// of any length is reported in bounded memory.
 pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, ReportError> {
@@ -195,15 +195,28 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
     if log.ticks == 0 {
         return Err(ReportError::EmptyLog { run_dir: run_dir.to_path_buf() });
     }
-    let names = spec.joint_names.clone();
-    let n = names.len();
-    let period = spec.plant.control_period_s;
     let collision_s = first_collision_s(&spec);
+    let marks = marks(run_dir, &spec);
+    // References: deviations (faults) and collision-free (collision metrics).
+    let reference_dir = against.map(Path::to_path_buf).or_else(|| {
+        [mrm_protocol::layout::reference_dir(run_dir), mrm_protocol::layout::collision_free_dir(run_dir)]
+            .into_iter()
+            .find(|d| mrm_protocol::layout::has_log(d))
+    });
+    let curves = Curves::gather(run_dir, reference_dir.as_deref(), &spec, log.ticks as usize)?;
+    let (figures, reference) = figures(run_dir, &spec, curves, &marks, reference_dir)?;
+    write_metrics_files(run_dir, &joints, collision_s)?;
+    Ok(ReportOutput { figures, joints, collision_s, reference, log })
+}
+
+/// Collision lines and fault windows for every figure. A kill lasts until the agent is back
+/// (its joint_up event), the other faults their window.
+fn marks(run_dir: &Path, spec: &plant_sim::runtime::PlantRunSpec) -> Marks {
+    let period = spec.plant.control_period_s;
     let mut marks = Marks::default();
     for c in &spec.plant.collisions {
         marks.lines.push((c.start_s, format!("collision {} N on {} (kappa {})", c.peak_n, c.link, c.measured_fraction)));
     }
-    // A kill lasts until the agent is back (its joint_up event), the others their window.
     let events = crate::run::events::read_events(run_dir);
     for f in &spec.faults.faults {
         let end_tick = if f.kind == mrm_protocol::faults::FaultKind::Kill {
@@ -219,57 +232,90 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
             "fault windows (kill: until the agent is back)".into(),
         ));
     }
-    // References: deviations (faults) and collision-free (collision metrics).
-    let reference_dir = against.map(Path::to_path_buf).or_else(|| {
-        [mrm_protocol::layout::reference_dir(run_dir), mrm_protocol::layout::collision_free_dir(run_dir)]
-            .into_iter()
-            .find(|d| mrm_protocol::layout::has_log(d))
-    });
-    // One pass for every curve, each decimated to a bounded number of points.
-    let total = log.ticks as usize;
-    let window = (0.1 / period).round().max(1.0) as usize;
-    let new_curves = |count: usize| -> Vec<Decimated> { (0..n).map(|_| Decimated::new(count, decimate::BUCKETS)).collect() };
-    let mut curves: Vec<Vec<Decimated>> = CURVES.iter().map(|_| new_curves(total)).collect();
-    let mut deviation = new_curves(total);
-    let mut hji = new_curves(total.div_ceil(window));
-    let mut hji_window: Vec<metrics::Rms> = vec![metrics::Rms::default(); n];
-    let (mut window_t, mut in_window, mut compared) = (0.0, 0, false);
-    let close_window = |hji: &mut [Decimated], hji_window: &mut [metrics::Rms], t: f64| {
-        for (d, w) in hji.iter_mut().zip(hji_window.iter_mut()) {
-            d.push(t, w.value());
-            *w = metrics::Rms::default();
-        }
-    };
-    let mut plot_pass = StreamPass::open(run_dir, reference_dir.as_deref());
-    for (rec, reference) in plot_pass.by_ref() {
-        for (j, r) in rec.joints.iter().enumerate().take(n) {
-            for (curve, f) in curves.iter_mut().zip(CURVES) {
-                curve[j].push(rec.t, f(r));
+    marks
+}
+
+/// The decimated curves of every figure, gathered in one pass over the log.
+struct Curves {
+    /// Per entry of [`CURVES`], per joint.
+    series: Vec<Vec<Vec<(f64, f64)>>>,
+    /// Per joint, `q - q_reference`.
+    deviation: Vec<Vec<(f64, f64)>>,
+    /// Per joint, the HJI residual's RMS over 0.1 s windows.
+    hji: Vec<Vec<(f64, f64)>>,
+    /// Whether a reference log was read beside the run's.
+    compared: bool,
+}
+
+impl Curves {
+    fn gather(
+        run_dir: &Path,
+        reference_dir: Option<&Path>,
+        spec: &plant_sim::runtime::PlantRunSpec,
+        total: usize,
+    ) -> Result<Curves, ReportError> {
+        let n = spec.joint_names.len();
+        let period = spec.plant.control_period_s;
+        let window = (0.1 / period).round().max(1.0) as usize;
+        let new_curves = |count: usize| -> Vec<Decimated> { (0..n).map(|_| Decimated::new(count, decimate::BUCKETS)).collect() };
+        let mut curves: Vec<Vec<Decimated>> = CURVES.iter().map(|_| new_curves(total)).collect();
+        let mut deviation = new_curves(total);
+        let mut hji = new_curves(total.div_ceil(window));
+        let mut hji_window: Vec<metrics::Rms> = vec![metrics::Rms::default(); n];
+        let (mut window_t, mut in_window, mut compared) = (0.0, 0, false);
+        let close_window = |hji: &mut [Decimated], hji_window: &mut [metrics::Rms], t: f64| {
+            for (d, w) in hji.iter_mut().zip(hji_window.iter_mut()) {
+                d.push(t, w.value());
+                *w = metrics::Rms::default();
             }
-            if let Some(y) = reference.as_ref().and_then(|x| x.joints.get(j)) {
-                deviation[j].push(rec.t, r.q - y.q);
-                compared = true;
+        };
+        let mut plot_pass = StreamPass::open(run_dir, reference_dir);
+        for (rec, reference) in plot_pass.by_ref() {
+            for (j, r) in rec.joints.iter().enumerate().take(n) {
+                for (curve, f) in curves.iter_mut().zip(CURVES) {
+                    curve[j].push(rec.t, f(r));
+                }
+                if let Some(y) = reference.as_ref().and_then(|x| x.joints.get(j)) {
+                    deviation[j].push(rec.t, r.q - y.q);
+                    compared = true;
+                }
+                hji_window[j].add(r.hji_residual);
             }
-            hji_window[j].add(r.hji_residual);
+            if in_window == 0 {
+                window_t = rec.t;
+            }
+            in_window += 1;
+            if in_window == window {
+                close_window(&mut hji, &mut hji_window, window_t);
+                in_window = 0;
+            }
         }
-        if in_window == 0 {
-            window_t = rec.t;
-        }
-        in_window += 1;
-        if in_window == window {
+        plot_pass.finish()?;
+        if in_window > 0 {
             close_window(&mut hji, &mut hji_window, window_t);
-            in_window = 0;
         }
+        let finish = |c: Vec<Decimated>| -> Vec<Vec<(f64, f64)>> { c.into_iter().map(Decimated::finish).collect() };
+        Ok(Curves { series: curves.into_iter().map(finish).collect(), deviation: finish(deviation), hji: finish(hji), compared })
     }
-    plot_pass.finish()?;
-    if in_window > 0 {
-        close_window(&mut hji, &mut hji_window, window_t);
-    }
-    let mut curves: Vec<Vec<Vec<(f64, f64)>>> =
-        curves.into_iter().map(|c| c.into_iter().map(Decimated::finish).collect()).collect();
+}
+
+/// Plots the figures; returns their paths and the reference the deviation figure used.
+fn figures(
+    run_dir: &Path,
+    spec: &plant_sim::runtime::PlantRunSpec,
+    curves: Curves,
+    marks: &Marks,
+    reference_dir: Option<PathBuf>,
+) -> Result<(Vec<PathBuf>, Option<PathBuf>), ReportError> {
+    let names = &spec.joint_names;
+    let n = names.len();
+    let Curves { series: mut curves, deviation, hji, compared } = curves;
     let mut take = |curve: usize, j: usize| std::mem::take(&mut curves[curve][j]);
     let per_joint = |curve: usize, take: &mut dyn FnMut(usize, usize) -> Vec<(f64, f64)>| -> Vec<Series> {
         (0..n).map(|j| Series { label: names[j].clone(), points: take(curve, j) }).collect()
+    };
+    let labelled = |c: Vec<Vec<(f64, f64)>>| -> Vec<Series> {
+        c.into_iter().zip(names).map(|(points, name)| Series { label: name.clone(), points }).collect()
     };
     let mut figures = Vec::new();
     let mut fig = |name: &str, title: &str, panels: Vec<Panel>, marks: &Marks| -> Result<(), ReportError> {
@@ -286,7 +332,7 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
             y_label: "position error (rad)".into(),
             series: per_joint(0, &mut take),
         }],
-        &marks,
+        marks,
     )?;
     fig(
         "fig1b_velocity_error.png",
@@ -296,7 +342,7 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
             y_label: "velocity error (rad/s)".into(),
             series: per_joint(1, &mut take),
         }],
-        &marks,
+        marks,
     )?;
     let limit = spec.plant.joints.iter().map(|j| j.motor_torque_limit_nm).fold(0.0, f64::max);
     let mut torque_marks = Marks { shaded: marks.shaded.clone(), lines: marks.lines.clone(), limits: vec![] };
@@ -322,7 +368,7 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
                 .collect(),
         })
         .collect();
-    fig("controller_terms.png", "Controller terms", term_panels, &marks)?;
+    fig("controller_terms.png", "Controller terms", term_panels, marks)?;
     let weight_panels: Vec<Panel> = (0..n)
         .map(|j| Panel {
             title: format!("critic weights w_c of {}", names[j]),
@@ -330,37 +376,37 @@ pub fn report(run_dir: &Path, against: Option<&Path>) -> Result<ReportOutput, Re
             series: (0..5).map(|k| Series { label: format!("w_c{}", k + 1), points: take(8 + k, j) }).collect(),
         })
         .collect();
-    fig("fig2b_critic_weights.png", "Fig. 2(b): critic NN weights", weight_panels, &marks)?;
-    let hji: Vec<Series> =
-        hji.into_iter().zip(&names).map(|(d, name)| Series { label: name.clone(), points: d.finish() }).collect();
+    fig("fig2b_critic_weights.png", "Fig. 2(b): critic NN weights", weight_panels, marks)?;
     fig(
         "hji_residual.png",
         "HJI residual (RMS over 0.1 s windows)",
-        vec![Panel { title: "e_c of eq. (38)".into(), y_label: "RMS residual".into(), series: hji }],
-        &marks,
+        vec![Panel { title: "e_c of eq. (38)".into(), y_label: "RMS residual".into(), series: labelled(hji) }],
+        marks,
     )?;
     let mut used_reference = None;
     if let Some(ref_dir) = reference_dir.filter(|_| compared) {
-        let dev: Vec<Series> =
-            deviation.into_iter().zip(&names).map(|(d, name)| Series { label: name.clone(), points: d.finish() }).collect();
         fig(
             "deviation.png",
             &format!("deviation from the reference run ({})", ref_dir.display()),
-            vec![Panel { title: "q - q_reference, every joint".into(), y_label: "deviation (rad)".into(), series: dev }],
-            &marks,
+            vec![Panel {
+                title: "q - q_reference, every joint".into(),
+                y_label: "deviation (rad)".into(),
+                series: labelled(deviation),
+            }],
+            marks,
         )?;
         used_reference = Some(ref_dir);
     }
-    write_metrics_files(run_dir, &joints, collision_s)?;
-    Ok(ReportOutput { figures, joints, collision_s, reference: used_reference, log })
+    Ok((figures, used_reference))
 }
 
+/// The run's plant spec (joint names, collisions, faults, period).
 fn load_spec(run_dir: &Path) -> Result<plant_sim::runtime::PlantRunSpec, ReportError> {
     Ok(mrm_protocol::record::read_json(&mrm_protocol::layout::plant_spec(run_dir))?)
 }
 
 /// Computes the metrics of a run (against `RUN_DIR/collision_free/` when present) and writes
-/// `metrics.md` and the `metrics` section of `summary.json`, without figures. Returns the metrics
+/// `metrics.md` and `metrics.json`, without figures. Returns the metrics
 /// and the collision instant.
 pub fn write_metrics(run_dir: &Path) -> Result<(Vec<JointMetrics>, Option<f64>), ReportError> {
     let spec = load_spec(run_dir)?;
@@ -378,21 +424,24 @@ fn first_collision_s(spec: &plant_sim::runtime::PlantRunSpec) -> Option<f64> {
     spec.plant.collisions.iter().map(|c| c.start_s).fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))))
 }
 
-/// Writes `metrics.md` and the `metrics` section of `summary.json`.
+/// `metrics.json`: what `mrm report` computed, the numbers of `metrics.md`.
+#[derive(Debug, Serialize)]
+struct MetricsFile<'a> {
+    /// The first collision's start, s (none without collisions).
+    collision_s: Option<f64>,
+    /// Per joint, chain order.
+    joints: &'a [JointMetrics],
+}
+
+/// Writes `metrics.md` and `metrics.json` (the run's own `summary.json` is left as the run wrote it).
 fn write_metrics_files(run_dir: &Path, joints: &[JointMetrics], collision_s: Option<f64>) -> Result<(), ReportError> {
     let table = metrics_table(joints, collision_s);
     let metrics_path = run_dir.join("metrics.md");
     std::fs::write(&metrics_path, format!("# Metrics of {}\n\n{table}", run_dir.display()))
         .map_err(|source| ReportError::Write { path: metrics_path.clone(), source })?;
-    let summary_path = mrm_protocol::layout::summary(run_dir);
-    if let Ok(text) = std::fs::read_to_string(&summary_path)
-        && let Ok(mut v) = serde_json::from_str::<serde_json::Value>(&text)
-    {
-        v["metrics"] = serde_json::json!({ "collision_s": collision_s, "joints": joints });
-        let _ = plant_sim::runtime::process::write_atomic(
-            &summary_path,
-            serde_json::to_string_pretty(&v).unwrap_or_default().as_bytes(),
-        );
-    }
+    let json_path = run_dir.join("metrics.json");
+    let text = serde_json::to_string_pretty(&MetricsFile { collision_s, joints }).expect("metrics serialise");
+    plant_sim::runtime::process::write_atomic(&json_path, text.as_bytes())
+        .map_err(|source| ReportError::Write { path: json_path.clone(), source })?;
     Ok(())
 }

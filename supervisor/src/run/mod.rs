@@ -18,17 +18,17 @@ pub mod fault_metrics;
 mod in_process;
 pub mod policy;
 pub mod spawn;
+mod specs;
+pub use specs::{Placement, Specs, specs};
 pub mod summary;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use joint_agent::agent::AgentSpec;
 use mrm_protocol::RunMode;
 use mrm_protocol::faults::RestartPolicy;
 use mrm_protocol::names::RunIdentity;
 use mrm_protocol::wait::WaitStrategy;
-use plant_sim::runtime::PlantRunSpec;
 use plant_sim::runtime::process::{PlantSummary, write_atomic};
 
 use crate::clean::{self, RunLock};
@@ -198,106 +198,60 @@ fn create_run_dir(opts: &RunOptions, name: &str) -> Result<PathBuf, RunSetupErro
     Ok(dir)
 }
 
-/// The specs every process is given.
-#[derive(Clone)]
-pub struct Specs {
-    /// The plant's.
-    pub plant: PlantRunSpec,
-    /// One per joint.
-    pub agents: Vec<AgentSpec>,
-    /// Where the agents run (`[[joint]] host`, `runtime.listen`, `[runtime.zenoh]`).
-    pub placement: Placement,
-}
-
-/// Where each joint's agent runs.
-#[derive(Clone, Debug, Default)]
-pub struct Placement {
-    /// Per joint: the host daemon's name, or `None` for this machine.
-    pub hosts: Vec<Option<String>>,
-    /// The endpoint the supervisor listens on.
-    pub listen: Option<String>,
-    /// The zenoh configuration file, absolute.
-    pub zenoh_config: Option<PathBuf>,
-}
-
-impl Placement {
-    /// Whether any joint is remote.
-    pub fn any_remote(&self) -> bool {
-        self.hosts.iter().any(Option::is_some)
-    }
-}
-
-/// Derives the process specs of a validated configuration.
-pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Specs {
-    let c = &loaded.config;
-    let ticks = (c.run.duration_s * c.run.control_rate_hz).round() as u64;
-    let wait = c.runtime.wait_strategy();
-    let plant = PlantRunSpec {
-        run_id: run.id().to_string(),
-        plant: loaded.plant.clone(),
-        joint_names: loaded.joints.iter().map(|j| j.name.clone()).collect(),
-        references: loaded.joints.iter().map(|j| j.reference).collect(),
-        mode: c.run.mode,
-        ticks,
-        wait,
-        spin_us: c.runtime.spin_us,
-        watchdog_ms: c.runtime.watchdog_ms,
-        startup_timeout_s: c.runtime.startup_timeout_s,
-        fallback: c.runtime.fallback,
-        reject_above_limit_factor: c.runtime.reject_above_limit_factor,
-        out_dir: dir.to_path_buf(),
-        warm_restart: c.runtime.warm_restart,
-        faults: loaded.faults.clone(),
-        bare_transport: bare,
-        timestamps: c.runtime.timestamps,
-        latency_interval_s: c.runtime.latency_interval_s,
-        rt: c.runtime.rt.clone(),
-        record: c.record,
-    };
-    let agents = loaded
-        .joints
-        .iter()
-        .enumerate()
-        .map(|(i, j)| AgentSpec {
-            run_id: run.id().to_string(),
-            joint: i,
-            name: j.name.clone(),
-            params: j.params,
-            variant: j.variant,
-            reference: j.reference,
-            control_period_s: 1.0 / c.run.control_rate_hz,
-            wait,
-            spin_us: c.runtime.spin_us,
-            startup_timeout_s: c.runtime.startup_timeout_s,
-            faults: loaded
-                .faults
-                .faults
-                .iter()
-                .filter(|f| f.joint == i && f.kind == mrm_protocol::faults::FaultKind::Corrupt)
-                .copied()
-                .collect(),
-            timestamps: c.runtime.timestamps,
-            rt: c.runtime.rt.clone(),
-        })
-        .collect();
-    let base = loaded.path.parent().unwrap_or(Path::new("."));
-    let placement = Placement {
-        hosts: c.joints.iter().map(|j| j.host.clone()).collect(),
-        listen: c.runtime.listen.clone(),
-        zenoh_config: c
-            .runtime
-            .zenoh
-            .config
-            .as_ref()
-            .map(|f| std::fs::canonicalize(base.join(f)).unwrap_or_else(|_| base.join(f))),
-    };
-    Specs { plant, agents, placement }
-}
-
 /// Runs a validated configuration. Setup errors (bad overrides, unusable run directory) are
 /// returned; everything after the run directory exists ends in a [`RunOutcome`] with a summary.
 pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupError> {
     let loaded = apply_overrides(loaded, opts)?;
+    check_runner(&loaded, opts)?;
+    let mut prepared = prepare(&loaded, opts)?;
+    let started = Instant::now();
+    let Prepared { dir, run, specs, log, plant_spec, agent_specs, .. } = &mut prepared;
+    let csv = (!specs.plant.bare_transport && !opts.no_csv)
+        .then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(dir), dir, specs.plant.joint_names.clone()));
+    let ran = if opts.in_process {
+        let (exit, plant, restarts) = in_process::run(specs, dir, log, opts.progress);
+        Ran { exit, plant, restarts, rt_states: vec![], hosts: vec![] }
+    } else {
+        let exe = opts.exe.clone().unwrap_or_else(|| std::env::current_exe().expect("current executable"));
+        let d = distributed::run(run, specs, &exe, plant_spec, agent_specs, dir, log, opts.progress);
+        Ran { exit: d.exit, plant: d.plant, restarts: d.restarts, rt_states: d.rt_states, hosts: d.hosts }
+    };
+    let wall = started.elapsed().as_secs_f64();
+    // The reference runs (fault-free, collision-free): whole simulations of their own, after the
+    // run. Run beside a lockstep run (measured at idle priority), they halved its loop rate and
+    // left the total time unchanged on 2 cores; after it, the run's own rate stays its own.
+    let variants_started = Instant::now();
+    let Prepared { dir, specs, .. } = &prepared;
+    let with_variants = !specs.plant.bare_transport && !opts.no_reference;
+    let reference = (with_variants && !specs.plant.faults.faults.is_empty()).then(|| reference_run(specs, dir)).flatten();
+    let collision_free =
+        (with_variants && !specs.plant.plant.collisions.is_empty()).then(|| collision_free_run(specs, dir)).flatten();
+    let reference_runs_s = variants_started.elapsed().as_secs_f64();
+    if let Some(Err(e)) = csv.and_then(csv_beside::CsvBeside::finish) {
+        tracing::error!("cannot write ticks.csv: {e}");
+    }
+    let mut summary = summarize(&loaded, &prepared.run, specs, dir, &ran.exit, ran.plant.as_ref(), wall, !opts.in_process);
+    complete_summary(&mut summary, specs, dir, &ran, reference.as_deref(), collision_free.is_some());
+    if !opts.in_process {
+        summary.rt = Some(rt_section(specs, ran.rt_states, ran.plant.as_ref()));
+    }
+    summary.hosts = ran.hosts;
+    summary.resources =
+        Some(summary::Resources::measure(wall, started.elapsed().as_secs_f64() - wall - reference_runs_s, reference_runs_s));
+    let _ = std::fs::remove_file(mrm_protocol::layout::space_reserve(dir));
+    if let Ok(text) = serde_json::to_string_pretty(&summary) {
+        let _ = write_atomic(&mrm_protocol::layout::summary(dir), text.as_bytes());
+    }
+    prepared.log.supervisor(RunEvent::RunFinished { status: summary.status.to_string() });
+    let Prepared { dir, run, lock, .. } = prepared;
+    drop(lock);
+    clean::remove_run_resources(&run);
+    Ok(RunOutcome { dir, summary, exit: ran.exit })
+}
+
+/// What a run needs that its options may not give: a wall clock for realtime (an in-process
+/// run has none), an endpoint for remote joints.
+fn check_runner(loaded: &Loaded, opts: &RunOptions) -> Result<(), RunSetupError> {
     if opts.in_process && loaded.config.run.mode == RunMode::Realtime {
         return Err(ConfigError::at_key(
             &loaded.path,
@@ -320,6 +274,31 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         )
         .into());
     }
+    Ok(())
+}
+
+/// A run directory ready for the processes: the resolved config, the spec files, the event log
+/// (with `run_started`), the space reserve and a stand-in summary that says `running`.
+struct Prepared {
+    dir: PathBuf,
+    run: RunIdentity,
+    lock: RunLock,
+    specs: Specs,
+    plant_spec: PathBuf,
+    agent_specs: Vec<PathBuf>,
+    log: EventLog,
+}
+
+/// What the processes (or the in-process runner) hand back.
+struct Ran {
+    exit: RunExit,
+    plant: Option<PlantSummary>,
+    restarts: Vec<u32>,
+    rt_states: Vec<summary::RtProcess>,
+    hosts: Vec<summary::RemoteHost>,
+}
+
+fn prepare(loaded: &Loaded, opts: &RunOptions) -> Result<Prepared, RunSetupError> {
     let dir = create_run_dir(opts, &loaded.config.name)?;
     // The resolved config is self-contained: a URDF path becomes absolute.
     let mut resolved_config = loaded.config.clone();
@@ -339,16 +318,16 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     let lock = RunLock::acquire(&run, &dir).map_err(|e| dir_error(&dir, format!("cannot take the run lock: {e}")))?;
     // Leftovers of dead runs (crashed supervisors) are removed before this run starts.
     let _ = clean::clean(false);
-    let specs = specs(&loaded, &run, &dir, opts.bare_transport);
+    let specs = specs(loaded, &run, &dir, opts.bare_transport);
     let write_json = |name: &str, v: &dyn erased::Json| -> Result<PathBuf, RunSetupError> {
         let p = mrm_protocol::layout::spec_dir(&dir).join(name);
         std::fs::write(&p, v.json()).map_err(|e| dir_error(&p, e))?;
         Ok(p)
     };
-    let plant_spec_path = write_json("plant.json", &specs.plant)?;
-    let mut agent_spec_paths = Vec::new();
+    let plant_spec = write_json("plant.json", &specs.plant)?;
+    let mut agent_specs = Vec::new();
     for a in &specs.agents {
-        agent_spec_paths.push(write_json(&format!("joint_{}.json", a.joint), a)?);
+        agent_specs.push(write_json(&format!("joint_{}.json", a.joint), a)?);
     }
     let mut log = EventLog::create(&dir).map_err(|e| dir_error(&dir, e))?;
     // Crash safety: space held back for the final records, and a stand-in summary that says
@@ -376,45 +355,27 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         runner: if opts.in_process { "in_process" } else { "distributed" }.into(),
         joints: specs.agents.len(),
     });
-    let started = Instant::now();
-    let csv = (!specs.plant.bare_transport && !opts.no_csv)
-        .then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(&dir), &dir, specs.plant.joint_names.clone()));
-    let (exit, plant_summary, restarts, rt_states, hosts) = if opts.in_process {
-        let (exit, plant, restarts) = in_process::run(&specs, &dir, &mut log, opts.progress);
-        (exit, plant, restarts, vec![], vec![])
-    } else {
-        let exe = opts.exe.clone().unwrap_or_else(|| std::env::current_exe().expect("current executable"));
-        let d = distributed::run(&run, &specs, &exe, &plant_spec_path, &agent_spec_paths, &dir, &mut log, opts.progress);
-        (d.exit, d.plant, d.restarts, d.rt_states, d.hosts)
-    };
-    let wall = started.elapsed().as_secs_f64();
-    // The reference runs (fault-free, collision-free): whole simulations of their own, after the
-    // run. Run beside a lockstep run (measured at idle priority), they halved its loop rate and
-    // left the total time unchanged on 2 cores; after it, the run's own rate stays its own.
-    let variants_started = Instant::now();
-    let want_reference = !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport && !opts.no_reference;
-    let want_collision_free = !specs.plant.plant.collisions.is_empty() && !specs.plant.bare_transport && !opts.no_reference;
-    let reference = want_reference.then(|| reference_run(&specs, &dir)).flatten();
-    let collision_free = want_collision_free.then(|| collision_free_run(&specs, &dir)).flatten();
-    let reference_runs_s = variants_started.elapsed().as_secs_f64();
-    if let Some(Err(e)) = csv.and_then(csv_beside::CsvBeside::finish) {
-        tracing::error!("cannot write ticks.csv: {e}");
-    }
-    let mut summary = summarize(&loaded, &run, &specs, &dir, &exit, plant_summary.as_ref(), wall, !opts.in_process);
-    for (j, r) in restarts.iter().enumerate() {
+    Ok(Prepared { dir, run, lock, specs, plant_spec, agent_specs, log })
+}
+
+/// The parts of the summary that come from the run's records: restarts, the fault metrics
+/// (against the fault-free `reference` log), the collision-free run, the latency percentiles
+/// and each fault's collateral damage.
+fn complete_summary(summary: &mut Summary, specs: &Specs, dir: &Path, ran: &Ran, reference: Option<&Path>, collision_free: bool) {
+    for (j, r) in ran.restarts.iter().enumerate() {
         if let Some(js) = summary.joints.get_mut(j) {
             js.restarts = *r;
         }
     }
     if !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport {
-        let events = events::read_events(&dir);
+        let events = events::read_events(dir);
         let metrics = fault_metrics::compute(
             &specs.plant.faults,
             &specs.plant.joint_names,
             specs.plant.plant.control_period_s,
             &events,
-            &specs.plant.record.log_path(&dir),
-            reference.as_deref(),
+            &specs.plant.record.log_path(dir),
+            reference,
         )
         .unwrap_or_else(|e| {
             tracing::error!("fault metrics: {e}");
@@ -423,34 +384,20 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         summary.faults = Some(metrics);
         summary.reference_run = Some(if reference.is_some() { "reference/".into() } else { "none".into() });
     }
-    if !specs.plant.plant.collisions.is_empty() && !specs.plant.bare_transport && !opts.no_reference && collision_free.is_some() {
+    if collision_free {
         summary.collision_free_run = Some("collision_free/".into());
     }
-    if let Some(mut latency) = read_latency(&dir) {
+    if let Some(mut latency) = read_latency(dir) {
         // The CDF stays in latency.json; the summary keeps the percentiles.
         latency.round_trip_cdf.clear();
         summary.latency = Some(latency);
     }
-    if let (Some(faults), Some(plant)) = (summary.faults.as_mut(), plant_summary.as_ref().and_then(|p| p.collateral.as_ref())) {
+    if let (Some(faults), Some(plant)) = (summary.faults.as_mut(), ran.plant.as_ref().and_then(|p| p.collateral.as_ref())) {
         let windows = summary.latency.as_ref().and_then(|l| l.collateral.as_ref());
         for (i, f) in faults.iter_mut().enumerate() {
             f.collateral = fault_metrics::collateral(i, f.joint, plant, windows);
         }
     }
-    if !opts.in_process {
-        summary.rt = Some(rt_section(&specs, rt_states, plant_summary.as_ref()));
-    }
-    summary.hosts = hosts;
-    summary.resources =
-        Some(summary::Resources::measure(wall, started.elapsed().as_secs_f64() - wall - reference_runs_s, reference_runs_s));
-    let _ = std::fs::remove_file(mrm_protocol::layout::space_reserve(&dir));
-    if let Ok(text) = serde_json::to_string_pretty(&summary) {
-        let _ = write_atomic(&mrm_protocol::layout::summary(&dir), text.as_bytes());
-    }
-    log.supervisor(RunEvent::RunFinished { status: summary.status.to_string() });
-    drop(lock);
-    clean::remove_run_resources(&run);
-    Ok(RunOutcome { dir, summary, exit })
 }
 
 /// The plant's `latency.json` of a run directory.

@@ -69,8 +69,7 @@ impl RemoteSide {
     /// Orders joint `j`'s agent from its host, if `j` is remote.
     pub fn spawn(&self, j: usize, spec: &AgentSpec, bare: bool) -> Option<Proc> {
         self.placement.iter().find(|(k, _)| *k == j)?;
-        let value = serde_json::to_value(spec).expect("agent spec serialises");
-        self.hosts.borrow_mut().spawn(j, value, bare);
+        self.hosts.borrow_mut().spawn(j, spec, bare);
         Some(Proc::Remote { name: format!("agent-{j}"), joint: j, hosts: self.hosts.clone() })
     }
 

@@ -16,6 +16,11 @@
 //! - `paper_nm`: Table 1 read as N m (reading A1, docs/controller.md: unstable at 1 kHz; for the ablation only).
 //!
 //! Every parameter can be overridden by name in `[joint.controller]`; see `docs/config.md`.
+//!
+//! - this module: the parameter set ([`ControllerParams`]), its options, the
+//!   `[joint.controller]` section with its overrides, and validation;
+//! - [`table`]: Table 1 as printed, the documented assumptions and the profiles;
+//! - [`module`]: the module a joint has and the rule that carries parameters over to it.
 
 use mrm_protocol::InvalidParameter;
 use schemars::JsonSchema;
@@ -41,32 +46,11 @@ pub enum Profile {
     ModuleScaled,
 }
 
-/// What the scaling rule of [`ControllerParams::scaled_to_module`] reads of a joint module.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ModuleRating {
-    /// Rotor inertia I_m, kg m^2.
-    pub rotor_inertia_kgm2: f64,
-    /// Gear ratio gamma.
-    pub gear_ratio: f64,
-    /// Motor-side torque limit, N m.
-    pub motor_torque_limit_nm: f64,
-}
+mod module;
+mod table;
 
-impl ModuleRating {
-    /// The paper's module: I_m = 1.2e-5 kg m^2, gamma = 100 (Table 1) and the assumed motor
-    /// limit of 0.5 N m (`configs/paper_2dof.toml`).
-    pub const PAPER: ModuleRating = ModuleRating { rotor_inertia_kgm2: 1.2e-5, gear_ratio: 100.0, motor_torque_limit_nm: 0.5 };
-
-    /// Torque scale `k_tau`: this module's motor torque limit over the paper module's.
-    pub fn torque_scale(&self) -> f64 {
-        self.motor_torque_limit_nm / Self::PAPER.motor_torque_limit_nm
-    }
-
-    /// Inertia scale `k_J = (I_m gamma) / (I_m gamma)_paper` = `B_paper / B` (B of eq. 7).
-    pub fn inertia_scale(&self) -> f64 {
-        (self.rotor_inertia_kgm2 * self.gear_ratio) / (Self::PAPER.rotor_inertia_kgm2 * Self::PAPER.gear_ratio)
-    }
-}
+pub use module::ModuleRating;
+pub use table::{PaperTable, assumed};
 
 /// Which controller runs: the paper's, or a baseline sharing everything but the part removed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -317,235 +301,7 @@ pub struct LyapunovConstants {
     pub delta_p: f64,
 }
 
-/// Table 1 of the paper, as printed (numbers only; torque-like entries in the paper's unit).
-#[derive(Clone, Copy, Debug)]
-pub struct PaperTable;
-
-impl PaperTable {
-    /// f_b_hat (mNm s/rad).
-    pub const FB: f64 = 12.0;
-    /// f_c_hat (mNm).
-    pub const FC: f64 = 30.0;
-    /// f_s_hat (mNm).
-    pub const FS: f64 = 40.0;
-    /// f_tau_hat (s^2/rad^2).
-    pub const FTAU: f64 = 20.0;
-    /// gamma.
-    pub const GEAR: f64 = 100.0;
-    /// I_m = 120 g cm^2 in kg m^2.
-    pub const IM_KGM2: f64 = 120.0e-7;
-    /// rho_Fiv1..4.
-    pub const RHO_FV: [f64; 4] = [30.0, 60.0, 80.0, 50.0];
-    /// rho_dsi (mNm), rho_dci (mNm): assumption bounds, not used by the law.
-    pub const RHO_DS: f64 = 10.0;
-    /// rho_dci (mNm).
-    pub const RHO_DC: f64 = 50.0;
-    /// rho_Viv.
-    pub const RHO_VV: f64 = 2.3;
-    /// rho_fp.
-    pub const RHO_FP: f64 = 0.5;
-    /// rho_Uiv.
-    pub const RHO_UV: f64 = 2.6;
-    /// alpha_e.
-    pub const ALPHA_E: f64 = 0.5;
-    /// eps_ifu.
-    pub const EPS_FU: f64 = 0.1;
-    /// eps_ifc.
-    pub const EPS_FC: f64 = 1.0;
-    /// alpha_c, alpha_p, alpha_a.
-    pub const LEARNING_RATE: f64 = 0.8;
-    /// eps_ifv1..4.
-    pub const EPS_FV: f64 = 0.01;
-    /// gamma_p.
-    pub const GAMMA_P: f64 = 1.87;
-    /// eps_iUs, eps_iVs.
-    pub const EPS_S: f64 = 0.02;
-    /// eps_iUB, eps_iVB.
-    pub const EPS_B: f64 = 0.02;
-}
-
-/// Defaults the paper does not give (documented assumptions).
-pub mod assumed {
-    /// Q: weight of s^2 in the cost.
-    pub const Q_WEIGHT: f64 = 1.0;
-    /// R: weight of u3^2 (N m^-2). Chosen a priori so that the analytic weight of the scalar
-    /// residual game with the robust term's smooth damping (~10 1/s) would give an ADP gain
-    /// B K3 of ~26 1/s, inside the 1 kHz bound B K3 T <~ 0.5 (docs/paper.md §3). Measured,
-    /// the critic learns ~1.7 % of that weight and B K3 is ~0.17 1/s: at this R the ADP term
-    /// plays no measurable part (docs/controller.md, "Decisions the paper leaves open").
-    pub const R_WEIGHT: f64 = 1000.0;
-    /// Width of the 1 kHz-safe friction boundary layers eps_fv1..3 (docs/paper.md §3).
-    pub const SAFE_EPS_FV: f64 = 0.15;
-    /// Velocity estimator cutoff, Hz (docs/paper.md §4: a 100 Hz filter).
-    pub const VELOCITY_FILTER_HZ: f64 = 100.0;
-    /// PD baseline gain: the robust law's smooth gain in the mNm reading (~12 mNm s/rad).
-    pub const PD_GAIN_NM_S_PER_RAD: f64 = 0.012;
-}
-
 impl ControllerParams {
-    /// Table 1 with every torque-like number multiplied by `torque_value` (1e-3 for the mNm
-    /// reading, 1.0 for the N m reading), in SI units. The rotor inertia and gear ratio are the
-    /// module's (Table 1: 1.2e-5 kg m^2, 100). Q, R and the PD gain are not in the table: they
-    /// are the SI values of [`assumed`] in both readings.
-    pub fn from_table(torque_value: f64, rotor_inertia_kgm2: f64, gear_ratio: f64) -> ControllerParams {
-        let t = torque_value;
-        let fs = PaperTable::FS * t;
-        ControllerParams {
-            rotor_inertia_kgm2,
-            gear_ratio,
-            friction_viscous_nm_s_per_rad: PaperTable::FB * t,
-            friction_coulomb_nm: PaperTable::FC * t,
-            friction_stribeck_nm: fs,
-            friction_stribeck_shape_s2_per_rad2: PaperTable::FTAU,
-            alpha_e_per_s: PaperTable::ALPHA_E,
-            rho_fp_nm: PaperTable::RHO_FP * t,
-            eps_fu_rad_s: PaperTable::EPS_FU,
-            // Y = [qd, sgn, e sgn, -f_s qd^2 e sgn]: Y_4 is torque-like, so eps_fc,4 scales
-            // as 1/torque for Y_4^2 eps_fc,4 s to be a torque.
-            eps_fc: [PaperTable::EPS_FC * t, PaperTable::EPS_FC * t, PaperTable::EPS_FC * t, PaperTable::EPS_FC / t],
-            rho_fv: [PaperTable::RHO_FV[0] * t, PaperTable::RHO_FV[1] * t, PaperTable::RHO_FV[2] * t, PaperTable::RHO_FV[3]],
-            // Y_4 s is torque-like; Y_1..3 s are not.
-            eps_fv: [PaperTable::EPS_FV, PaperTable::EPS_FV, PaperTable::EPS_FV, PaperTable::EPS_FV * t],
-            eq25_reading: Eq25Reading::Regressor,
-            rho_uv_nm: PaperTable::RHO_UV * t,
-            eps_us_gain: PaperTable::EPS_S * t,
-            eps_us_weight: PaperTable::EPS_S,
-            eps_ub: PaperTable::EPS_B,
-            rho_vv_nm: PaperTable::RHO_VV * t,
-            eps_vs_gain: PaperTable::EPS_S * t,
-            eps_vs_weight: PaperTable::EPS_S,
-            eps_vb: PaperTable::EPS_B,
-            robust_gain_scale: 1.0,
-            q_weight: assumed::Q_WEIGHT,
-            r_weight: assumed::R_WEIGHT,
-            gamma_p: PaperTable::GAMMA_P,
-            critic_rate: PaperTable::LEARNING_RATE,
-            actor_rate: PaperTable::LEARNING_RATE,
-            disturbance_rate: PaperTable::LEARNING_RATE,
-            basis: BasisKind::EvenPolynomial,
-            basis_scale_rad_s: 1.0,
-            rbf_centers_rad_s: [-1.0, -0.5, 0.0, 0.5, 1.0],
-            rbf_width_rad_s: 0.5,
-            critic_initial_weights: [0.0; 5],
-            s_dot_source: SDotSource::Model,
-            u3_source: U3Source::Critic,
-            cost_input: CostInput::U3,
-            probing_amplitude_nm: 0.0,
-            probing_frequencies_hz: [0.7, 1.9, 3.3, 5.1],
-            probing_start_s: 0.0,
-            probing_end_s: 8.0,
-            friction_sign: FrictionSign::Measured,
-            velocity_filter_hz: assumed::VELOCITY_FILTER_HZ,
-            pd_gain_nm_s_per_rad: assumed::PD_GAIN_NM_S_PER_RAD,
-        }
-    }
-
-    /// The parameters of a profile for a module with this rotor and gear.
-    pub fn profile(profile: Profile, rotor_inertia_kgm2: f64, gear_ratio: f64) -> ControllerParams {
-        match profile {
-            Profile::Paper => ControllerParams::from_table(1e-3, rotor_inertia_kgm2, gear_ratio),
-            Profile::PaperNm => ControllerParams::from_table(1.0, rotor_inertia_kgm2, gear_ratio),
-            Profile::ModuleScaled => ControllerParams::for_module(
-                profile,
-                ModuleRating { rotor_inertia_kgm2, gear_ratio, motor_torque_limit_nm: ModuleRating::PAPER.motor_torque_limit_nm },
-            ),
-            Profile::Paper1khzSafe => {
-                let mut p = ControllerParams::from_table(1e-3, rotor_inertia_kgm2, gear_ratio);
-                let w = assumed::SAFE_EPS_FV;
-                // eps_fv4 is torque-like (mNm reading): the same relative widening.
-                p.eps_fv = [w, w, w, w * 1e-3];
-                p
-            }
-        }
-    }
-
-    /// The parameters of `profile` for a joint with this module. Every profile but
-    /// [`Profile::ModuleScaled`] reads only the rotor inertia and gear ratio.
-    pub fn for_module(profile: Profile, module: ModuleRating) -> ControllerParams {
-        match profile {
-            Profile::ModuleScaled => ControllerParams::profile(
-                Profile::Paper1khzSafe,
-                ModuleRating::PAPER.rotor_inertia_kgm2,
-                ModuleRating::PAPER.gear_ratio,
-            )
-            .scaled_to_module(module),
-            other => ControllerParams::profile(other, module.rotor_inertia_kgm2, module.gear_ratio),
-        }
-    }
-
-    /// Carries parameters tuned for the paper's module ([`ModuleRating::PAPER`]) over to
-    /// `module` (docs/controller.md, "Controller parameters from the module"). With
-    /// `k_tau` = [`ModuleRating::torque_scale`] and `k_J` = [`ModuleRating::inertia_scale`]:
-    ///
-    /// - the rotor inertia and gear ratio become the module's (so B = 1/(I_m gamma) is
-    ///   divided by `k_J`);
-    /// - torques, torque bounds and the friction estimates scale with the module's torque,
-    ///   `x k_tau`: f_b, f_c, f_s (eq. 2), rho_fp (eq. 24), rho_Fiv1..3 (eq. 26), rho_Uiv (eq. 30),
-    ///   rho_Viv (eq. 31): the uncertainty the robust law covers stays the same fraction of
-    ///   what the module can do;
-    /// - feedback gains (torque per rad/s of s) scale with `k_J`, so that every closed-loop
-    ///   rate `B x gain` stays the paper's: eps_ifc1..3 (eq. 25), eps_iUs and eps_iVs outer
-    ///   gains (eqs. 30, 31), the PD baseline gain, the probing amplitude (an acceleration);
-    ///   eps_ifc4 by `k_J / k_tau^2` (its regressor Y_4 is a torque);
-    /// - boundary layers are widened or narrowed so that each in-layer rate
-    ///   `B rho Y^2 / eps` stays the paper's (the 1 kHz stability margin of docs/paper.md §3):
-    ///   eps_ifu, eps_ifv1..3, eps_iUB, eps_iVB by `k_tau / k_J`; eps_ifv4 by `k_tau^2 / k_J`;
-    /// - the cost weight R scales as `1 / k_J^2`, so that `B^2 / R` (the ADP gain and the
-    ///   saddle-point condition of eq. 49) is unchanged; Q, gamma_p, the learning rates, the
-    ///   critic basis and alpha_e are rates or weights in rad/s and do not change.
-    ///
-    /// For the paper's module `k_tau = k_J = 1` and nothing changes.
-    pub fn scaled_to_module(&self, module: ModuleRating) -> ControllerParams {
-        let kt = module.torque_scale();
-        let kj = module.inertia_scale();
-        let layer = kt / kj;
-        let mut p = *self;
-        p.rotor_inertia_kgm2 = module.rotor_inertia_kgm2;
-        p.gear_ratio = module.gear_ratio;
-        p.friction_viscous_nm_s_per_rad *= kt;
-        p.friction_coulomb_nm *= kt;
-        p.friction_stribeck_nm *= kt;
-        p.rho_fp_nm *= kt;
-        p.rho_fv = [p.rho_fv[0] * kt, p.rho_fv[1] * kt, p.rho_fv[2] * kt, p.rho_fv[3]];
-        p.rho_uv_nm *= kt;
-        p.rho_vv_nm *= kt;
-        p.eps_fc = [p.eps_fc[0] * kj, p.eps_fc[1] * kj, p.eps_fc[2] * kj, p.eps_fc[3] * kj / (kt * kt)];
-        p.eps_us_gain *= kj;
-        p.eps_vs_gain *= kj;
-        p.pd_gain_nm_s_per_rad *= kj;
-        p.probing_amplitude_nm *= kj;
-        p.eps_fu_rad_s *= layer;
-        p.eps_fv = [p.eps_fv[0] * layer, p.eps_fv[1] * layer, p.eps_fv[2] * layer, p.eps_fv[3] * kt * kt / kj];
-        p.eps_ub *= layer;
-        p.eps_vb *= layer;
-        p.r_weight /= kj * kj;
-        p
-    }
-
-    /// The same controller expressed with another torque unit: every torque-like quantity
-    /// divided by `unit_nm` (e.g. 1e-3 to work in mNm). Inputs (`tau_s`) and outputs then
-    /// are in that unit too; the physical torque is unchanged.
-    pub fn in_torque_unit(&self, unit_nm: f64) -> ControllerParams {
-        let k = 1.0 / unit_nm;
-        let mut p = *self;
-        p.rotor_inertia_kgm2 *= k; // N m s^2 -> unit s^2
-        p.friction_viscous_nm_s_per_rad *= k;
-        p.friction_coulomb_nm *= k;
-        p.friction_stribeck_nm *= k;
-        p.rho_fp_nm *= k;
-        p.eps_fc = [p.eps_fc[0] * k, p.eps_fc[1] * k, p.eps_fc[2] * k, p.eps_fc[3] / k];
-        p.rho_fv = [p.rho_fv[0] * k, p.rho_fv[1] * k, p.rho_fv[2] * k, p.rho_fv[3]];
-        p.eps_fv[3] *= k;
-        p.rho_uv_nm *= k;
-        p.eps_us_gain *= k;
-        p.rho_vv_nm *= k;
-        p.eps_vs_gain *= k;
-        p.r_weight /= k * k;
-        p.probing_amplitude_nm *= k;
-        p.pd_gain_nm_s_per_rad *= k;
-        p
-    }
-
     /// B = 1 / (I_m gamma), rad/s^2 per N m (eq. 7).
     pub fn input_gain(&self) -> f64 {
         1.0 / (self.rotor_inertia_kgm2 * self.gear_ratio)
@@ -624,11 +380,6 @@ impl ControllerParams {
         Ok(())
     }
 
-    /// Constants of the paper's Lyapunov function (eq. 47) that satisfy its stability
-    /// condition (eq. 49) for a chosen `delta_omega` (> 0; the paper leaves it free):
-    /// `delta_s` is half the largest value the first two conditions allow
-    /// (`Q >= 2 delta_s / delta_Omega`, `R >= delta_s / (delta_Omega I_m^2 gamma^2)`), and
-    /// `delta_p = delta_Omega + delta_s / gamma_p^2` meets the third with equality. Positive
     /// for any positive Q and R: eq. (49) can always be met (reading A12).
     pub fn lyapunov_constants(&self, delta_omega: f64) -> LyapunovConstants {
         let im_gamma = self.rotor_inertia_kgm2 * self.gear_ratio;
@@ -648,7 +399,6 @@ impl ControllerParams {
             && c.delta_p >= c.delta_omega + c.delta_s / (self.gamma_p * self.gamma_p)
     }
 
-    /// The existence condition of the zero-sum game's saddle point for the residual system
     /// `s_dot = f + B u3 + p`: `B^2 / R > 1 / gamma_p^2` (docs/paper.md §5, property 9).
     pub fn saddle_point_exists(&self) -> bool {
         let b = self.input_gain();

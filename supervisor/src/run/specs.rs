@@ -1,0 +1,106 @@
+//! The specs each process of a run is given (`spec/plant.json`, `spec/joint_<i>.json`) and where
+//! each joint's agent runs, derived from a validated configuration.
+
+use std::path::{Path, PathBuf};
+
+use joint_agent::agent::AgentSpec;
+use mrm_protocol::names::RunIdentity;
+use plant_sim::runtime::PlantRunSpec;
+
+use crate::config::Loaded;
+
+/// The specs every process is given.
+#[derive(Clone)]
+pub struct Specs {
+    /// The plant's.
+    pub plant: PlantRunSpec,
+    /// One per joint.
+    pub agents: Vec<AgentSpec>,
+    /// Where the agents run (`[[joint]] host`, `runtime.listen`, `[runtime.zenoh]`).
+    pub placement: Placement,
+}
+
+/// Where each joint's agent runs.
+#[derive(Clone, Debug, Default)]
+pub struct Placement {
+    /// Per joint: the host daemon's name, or `None` for this machine.
+    pub hosts: Vec<Option<String>>,
+    /// The endpoint the supervisor listens on.
+    pub listen: Option<String>,
+    /// The zenoh configuration file, absolute.
+    pub zenoh_config: Option<PathBuf>,
+}
+
+impl Placement {
+    /// Whether any joint is remote.
+    pub fn any_remote(&self) -> bool {
+        self.hosts.iter().any(Option::is_some)
+    }
+}
+
+/// Derives the process specs of a validated configuration.
+pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Specs {
+    let c = &loaded.config;
+    let ticks = (c.run.duration_s * c.run.control_rate_hz).round() as u64;
+    let wait = c.runtime.wait_strategy();
+    let plant = PlantRunSpec {
+        run_id: run.id().to_string(),
+        plant: loaded.plant.clone(),
+        joint_names: loaded.joints.iter().map(|j| j.name.clone()).collect(),
+        references: loaded.joints.iter().map(|j| j.reference).collect(),
+        mode: c.run.mode,
+        ticks,
+        wait,
+        spin_us: c.runtime.spin_us,
+        watchdog_ms: c.runtime.watchdog_ms,
+        startup_timeout_s: c.runtime.startup_timeout_s,
+        fallback: c.runtime.fallback,
+        reject_above_limit_factor: c.runtime.reject_above_limit_factor,
+        out_dir: dir.to_path_buf(),
+        warm_restart: c.runtime.warm_restart,
+        faults: loaded.faults.clone(),
+        bare_transport: bare,
+        timestamps: c.runtime.timestamps,
+        latency_interval_s: c.runtime.latency_interval_s,
+        rt: c.runtime.rt.clone(),
+        record: c.record,
+    };
+    let agents = loaded
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| AgentSpec {
+            run_id: run.id().to_string(),
+            joint: i,
+            name: j.name.clone(),
+            params: j.params,
+            variant: j.variant,
+            reference: j.reference,
+            control_period_s: 1.0 / c.run.control_rate_hz,
+            wait,
+            spin_us: c.runtime.spin_us,
+            startup_timeout_s: c.runtime.startup_timeout_s,
+            faults: loaded
+                .faults
+                .faults
+                .iter()
+                .filter(|f| f.joint == i && f.kind == mrm_protocol::faults::FaultKind::Corrupt)
+                .copied()
+                .collect(),
+            timestamps: c.runtime.timestamps,
+            rt: c.runtime.rt.clone(),
+        })
+        .collect();
+    let base = loaded.path.parent().unwrap_or(Path::new("."));
+    let placement = Placement {
+        hosts: c.joints.iter().map(|j| j.host.clone()).collect(),
+        listen: c.runtime.listen.clone(),
+        zenoh_config: c
+            .runtime
+            .zenoh
+            .config
+            .as_ref()
+            .map(|f| std::fs::canonicalize(base.join(f)).unwrap_or_else(|_| base.join(f))),
+    };
+    Specs { plant, agents, placement }
+}
