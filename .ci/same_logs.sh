@@ -5,14 +5,16 @@
 # against the binaries built from main before it (docs/testing.md, "Byte identity between
 # builds").
 #
-#   .ci/same_logs.sh BASE_BIN_DIR NEW_BIN_DIR [--csv-only]
+#   .ci/same_logs.sh BASE_BIN_DIR NEW_BIN_DIR [--csv-only | --frames]
 #
 # BASE_BIN_DIR and NEW_BIN_DIR each hold `mrm` (and its sibling `plant-sim`, `joint-agent`).
 # --csv-only compares ticks.csv alone (a change of the log's binary layout that keeps every
-# value). Exit 0 when every log is identical, 1 otherwise; the differing runs are listed.
+# value); --frames compares ticks.bin after its header line (a change of the header alone, as
+# when the header came to name each joint's terms) and ticks.csv. Exit 0 when every log is
+# identical, 1 otherwise; the differing runs are listed.
 set -uo pipefail
-base=${1:?usage: same_logs.sh BASE_BIN_DIR NEW_BIN_DIR [--csv-only]}
-new=${2:?usage: same_logs.sh BASE_BIN_DIR NEW_BIN_DIR [--csv-only]}
+base=${1:?usage: same_logs.sh BASE_BIN_DIR NEW_BIN_DIR [--csv-only | --frames]}
+new=${2:?usage: same_logs.sh BASE_BIN_DIR NEW_BIN_DIR [--csv-only | --frames]}
 csv_only=${3:-}
 repo=$(cd "$(dirname "$0")/.." && pwd)
 work=$(mktemp -d "${TMPDIR:-/tmp}/mrm-same-logs.XXXXXX")
@@ -46,6 +48,15 @@ for case in "${cases[@]}"; do
     done
     files=(ticks.csv)
     [ "$csv_only" = --csv-only ] || files=(ticks.bin ticks.csv)
+    if [ "$csv_only" = --frames ]; then
+        if cmp -s <(tail -n +2 "$work/base/$name/ticks.bin") <(tail -n +2 "$work/new/$name/ticks.bin"); then
+            echo "same $name/ticks.bin frames ($(stat -c %s "$work/new/$name/ticks.bin") bytes with the header)"
+        else
+            echo "DIFFERENT $name/ticks.bin frames"
+            failed=1
+        fi
+        files=(ticks.csv)
+    fi
     for f in "${files[@]}"; do
         if cmp -s "$work/base/$name/$f" "$work/new/$name/$f"; then
             echo "same $name/$f ($(stat -c %s "$work/new/$name/$f") bytes)"

@@ -81,7 +81,8 @@ fn the_numpy_reader_decodes_ticks_bin_like_the_rust_reader() {
     for (k, j) in py["joints"].as_array().unwrap().iter().enumerate() {
         assert_eq!(j["q_last_bits"].as_u64().unwrap(), last.joints[k].q.to_bits(), "joint {k} q");
         let w: Vec<u64> = j["critic_weights_last_bits"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
-        let expected: Vec<u64> = last.joints[k].critic_weights.iter().map(|w| w.to_bits()).collect();
+        // wc1..wc5 are terms 11..16 of the paper's law.
+        let expected: Vec<u64> = last.joints[k].terms.as_slice()[11..16].iter().map(|w| w.to_bits()).collect();
         assert_eq!(w, expected, "joint {k} critic weights");
         assert_eq!(j["fallback_ticks"], s["joints"][k]["fallback_ticks"], "joint {k}");
         let rms = s["joints"][k]["rms_error_rad"].as_f64().unwrap();

@@ -18,9 +18,7 @@ import sys
 from mcap.reader import make_reader
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from read_ticks import JOINT_FIELDS, read_ticks  # noqa: E402
-
-ARRAYS = ["critic_weights", "actor_weights", "disturbance_weights"]
+from read_ticks import COMMON_FIELDS, read_ticks  # noqa: E402
 
 
 def same(expected, got):
@@ -39,7 +37,7 @@ def main(argv):
     log = os.path.join(run_dir, "ticks.bin")
     if not os.path.exists(log):
         log += ".zst"  # [record] compression = "zstd"
-    ticks, names = read_ticks(log)
+    ticks, names, terms = read_ticks(log)
     index = {int(t): k for k, t in enumerate(ticks["tick"])}
     counts, checked, events = {}, 0, 0
     with open(path, "rb") as f:
@@ -56,23 +54,20 @@ def main(argv):
             if channel.topic == "/plant":
                 for field in ["q", "qd", "tau_applied", "tau_s", "contact_torque"]:
                     for j, got in enumerate(body[field]):
-                        if not same(frame["joints"][field][j], got):
-                            raise SystemExit(f"/plant tick {body['tick']} {field}[{j}]: {got} against {frame['joints'][field][j]}")
+                        expected = frame[f"joint{j}"][field]
+                        if not same(expected, got):
+                            raise SystemExit(f"/plant tick {body['tick']} {field}[{j}]: {got} against {expected}")
                         checked += 1
                 continue
             j = names.index(channel.topic[len("/joint/"):])
-            rec = frame["joints"][j]
+            rec = frame[f"joint{j}"]
             if body["t"] != float(frame["t"]):
                 raise SystemExit(f"{channel.topic} tick {body['tick']}: t {body['t']} against {frame['t']}")
-            for field in JOINT_FIELDS:
+            # The common fields, then the terms this joint's controller declares, by name.
+            for field in COMMON_FIELDS + terms[j]:
                 if not same(rec[field], body[field]):
                     raise SystemExit(f"{channel.topic} tick {body['tick']} {field}: {body[field]} against {rec[field]}")
                 checked += 1
-            for field in ARRAYS:
-                for i, got in enumerate(body[field]):
-                    if not same(rec[field][i], got):
-                        raise SystemExit(f"{channel.topic} tick {body['tick']} {field}[{i}]: {got} against {rec[field][i]}")
-                    checked += 1
             if body["status"] != int(rec["status"]):
                 raise SystemExit(f"{channel.topic} tick {body['tick']} status: {body['status']} against {rec['status']}")
             checked += 1

@@ -29,6 +29,7 @@ fn bench(c: &mut Criterion) {
                     velocity_rad_s: velocity,
                     torque_sensor_nm: 2.5,
                     reference: ReferenceSample { position_rad: 0.2, velocity_rad_s: 0.29, acceleration_rad_s2: 0.1 },
+                    ..Default::default()
                 };
                 black_box(ctrl.step(black_box(&input), 1e-3).torque_nm)
             })

@@ -6,7 +6,8 @@
 //! estimator ([`estimator`]). Everything here is local to one joint: no type in this crate can
 //! carry another joint's state.
 //!
-//! - [`controller`]: the controller (eqs. 3-45) and its baselines;
+//! - [`interface`]: the [`Controller`] trait every joint module's controller implements;
+//! - [`controller`]: the paper's controller (eqs. 3-45) and its baselines;
 //! - [`params`]: parameters, profiles, units and their validation;
 //! - [`estimator`]: the encoder velocity estimator;
 //! - [`reference`]: the joint's reference trajectory;
@@ -21,9 +22,11 @@
 pub mod agent;
 pub mod controller;
 pub mod estimator;
+pub mod interface;
 pub mod params;
 pub mod reference;
 
-pub use controller::{ControlOutput, ControllerState, JointController, LocalInput};
+pub use controller::{ControlOutput, ControllerState, JointController};
+pub use interface::{Controller, LocalInput, RestoreError};
 pub use params::{ControllerConfig, ControllerParams, ModuleRating, Profile, Variant};
 pub use reference::{Reference, ReferenceSample};

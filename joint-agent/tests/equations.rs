@@ -58,6 +58,7 @@ fn oracle_every_output_and_state_agrees_with_an_independent_implementation() {
                     velocity_rad_s: i["xd_dot"].as_f64().unwrap(),
                     acceleration_rad_s2: i["xd_ddot"].as_f64().unwrap(),
                 },
+                ..Default::default()
             };
             let out = c.step(&input, i["dt"].as_f64().unwrap());
             let o = &step["output"];
@@ -323,7 +324,7 @@ fn eq42_actor_output_is_what_is_applied() {
     c.restore(&ControllerState { actor_weights: wa, critic_weights: p.critic_initial_weights, ..Default::default() });
     let r = ReferenceSample { position_rad: 0.0, velocity_rad_s: 0.0, acceleration_rad_s2: 0.0 };
     let out = c.step(
-        &LocalInput { time_s: 0.0, encoder_position_rad: 0.1, velocity_rad_s: 0.2, torque_sensor_nm: 0.0, reference: r },
+        &LocalInput { time_s: 0.0, encoder_position_rad: 0.1, velocity_rad_s: 0.2, torque_sensor_nm: 0.0, reference: r, ..Default::default() },
         1e-3,
     );
     let (sigma, grad) = Basis::gaussian_rbf(p.rbf_centers_rad_s, p.rbf_width_rad_s).eval(0.2 + p.alpha_e_per_s * 0.1);

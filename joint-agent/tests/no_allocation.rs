@@ -38,6 +38,7 @@ fn controller_step_does_not_allocate() {
                     velocity_rad_s: if k % 2 == 0 { f64::NAN } else { 0.1 },
                     torque_sensor_nm: 1.0,
                     reference: ReferenceSample { position_rad: 0.0, velocity_rad_s: 0.1, acceleration_rad_s2: 0.0 },
+                    ..Default::default()
                 };
                 std::hint::black_box(c.step(&input, 1e-3));
             }

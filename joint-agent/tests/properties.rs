@@ -66,7 +66,7 @@ fn nominal_friction(p: &ControllerParams) -> FrictionParams {
 }
 
 fn input(q: f64, qd: f64, tau_s: f64, r: ReferenceSample, t: f64) -> LocalInput {
-    LocalInput { time_s: t, encoder_position_rad: q, velocity_rad_s: qd, torque_sensor_nm: tau_s, reference: r }
+    LocalInput { time_s: t, encoder_position_rad: q, velocity_rad_s: qd, torque_sensor_nm: tau_s, reference: r, ..Default::default() }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -671,6 +671,7 @@ fn p11_the_controller_api_is_local_to_one_joint() {
         velocity_rad_s: 0.0,
         torque_sensor_nm: 1.0,
         reference: ReferenceSample { position_rad: 0.0, velocity_rad_s: 0.0, acceleration_rad_s2: 0.0 },
+        ..Default::default()
     };
     assert_eq!(std::mem::size_of::<LocalInput>(), 7 * std::mem::size_of::<f64>());
     let mut c = JointController::new(params(Profile::Paper), Variant::Full);

@@ -50,6 +50,8 @@ pub enum RejectReason {
     Absurd,
     /// The agent flagged its own measurement as bad.
     AgentRefusedMeasurement,
+    /// It carries another number of terms than the joint's controller declared.
+    WrongTermCount,
 }
 
 /// How a joint came back.
@@ -406,6 +408,7 @@ wire_codes!(reason_code, reason_of, RejectReason {
     NotFinite = 2,
     Absurd = 3,
     AgentRefusedMeasurement = 4,
+    WrongTermCount = 5,
 });
 wire_codes!(comeback_code, comeback_of, Comeback { Cold = 0, Warm = 1, Recovered = 2 });
 

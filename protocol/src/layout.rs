@@ -5,7 +5,7 @@
 //!   config.toml          resolved configuration
 //!   spec/plant.json      what the plant process was given
 //!   spec/joint_J.json    what agent J was given
-//!   ticks.bin            per-tick log (bincode frames, `record`)
+//!   ticks.bin            per-tick log (length-framed records, `record`)
 //!   ticks.csv            the same as text
 //!   events.jsonl         one event per line
 //!   plant_summary.json   the plant's end-of-run report

@@ -65,7 +65,7 @@ pub fn config_text<T: serde::Serialize + ?Sized>(value: &T) -> String {
 
 /// Bumped by hand when a format that is not a message layout changes: the service naming
 /// scheme, the run-log record, the spec files (faults, references) the supervisor writes.
-pub const PROTOCOL_REVISION: u32 = 2;
+pub const PROTOCOL_REVISION: u32 = 3;
 
 /// A fingerprint of the protocol, fixed at compile time: every message's name, size, alignment,
 /// and each field's name, offset and type (checked against the field: a type written here that
@@ -123,42 +123,9 @@ pub const PROTOCOL_FINGERPRINT: u64 = {
             torque_sensor_nm: f64,
             plant_publish_ns: u64,
             tick_scheduled_ns: u64,
-        }
-    );
-    h = layout!(
-        h,
-        ControllerTerms {
-            e: f64,
-            e_dot: f64,
-            s: f64,
-            u1: f64,
-            u2f: f64,
-            u2h: f64,
-            u3: f64,
-            probe: f64,
-            p_hat: f64,
-            s_dot: f64,
-            hji_residual: f64,
-            velocity_rad_s: f64,
             reference_position_rad: f64,
             reference_velocity_rad_s: f64,
-        }
-    );
-    h = layout!(
-        h,
-        ControllerCheckpoint {
-            friction_integral: [f64; 4],
-            coupling_u_integral: f64,
-            coupling_v_integral: f64,
-            critic_weights: [f64; 5],
-            actor_weights: [f64; 5],
-            disturbance_weights: [f64; 5],
-            estimator_previous_position_rad: f64,
-            estimator_velocity_rad_s: f64,
-            previous_s: f64,
-            steps: u64,
-            flags: u32,
-            reserved: u32,
+            reference_acceleration_rad_s2: f64,
         }
     );
     h = layout!(
@@ -171,11 +138,21 @@ pub const PROTOCOL_FINGERPRINT: u64 = {
             plant_publish_ns: u64,
             agent_receive_ns: u64,
             agent_send_ns: u64,
-            terms: ControllerTerms,
-            checkpoint: ControllerCheckpoint,
+            term_count: u32,
+            checkpoint_len: u32,
+            terms: [f64; MAX_TERMS],
+            checkpoint: [f64; MAX_CHECKPOINT],
         }
     );
-    h = layout!(h, JointRestore { tick: u64, joint: u32, flags: u32, checkpoint_tick: u64, checkpoint: ControllerCheckpoint });
+    h = layout!(h, JointRestore {
+            tick: u64,
+            joint: u32,
+            flags: u32,
+            checkpoint_tick: u64,
+            checkpoint_len: u32,
+            reserved: u32,
+            checkpoint: [f64; MAX_CHECKPOINT],
+        });
     h = layout!(
         h,
         PlantStatus {

@@ -18,7 +18,7 @@ pub const MEASUREMENT_HAS_VELOCITY: u32 = 1;
 /// What the plant publishes to joint i's agent at each tick: that module's sensors only.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointMeasurement.v1"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointMeasurement.v2"))]
 pub struct JointMeasurement {
     /// Tick index k (simulated time k T).
     pub tick: u64,
@@ -38,6 +38,12 @@ pub struct JointMeasurement {
     pub plant_publish_ns: u64,
     /// CLOCK_MONOTONIC when the plant's tick was scheduled (realtime) or started (lockstep), ns.
     pub tick_scheduled_ns: u64,
+    /// This joint's reference position x_d at `sim_time_s`, rad.
+    pub reference_position_rad: f64,
+    /// This joint's reference velocity xd_dot, rad/s.
+    pub reference_velocity_rad_s: f64,
+    /// This joint's reference acceleration xd_ddot, rad/s^2.
+    pub reference_acceleration_rad_s2: f64,
 }
 
 /// `JointCommand::flags`: the agent is up and waiting for its first measurement (`tick` is
@@ -48,81 +54,17 @@ pub const COMMAND_WARM_START: u32 = 2;
 /// `JointCommand::flags`: the agent's input measurement failed validation; `torque_nm` is NaN.
 pub const COMMAND_BAD_MEASUREMENT: u32 = 4;
 
-/// Every internal term of one controller step (for the run log).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
-pub struct ControllerTerms {
-    /// Position error e, rad.
-    pub e: f64,
-    /// Velocity error e_dot, rad/s.
-    pub e_dot: f64,
-    /// Filtered error s (eq. 10), rad/s.
-    pub s: f64,
-    /// u_i1 (eq. 18), N m.
-    pub u1: f64,
-    /// u_i2f (eq. 23), N m.
-    pub u2f: f64,
-    /// u_i2h (eq. 29), N m.
-    pub u2h: f64,
-    /// u_i3 (eq. 43 or 42), N m.
-    pub u3: f64,
-    /// Probing signal, N m.
-    pub probe: f64,
-    /// Worst-case disturbance p_hat (eq. 43), rad/s^2.
-    pub p_hat: f64,
-    /// s_dot used by the critic, rad/s^2.
-    pub s_dot: f64,
-    /// HJI residual e_c (eq. 38).
-    pub hji_residual: f64,
-    /// Velocity the controller used (measured or estimated), rad/s.
-    pub velocity_rad_s: f64,
-    /// The agent's reference x_d, rad.
-    pub reference_position_rad: f64,
-    /// The agent's reference xd_dot, rad/s.
-    pub reference_velocity_rad_s: f64,
-}
+/// The most terms a controller may declare (the values it logs every tick by name).
+pub const MAX_TERMS: usize = 48;
+/// The most values a controller's checkpoint may hold.
+pub const MAX_CHECKPOINT: usize = 64;
 
-/// `ControllerCheckpoint::flags`: the velocity estimator has seen a first sample.
-pub const CHECKPOINT_ESTIMATOR_STARTED: u32 = 1;
-/// `ControllerCheckpoint::flags`: `previous_s` is valid.
-pub const CHECKPOINT_HAS_PREVIOUS_S: u32 = 2;
-
-/// The complete evolving state of a joint controller: enough to resume it bit for bit.
+/// What joint i's agent sends back for tick k: the torque, the values of the terms its
+/// controller declares (in the declared order, `term_count` of them) and its checkpoint after
+/// the step (`checkpoint_len` values).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
-pub struct ControllerCheckpoint {
-    /// `int Y s dt` of eq. (25).
-    pub friction_integral: [f64; 4],
-    /// `int eps_Us s dt` of eq. (30).
-    pub coupling_u_integral: f64,
-    /// `int eps_Vs s dt` of eq. (31).
-    pub coupling_v_integral: f64,
-    /// Critic weights w_c.
-    pub critic_weights: [f64; 5],
-    /// u-action NN weights w_a.
-    pub actor_weights: [f64; 5],
-    /// p-action NN weights w_p.
-    pub disturbance_weights: [f64; 5],
-    /// Velocity estimator: last encoder position, rad.
-    pub estimator_previous_position_rad: f64,
-    /// Velocity estimator: filtered velocity, rad/s.
-    pub estimator_velocity_rad_s: f64,
-    /// Previous s, rad/s.
-    pub previous_s: f64,
-    /// Controller steps taken.
-    pub steps: u64,
-    /// Bit set of `CHECKPOINT_*`.
-    pub flags: u32,
-    /// Padding (zero).
-    pub reserved: u32,
-}
-
-/// What joint i's agent sends back for tick k.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointCommand.v1"))]
+#[derive(Debug, Clone, Copy, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointCommand.v2"))]
 pub struct JointCommand {
     /// The tick this command answers (`u64::MAX` with `COMMAND_READY`).
     pub tick: u64,
@@ -138,10 +80,32 @@ pub struct JointCommand {
     pub agent_receive_ns: u64,
     /// CLOCK_MONOTONIC when the agent sent this command, ns.
     pub agent_send_ns: u64,
-    /// The controller's internal terms.
-    pub terms: ControllerTerms,
+    /// How many of `terms` are set (the controller's declared term count).
+    pub term_count: u32,
+    /// How many of `checkpoint` are set.
+    pub checkpoint_len: u32,
+    /// The declared terms' values, in the declared order.
+    pub terms: [f64; MAX_TERMS],
     /// The controller's state after this step (the plant keeps the latest for warm restarts).
-    pub checkpoint: ControllerCheckpoint,
+    pub checkpoint: [f64; MAX_CHECKPOINT],
+}
+
+impl Default for JointCommand {
+    fn default() -> Self {
+        zerocopy::FromZeros::new_zeroed()
+    }
+}
+
+impl JointCommand {
+    /// The declared terms' values.
+    pub fn terms(&self) -> &[f64] {
+        &self.terms[..(self.term_count as usize).min(MAX_TERMS)]
+    }
+
+    /// The checkpoint values.
+    pub fn checkpoint(&self) -> &[f64] {
+        &self.checkpoint[..(self.checkpoint_len as usize).min(MAX_CHECKPOINT)]
+    }
 }
 
 /// `JointRestore::flags`: restore the checkpoint (warm restart); without it, start cold.
@@ -149,8 +113,8 @@ pub const RESTORE_WARM: u32 = 1;
 
 /// Sent by the plant to a (re)started agent before its first measurement.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointRestore.v1"))]
+#[derive(Debug, Clone, Copy, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("mrm.JointRestore.v2"))]
 pub struct JointRestore {
     /// The tick of the next measurement.
     pub tick: u64,
@@ -160,8 +124,25 @@ pub struct JointRestore {
     pub flags: u32,
     /// The tick whose command carried `checkpoint` (the controller resumes after it).
     pub checkpoint_tick: u64,
-    /// The state to resume from.
-    pub checkpoint: ControllerCheckpoint,
+    /// How many of `checkpoint` are set.
+    pub checkpoint_len: u32,
+    /// Zero.
+    pub reserved: u32,
+    /// The state to resume from (the checkpoint of the command of `checkpoint_tick`).
+    pub checkpoint: [f64; MAX_CHECKPOINT],
+}
+
+impl Default for JointRestore {
+    fn default() -> Self {
+        zerocopy::FromZeros::new_zeroed()
+    }
+}
+
+impl JointRestore {
+    /// The checkpoint values.
+    pub fn checkpoint(&self) -> &[f64] {
+        &self.checkpoint[..(self.checkpoint_len as usize).min(MAX_CHECKPOINT)]
+    }
 }
 
 /// `PlantStatus::state`.
@@ -251,14 +232,14 @@ pub struct EventSample {
 // The sizes and offsets of docs/protocol.md; a change must bump the type's version.
 const _: () = {
     use std::mem::{align_of, offset_of, size_of};
-    assert!(size_of::<JointMeasurement>() == 64 && align_of::<JointMeasurement>() == 8);
+    assert!(size_of::<JointMeasurement>() == 88 && align_of::<JointMeasurement>() == 8);
     assert!(offset_of!(JointMeasurement, encoder_position_rad) == 24);
     assert!(offset_of!(JointMeasurement, torque_sensor_nm) == 40);
-    assert!(size_of::<ControllerTerms>() == 14 * 8);
-    assert!(size_of::<ControllerCheckpoint>() == 25 * 8 + 8);
-    assert!(size_of::<JointCommand>() == 48 + 14 * 8 + 25 * 8 + 8);
-    assert!(offset_of!(JointCommand, torque_nm) == 16 && offset_of!(JointCommand, terms) == 48);
-    assert!(size_of::<JointRestore>() == 24 + 208);
+    assert!(offset_of!(JointMeasurement, reference_position_rad) == 64);
+    assert!(size_of::<JointCommand>() == 56 + 8 * (MAX_TERMS + MAX_CHECKPOINT));
+    assert!(offset_of!(JointCommand, torque_nm) == 16 && offset_of!(JointCommand, term_count) == 48);
+    assert!(offset_of!(JointCommand, terms) == 56 && offset_of!(JointCommand, checkpoint) == 56 + 8 * MAX_TERMS);
+    assert!(size_of::<JointRestore>() == 32 + 8 * MAX_CHECKPOINT && offset_of!(JointRestore, checkpoint) == 32);
     assert!(size_of::<PlantStatus>() == 56 && offset_of!(PlantStatus, joints_up) == 24);
     assert!(size_of::<RunControl>() == 16);
     assert!(size_of::<EventSample>() == 40);

@@ -10,16 +10,13 @@ pub mod process;
 
 use mrm_protocol::faults::{CorruptValue, FaultKind, FaultSpec};
 use mrm_protocol::wait::WaitStrategy;
-use mrm_protocol::{
-    CHECKPOINT_ESTIMATOR_STARTED, CHECKPOINT_HAS_PREVIOUS_S, COMMAND_BAD_MEASUREMENT, ControllerCheckpoint, ControllerTerms,
-    JointCommand, JointMeasurement, MEASUREMENT_HAS_VELOCITY,
-};
+use mrm_protocol::{COMMAND_BAD_MEASUREMENT, JointCommand, JointMeasurement, MAX_CHECKPOINT, MAX_TERMS, MEASUREMENT_HAS_VELOCITY};
 use serde::{Deserialize, Serialize};
 
-use crate::controller::{ControlOutput, ControllerState, JointController, LocalInput};
-use crate::estimator::VelocityEstimator;
+use crate::controller::JointController;
+use crate::interface::{Controller, LocalInput, RestoreError};
 use crate::params::{ControllerParams, Variant};
-use crate::reference::Reference;
+use crate::reference::ReferenceSample;
 
 /// What one agent process is given (written by the supervisor as `spec/joint_<i>.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -34,8 +31,6 @@ pub struct AgentSpec {
     pub params: ControllerParams,
     /// Controller variant.
     pub variant: Variant,
-    /// This joint's reference.
-    pub reference: Reference,
     /// Control period T, s.
     pub control_period_s: f64,
     /// Wait strategy.
@@ -70,85 +65,34 @@ pub enum MeasurementProblem {
     NotFinite,
 }
 
-/// A joint controller bound to its reference and period: measurement -> command.
+/// A joint controller bound to its joint and period: measurement -> command. Generic over the
+/// controller: the paper's law ([`JointController`], the default) or any [`Controller`].
 #[derive(Clone, Debug)]
-pub struct AgentCore {
+pub struct AgentCore<C = JointController> {
     joint: u32,
-    controller: JointController,
-    reference: Reference,
+    controller: C,
+    term_count: usize,
     period: f64,
     last_tick: Option<u64>,
     rejected: u64,
     faults: Vec<FaultSpec>,
 }
 
-impl From<&ControllerState> for ControllerCheckpoint {
-    fn from(s: &ControllerState) -> Self {
-        ControllerCheckpoint {
-            friction_integral: s.friction_integral,
-            coupling_u_integral: s.coupling_u_integral,
-            coupling_v_integral: s.coupling_v_integral,
-            critic_weights: s.critic_weights,
-            actor_weights: s.actor_weights,
-            disturbance_weights: s.disturbance_weights,
-            estimator_previous_position_rad: s.velocity_estimator.previous_position_rad,
-            estimator_velocity_rad_s: s.velocity_estimator.velocity_rad_s,
-            previous_s: s.previous_s,
-            steps: s.steps,
-            flags: if s.velocity_estimator.started { CHECKPOINT_ESTIMATOR_STARTED } else { 0 }
-                | if s.has_previous_s { CHECKPOINT_HAS_PREVIOUS_S } else { 0 },
-            reserved: 0,
-        }
+impl AgentCore<JointController> {
+    /// The built-in controller of `spec`'s joint (its parameters and variant), cold.
+    pub fn new(spec: &AgentSpec) -> AgentCore<JointController> {
+        AgentCore::with_controller(spec, JointController::new(spec.params, spec.variant))
     }
 }
 
-impl From<&ControllerCheckpoint> for ControllerState {
-    fn from(c: &ControllerCheckpoint) -> Self {
-        ControllerState {
-            friction_integral: c.friction_integral,
-            coupling_u_integral: c.coupling_u_integral,
-            coupling_v_integral: c.coupling_v_integral,
-            critic_weights: c.critic_weights,
-            actor_weights: c.actor_weights,
-            disturbance_weights: c.disturbance_weights,
-            velocity_estimator: VelocityEstimator {
-                previous_position_rad: c.estimator_previous_position_rad,
-                velocity_rad_s: c.estimator_velocity_rad_s,
-                started: c.flags & CHECKPOINT_ESTIMATOR_STARTED != 0,
-            },
-            previous_s: c.previous_s,
-            has_previous_s: c.flags & CHECKPOINT_HAS_PREVIOUS_S != 0,
-            steps: c.steps,
-        }
-    }
-}
-
-fn terms(out: &ControlOutput, reference: &crate::reference::ReferenceSample) -> ControllerTerms {
-    ControllerTerms {
-        e: out.e,
-        e_dot: out.e_dot,
-        s: out.s,
-        u1: out.u1,
-        u2f: out.u2f,
-        u2h: out.u2h,
-        u3: out.u3,
-        probe: out.probe,
-        p_hat: out.p_hat,
-        s_dot: out.s_dot,
-        hji_residual: out.hji_residual,
-        velocity_rad_s: out.velocity_rad_s,
-        reference_position_rad: reference.position_rad,
-        reference_velocity_rad_s: reference.velocity_rad_s,
-    }
-}
-
-impl AgentCore {
-    /// The core of `spec`'s joint, cold.
-    pub fn new(spec: &AgentSpec) -> AgentCore {
+impl<C: Controller> AgentCore<C> {
+    /// `controller` as `spec`'s joint's module, cold. Its declared terms beyond
+    /// [`MAX_TERMS`] are not sent (the supervisor refuses such a module before the run).
+    pub fn with_controller(spec: &AgentSpec, controller: C) -> AgentCore<C> {
         AgentCore {
             joint: spec.joint as u32,
-            controller: JointController::new(spec.params, spec.variant),
-            reference: spec.reference,
+            term_count: controller.terms().len().min(MAX_TERMS),
+            controller,
             period: spec.control_period_s,
             last_tick: None,
             rejected: 0,
@@ -161,20 +105,33 @@ impl AgentCore {
         self.joint
     }
 
+    /// The controller.
+    pub fn controller(&self) -> &C {
+        &self.controller
+    }
+
     /// Measurements refused so far.
     pub fn rejected(&self) -> u64 {
         self.rejected
     }
 
-    /// Resumes the controller from a checkpoint (warm restart) taken at `checkpoint_tick`.
-    pub fn restore(&mut self, checkpoint: &ControllerCheckpoint, checkpoint_tick: u64) {
-        self.controller.restore(&ControllerState::from(checkpoint));
+    /// Resumes the controller from a checkpoint (warm restart) taken at `checkpoint_tick`. A
+    /// checkpoint the controller refuses leaves it cold (and its tick unset).
+    pub fn restore(&mut self, checkpoint: &[f64], checkpoint_tick: u64) -> Result<(), RestoreError> {
+        self.controller.restore_from(checkpoint)?;
         self.last_tick = Some(checkpoint_tick);
+        Ok(())
     }
 
-    /// The controller's state as a checkpoint.
-    pub fn checkpoint(&self) -> ControllerCheckpoint {
-        ControllerCheckpoint::from(&self.controller.checkpoint())
+    /// The controller's state as checkpoint values.
+    pub fn checkpoint(&self) -> Vec<f64> {
+        let mut out = [0.0; MAX_CHECKPOINT];
+        let n = self.controller.checkpoint_into(&mut out).min(MAX_CHECKPOINT);
+        out[..n].to_vec()
+    }
+
+    fn write_checkpoint(&self, cmd: &mut JointCommand) {
+        cmd.checkpoint_len = self.controller.checkpoint_into(&mut cmd.checkpoint).min(MAX_CHECKPOINT) as u32;
     }
 
     /// Checks a measurement before use.
@@ -188,7 +145,17 @@ impl AgentCore {
             return Err(MeasurementProblem::Stale(m.tick));
         }
         let velocity_ok = m.flags & MEASUREMENT_HAS_VELOCITY == 0 || m.velocity_rad_s.is_finite();
-        if !(m.sim_time_s.is_finite() && m.encoder_position_rad.is_finite() && m.torque_sensor_nm.is_finite() && velocity_ok) {
+        let finite = [
+            m.sim_time_s,
+            m.encoder_position_rad,
+            m.torque_sensor_nm,
+            m.reference_position_rad,
+            m.reference_velocity_rad_s,
+            m.reference_acceleration_rad_s2,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        if !(finite && velocity_ok) {
             return Err(MeasurementProblem::NotFinite);
         }
         Ok(())
@@ -203,13 +170,14 @@ impl AgentCore {
             joint: self.joint,
             plant_publish_ns: m.plant_publish_ns,
             agent_receive_ns: receive_ns,
+            term_count: self.term_count as u32,
             ..Default::default()
         };
         if self.validate(m).is_err() {
             self.rejected += 1;
             cmd.flags |= COMMAND_BAD_MEASUREMENT;
             cmd.torque_nm = f64::NAN;
-            cmd.checkpoint = self.checkpoint();
+            self.write_checkpoint(&mut cmd);
             return cmd;
         }
         // The controller integrates over the time since its last step: after a stall or a
@@ -219,19 +187,21 @@ impl AgentCore {
             None => self.period,
         };
         self.last_tick = Some(m.tick);
-        let reference = self.reference.sample(m.sim_time_s);
-        let velocity = if m.flags & MEASUREMENT_HAS_VELOCITY != 0 { m.velocity_rad_s } else { f64::NAN };
         let input = LocalInput {
             time_s: m.sim_time_s,
+            dt_s: dt,
+            control_period_s: self.period,
             encoder_position_rad: m.encoder_position_rad,
-            velocity_rad_s: velocity,
+            velocity_rad_s: if m.flags & MEASUREMENT_HAS_VELOCITY != 0 { m.velocity_rad_s } else { f64::NAN },
             torque_sensor_nm: m.torque_sensor_nm,
-            reference,
+            reference: ReferenceSample {
+                position_rad: m.reference_position_rad,
+                velocity_rad_s: m.reference_velocity_rad_s,
+                acceleration_rad_s2: m.reference_acceleration_rad_s2,
+            },
         };
-        let out = self.controller.step(&input, dt);
-        cmd.torque_nm = out.torque_nm;
-        cmd.terms = terms(&out, &reference);
-        cmd.checkpoint = ControllerCheckpoint::from(&self.controller.checkpoint());
+        cmd.torque_nm = self.controller.step(&input, &mut cmd.terms[..self.term_count]);
+        self.write_checkpoint(&mut cmd);
         self.corrupt(&mut cmd);
         cmd
     }
@@ -264,7 +234,6 @@ mod tests {
             name: "j".into(),
             params: ControllerParams::profile(Profile::Paper1khzSafe, 1.2e-5, 100.0),
             variant: Variant::Full,
-            reference: Reference::Cosine { offset_rad: 0.0, amplitude_rad: 0.5, period_s: 8.0 },
             control_period_s: 1e-3,
             wait: WaitStrategy::Block,
             spin_us: 0,
@@ -284,21 +253,21 @@ mod tests {
             encoder_position_rad: 0.01,
             velocity_rad_s: 0.1,
             torque_sensor_nm: 1.0,
+            reference_position_rad: (tick as f64 * 1e-3).cos() * 0.5,
             ..Default::default()
         }
     }
 
     #[test]
-    fn checkpoint_round_trips_through_the_protocol_type() {
+    fn checkpoint_round_trips_through_the_wire_values() {
         let mut core = AgentCore::new(&spec());
         for k in 0..50 {
             core.command(&measurement(k), 0);
         }
         let cp = core.checkpoint();
-        let back = ControllerCheckpoint::from(&ControllerState::from(&cp));
-        assert_eq!(cp, back);
+        assert_eq!(cp.len(), crate::controller::CHECKPOINT_LEN);
         let mut other = AgentCore::new(&spec());
-        other.restore(&cp, 49);
+        other.restore(&cp, 49).unwrap();
         assert_eq!(other.checkpoint(), cp);
         // Resumed after the checkpoint's tick, both continue identically.
         assert_eq!(other.command(&measurement(50), 0), core.command(&measurement(50), 0));

@@ -13,6 +13,8 @@ use mrm_protocol::ports::JointPorts;
 use mrm_protocol::wait::{self, WaitOutcome};
 use mrm_protocol::{COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, clock};
 
+use crate::interface::Controller;
+
 use super::{AgentCore, AgentSpec};
 
 /// What the agent loop computes per measurement: the controller, or an echo for the bare
@@ -20,17 +22,24 @@ use super::{AgentCore, AgentSpec};
 pub trait Responder {
     /// The command answering `m`.
     fn respond(&mut self, m: &JointMeasurement, receive_ns: u64) -> JointCommand;
-    /// Resume from a checkpoint (warm) or stay cold.
-    fn restore(&mut self, restore: &JointRestore);
+    /// Resume from a checkpoint (warm) or stay cold. Returns whether it resumed warm.
+    fn restore(&mut self, restore: &JointRestore) -> bool;
 }
 
-impl Responder for AgentCore {
+impl<C: Controller> Responder for AgentCore<C> {
     fn respond(&mut self, m: &JointMeasurement, receive_ns: u64) -> JointCommand {
         self.command(m, receive_ns)
     }
-    fn restore(&mut self, restore: &JointRestore) {
-        if restore.flags & RESTORE_WARM != 0 {
-            AgentCore::restore(self, &restore.checkpoint, restore.checkpoint_tick);
+    fn restore(&mut self, restore: &JointRestore) -> bool {
+        if restore.flags & RESTORE_WARM == 0 {
+            return false;
+        }
+        match AgentCore::restore(self, restore.checkpoint(), restore.checkpoint_tick) {
+            Ok(()) => true,
+            Err(e) => {
+                tracing::warn!(joint = self.joint(), "checkpoint refused, starting cold: {e}");
+                false
+            }
         }
     }
 }
@@ -52,7 +61,9 @@ impl Responder for Echo {
             ..Default::default()
         }
     }
-    fn restore(&mut self, _: &JointRestore) {}
+    fn restore(&mut self, _: &JointRestore) -> bool {
+        false
+    }
 }
 
 /// Why the agent stopped.
@@ -101,8 +112,7 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSet
     loop {
         let outcome = wait::wait_until(spec.wait, spin, &inbox.wake, Duration::from_millis(100), || {
             if let Some(r) = ipc::receive_latest(&inbox.restores) {
-                responder.restore(&r);
-                warm = r.flags & RESTORE_WARM != 0;
+                warm = responder.restore(&r);
             }
             if let Some(m) = ipc::receive_latest(&inbox.measurements) {
                 receive_ns = stamp();

@@ -25,24 +25,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::estimator::VelocityEstimator;
 use crate::params::{BasisKind, ControllerParams, CostInput, FrictionSign, SDotSource, U3Source, Variant};
-use crate::reference::ReferenceSample;
+pub use crate::interface::LocalInput;
+use crate::interface::{Controller, RestoreError};
+use mrm_protocol::record::TermDeclaration;
 use critic::{Basis, NEURONS};
 use jtf::FrictionEstimate;
-
-/// Everything a joint controller may know at a tick: its own module's sensors and reference.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct LocalInput {
-    /// Time of the sample, s.
-    pub time_s: f64,
-    /// Encoder position q_i, rad.
-    pub encoder_position_rad: f64,
-    /// Joint velocity from the module, rad/s; NaN if the module provides none.
-    pub velocity_rad_s: f64,
-    /// Joint torque-sensor reading tau_si, N m (link side).
-    pub torque_sensor_nm: f64,
-    /// This joint's reference (x_d, xd_dot, xd_ddot).
-    pub reference: ReferenceSample,
-}
 
 /// The command and every internal term of one step (for the run log).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -277,5 +264,118 @@ impl JointController {
         // 6. Eq. (46).
         out.torque_nm = u1 + u2 + out.u3 + out.probe;
         out
+    }
+}
+
+/// The terms the paper's law (and every baseline) logs, in record order: the instantaneous
+/// terms of the step, then the critic, u-action and p-action weights after it (held through
+/// fallback).
+pub const TERM_NAMES: [&str; 26] = [
+    "e", "e_dot", "s", "u1", "u2f", "u2h", "u3", "probe", "p_hat", "s_dot", "hji_residual", "wc1", "wc2", "wc3", "wc4", "wc5",
+    "wa1", "wa2", "wa3", "wa4", "wa5", "wp1", "wp2", "wp3", "wp4", "wp5",
+];
+
+/// How many of [`TERM_NAMES`] are instantaneous (the rest are the held weights).
+const INSTANTANEOUS_TERMS: usize = 11;
+
+/// The values of a checkpoint of [`JointController`] ([`Controller::checkpoint_into`]): the
+/// friction integral (4), the two coupling integrals, the three weight vectors (15), the
+/// estimator's position and velocity, `previous_s`, the step count, and the flags (estimator
+/// started, `previous_s` valid) as 0/1.
+pub const CHECKPOINT_LEN: usize = 4 + 2 + 3 * NEURONS + 3 + 1 + 2;
+
+impl JointController {
+    /// The declarations of [`TERM_NAMES`].
+    pub fn term_declarations() -> Vec<TermDeclaration> {
+        TERM_NAMES
+            .iter()
+            .enumerate()
+            .map(|(k, n)| if k < INSTANTANEOUS_TERMS { TermDeclaration::instantaneous(n) } else { TermDeclaration::held(n) })
+            .collect()
+    }
+
+    /// `out`'s first [`TERM_NAMES`]`.len()` entries from a step's output.
+    pub fn write_terms(out: &ControlOutput, terms: &mut [f64]) {
+        let instantaneous =
+            [out.e, out.e_dot, out.s, out.u1, out.u2f, out.u2h, out.u3, out.probe, out.p_hat, out.s_dot, out.hji_residual];
+        let weights = out.critic_weights.iter().chain(&out.actor_weights).chain(&out.disturbance_weights);
+        for (t, v) in terms.iter_mut().zip(instantaneous.iter().chain(weights)) {
+            *t = *v;
+        }
+    }
+}
+
+impl Controller for JointController {
+    fn terms(&self) -> Vec<TermDeclaration> {
+        JointController::term_declarations()
+    }
+
+    fn step(&mut self, input: &LocalInput, terms: &mut [f64]) -> f64 {
+        let out = JointController::step(self, input, input.dt_s);
+        JointController::write_terms(&out, terms);
+        out.torque_nm
+    }
+
+    fn checkpoint_into(&self, out: &mut [f64]) -> usize {
+        let s = &self.state;
+        let e = &s.velocity_estimator;
+        let couplings = [s.coupling_u_integral, s.coupling_v_integral];
+        let tail = [
+            e.previous_position_rad,
+            e.velocity_rad_s,
+            s.previous_s,
+            s.steps as f64,
+            f64::from(u8::from(e.started)),
+            f64::from(u8::from(s.has_previous_s)),
+        ];
+        let values = s
+            .friction_integral
+            .iter()
+            .chain(&couplings)
+            .chain(&s.critic_weights)
+            .chain(&s.actor_weights)
+            .chain(&s.disturbance_weights)
+            .chain(&tail);
+        let mut n = 0;
+        for (o, v) in out.iter_mut().zip(values) {
+            *o = *v;
+            n += 1;
+        }
+        n
+    }
+
+    fn restore_from(&mut self, c: &[f64]) -> Result<(), RestoreError> {
+        if c.len() != CHECKPOINT_LEN {
+            return Err(RestoreError::Length { got: c.len(), expected: CHECKPOINT_LEN });
+        }
+        if let Some((index, &value)) = c.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(RestoreError::BadValue { index, value });
+        }
+        let flag = |k: usize| -> Result<bool, RestoreError> {
+            if c[k] == 0.0 || c[k] == 1.0 { Ok(c[k] == 1.0) } else { Err(RestoreError::BadValue { index: k, value: c[k] }) }
+        };
+        let steps = c[CHECKPOINT_LEN - 3];
+        if steps < 0.0 || steps.fract() != 0.0 {
+            return Err(RestoreError::BadValue { index: CHECKPOINT_LEN - 3, value: steps });
+        }
+        let w = |at: usize| -> [f64; NEURONS] { std::array::from_fn(|k| c[at + k]) };
+        let state = ControllerState {
+            friction_integral: [c[0], c[1], c[2], c[3]],
+            coupling_u_integral: c[4],
+            coupling_v_integral: c[5],
+            critic_weights: w(6),
+            actor_weights: w(6 + NEURONS),
+            disturbance_weights: w(6 + 2 * NEURONS),
+            velocity_estimator: VelocityEstimator {
+                previous_position_rad: c[6 + 3 * NEURONS],
+                velocity_rad_s: c[7 + 3 * NEURONS],
+                started: flag(CHECKPOINT_LEN - 2)?,
+            },
+            previous_s: c[8 + 3 * NEURONS],
+            has_previous_s: flag(CHECKPOINT_LEN - 1)?,
+            steps: steps as u64,
+        };
+        self.restore(&state);
+        Ok(())
     }
 }

@@ -179,6 +179,7 @@ impl<C: TickCore> Hub<C> {
         {
             r.flags = RESTORE_WARM;
             r.checkpoint = c.checkpoint;
+            r.checkpoint_len = c.checkpoint_len;
             r.checkpoint_tick = c.tick;
         }
         peers.restore(&r);

@@ -6,7 +6,7 @@
 
 pub use mrm_protocol::events::RejectReason;
 use mrm_protocol::events::RunEvent;
-use mrm_protocol::record::{JointRecord, TickRecord, status};
+use mrm_protocol::record::{JointRecord, TermDeclaration, TermValues, TickRecord, status};
 use mrm_protocol::reference::Reference;
 use mrm_protocol::{JointCommand, JointMeasurement, MEASUREMENT_HAS_VELOCITY};
 
@@ -15,7 +15,7 @@ use super::{FallbackConfig, SafeAction};
 use crate::physics::sensors::VelocityOutput;
 use crate::{Plant, PlantError, PlantSpec};
 
-/// What arrived for a joint at a tick (a command is 368 bytes; slots live in one reused
+/// What arrived for a joint at a tick (a command is 952 bytes; slots live in one reused
 /// array, so the size difference between variants costs nothing).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[allow(clippy::large_enum_variant)]
@@ -62,6 +62,8 @@ pub struct TickEngine {
     fallback: FallbackConfig,
     reject_above: Vec<f64>,
     has_velocity: Vec<bool>,
+    /// Per joint, per declared term: held through fallback.
+    held: Vec<Vec<bool>>,
     last_good: Vec<JointCommand>,
     has_good: Vec<bool>,
     streak: Vec<u32>,
@@ -73,10 +75,11 @@ pub struct TickEngine {
 }
 
 impl TickEngine {
-    /// An engine at tick 0.
+    /// An engine at tick 0; `terms` are the terms each joint's controller declares.
     pub fn new(
         spec: &PlantSpec,
         references: &[Reference],
+        terms: &[Vec<TermDeclaration>],
         fallback: FallbackConfig,
         reject_above_limit_factor: f64,
     ) -> Result<TickEngine, PlantError> {
@@ -85,17 +88,25 @@ impl TickEngine {
         if references.len() != n {
             return Err(PlantError { key: "joint".into(), message: format!("{} references for {n} joints", references.len()) });
         }
+        if terms.len() != n {
+            return Err(PlantError { key: "joint".into(), message: format!("term declarations for {} joints of {n}", terms.len()) });
+        }
         Ok(TickEngine {
             reject_above: spec.joints.iter().map(|j| j.motor_torque_limit_nm * reject_above_limit_factor).collect(),
             has_velocity: spec.joints.iter().map(|j| j.encoder.velocity == VelocityOutput::Ideal).collect(),
             references: references.to_vec(),
+            held: terms.iter().map(|t| t.iter().map(|d| d.held).collect()).collect(),
             fallback,
             last_good: vec![JointCommand::default(); n],
             has_good: vec![false; n],
             streak: vec![0; n],
             counters: vec![JointCounters::default(); n],
             commands: vec![0.0; n],
-            record: TickRecord { tick: 0, t: 0.0, joints: vec![JointRecord::default(); n] },
+            record: TickRecord {
+                tick: 0,
+                t: 0.0,
+                joints: terms.iter().map(|t| JointRecord { terms: TermValues::zeros(t.len()), ..Default::default() }).collect(),
+            },
             events: Vec::with_capacity(4 * n + 8),
             meter: PhysicsMeter::new(),
             plant,
@@ -135,6 +146,7 @@ impl TickEngine {
     /// Joint `j`'s measurement at the current tick.
     pub fn measurement(&self, j: usize, plant_publish_ns: u64, tick_scheduled_ns: u64) -> JointMeasurement {
         let r = self.plant.readings()[j];
+        let reference = self.references[j].sample(self.plant.time_s());
         JointMeasurement {
             tick: self.plant.tick(),
             sim_time_s: self.plant.time_s(),
@@ -145,6 +157,9 @@ impl TickEngine {
             torque_sensor_nm: r.torque_sensor_nm,
             plant_publish_ns,
             tick_scheduled_ns,
+            reference_position_rad: reference.position_rad,
+            reference_velocity_rad_s: reference.velocity_rad_s,
+            reference_acceleration_rad_s2: reference.acceleration_rad_s2,
         }
     }
 
@@ -164,6 +179,9 @@ impl TickEngine {
         }
         if cmd.flags & mrm_protocol::COMMAND_BAD_MEASUREMENT != 0 {
             return Err(RejectReason::AgentRefusedMeasurement);
+        }
+        if cmd.term_count as usize != self.held[j].len() {
+            return Err(RejectReason::WrongTermCount);
         }
         if !cmd.torque_nm.is_finite() {
             return Err(RejectReason::NotFinite);
@@ -277,10 +295,12 @@ impl TickEngine {
                 self.counters[j].saturated += 1;
             }
             self.commands[j] = applied;
-            let weights = if self.has_good[j] { self.last_good[j].checkpoint } else { Default::default() };
-            let nan = f64::NAN;
-            let terms = source.map(|c| c.terms);
-            let term = |f: fn(&mrm_protocol::ControllerTerms) -> f64| terms.as_ref().map(f).unwrap_or(nan);
+            let mut terms = TermValues::zeros(self.held[j].len());
+            let now = source.as_ref().map(JointCommand::terms);
+            let last = self.has_good[j].then(|| self.last_good[j].terms());
+            for (k, (v, held)) in terms.as_mut_slice().iter_mut().zip(&self.held[j]).enumerate() {
+                *v = if *held { last.map_or(0.0, |l| l[k]) } else { now.map_or(f64::NAN, |c| c[k]) };
+            }
             self.record.joints[j] = JointRecord {
                 q: f64::NAN,
                 qd: f64::NAN,
@@ -294,20 +314,7 @@ impl TickEngine {
                 friction: f64::NAN,
                 contact_torque: f64::NAN,
                 encoder: reading.encoder_position_rad,
-                e: term(|t| t.e),
-                e_dot: term(|t| t.e_dot),
-                s: term(|t| t.s),
-                u1: term(|t| t.u1),
-                u2f: term(|t| t.u2f),
-                u2h: term(|t| t.u2h),
-                u3: term(|t| t.u3),
-                probe: term(|t| t.probe),
-                p_hat: term(|t| t.p_hat),
-                s_dot: term(|t| t.s_dot),
-                hji_residual: term(|t| t.hji_residual),
-                critic_weights: weights.critic_weights,
-                actor_weights: weights.actor_weights,
-                disturbance_weights: weights.disturbance_weights,
+                terms,
                 status: st,
             };
         }

@@ -90,8 +90,11 @@ pub struct PlantRunSpec {
     pub plant: PlantSpec,
     /// Joint names, chain order.
     pub joint_names: Vec<String>,
-    /// Each joint's reference (logged as `q_des`, never sent to agents).
+    /// Each joint's reference (logged as `q_des`; each agent gets its own joint's sample in its
+    /// measurement).
     pub references: Vec<Reference>,
+    /// The terms each joint's controller declares (the record's columns after the common ones).
+    pub terms: Vec<Vec<mrm_protocol::record::TermDeclaration>>,
     /// Time domain.
     pub mode: RunMode,
     /// Ticks to run.
@@ -132,4 +135,12 @@ pub struct PlantRunSpec {
 
 fn default_true() -> bool {
     true
+}
+
+impl PlantRunSpec {
+    /// The columns of the run's records: joint names and each joint's declared term names.
+    pub fn record_schema(&self) -> mrm_protocol::record::RecordSchema {
+        let terms = self.terms.iter().map(|t| t.iter().map(|d| d.name.clone()).collect()).collect();
+        mrm_protocol::record::RecordSchema::new(self.joint_names.clone(), terms)
+    }
 }

@@ -62,8 +62,9 @@ impl PhysicsCore {
     /// The tick engine of `spec` and its run log in `dir` (the plant process and the
     /// in-process runner set up the same core).
     pub fn create(spec: &super::PlantRunSpec, dir: &std::path::Path) -> Result<PhysicsCore, CoreSetupError> {
-        let engine = TickEngine::new(&spec.plant, &spec.references, spec.fallback, spec.reject_above_limit_factor)?;
-        let header = mrm_protocol::record::log_header(&spec.joint_names, spec.plant.control_period_s);
+        let engine = TickEngine::new(&spec.plant, &spec.references, &spec.terms, spec.fallback, spec.reject_above_limit_factor)?;
+        let term_names: Vec<Vec<String>> = spec.terms.iter().map(|t| t.iter().map(|d| d.name.clone()).collect()).collect();
+        let header = mrm_protocol::record::log_header(&spec.joint_names, &term_names, spec.plant.control_period_s);
         let recorder = Recorder::spawn(dir, &header, engine.dof(), &spec.record)
             .map_err(|source| CoreSetupError::RunLog { dir: dir.to_path_buf(), source })?;
         Ok(PhysicsCore { engine: Box::new(engine), recorder })

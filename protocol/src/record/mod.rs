@@ -2,8 +2,10 @@
 //! be compared byte for byte.
 //!
 //! `ticks.bin` is a header line `MRMLOG v1 <json>\n` followed by length-framed records: a
-//! little-endian `u32` byte count, then the bincode encoding (standard config, fixed-width
-//! little-endian integers) of a [`TickRecord`]. A record is complete or absent: a reader stops at
+//! little-endian `u32` byte count, then the [`TickRecord`]: tick (`u64`), time (`f64`), joint
+//! count (`u64`), and per joint its 12 common `f64`, its declared terms (`f64` each, as many as
+//! the header names for it) and its status (`u32`), all little-endian
+//! ([`TickRecord::encode_into`]). A record is complete or absent: a reader stops at
 //! a truncated last frame, so a crash never corrupts what was written before it. Every record of
 //! a run has the same size, so `numpy.fromfile` with the dtype of `docs/protocol.md` reads it too.
 //!
@@ -13,9 +15,11 @@
 use serde::{Deserialize, Serialize};
 
 mod reader;
+pub mod schema;
 mod writer;
 
 pub use reader::{LogReader, PairedLog, ZSTD_MAGIC};
+pub use schema::{RecordSchema, TermDeclaration, TermValues, V1_TERMS, joint_record_bytes};
 pub use writer::{Compression, FLUSH_EVERY_TICKS, LogWriter, RecordConfig};
 
 /// `JointRecord::status` bits.
@@ -34,9 +38,10 @@ pub mod status {
     pub const AGENT_DOWN: u32 = 32;
 }
 
-/// One joint at one tick k: the state at `t_k`, what the agent was sent and answered, and the
-/// true dynamics at `t_k` under the torque applied over `[t_k, t_k+1)`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+/// One joint at one tick k: the state at `t_k`, what the agent was sent and answered, the true
+/// dynamics at `t_k` under the torque applied over `[t_k, t_k+1)`, and the values of the terms
+/// its controller declares ([`schema`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct JointRecord {
     /// True position, rad.
     pub q: f64,
@@ -62,40 +67,53 @@ pub struct JointRecord {
     pub contact_torque: f64,
     /// Encoder reading sent to the agent, rad.
     pub encoder: f64,
-    /// Controller terms of the applied command (NaN in fallback).
-    pub e: f64,
-    /// e_dot.
-    pub e_dot: f64,
-    /// s.
-    pub s: f64,
-    /// u1.
-    pub u1: f64,
-    /// u2f.
-    pub u2f: f64,
-    /// u2h.
-    pub u2h: f64,
-    /// u3.
-    pub u3: f64,
-    /// Probing signal.
-    pub probe: f64,
-    /// p_hat.
-    pub p_hat: f64,
-    /// s_dot used by the critic.
-    pub s_dot: f64,
-    /// HJI residual.
-    pub hji_residual: f64,
-    /// Critic weights after the step.
-    pub critic_weights: [f64; 5],
-    /// u-action NN weights.
-    pub actor_weights: [f64; 5],
-    /// p-action NN weights.
-    pub disturbance_weights: [f64; 5],
+    /// The controller's declared terms (instantaneous ones NaN in fallback, held ones the last
+    /// applied command's).
+    pub terms: TermValues,
     /// Bit set of [`status`].
     pub status: u32,
 }
 
+impl JointRecord {
+    /// The common fields in record order ([`schema::COMMON_COLUMNS`]).
+    pub fn common(&self) -> [f64; 12] {
+        [
+            self.q,
+            self.qd,
+            self.qdd,
+            self.q_des,
+            self.qd_des,
+            self.tau_cmd,
+            self.tau_applied,
+            self.tau_s,
+            self.tau_s_true,
+            self.friction,
+            self.contact_torque,
+            self.encoder,
+        ]
+    }
+
+    /// Sets the common fields from their record order.
+    pub fn set_common(&mut self, c: [f64; 12]) {
+        [
+            self.q,
+            self.qd,
+            self.qdd,
+            self.q_des,
+            self.qd_des,
+            self.tau_cmd,
+            self.tau_applied,
+            self.tau_s,
+            self.tau_s_true,
+            self.friction,
+            self.contact_torque,
+            self.encoder,
+        ] = c;
+    }
+}
+
 /// One tick of the run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TickRecord {
     /// Tick index.
     pub tick: u64,
@@ -105,21 +123,17 @@ pub struct TickRecord {
     pub joints: Vec<JointRecord>,
 }
 
-/// The column names of `ticks.csv` (one row per tick and joint), matching [`csv_row`].
-pub const CSV_HEADER: &str = "tick,t,joint,joint_name,q,qd,qdd,q_des,qd_des,tau_cmd,tau_applied,tau_s,tau_s_true,friction,contact_torque,encoder,\
-e,e_dot,s,u1,u2f,u2h,u3,probe,p_hat,s_dot,hji_residual,\
-wc1,wc2,wc3,wc4,wc5,wa1,wa2,wa3,wa4,wa5,wp1,wp2,wp3,wp4,wp5,status";
-
-/// Writes one `ticks.csv` row through `w` (`field` is a scratch buffer). Floats use Rust's
-/// shortest round-trip formatting: the CSV is lossless. The csv writer quotes a joint name that
-/// needs it (a comma or a quote in a URDF joint name).
+/// Writes one `ticks.csv` row through `w` (`field` is a scratch buffer): the common fields, the
+/// schema's term columns (empty where the joint has no such term), the status. Floats use
+/// Rust's shortest round-trip formatting: the CSV is lossless. The csv writer quotes a joint
+/// name that needs it (a comma or a quote in a URDF joint name).
 pub fn csv_row<W: std::io::Write>(
     w: &mut csv::Writer<W>,
     field: &mut String,
+    schema: &RecordSchema,
     tick: u64,
     t: f64,
     joint: usize,
-    name: &str,
     r: &JointRecord,
 ) -> csv::Result<()> {
     use std::fmt::Write;
@@ -131,50 +145,36 @@ pub fn csv_row<W: std::io::Write>(
     put(w, &tick)?;
     put(w, &t)?;
     put(w, &joint)?;
-    w.write_field(name)?;
-    for v in [
-        r.q,
-        r.qd,
-        r.qdd,
-        r.q_des,
-        r.qd_des,
-        r.tau_cmd,
-        r.tau_applied,
-        r.tau_s,
-        r.tau_s_true,
-        r.friction,
-        r.contact_torque,
-        r.encoder,
-        r.e,
-        r.e_dot,
-        r.s,
-        r.u1,
-        r.u2f,
-        r.u2h,
-        r.u3,
-        r.probe,
-        r.p_hat,
-        r.s_dot,
-        r.hji_residual,
-    ] {
+    w.write_field(schema.joints.get(joint).map(String::as_str).unwrap_or(""))?;
+    for v in r.common() {
         put(w, &v)?;
     }
-    for v in r.critic_weights.iter().chain(&r.actor_weights).chain(&r.disturbance_weights) {
-        put(w, v)?;
+    for k in schema.column_terms(joint) {
+        match k {
+            Some(k) => put(w, &r.terms.get(*k))?,
+            None => w.write_field(b"")?,
+        }
     }
     put(w, &r.status)?;
     w.write_record(None::<&[u8]>)
 }
 
-/// The JSON header of `ticks.bin`. It holds nothing run-specific (no run id, no time), so the
-/// logs of two runs of the same configuration are comparable byte for byte.
-pub fn log_header(joint_names: &[String], control_period_s: f64) -> String {
-    let header = LogHeader { record: LOG_RECORD.into(), control_period_s, joints: joint_names.to_vec() };
+/// The JSON header of `ticks.bin`: joint names and each joint's term names. It holds nothing
+/// run-specific (no run id, no time), so the logs of two runs of the same configuration are
+/// comparable byte for byte.
+pub fn log_header(joint_names: &[String], terms: &[Vec<String>], control_period_s: f64) -> String {
+    let header = LogHeader {
+        record: LOG_RECORD.into(),
+        control_period_s,
+        joints: joint_names.to_vec(),
+        terms: terms.to_vec(),
+    };
     serde_json::to_string(&header).expect("a log header serialises")
 }
 
-/// The record type a v1 log holds.
-pub const LOG_RECORD: &str = "TickRecord v1";
+/// The record type a log holds: v2 names each joint's terms in the header; a v1 log (no
+/// `terms`) holds the paper's law's terms ([`schema::V1_TERMS`]) for every joint.
+pub const LOG_RECORD: &str = "TickRecord v2";
 
 /// The JSON header of `ticks.bin` (see [`log_header`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -185,45 +185,53 @@ pub struct LogHeader {
     pub control_period_s: f64,
     /// The joint names, chain order (the order of [`TickRecord::joints`]).
     pub joints: Vec<String>,
+    /// Per joint, the names of its controller's terms in record order (absent in a v1 log).
+    #[serde(default)]
+    pub terms: Vec<Vec<String>>,
 }
 
-/// The bytes of one joint's [`JointRecord`] in a frame (`docs/protocol.md`).
-pub const JOINT_RECORD_BYTES: usize = 308;
-
 impl LogHeader {
-    /// Parses the JSON header [`read_log`] returns.
+    /// Parses the JSON header [`read_log`] returns. A v1 header gets the paper's terms for
+    /// every joint.
     pub fn parse(json: &str) -> Result<LogHeader, LogReadError> {
-        serde_json::from_str(json).map_err(|_| LogReadError::BadHeader)
+        let mut h: LogHeader = serde_json::from_str(json).map_err(|_| LogReadError::BadHeader)?;
+        if h.terms.is_empty() && h.record == "TickRecord v1" {
+            h.terms = vec![V1_TERMS.iter().map(|s| s.to_string()).collect(); h.joints.len()];
+        }
+        if h.terms.len() != h.joints.len() {
+            return Err(LogReadError::BadHeader);
+        }
+        Ok(h)
     }
 
     /// The length of every frame of the log: tick, time and joint count (8 bytes each), then
-    /// [`JOINT_RECORD_BYTES`] per joint.
+    /// each joint's record ([`schema::joint_record_bytes`]).
     pub fn frame_bytes(&self) -> usize {
-        24 + JOINT_RECORD_BYTES * self.joints.len()
+        24 + self.terms.iter().map(|t| joint_record_bytes(t.len())).sum::<usize>()
+    }
+
+    /// The schema of the log's records.
+    pub fn schema(&self) -> RecordSchema {
+        RecordSchema::new(self.joints.clone(), self.terms.clone())
     }
 }
 
 /// Writes `ticks.csv` (header and one row per tick and joint) from the records of a log,
 /// atomically (a temporary file renamed into place).
-pub fn write_csv(path: &std::path::Path, records: &[TickRecord], joint_names: &[String]) -> std::io::Result<()> {
+pub fn write_csv(path: &std::path::Path, records: &[TickRecord], schema: &RecordSchema) -> std::io::Result<()> {
     let tmp = path.with_extension("csv.tmp");
     {
         let mut w = csv::WriterBuilder::new().buffer_capacity(1 << 20).from_path(&tmp)?;
-        w.write_record(CSV_HEADER.split(','))?;
+        w.write_record(schema.csv_header())?;
         let mut field = String::with_capacity(32);
         for rec in records {
             for (j, r) in rec.joints.iter().enumerate() {
-                csv_row(&mut w, &mut field, rec.tick, rec.t, j, joint_names.get(j).map(String::as_str).unwrap_or(""), r)?;
+                csv_row(&mut w, &mut field, schema, rec.tick, rec.t, j, r)?;
             }
         }
         w.flush()?;
     }
     std::fs::rename(&tmp, path)
-}
-
-/// The bincode configuration of the log (fixed-width little-endian integers).
-pub fn bincode_config() -> bincode::config::Configuration<bincode::config::LittleEndian, bincode::config::Fixint> {
-    bincode::config::standard().with_fixed_int_encoding()
 }
 
 /// Errors reading a log.
@@ -296,26 +304,17 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Resu
 
 /// Writes `ticks.csv` from a `ticks.bin`, one record at a time (bounded memory), atomically.
 /// Returns the number of records.
-pub fn write_csv_from_log(
-    bin: &std::path::Path,
-    csv_path: &std::path::Path,
-    joint_names: &[String],
-) -> Result<u64, RecordFileError> {
+pub fn write_csv_from_log(bin: &std::path::Path, csv_path: &std::path::Path) -> Result<u64, RecordFileError> {
     let reader = LogReader::open(bin).map_err(|e| RecordFileError::at(bin, e))?;
-    write_csv_from_reader(reader, bin, csv_path, joint_names)
+    write_csv_from_reader(reader, bin, csv_path)
 }
 
 /// [`write_csv_from_log`] from a reader of the log `bin` (a following one writes the CSV while
 /// the run goes on): the CSV appears, renamed into place, once the reader has ended; on an error
 /// no partial file is left.
-pub fn write_csv_from_reader(
-    reader: LogReader,
-    bin: &std::path::Path,
-    csv_path: &std::path::Path,
-    joint_names: &[String],
-) -> Result<u64, RecordFileError> {
+pub fn write_csv_from_reader(reader: LogReader, bin: &std::path::Path, csv_path: &std::path::Path) -> Result<u64, RecordFileError> {
     let tmp = csv_path.with_extension("csv.tmp");
-    let written = write_csv_stream(reader, bin, csv_path, &tmp, joint_names);
+    let written = write_csv_stream(reader, bin, csv_path, &tmp);
     if written.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
@@ -327,19 +326,18 @@ fn write_csv_stream(
     bin: &std::path::Path,
     csv_path: &std::path::Path,
     tmp: &std::path::Path,
-    joint_names: &[String],
 ) -> Result<u64, RecordFileError> {
     let io = |e: std::io::Error| RecordFileError::at(csv_path, e);
+    let schema = reader.schema().clone();
     let mut count = 0;
     {
         let mut w = csv::WriterBuilder::new().buffer_capacity(1 << 20).from_path(tmp).map_err(|e| io(e.into()))?;
-        w.write_record(CSV_HEADER.split(',')).map_err(|e| io(e.into()))?;
+        w.write_record(schema.csv_header()).map_err(|e| io(e.into()))?;
         let mut field = String::with_capacity(32);
         for rec in reader.by_ref() {
             let rec = rec.map_err(|e| RecordFileError::at(bin, e))?;
             for (j, r) in rec.joints.iter().enumerate() {
-                csv_row(&mut w, &mut field, rec.tick, rec.t, j, joint_names.get(j).map(String::as_str).unwrap_or(""), r)
-                    .map_err(|e| io(e.into()))?;
+                csv_row(&mut w, &mut field, &schema, rec.tick, rec.t, j, r).map_err(|e| io(e.into()))?;
             }
             count += 1;
         }
@@ -361,6 +359,16 @@ pub fn read_log(path: &std::path::Path) -> Result<(String, Vec<TickRecord>, bool
 mod tests {
     use super::*;
 
+    /// A header naming the paper's 26 terms for each of `names`.
+    fn header(names: &[String]) -> String {
+        log_header(names, &vec![V1_TERMS.iter().map(|s| s.to_string()).collect(); names.len()], 1e-3)
+    }
+
+    /// A record of the paper's 26 terms, all zero.
+    fn paper_record() -> JointRecord {
+        JointRecord { terms: TermValues::zeros(26), ..Default::default() }
+    }
+
     /// A log written in odd-sized pieces while it is followed: the follower gets every record,
     /// waits at each gap, and ends (truncated when the writer left half a frame) once told the
     /// writer is done.
@@ -381,16 +389,16 @@ mod tests {
                     (ticks, r.truncated())
                 })
             };
-            let mut bytes = format!("MRMLOG v1 {}\n", log_header(&["a".into()], 1e-3)).into_bytes();
+            let mut bytes = format!("MRMLOG v1 {}\n", header(&["a".into()])).into_bytes();
             for tick in 0..50u64 {
-                let rec = TickRecord { tick, t: tick as f64 * 1e-3, joints: vec![JointRecord::default()] };
-                let body = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+                let rec = TickRecord { tick, t: tick as f64 * 1e-3, joints: vec![paper_record()] };
+                let body = rec.encode();
                 bytes.extend_from_slice(&(body.len() as u32).to_le_bytes());
                 bytes.extend_from_slice(&body);
             }
             if half_frame {
                 // A frame cut after its length and two bytes.
-                bytes.extend_from_slice(&(24 + JOINT_RECORD_BYTES as u32).to_le_bytes());
+                bytes.extend_from_slice(&(24 + joint_record_bytes(26) as u32).to_le_bytes());
                 bytes.extend_from_slice(&[7, 7]);
             }
             let mut file = std::fs::File::create(&path).unwrap();
@@ -414,12 +422,13 @@ mod tests {
     fn a_record_frame_has_the_documented_fixed_size() {
         // docs/protocol.md: 8 (tick) + 8 (t) + 8 (joint count) + 308 per joint.
         for n in [1usize, 2, 6] {
-            let rec = TickRecord { tick: 3, t: 0.003, joints: vec![JointRecord { status: 1, ..Default::default() }; n] };
-            let bytes = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+            let rec = TickRecord { tick: 3, t: 0.003, joints: vec![JointRecord { status: 1, ..paper_record() }; n] };
+            let bytes = rec.encode();
             assert_eq!(bytes.len(), 24 + 308 * n);
-            let header = LogHeader { record: LOG_RECORD.into(), control_period_s: 1e-3, joints: vec![String::new(); n] };
+            let header = LogHeader::parse(&header(&vec![String::new(); n])).unwrap();
             assert_eq!(header.frame_bytes(), bytes.len());
-            let (back, _): (TickRecord, usize) = bincode::serde::decode_from_slice(&bytes, bincode_config()).unwrap();
+            let mut back = TickRecord { tick: 0, t: 0.0, joints: vec![] };
+            back.decode_from(&bytes, &vec![26; n]).unwrap();
             assert_eq!(back, rec);
         }
     }
@@ -431,9 +440,9 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("mrm-corrupt-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = crate::layout::ticks_bin(&dir);
-        let mut bytes = format!("MRMLOG v1 {}\n", log_header(&["a".into()], 1e-3)).into_bytes();
-        let rec = TickRecord { tick: 0, t: 0.0, joints: vec![JointRecord::default()] };
-        let frame = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+        let mut bytes = format!("MRMLOG v1 {}\n", header(&["a".into()])).into_bytes();
+        let rec = TickRecord { tick: 0, t: 0.0, joints: vec![paper_record()] };
+        let frame = rec.encode();
         bytes.extend_from_slice(&(frame.len() as u32).to_le_bytes());
         bytes.extend_from_slice(&frame);
         bytes.extend_from_slice(&u32::MAX.to_le_bytes());
@@ -455,10 +464,10 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("mrm-record-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = crate::layout::ticks_bin(&dir);
-        let mut bytes = format!("MRMLOG v1 {}\n", log_header(&["a".into()], 1e-3)).into_bytes();
+        let mut bytes = format!("MRMLOG v1 {}\n", header(&["a".into()])).into_bytes();
         for k in 0..3u64 {
-            let rec = TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![JointRecord::default()] };
-            let frame = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+            let rec = TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![paper_record()] };
+            let frame = rec.encode();
             bytes.extend_from_slice(&(frame.len() as u32).to_le_bytes());
             bytes.extend_from_slice(&frame);
         }
@@ -478,15 +487,23 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("mrm-csv-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = crate::layout::ticks_csv(&dir);
-        let r = JointRecord { q: 0.1 + 0.2, qd: -1e-300, tau_cmd: f64::NAN, status: 5, ..Default::default() };
-        let records = vec![TickRecord { tick: 7, t: 0.007, joints: vec![r, JointRecord::default()] }];
-        write_csv(&path, &records, &["shoulder".into(), "wrist, \"roll\"".into()]).unwrap();
+        let r = JointRecord { q: 0.1 + 0.2, qd: -1e-300, tau_cmd: f64::NAN, status: 5, ..paper_record() };
+        let records = vec![TickRecord { tick: 7, t: 0.007, joints: vec![r, paper_record()] }];
+        let names: Vec<String> = vec!["shoulder".into(), "wrist, \"roll\"".into()];
+        let schema = LogHeader::parse(&header(&names)).unwrap().schema();
+        write_csv(&path, &records, &schema).unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 3);
-        assert_eq!(lines[0], CSV_HEADER);
+        // The paper's columns, as every log before term declarations had them.
+        assert_eq!(
+            lines[0],
+            "tick,t,joint,joint_name,q,qd,qdd,q_des,qd_des,tau_cmd,tau_applied,tau_s,tau_s_true,friction,contact_torque,encoder,\
+e,e_dot,s,u1,u2f,u2h,u3,probe,p_hat,s_dot,hji_residual,\
+wc1,wc2,wc3,wc4,wc5,wa1,wa2,wa3,wa4,wa5,wp1,wp2,wp3,wp4,wp5,status"
+        );
         let cols: Vec<&str> = lines[1].split(',').collect();
-        assert_eq!(cols.len(), CSV_HEADER.split(',').count());
+        assert_eq!(cols.len(), 4 + 12 + 26 + 1);
         assert_eq!(&cols[..8], ["7", "0.007", "0", "shoulder", "0.30000000000000004", &format!("{}", -1e-300), "0", "0"]);
         assert_eq!(cols[9], "NaN");
         assert_eq!(*cols.last().unwrap(), "5");
@@ -501,11 +518,11 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let bin = crate::layout::ticks_bin(&dir);
         let names = vec!["a".to_string(), "b".to_string()];
-        let mut bytes = format!("MRMLOG v1 {}\n", log_header(&names, 1e-3)).into_bytes();
+        let mut bytes = format!("MRMLOG v1 {}\n", header(&names)).into_bytes();
         for k in 0..50u64 {
-            let j = JointRecord { q: k as f64 * 0.1, tau_cmd: f64::INFINITY, status: k as u32, ..Default::default() };
-            let rec = TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![j, JointRecord::default()] };
-            let frame = bincode::serde::encode_to_vec(&rec, bincode_config()).unwrap();
+            let j = JointRecord { q: k as f64 * 0.1, tau_cmd: f64::INFINITY, status: k as u32, ..paper_record() };
+            let rec = TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![j, paper_record()] };
+            let frame = rec.encode();
             bytes.extend_from_slice(&(frame.len() as u32).to_le_bytes());
             bytes.extend_from_slice(&frame);
         }
@@ -517,8 +534,8 @@ mod tests {
             assert!(reader.header() == header && streamed == whole && reader.truncated() == truncated, "cut {cut}");
             assert_eq!((whole.len(), truncated), (50 - usize::from(cut > 0), cut > 0), "cut {cut}");
             let (a, b) = (dir.join("whole.csv"), dir.join("streamed.csv"));
-            write_csv(&a, &whole, &names).unwrap();
-            assert_eq!(write_csv_from_log(&bin, &b, &names).unwrap(), whole.len() as u64);
+            write_csv(&a, &whole, &LogHeader::parse(&header).unwrap().schema()).unwrap();
+            assert_eq!(write_csv_from_log(&bin, &b).unwrap(), whole.len() as u64);
             assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "cut {cut}");
         }
         let _ = std::fs::remove_dir_all(&dir);

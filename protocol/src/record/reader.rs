@@ -12,7 +12,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use super::{LogReadError, RecordFileError, TickRecord, bincode_config};
+use super::{LogReadError, RecordFileError, RecordSchema, TickRecord};
 
 /// The first four bytes of every zstd frame (RFC 8878, 0xFD2FB528 little-endian).
 pub const ZSTD_MAGIC: [u8; 4] = [0x28, 0xB5, 0x2F, 0xFD];
@@ -59,6 +59,10 @@ impl Read for Source {
 pub struct LogReader {
     input: Box<dyn BufRead + Send>,
     header: String,
+    /// The columns of its records (from its header).
+    schema: RecordSchema,
+    /// Per joint, its term count.
+    term_counts: Vec<usize>,
     /// The length every frame of this log has (from its header).
     frame_bytes: usize,
     frame: Vec<u8>,
@@ -115,16 +119,25 @@ impl LogReader {
         line.pop();
         let text = std::str::from_utf8(&line).map_err(|_| LogReadError::BadHeader)?;
         let header = text.strip_prefix("MRMLOG v1 ").ok_or(LogReadError::BadHeader)?.to_string();
-        let frame_bytes = super::LogHeader::parse(&header)?.frame_bytes();
+        let parsed = super::LogHeader::parse(&header)?;
+        let frame_bytes = parsed.frame_bytes();
+        let schema = parsed.schema();
         Ok(LogReader {
             input,
             header,
+            term_counts: schema.term_counts(),
+            schema,
             frame_bytes,
             frame: Vec::with_capacity(frame_bytes),
             index: 0,
             truncated: false,
             compressed,
         })
+    }
+
+    /// The columns of the log's records: joint names and each joint's term names.
+    pub fn schema(&self) -> &RecordSchema {
+        &self.schema
     }
 
     /// The JSON header ([`super::LogHeader::parse`] reads it).
@@ -206,9 +219,10 @@ impl Iterator for LogReader {
         }
         let index = self.index;
         self.index += 1;
+        let mut rec = TickRecord { tick: 0, t: 0.0, joints: Vec::with_capacity(self.term_counts.len()) };
         Some(
-            bincode::serde::decode_from_slice(&self.frame[..len], bincode_config())
-                .map(|(rec, _)| rec)
+            rec.decode_from(&self.frame[..len], &self.term_counts)
+                .map(|()| rec)
                 .map_err(|e| LogReadError::BadRecord { index, message: e.to_string() }),
         )
     }

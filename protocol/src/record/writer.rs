@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{TickRecord, bincode_config};
+use super::TickRecord;
 
 /// Records between two flushes of the log.
 pub const FLUSH_EVERY_TICKS: u64 = 1000;
@@ -120,8 +120,7 @@ impl LogWriter {
     pub fn write(&mut self, rec: &TickRecord) -> std::io::Result<()> {
         self.frame.clear();
         self.frame.extend_from_slice(&[0u8; 4]);
-        bincode::serde::encode_into_std_write(rec, &mut self.frame, bincode_config())
-            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        rec.encode_into(&mut self.frame);
         let len = (self.frame.len() - 4) as u32;
         self.frame[..4].copy_from_slice(&len.to_le_bytes());
         let w = self.sink.writer();
@@ -153,19 +152,20 @@ impl LogWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::{JointRecord, LogReader, log_header};
+    use crate::record::{JointRecord, LogReader, TermValues, log_header};
 
     fn records(n: u64) -> Vec<TickRecord> {
         (0..n)
             .map(|k| {
-                let j = JointRecord { q: (k as f64 * 1e-3).sin(), tau_s: -(k as f64), status: 1, ..Default::default() };
+                let terms = TermValues::from_slice(&[k as f64, -0.5]);
+                let j = JointRecord { q: (k as f64 * 1e-3).sin(), tau_s: -(k as f64), status: 1, terms, ..Default::default() };
                 TickRecord { tick: k, t: k as f64 * 1e-3, joints: vec![j, JointRecord::default()] }
             })
             .collect()
     }
 
     fn write(dir: &Path, config: &RecordConfig, recs: &[TickRecord]) -> PathBuf {
-        let mut w = LogWriter::create(dir, &log_header(&["a".into(), "b".into()], 1e-3), config).unwrap();
+        let mut w = LogWriter::create(dir, &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3), config).unwrap();
         for r in recs {
             w.write(r).unwrap();
         }
@@ -200,7 +200,7 @@ mod tests {
         let dir = tempdir("cut");
         let recs = records(3500);
         let config = RecordConfig { compression: Compression::Zstd, zstd_level: 3 };
-        let mut w = LogWriter::create(&dir, &log_header(&["a".into(), "b".into()], 1e-3), &config).unwrap();
+        let mut w = LogWriter::create(&dir, &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3), &config).unwrap();
         let mut flushed_len = Vec::new();
         for r in &recs {
             w.write(r).unwrap();
@@ -239,7 +239,7 @@ mod tests {
                 (ticks, r.truncated())
             })
         };
-        let mut w = LogWriter::create(&dir, &log_header(&["a".into(), "b".into()], 1e-3), &config).unwrap();
+        let mut w = LogWriter::create(&dir, &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3), &config).unwrap();
         for (k, r) in records(2300).iter().enumerate() {
             w.write(r).unwrap();
             if k % 500 == 0 {

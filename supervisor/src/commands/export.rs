@@ -20,6 +20,7 @@ use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
+use mrm_protocol::record::schema::COMMON_COLUMNS;
 use mrm_protocol::record::{JointRecord, LogReader, RecordFileError, TickRecord};
 use serde::Serialize;
 
@@ -132,7 +133,7 @@ pub fn export(req: &ExportRequest) -> Result<ExportOutput, ExportError> {
     let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("out")));
     let window = Window { from_s: req.from_s.unwrap_or(f64::NEG_INFINITY), to_s: req.to_s.unwrap_or(f64::INFINITY) };
     let result = match req.format {
-        ExportFormat::Csv => write_csv(&mut reader, &tmp, &names, &joints, window),
+        ExportFormat::Csv => write_csv(&mut reader, &tmp, &joints, window),
         ExportFormat::Mcap => write_mcap(&mut reader, &tmp, &req.run_dir, &names, &joints, window, spec.plant.control_period_s),
     };
     let (ticks, log_ticks, last_t) = match result {
@@ -190,20 +191,15 @@ fn drive(
     Ok((written, total, last_t))
 }
 
-fn write_csv(
-    reader: &mut LogReader,
-    tmp: &Path,
-    names: &[String],
-    joints: &[usize],
-    window: Window,
-) -> Result<(u64, u64, f64), Failure> {
+fn write_csv(reader: &mut LogReader, tmp: &Path, joints: &[usize], window: Window) -> Result<(u64, u64, f64), Failure> {
+    let schema = reader.schema().clone();
     let mut w = csv::WriterBuilder::new().buffer_capacity(1 << 20).from_path(tmp).map_err(write_err)?;
-    w.write_record(mrm_protocol::record::CSV_HEADER.split(',')).map_err(write_err)?;
+    w.write_record(schema.csv_header()).map_err(write_err)?;
     let mut field = String::with_capacity(32);
     let counts = drive(reader, window, |rec| {
         for &j in joints {
             if let Some(r) = rec.joints.get(j) {
-                mrm_protocol::record::csv_row(&mut w, &mut field, rec.tick, rec.t, j, &names[j], r).map_err(write_err)?;
+                mrm_protocol::record::csv_row(&mut w, &mut field, &schema, rec.tick, rec.t, j, r).map_err(write_err)?;
             }
         }
         Ok(())
@@ -212,13 +208,30 @@ fn write_csv(
     Ok(counts)
 }
 
-/// A joint channel's message: the record with its tick and time.
-#[derive(Serialize)]
+/// A joint channel's message: tick, time, the record's common fields, its terms by name, its
+/// status.
 struct JointMessage<'a> {
     tick: u64,
     t: f64,
-    #[serde(flatten)]
+    terms: &'a [String],
     record: &'a JointRecord,
+}
+
+impl Serialize for JointMessage<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(3 + COMMON_COLUMNS.len() + self.terms.len()))?;
+        m.serialize_entry("tick", &self.tick)?;
+        m.serialize_entry("t", &self.t)?;
+        for (name, v) in COMMON_COLUMNS.iter().zip(self.record.common()) {
+            m.serialize_entry(name, &v)?;
+        }
+        for (name, v) in self.terms.iter().zip(self.record.terms.as_slice()) {
+            m.serialize_entry(name, v)?;
+        }
+        m.serialize_entry("status", &self.record.status)?;
+        m.end()
+    }
 }
 
 /// The plant channel's message: the chain's state, arrays in chain order.
@@ -275,15 +288,20 @@ fn write_mcap(
     let mut meta = BTreeMap::new();
     meta.insert("run_dir".to_string(), run_dir.display().to_string());
     out.write_metadata(&mcap::records::Metadata { name: "mrm".into(), metadata: meta }).map_err(write_err)?;
-    let example = JointRecord { status: 1, ..Default::default() };
-    let joint_schema = schema_of(
-        "mrm.JointRecord",
-        &serde_json::to_value(JointMessage { tick: 0, t: 0.5, record: &example }).map_err(write_err)?,
-    );
-    let schema_id = out.add_schema("mrm.JointRecord", "jsonschema", joint_schema.to_string().as_bytes()).map_err(write_err)?;
+    let schema = reader.schema().clone();
     let no_meta = BTreeMap::new();
     let mut joint_channels = Vec::new();
     for &j in joints {
+        // Each joint's own schema: its controller's terms.
+        let terms = &schema.terms[j];
+        let example =
+            JointRecord { status: 1, terms: mrm_protocol::record::TermValues::zeros(terms.len()), ..Default::default() };
+        let joint_schema = schema_of(
+            "mrm.JointRecord",
+            &serde_json::to_value(JointMessage { tick: 0, t: 0.5, terms, record: &example }).map_err(write_err)?,
+        );
+        let schema_id =
+            out.add_schema("mrm.JointRecord", "jsonschema", joint_schema.to_string().as_bytes()).map_err(write_err)?;
         let topic = format!("/joint/{}", names[j]);
         joint_channels.push((j, out.add_channel(schema_id, &topic, "json", &no_meta).map_err(write_err)?));
     }
@@ -326,7 +344,8 @@ fn write_mcap(
         for &(j, channel) in &joint_channels {
             let Some(record) = rec.joints.get(j) else { continue };
             buf.clear();
-            serde_json::to_writer(&mut buf, &JointMessage { tick: rec.tick, t: rec.t, record }).map_err(write_err)?;
+            let terms = &schema.terms[j];
+            serde_json::to_writer(&mut buf, &JointMessage { tick: rec.tick, t: rec.t, terms, record }).map_err(write_err)?;
             write(channel, &buf, &mut out)?;
         }
         let pick = |f: fn(&JointRecord) -> f64| rec.joints.iter().map(f).collect::<Vec<f64>>();

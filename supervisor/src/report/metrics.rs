@@ -3,7 +3,7 @@
 //! and the log length, the second what depends on them (settling against a peak, the critic
 //! weights at each tenth of the run, the last second).
 
-use mrm_protocol::record::TickRecord;
+use mrm_protocol::record::{JointRecord, RecordSchema, TickRecord};
 use serde::Serialize;
 
 /// Metrics of one joint.
@@ -148,16 +148,61 @@ struct Marks {
     two_s: u64,
 }
 
+/// Where the paper's terms are in each joint's records: `None` where the joint's controller
+/// declares no such term (its values then read as NaN, shown as `-`/null).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PaperTerms {
+    /// u1, u2f, u2h, u3.
+    pub torques: [Option<usize>; 4],
+    /// hji_residual.
+    pub hji_residual: Option<usize>,
+    /// wc1..wc5.
+    pub critic_weights: [Option<usize>; 5],
+}
+
+impl PaperTerms {
+    /// The paper's terms of every joint of `schema`.
+    pub fn of(schema: &RecordSchema) -> Vec<PaperTerms> {
+        (0..schema.joints.len())
+            .map(|j| {
+                let at = |name: &str| schema.term_index(j, name);
+                PaperTerms {
+                    torques: ["u1", "u2f", "u2h", "u3"].map(at),
+                    hji_residual: at("hji_residual"),
+                    critic_weights: ["wc1", "wc2", "wc3", "wc4", "wc5"].map(at),
+                }
+            })
+            .collect()
+    }
+
+    /// u1, u2f, u2h, u3 of `r`.
+    pub fn torques(&self, r: &JointRecord) -> [f64; 4] {
+        self.torques.map(|k| r.terms.at(k))
+    }
+
+    /// The HJI residual of `r`.
+    pub fn hji_residual(&self, r: &JointRecord) -> f64 {
+        r.terms.at(self.hji_residual)
+    }
+
+    /// The critic weights of `r`.
+    pub fn critic_weights(&self, r: &JointRecord) -> [f64; 5] {
+        self.critic_weights.map(|k| r.terms.at(k))
+    }
+}
+
 /// Computes the metrics of every joint in two passes over `(run record, collision-free record)`
 /// pairs, tick 0 first; `collision_s` is the first collision's start. Also returns the number of
 /// run records.
 pub fn compute(
-    names: &[String],
+    schema: &RecordSchema,
     period: f64,
     collision_s: Option<f64>,
     first_pass: impl Iterator<Item = (TickRecord, Option<TickRecord>)>,
     second_pass: impl Iterator<Item = (TickRecord, Option<TickRecord>)>,
 ) -> (Vec<JointMetrics>, u64) {
+    let names = &schema.joints;
+    let paper = PaperTerms::of(schema);
     let n = names.len();
     let marks = Marks {
         collision_tick: collision_s.map(|t| (t / period).round() as u64).unwrap_or(u64::MAX),
@@ -173,6 +218,7 @@ pub fn compute(
         let after = k >= marks.collision_tick;
         for (j, acc) in joints.iter_mut().enumerate() {
             let Some(r) = rec.joints.get(j) else { continue };
+            let terms = &paper[j];
             let (e, ed) = (r.q - r.q_des, r.qd - r.qd_des);
             if after {
                 acc.peak_e_after = acc.peak_e_after.max(e.abs());
@@ -187,7 +233,7 @@ pub fn compute(
             } else {
                 acc.e_before.add(e);
             }
-            for (t, v) in acc.terms.iter_mut().zip([r.u1, r.u2f, r.u2h, r.u3]) {
+            for (t, v) in acc.terms.iter_mut().zip(terms.torques(r)) {
                 t.add(v);
             }
             acc.peak_tau = acc.peak_tau.max(r.tau_applied.abs());
@@ -197,9 +243,9 @@ pub fn compute(
             }
             acc.last_tau = Some(r.tau_applied);
             if k < marks.one_s {
-                acc.hji_first.add(r.hji_residual);
+                acc.hji_first.add(terms.hji_residual(r));
             }
-            acc.weights_end = r.critic_weights;
+            acc.weights_end = terms.critic_weights(r);
         }
     }
     // Ticks at each tenth of the run, and 2 s before its end.
@@ -209,6 +255,7 @@ pub fn compute(
         let k = k as u64;
         for (j, acc) in joints.iter_mut().enumerate() {
             let Some(r) = rec.joints.get(j) else { continue };
+            let terms = &paper[j];
             if k >= marks.collision_tick
                 && let Some(f) = free.as_ref().and_then(|f| f.joints.get(j))
             {
@@ -217,13 +264,13 @@ pub fn compute(
                 acc.velocity.second_pass(i, (r.qd - f.qd).abs());
             }
             for _ in tenths.iter().filter(|&&t| t == k) {
-                acc.w1_history.push((rec.t, r.critic_weights[0]));
+                acc.w1_history.push((rec.t, terms.critic_weights(r)[0]));
             }
             if k == back {
-                acc.weights_back = Some(r.critic_weights);
+                acc.weights_back = Some(terms.critic_weights(r));
             }
             if k >= ticks.saturating_sub(marks.one_s) {
-                acc.hji_last.add(r.hji_residual);
+                acc.hji_last.add(terms.hji_residual(r));
             }
         }
     }
@@ -270,13 +317,13 @@ pub fn compute(
 #[cfg(test)]
 fn compute_records(
     records: &[TickRecord],
-    names: &[String],
+    schema: &RecordSchema,
     period: f64,
     collision_s: Option<f64>,
     collision_free: Option<&[TickRecord]>,
 ) -> Vec<JointMetrics> {
     let pairs = || records.iter().enumerate().map(|(k, r)| (r.clone(), collision_free.and_then(|c| c.get(k)).cloned()));
-    compute(names, period, collision_s, pairs(), pairs()).0
+    compute(schema, period, collision_s, pairs(), pairs()).0
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
@@ -352,7 +399,11 @@ pub fn metrics_table(m: &[JointMetrics], collision_s: Option<f64>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mrm_protocol::record::JointRecord;
+    use mrm_protocol::record::{TermValues, V1_TERMS};
+
+    fn schema() -> RecordSchema {
+        RecordSchema::new(vec!["j".into()], vec![V1_TERMS.iter().map(|s| s.to_string()).collect()])
+    }
 
     /// 400 ticks at 10 ms, a collision at 1.0 s (tick 100): the run's position and velocity leave
     /// the collision-free run by 1 at the collision and return linearly by tick 200; the torque
@@ -368,10 +419,17 @@ mod tests {
                 qd: -0.25,
                 qd_des: 0.0,
                 tau_applied: if k % 2 == 0 { 1.0 } else { -1.0 },
-                u1: 2.0,
-                u3: -0.5,
-                hji_residual: if k >= 300 { 3.0 } else { 1.0 },
-                critic_weights: [k as f64, 0.0, 0.0, 0.0, if k >= 200 { 7.0 } else { 0.0 }],
+                terms: {
+                    // In V1_TERMS order: u1 is 3, u3 6, hji_residual 10, wc1 11, wc5 15.
+                    let mut t = TermValues::zeros(26);
+                    let v = t.as_mut_slice();
+                    v[3] = 2.0;
+                    v[6] = -0.5;
+                    v[10] = if k >= 300 { 3.0 } else { 1.0 };
+                    v[11] = k as f64;
+                    v[15] = if k >= 200 { 7.0 } else { 0.0 };
+                    t
+                },
                 ..Default::default()
             };
             let t = k as f64 * 0.01;
@@ -384,7 +442,7 @@ mod tests {
     #[test]
     fn the_streamed_metrics_have_the_values_of_a_known_run() {
         let (run, free) = synthetic();
-        let m = &compute_records(&run, &["j".into()], 0.01, Some(1.0), Some(&free))[0];
+        let m = &compute_records(&run, &schema(), 0.01, Some(1.0), Some(&free))[0];
         let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
         assert!(close(m.peak_collision_deviation_rad.unwrap(), 1.0));
         // Above 10 % of the peak until tick 189 (deviation 0.11): it stays below from 0.90 s.
@@ -416,7 +474,7 @@ mod tests {
     fn a_deviation_that_never_settles_has_no_settling_time() {
         let (mut run, free) = synthetic();
         run.last_mut().unwrap().joints[0].q += 5.0;
-        let m = &compute_records(&run, &["j".into()], 0.01, Some(1.0), Some(&free))[0];
+        let m = &compute_records(&run, &schema(), 0.01, Some(1.0), Some(&free))[0];
         assert_eq!(m.peak_collision_deviation_rad, Some(5.0));
         assert_eq!(m.deviation_settling_time_s, None);
     }
@@ -424,10 +482,10 @@ mod tests {
     #[test]
     fn without_a_collision_or_a_reference_the_collision_metrics_are_absent() {
         let (run, free) = synthetic();
-        let m = &compute_records(&run, &["j".into()], 0.01, None, Some(&free))[0];
+        let m = &compute_records(&run, &schema(), 0.01, None, Some(&free))[0];
         assert_eq!(m.peak_abs_e_after_collision_rad, None);
         assert_eq!(m.peak_collision_deviation_rad, None);
-        let m = &compute_records(&run, &["j".into()], 0.01, Some(1.0), None)[0];
+        let m = &compute_records(&run, &schema(), 0.01, Some(1.0), None)[0];
         assert!(m.peak_abs_e_after_collision_rad.is_some());
         assert_eq!(m.peak_collision_deviation_rad, None);
     }

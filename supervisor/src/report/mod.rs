@@ -92,24 +92,25 @@ impl std::fmt::Display for LogExtent {
     }
 }
 
-/// One value per joint and tick that the figures draw.
-type Extract = fn(&JointRecord) -> f64;
+/// One value per joint and tick that the figures draw (the paper's terms where the joint's
+/// controller declares them, else NaN: not drawn).
+type Extract = fn(&JointRecord, &metrics::PaperTerms) -> f64;
 
 /// The curves of the figures, in this order: e, e_dot, tau, u1, u2f, u2h, u3, friction, w_c1..5.
 const CURVES: [Extract; 13] = [
-    |r| r.q - r.q_des,
-    |r| r.qd - r.qd_des,
-    |r| r.tau_applied,
-    |r| r.u1,
-    |r| r.u2f,
-    |r| r.u2h,
-    |r| r.u3,
-    |r| r.friction,
-    |r| r.critic_weights[0],
-    |r| r.critic_weights[1],
-    |r| r.critic_weights[2],
-    |r| r.critic_weights[3],
-    |r| r.critic_weights[4],
+    |r, _| r.q - r.q_des,
+    |r, _| r.qd - r.qd_des,
+    |r, _| r.tau_applied,
+    |r, p| p.torques(r)[0],
+    |r, p| p.torques(r)[1],
+    |r, p| p.torques(r)[2],
+    |r, p| p.torques(r)[3],
+    |r, _| r.friction,
+    |r, p| p.critic_weights(r)[0],
+    |r, p| p.critic_weights(r)[1],
+    |r, p| p.critic_weights(r)[2],
+    |r, p| p.critic_weights(r)[3],
+    |r, p| p.critic_weights(r)[4],
 ];
 const TERM_LABELS: [&str; 5] = [
     "u1 model compensation (eq. 18)",
@@ -127,7 +128,7 @@ fn run_metrics(run_dir: &Path, spec: &plant_sim::runtime::PlantRunSpec) -> Resul
     let mut first = StreamPass::open(run_dir, free);
     let mut second = StreamPass::open(run_dir, free);
     let (joints, ticks) =
-        metrics::compute(&spec.joint_names, spec.plant.control_period_s, first_collision_s(spec), &mut first, &mut second);
+        metrics::compute(&spec.record_schema(), spec.plant.control_period_s, first_collision_s(spec), &mut first, &mut second);
     if let Some(e) = first.error.take().or(second.error.take()) {
         return Err(e);
     }
@@ -269,17 +270,18 @@ impl Curves {
                 *w = metrics::Rms::default();
             }
         };
+        let paper = metrics::PaperTerms::of(&spec.record_schema());
         let mut plot_pass = StreamPass::open(run_dir, reference_dir);
         for (rec, reference) in plot_pass.by_ref() {
             for (j, r) in rec.joints.iter().enumerate().take(n) {
                 for (curve, f) in curves.iter_mut().zip(CURVES) {
-                    curve[j].push(rec.t, f(r));
+                    curve[j].push(rec.t, f(r, &paper[j]));
                 }
                 if let Some(y) = reference.as_ref().and_then(|x| x.joints.get(j)) {
                     deviation[j].push(rec.t, r.q - y.q);
                     compared = true;
                 }
-                hji_window[j].add(r.hji_residual);
+                hji_window[j].add(paper[j].hji_residual(r));
             }
             if in_window == 0 {
                 window_t = rec.t;

@@ -24,7 +24,7 @@ pub struct CsvBeside {
 impl CsvBeside {
     /// Starts following the run log `log` (`ticks.bin` or `ticks.bin.zst`, which may not exist
     /// yet) into `RUN_DIR/ticks.csv`.
-    pub fn start(log: &Path, dir: &Path, joint_names: Vec<String>) -> CsvBeside {
+    pub fn start(log: &Path, dir: &Path) -> CsvBeside {
         let done = Arc::new(AtomicBool::new(false));
         let bin: PathBuf = log.to_path_buf();
         let csv = mrm_protocol::layout::ticks_csv(dir);
@@ -37,7 +37,7 @@ impl CsvBeside {
                     Ok(r) => r,
                     Err(e) => return Some(Err(RecordFileError::at(&bin, e))),
                 };
-                Some(mrm_protocol::record::write_csv_from_reader(reader, &bin, &csv, &joint_names))
+                Some(mrm_protocol::record::write_csv_from_reader(reader, &bin, &csv))
             })
             .ok();
         CsvBeside { done, handle }

@@ -76,10 +76,9 @@ impl Peers for Cores<'_> {
 
     fn restore(&mut self, r: &JointRestore) {
         let agent = &mut self.agents[r.joint as usize];
-        let warm = r.flags & RESTORE_WARM != 0;
-        if warm && let Some(core) = agent.core.as_mut() {
-            core.restore(&r.checkpoint, r.checkpoint_tick);
-        }
+        // As an agent process does: a checkpoint its controller refuses leaves it cold.
+        let warm = r.flags & RESTORE_WARM != 0
+            && agent.core.as_mut().is_some_and(|core| core.restore(r.checkpoint(), r.checkpoint_tick).is_ok());
         agent.warm = warm;
     }
 

@@ -207,7 +207,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     let started = Instant::now();
     let Prepared { dir, run, specs, log, plant_spec, agent_specs, .. } = &mut prepared;
     let csv = (!specs.plant.bare_transport && !opts.no_csv)
-        .then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(dir), dir, specs.plant.joint_names.clone()));
+        .then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(dir), dir));
     let ran = if opts.in_process {
         let (exit, plant, restarts) = in_process::run(specs, dir, log, opts.progress);
         Ran { exit, plant, restarts, rt_states: vec![], hosts: vec![] }
@@ -449,7 +449,7 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Optio
     let ref_specs = Specs { plant, agents, placement: Placement::default() };
     let mut log = EventLog::create(&ref_dir).ok()?;
     let log_path = ref_specs.plant.record.log_path(&ref_dir);
-    let csv = csv_beside::CsvBeside::start(&log_path, &ref_dir, specs.plant.joint_names.clone());
+    let csv = csv_beside::CsvBeside::start(&log_path, &ref_dir);
     let (exit, _, _) = in_process::run(&ref_specs, &ref_dir, &mut log, false);
     let _ = csv.finish();
     if !matches!(exit, RunExit::Completed) {

@@ -60,7 +60,7 @@ pub fn controllers(
 /// Mean us per tick of the controller section over a run of `ticks`.
 fn time_run(specs: &crate::run::Specs, ticks: u64, two_threads: bool) -> Result<f64, BenchError> {
     let p = &specs.plant;
-    let mut engine = TickEngine::new(&p.plant, &p.references, p.fallback, p.reject_above_limit_factor)
+    let mut engine = TickEngine::new(&p.plant, &p.references, &p.terms, p.fallback, p.reject_above_limit_factor)
         .map_err(|e| BenchError::Argument(e.to_string()))?;
     let n = engine.dof();
     let mut cores: Vec<AgentCore> = specs.agents.iter().map(AgentCore::new).collect();
