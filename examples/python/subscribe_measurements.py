@@ -18,7 +18,7 @@ import iceoryx2 as iox2
 
 
 class JointMeasurement(ctypes.Structure):
-    """mrm.JointMeasurement.v1: 64 bytes, 8-byte aligned, little-endian (docs/protocol.md)."""
+    """mrm.JointMeasurement.v2: 88 bytes, 8-byte aligned, little-endian (docs/protocol.md)."""
 
     _fields_ = [
         ("tick", ctypes.c_uint64),  # offset 0
@@ -30,12 +30,15 @@ class JointMeasurement(ctypes.Structure):
         ("torque_sensor_nm", ctypes.c_double),  # 40 (link side)
         ("plant_publish_ns", ctypes.c_uint64),  # 48 (CLOCK_MONOTONIC)
         ("tick_scheduled_ns", ctypes.c_uint64),  # 56
+        ("reference_position_rad", ctypes.c_double),  # 64: this joint's reference x_d
+        ("reference_velocity_rad_s", ctypes.c_double),  # 72
+        ("reference_acceleration_rad_s2", ctypes.c_double),  # 80
     ]
 
     @staticmethod
     def type_name() -> str:
         """The iceoryx2 type name the Rust side registers (versioned)."""
-        return "mrm.JointMeasurement.v1"
+        return "mrm.JointMeasurement.v2"
 
 
 def main() -> int:

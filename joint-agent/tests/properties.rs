@@ -660,20 +660,22 @@ fn p10_same_physical_torque_in_si_and_mnm() {
 // Property 11
 // ---------------------------------------------------------------------------------------
 
-/// Locality: the controller's only input is this joint's (q, qd, tau_s, reference, t) and dt.
-/// The struct literal lists every field: adding a field (e.g. another joint's state) breaks
-/// this test at compile time, and the size check catches arrays or pointers.
+/// Locality: the controller's only input is this joint's (q, qd, tau_s, reference, t), the time
+/// since its last step and the control period. The struct literal lists every field: adding a
+/// field (e.g. another joint's state) breaks this test at compile time, and the size check
+/// catches arrays or pointers.
 #[test]
 fn p11_the_controller_api_is_local_to_one_joint() {
     let local = LocalInput {
         time_s: 0.0,
+        dt_s: 1e-3,
+        control_period_s: 1e-3,
         encoder_position_rad: 0.1,
         velocity_rad_s: 0.0,
         torque_sensor_nm: 1.0,
         reference: ReferenceSample { position_rad: 0.0, velocity_rad_s: 0.0, acceleration_rad_s2: 0.0 },
-        ..Default::default()
     };
-    assert_eq!(std::mem::size_of::<LocalInput>(), 7 * std::mem::size_of::<f64>());
+    assert_eq!(std::mem::size_of::<LocalInput>(), 9 * std::mem::size_of::<f64>());
     let mut c = JointController::new(params(Profile::Paper), Variant::Full);
     let step: fn(&mut JointController, &LocalInput, f64) -> joint_agent::ControlOutput = JointController::step;
     let out = step(&mut c, &local, 1e-3);

@@ -6,10 +6,10 @@
 //!
 //! | tag | message | frame bytes |
 //! |---|---|---|
-//! | 1 | `JointMeasurement` | 65 |
-//! | 2 | `JointRestore` | 233 |
+//! | 1 | `JointMeasurement` | 89 |
+//! | 2 | `JointRestore` | 545 |
 //! | 3 | `RunControl` | 17 |
-//! | 4 | `JointCommand` | 369 |
+//! | 4 | `JointCommand` | 953 |
 
 use zerocopy::{FromBytes, Immutable, IntoBytes};
 
@@ -72,7 +72,7 @@ mod tests {
             JointMeasurement { tick: 7, joint: 2, encoder_position_rad: 0.25, velocity_rad_s: f64::NAN, ..Default::default() };
         let mut buf = [0u8; MAX_FRAME];
         let frame = encode(&m, &mut buf).to_vec();
-        assert_eq!(frame.len(), 65);
+        assert_eq!(frame.len(), 89);
         assert_eq!(frame[0], 1);
         assert_eq!(&frame[1..9], &7u64.to_le_bytes());
         assert_eq!(&frame[25..33], &0.25f64.to_le_bytes());
@@ -80,7 +80,7 @@ mod tests {
         assert_eq!((back.tick, back.joint, back.encoder_position_rad), (7, 2, 0.25));
         assert!(back.velocity_rad_s.is_nan());
         assert!(decode::<JointRestore>(&frame).is_none(), "another tag");
-        assert!(decode::<JointMeasurement>(&frame[..64]).is_none(), "a short frame");
+        assert!(decode::<JointMeasurement>(&frame[..88]).is_none(), "a short frame");
         let c = JointCommand { tick: 9, torque_nm: -1.5, ..Default::default() };
         let frame = encode(&c, &mut buf);
         assert_eq!(frame.len(), MAX_FRAME);
