@@ -11,6 +11,7 @@
 //! - [`latency`]: the latency report of a run;
 //! - [`layout`]: the run directory's files;
 //! - [`faults`]: fault plans, restart policies and the restart budget;
+//! - [`module`]: how a joint-module program declares itself and is started;
 //! - [`rt`]: SCHED_FIFO, locked memory and CPU affinity of a process;
 //! - [`wire`]: the network frames of remote joints (the same bytes).
 //!
@@ -26,6 +27,7 @@ pub mod latency;
 pub mod layout;
 pub mod logging;
 pub mod messages;
+pub mod module;
 pub mod names;
 #[cfg(feature = "ipc")]
 pub mod ports;

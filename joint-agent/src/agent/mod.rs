@@ -7,6 +7,11 @@
 
 #[cfg(feature = "process")]
 pub mod process;
+#[cfg(feature = "process")]
+mod serve;
+
+#[cfg(feature = "process")]
+pub use serve::serve;
 
 use mrm_protocol::faults::{CorruptValue, FaultKind, FaultSpec};
 use mrm_protocol::wait::WaitStrategy;
@@ -48,6 +53,14 @@ pub struct AgentSpec {
     /// Real-time scheduling requests (`runtime.rt`; this agent uses `agent_cpus`).
     #[serde(default)]
     pub rt: mrm_protocol::rt::RtRequest,
+    /// A module program's `[joint.controller] params` table, as given (null for the built-in
+    /// controller, whose parameters are [`AgentSpec::params`]).
+    #[serde(default)]
+    pub controller_params: serde_json::Value,
+    /// The protocol fingerprint of the supervisor that wrote this spec, 16 hex digits (a module
+    /// program refuses a spec of another build).
+    #[serde(default)]
+    pub protocol_fingerprint: String,
 }
 
 fn default_true() -> bool {
@@ -241,6 +254,8 @@ mod tests {
             faults: vec![],
             timestamps: true,
             rt: Default::default(),
+            controller_params: serde_json::Value::Null,
+            protocol_fingerprint: String::new(),
         }
     }
 

@@ -147,32 +147,39 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSet
 
 /// Entry point of `mrm agent` / `joint-agent`: reads the spec file and runs the controller.
 pub fn main_with_spec(spec_path: &std::path::Path, bare: bool) -> std::process::ExitCode {
-    wait::install_termination_handler();
-    let text = match std::fs::read_to_string(spec_path) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("error: {}: cannot read agent spec: {e}", spec_path.display());
-            return std::process::ExitCode::from(2);
-        }
-    };
-    let spec: AgentSpec = match serde_json::from_str(&text) {
+    let spec = match read_spec(spec_path) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {}: invalid agent spec: {e}", spec_path.display());
-            return std::process::ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
+    if bare {
+        run_process(&spec, &mut Echo { joint: spec.joint as u32 })
+    } else {
+        run_process(&spec, &mut AgentCore::new(&spec))
+    }
+}
+
+/// Reads an agent spec file; on failure prints why and returns the exit code (2).
+pub(super) fn read_spec(spec_path: &std::path::Path) -> Result<AgentSpec, std::process::ExitCode> {
+    let text = std::fs::read_to_string(spec_path).map_err(|e| {
+        eprintln!("error: {}: cannot read agent spec: {e}", spec_path.display());
+        std::process::ExitCode::from(2)
+    })?;
+    serde_json::from_str(&text).map_err(|e| {
+        eprintln!("error: {}: invalid agent spec: {e}", spec_path.display());
+        std::process::ExitCode::from(2)
+    })
+}
+
+/// Runs `responder` as `spec`'s joint module until shutdown: termination handler, real-time
+/// requests, the agent loop; the process's exit code.
+pub(super) fn run_process<R: Responder>(spec: &AgentSpec, responder: &mut R) -> std::process::ExitCode {
+    wait::install_termination_handler();
     let _span = tracing::info_span!("agent", run = %spec.run_id, joint = spec.joint, name = %spec.name).entered();
     for r in mrm_protocol::rt::apply(&spec.rt, &spec.rt.agent_cpus) {
         tracing::warn!(joint = spec.joint, "real-time request refused: {r}");
         eprintln!("warning: agent {}: real-time request refused: {r}", spec.joint);
     }
-    let exit = if bare {
-        run_agent(&spec, &mut Echo { joint: spec.joint as u32 })
-    } else {
-        run_agent(&spec, &mut AgentCore::new(&spec))
-    };
-    match exit {
+    match run_agent(spec, responder) {
         AgentExit::Shutdown => std::process::ExitCode::SUCCESS,
         AgentExit::Setup(e) => {
             eprintln!("error: agent {}: {e}", spec.joint);

@@ -170,6 +170,15 @@ macro_rules! controller_params {
             /// Controller variant (default `full`).
             #[serde(default)]
             pub variant: Variant,
+            /// A joint-module program instead of the built-in controller: the program and its
+            /// arguments (a program path with a `/` and arguments naming existing files are
+            /// relative to the config file; a bare name is looked up in `PATH`). Default: none.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub command: Option<Vec<String>>,
+            /// The program's parameters, handed to it unchanged as JSON (only with `command`).
+            /// Default: an empty table.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub params: Option<serde_json::Map<String, serde_json::Value>>,
             $(
                 $(#[doc = $doc])*
                 #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -19,7 +19,7 @@ pub mod schema;
 mod writer;
 
 pub use reader::{LogReader, PairedLog, ZSTD_MAGIC};
-pub use schema::{RecordSchema, TermDeclaration, TermValues, V1_TERMS, joint_record_bytes};
+pub use schema::{RecordSchema, TermDeclaration, TermDeclarationError, TermValues, V1_TERMS, check_declarations, joint_record_bytes};
 pub use writer::{Compression, FLUSH_EVERY_TICKS, LogWriter, RecordConfig};
 
 /// `JointRecord::status` bits.

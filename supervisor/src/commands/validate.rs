@@ -86,15 +86,27 @@ pub fn describe(loaded: &Loaded) -> String {
         );
         let s = &loaded.joints[i];
         let overrides = jc.controller.overridden();
-        let _ = writeln!(
-            out,
-            "      controller: profile {}, variant {}{}; B = {:.1} rad/s^2 per N m\n      reference = {}",
-            mrm_protocol::config_text(&jc.controller.profile),
-            mrm_protocol::config_text(&s.variant),
-            if overrides.is_empty() { String::new() } else { format!(", overrides: {}", overrides.join(", ")) },
-            s.params.input_gain(),
-            mrm_protocol::config_text(&s.reference)
-        );
+        if let Some(program) = &s.program {
+            let terms: Vec<&str> = program.declaration.terms.iter().map(|t| t.name.as_str()).collect();
+            let _ = writeln!(
+                out,
+                "      controller: module program `{}`, params {}; logs {} term(s): {}",
+                program.argv.join(" "),
+                program.params,
+                terms.len(),
+                if terms.is_empty() { "none".to_string() } else { terms.join(", ") }
+            );
+        } else {
+            let _ = writeln!(
+                out,
+                "      controller: profile {}, variant {}{}; B = {:.1} rad/s^2 per N m",
+                mrm_protocol::config_text(&jc.controller.profile),
+                mrm_protocol::config_text(&s.variant),
+                if overrides.is_empty() { String::new() } else { format!(", overrides: {}", overrides.join(", ")) },
+                s.params.input_gain(),
+            );
+        }
+        let _ = writeln!(out, "      reference = {}", mrm_protocol::config_text(&s.reference));
     }
     let total: f64 = m.joints.iter().map(|j| j.body.mass).sum();
     let _ = writeln!(out, "  total moving mass {total:.3} kg");

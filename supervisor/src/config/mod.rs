@@ -37,6 +37,30 @@ pub struct JointSetup {
     pub variant: Variant,
     /// Reference.
     pub reference: Reference,
+    /// The joint-module program that runs instead of the built-in controller
+    /// (`[joint.controller] command`).
+    pub program: Option<ModuleProgram>,
+}
+
+/// A joint-module program, resolved and declared.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModuleProgram {
+    /// The program (absolute) and its arguments (files resolved against the config's directory).
+    pub argv: Vec<String>,
+    /// Its `params` table.
+    pub params: serde_json::Value,
+    /// What it declared: its terms and protocol build.
+    pub declaration: mrm_protocol::module::ModuleDeclaration,
+}
+
+impl JointSetup {
+    /// The terms this joint's module logs.
+    pub fn terms(&self) -> Vec<mrm_protocol::record::TermDeclaration> {
+        match &self.program {
+            Some(p) => p.declaration.terms.clone(),
+            None => joint_agent::JointController::term_declarations(),
+        }
+    }
 }
 
 /// A validated configuration with everything derived from it.

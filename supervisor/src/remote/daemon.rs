@@ -323,7 +323,7 @@ impl Daemon {
         if bare {
             args.push("--bare");
         }
-        RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &logs.join(format!("agent-{joint}.log")), None)
+        RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &[], &logs.join(format!("agent-{joint}.log")), None)
             .map_err(|source| StartError::Spawn { exe, source })
     }
 

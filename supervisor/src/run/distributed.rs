@@ -128,13 +128,24 @@ fn failure_with_log(child: &Proc, what: impl Into<String>) -> RunFailure {
 
 impl Supervisor<'_> {
     fn spawn(&mut self, name: &str, joint: Option<usize>, args: &[&str]) -> Result<Proc, RunFailure> {
-        let (program, mut full): (&Path, Vec<&str>) = match (name == "plant", &self.plant_exe, &self.agent_exe) {
-            (true, Some(p), _) | (false, _, Some(p)) => (p.as_path(), vec![]),
-            (true, None, _) => (self.exe, vec!["plant"]),
-            (false, _, None) => (self.exe, vec!["agent"]),
+        let (program, mut full): (PathBuf, Vec<&str>) = match (name == "plant", &self.plant_exe, &self.agent_exe) {
+            (true, Some(p), _) | (false, _, Some(p)) => (p.clone(), vec![]),
+            (true, None, _) => (self.exe.to_path_buf(), vec!["plant"]),
+            (false, _, None) => (self.exe.to_path_buf(), vec!["agent"]),
         };
         full.extend_from_slice(args);
-        let c = RunChild::spawn(name, program, &full, &layout::child_log(self.dir, name), None)
+        self.spawn_program(name, joint, &program, &full, &[])
+    }
+
+    fn spawn_program(
+        &mut self,
+        name: &str,
+        joint: Option<usize>,
+        program: &Path,
+        full: &[&str],
+        envs: &[(&str, &str)],
+    ) -> Result<Proc, RunFailure> {
+        let c = RunChild::spawn(name, program, full, envs, &layout::child_log(self.dir, name), None)
             .map_err(|source| RunFailure::Spawn { process: name.to_string(), source })?;
         self.log.supervisor(RunEvent::ProcessStarted {
             process: name.to_string(),
@@ -159,6 +170,12 @@ impl Supervisor<'_> {
             return Ok(p);
         }
         let spec = self.agent_specs[j].to_string_lossy().to_string();
+        if let Some(argv) = &self.specs.placement.programs[j] {
+            let args: Vec<&str> = argv[1..].iter().map(String::as_str).collect();
+            let envs = [(mrm_protocol::module::SPEC_ENV, spec.as_str())];
+            let program = PathBuf::from(&argv[0]);
+            return self.spawn_program(&format!("agent-{j}"), Some(j), &program, &args, &envs);
+        }
         let mut args = vec!["--spec", spec.as_str()];
         if self.specs.plant.bare_transport {
             args.push("--bare");

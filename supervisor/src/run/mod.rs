@@ -250,7 +250,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
 }
 
 /// What a run needs that its options may not give: a wall clock for realtime (an in-process
-/// run has none), an endpoint for remote joints.
+/// run has none), processes for module programs, an endpoint for remote joints.
 fn check_runner(loaded: &Loaded, opts: &RunOptions) -> Result<(), RunSetupError> {
     if opts.in_process && loaded.config.run.mode == RunMode::Realtime {
         return Err(ConfigError::at_key(
@@ -259,6 +259,20 @@ fn check_runner(loaded: &Loaded, opts: &RunOptions) -> Result<(), RunSetupError>
             "run.mode",
             "an in-process run has no wall clock and runs lockstep only: drop `--in-process` for a realtime run, \
              or run it with `--mode lockstep`",
+        )
+        .into());
+    }
+    if opts.in_process
+        && let Some(i) = loaded.joints.iter().position(|j| j.program.is_some())
+    {
+        return Err(ConfigError::at_key(
+            &loaded.path,
+            &loaded.text,
+            &format!("joint[{i}].controller.command"),
+            format!(
+                "joint '{}' runs a module program, which is its own process: drop `--in-process` (an in-process run computes the built-in controllers only)",
+                loaded.joints[i].name
+            ),
         )
         .into());
     }

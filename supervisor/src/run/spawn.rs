@@ -23,12 +23,20 @@ pub struct RunChild {
 }
 
 impl RunChild {
-    /// Spawns `exe args...` with its output to `log`, pinned to `cpus` when given.
-    pub fn spawn(name: &str, exe: &Path, args: &[&str], log: &Path, cpus: Option<&[usize]>) -> std::io::Result<RunChild> {
+    /// Spawns `exe args...` with `envs` added to its environment and its output to `log`,
+    /// pinned to `cpus` when given.
+    pub fn spawn(
+        name: &str,
+        exe: &Path,
+        args: &[&str],
+        envs: &[(&str, &str)],
+        log: &Path,
+        cpus: Option<&[usize]>,
+    ) -> std::io::Result<RunChild> {
         let out = File::create(log)?;
         let err = out.try_clone()?;
         let mut cmd = Command::new(exe);
-        cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err).env("MRM_PARENT_PID", std::process::id().to_string());
+        cmd.args(args).envs(envs.iter().copied()).stdin(Stdio::null()).stdout(out).stderr(err).env("MRM_PARENT_PID", std::process::id().to_string());
         // Its own process group: a terminal's Ctrl-C reaches only the supervisor.
         cmd.process_group(0);
         // SAFETY: only async-signal-safe calls (prctl, sched_setaffinity) between fork and exec;

@@ -25,6 +25,8 @@ pub struct Specs {
 pub struct Placement {
     /// Per joint: the host daemon's name, or `None` for this machine.
     pub hosts: Vec<Option<String>>,
+    /// Per joint: the module program that runs instead of the built-in agent.
+    pub programs: Vec<Option<Vec<String>>>,
     /// The endpoint the supervisor listens on.
     pub listen: Option<String>,
     /// The zenoh configuration file, absolute.
@@ -48,7 +50,7 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
         plant: loaded.plant.clone(),
         joint_names: loaded.joints.iter().map(|j| j.name.clone()).collect(),
         references: loaded.joints.iter().map(|j| j.reference).collect(),
-        terms: loaded.joints.iter().map(|_| joint_agent::JointController::term_declarations()).collect(),
+        terms: loaded.joints.iter().map(|j| j.terms()).collect(),
         mode: c.run.mode,
         ticks,
         wait,
@@ -89,11 +91,14 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
                 .collect(),
             timestamps: c.runtime.timestamps,
             rt: c.runtime.rt.clone(),
+            controller_params: j.program.as_ref().map(|p| p.params.clone()).unwrap_or_default(),
+            protocol_fingerprint: mrm_protocol::module::ModuleDeclaration::this_fingerprint(),
         })
         .collect();
     let base = loaded.path.parent().unwrap_or(Path::new("."));
     let placement = Placement {
         hosts: c.joints.iter().map(|j| j.host.clone()).collect(),
+        programs: loaded.joints.iter().map(|j| j.program.as_ref().map(|p| p.argv.clone())).collect(),
         listen: c.runtime.listen.clone(),
         zenoh_config: c
             .runtime

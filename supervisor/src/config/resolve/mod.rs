@@ -7,7 +7,7 @@
 //! | [`Ctx::check_runtime`] | `[runtime]`, `[record]`, hosts | timeouts, watchdog, fallback, real-time, compression |
 //! | [`Ctx::check_catalogue`] | `[modules]` | ratings, friction, torque sensor (before the geometry, so that errors point at the catalogue) |
 //! | [`geometry::model`] | `[robot]`, `[links]` | the URDF or the module assembly, rotors from the modules |
-//! | [`Ctx::controllers`] | `[[joint]]` controller, reference | each joint's parameters and reference within its limits |
+//! | [`Ctx::controllers`] | `[[joint]]` controller, reference | each joint's parameters and reference within its limits; a module program found and declared ([`module`]) |
 //! | [`Ctx::check_environment`] | `[[collision]]` | pulses in the run, on existing links |
 //! | [`Ctx::initial_state`] | `[plant]` initial state | within the limits; the references at t = 0 by default |
 //! | [`Ctx::check_plant`] | the plant spec | what only the plant can check (stiffness, gravity load, obstacles) |
@@ -15,6 +15,7 @@
 
 mod faults;
 mod geometry;
+mod module;
 
 use std::path::Path;
 
@@ -233,6 +234,7 @@ impl Ctx<'_> {
                 params,
                 variant: j.controller.variant,
                 reference: j.reference,
+                program: self.module_program(i, &model.joints[i].name)?,
             });
         }
         Ok(joints)

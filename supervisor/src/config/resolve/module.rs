@@ -1,0 +1,168 @@
+//! `[joint.controller] command`: a joint-module program instead of the built-in controller.
+//!
+//! The command is resolved against the config file's directory (a program path with a `/`, and
+//! each argument that names an existing file there) or `PATH` (a bare program name), checked
+//! to be an executable file, and asked for its declaration (`mrm_protocol::module`): the terms
+//! it logs and the protocol build it speaks. Every failure names the joint, the key and the
+//! file; nothing is left running (the declaring process is waited for, or killed after
+//! [`DECLARE_TIMEOUT`]).
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use mrm_protocol::module::{DECLARE_ENV, ModuleDeclaration, PARAMS_ENV};
+use mrm_protocol::record::check_declarations;
+
+use super::Ctx;
+use crate::config::{ConfigError, ModuleProgram};
+
+/// How long a program may take to declare itself.
+pub const DECLARE_TIMEOUT: Duration = Duration::from_secs(20);
+
+impl Ctx<'_> {
+    /// Joint `i`'s module program, if its controller names one.
+    pub(super) fn module_program(&self, i: usize, joint_name: &str) -> Result<Option<ModuleProgram>, ConfigError> {
+        let j = &self.config.joints[i];
+        let key = format!("joint[{i}].controller.command");
+        let Some(command) = &j.controller.command else {
+            if j.controller.params.is_some() {
+                return Err(self.at(
+                    &format!("joint[{i}].controller.params"),
+                    "`params` is handed to a module program: it needs `command` beside it (the built-in controller's parameters are keys of [joint.controller] themselves)",
+                ));
+            }
+            return Ok(None);
+        };
+        if j.host.is_some() {
+            return Err(self.at(
+                &key,
+                format!(
+                    "joint '{joint_name}': a module program on another host is not supported yet (a host daemon runs only the built-in module); run this joint on this machine"
+                ),
+            ));
+        }
+        let Some(program) = command.first().filter(|p| !p.is_empty()) else {
+            return Err(self.at(&key, "must name a program: command = [\"program\", \"arg\", ...]"));
+        };
+        let base = self.path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let base = std::fs::canonicalize(base).unwrap_or_else(|_| base.to_path_buf());
+        let exe = find_program(program, &base).map_err(|why| self.at(&key, format!("joint '{joint_name}': {why}")))?;
+        let mut argv = vec![exe.to_string_lossy().into_owned()];
+        for a in &command[1..] {
+            let candidate = base.join(a);
+            argv.push(if !a.starts_with('-') && candidate.is_file() { candidate.to_string_lossy().into_owned() } else { a.clone() });
+        }
+        let params = serde_json::Value::Object(j.controller.params.clone().unwrap_or_default());
+        let declaration = declare(&argv, &params).map_err(|why| self.at(&key, format!("joint '{joint_name}': `{}`: {why}", argv.join(" "))))?;
+        if declaration.protocol_fingerprint != ModuleDeclaration::this_fingerprint() {
+            return Err(self.at(
+                &key,
+                format!(
+                    "joint '{joint_name}': `{}` speaks protocol {} ({}) and this mrm speaks {}: rebuild or reinstall it from the same mrm sources (Python: pip install ./python)",
+                    argv.join(" "),
+                    declaration.protocol_fingerprint,
+                    if declaration.build.is_empty() { "unnamed build" } else { declaration.build.as_str() },
+                    ModuleDeclaration::this_fingerprint()
+                ),
+            ));
+        }
+        check_declarations(&declaration.terms)
+            .map_err(|e| self.at(&key, format!("joint '{joint_name}': `{}` declares its terms wrongly: {e}", argv.join(" "))))?;
+        Ok(Some(ModuleProgram { argv, params, declaration }))
+    }
+}
+
+/// The executable `program` names: a path (with a `/`) relative to `base`, else the first
+/// match in `PATH`.
+fn find_program(program: &str, base: &Path) -> Result<PathBuf, String> {
+    if program.contains('/') {
+        let path = base.join(program);
+        return if executable(&path) {
+            Ok(std::fs::canonicalize(&path).unwrap_or(path))
+        } else if path.exists() {
+            Err(format!("{} is not an executable file (chmod +x, or name its interpreter first: [\"python3\", \"{program}\"])", path.display()))
+        } else {
+            Err(format!("{} does not exist (a program path is relative to the config file's directory)", path.display()))
+        };
+    }
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    std::env::split_paths(&path)
+        .map(|d| d.join(program))
+        .find(|p| executable(p))
+        .ok_or_else(|| format!("no program `{program}` in PATH"))
+}
+
+fn executable(path: &Path) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+}
+
+/// A hint for a known failure in the program's error output.
+fn hint(stderr: &str) -> String {
+    if stderr.contains("No module named 'mrm_agent'") || stderr.contains("No module named \"mrm_agent\"") {
+        "\n  hint: the Python package `mrm_agent` is not installed for this interpreter: pip install ./python (from the mrm repository)".into()
+    } else if stderr.contains("No module named 'iceoryx2'") {
+        "\n  hint: the iceoryx2 Python bindings are missing: pip install ./python installs them".into()
+    } else {
+        String::new()
+    }
+}
+
+/// Runs `argv` in declaration mode and reads its declaration (the last line of its output).
+fn declare(argv: &[String], params: &serde_json::Value) -> Result<ModuleDeclaration, String> {
+    let mut child = Command::new(&argv[0])
+        .args(&argv[1..])
+        .env(DECLARE_ENV, "1")
+        .env(PARAMS_ENV, params.to_string())
+        .env_remove(mrm_protocol::module::SPEC_ENV)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot start: {e}"))?;
+    let mut stdout = child.stdout.take().expect("piped");
+    let mut stderr = child.stderr.take().expect("piped");
+    let out = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = stdout.read_to_string(&mut s);
+        s
+    });
+    let err = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = stderr.read_to_string(&mut s);
+        s
+    });
+    let deadline = Instant::now() + DECLARE_TIMEOUT;
+    let status = loop {
+        if let Some(s) = child.try_wait().map_err(|e| format!("cannot wait for it: {e}"))? {
+            break s;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(format!(
+                "did not declare itself within {} s (asked with {DECLARE_ENV}=1, it must print its declaration and exit)",
+                DECLARE_TIMEOUT.as_secs()
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let out = out.join().unwrap_or_default();
+    let err = err.join().unwrap_or_default();
+    let tail = |s: &str| {
+        let lines: Vec<&str> = s.lines().filter(|l| !l.trim().is_empty()).collect();
+        lines[lines.len().saturating_sub(12)..].join("\n    ")
+    };
+    if !status.success() {
+        return Err(format!("exited with {} when asked to declare itself:\n    {}", crate::run::spawn::describe(status), tail(&err)) + &hint(&err));
+    }
+    let Some(line) = out.lines().rev().find(|l| !l.trim().is_empty()) else {
+        return Err(format!(
+            "printed no declaration (is it a joint module? Rust: joint_agent::agent::serve, Python: mrm_agent.serve){}",
+            if err.trim().is_empty() { String::new() } else { format!(":\n    {}", tail(&err)) }
+        ));
+    };
+    serde_json::from_str(line).map_err(|e| format!("printed `{line}`, which is not a module declaration: {e}"))
+}
