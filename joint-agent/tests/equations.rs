@@ -324,7 +324,14 @@ fn eq42_actor_output_is_what_is_applied() {
     c.restore(&ControllerState { actor_weights: wa, critic_weights: p.critic_initial_weights, ..Default::default() });
     let r = ReferenceSample { position_rad: 0.0, velocity_rad_s: 0.0, acceleration_rad_s2: 0.0 };
     let out = c.step(
-        &LocalInput { time_s: 0.0, encoder_position_rad: 0.1, velocity_rad_s: 0.2, torque_sensor_nm: 0.0, reference: r, ..Default::default() },
+        &LocalInput {
+            time_s: 0.0,
+            encoder_position_rad: 0.1,
+            velocity_rad_s: 0.2,
+            torque_sensor_nm: 0.0,
+            reference: r,
+            ..Default::default()
+        },
         1e-3,
     );
     let (sigma, grad) = Basis::gaussian_rbf(p.rbf_centers_rad_s, p.rbf_width_rad_s).eval(0.2 + p.alpha_e_per_s * 0.1);

@@ -14,7 +14,14 @@ fn input(q: f64, qd: f64, tau_s: f64, t: f64) -> LocalInput {
         velocity_rad_s: 0.48 * (0.8 * t).cos(),
         acceleration_rad_s2: -0.384 * (0.8 * t).sin(),
     };
-    LocalInput { time_s: t, encoder_position_rad: q, velocity_rad_s: qd, torque_sensor_nm: tau_s, reference, ..Default::default() }
+    LocalInput {
+        time_s: t,
+        encoder_position_rad: q,
+        velocity_rad_s: qd,
+        torque_sensor_nm: tau_s,
+        reference,
+        ..Default::default()
+    }
 }
 
 /// A trajectory far from the reference (|e| up to 0.9 rad, |qd| up to 2.2 rad/s), where the

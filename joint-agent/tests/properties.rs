@@ -66,7 +66,14 @@ fn nominal_friction(p: &ControllerParams) -> FrictionParams {
 }
 
 fn input(q: f64, qd: f64, tau_s: f64, r: ReferenceSample, t: f64) -> LocalInput {
-    LocalInput { time_s: t, encoder_position_rad: q, velocity_rad_s: qd, torque_sensor_nm: tau_s, reference: r, ..Default::default() }
+    LocalInput {
+        time_s: t,
+        encoder_position_rad: q,
+        velocity_rad_s: qd,
+        torque_sensor_nm: tau_s,
+        reference: r,
+        ..Default::default()
+    }
 }
 
 // ---------------------------------------------------------------------------------------

@@ -146,7 +146,9 @@ pub const PROTOCOL_FINGERPRINT: u64 = {
             checkpoint: [f64; MAX_CHECKPOINT],
         }
     );
-    h = layout!(h, JointRestore {
+    h = layout!(
+        h,
+        JointRestore {
             tick: u64,
             joint: u32,
             flags: u32,
@@ -154,7 +156,8 @@ pub const PROTOCOL_FINGERPRINT: u64 = {
             checkpoint_len: u32,
             reserved: u32,
             checkpoint: [f64; MAX_CHECKPOINT],
-        });
+        }
+    );
     h = layout!(
         h,
         PlantStatus {

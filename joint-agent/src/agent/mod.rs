@@ -15,7 +15,9 @@ pub use serve::serve;
 
 use mrm_protocol::faults::{CorruptValue, FaultKind, FaultSpec};
 use mrm_protocol::wait::WaitStrategy;
-use mrm_protocol::{COMMAND_BAD_MEASUREMENT, JointCommand, JointMeasurement, MAX_CHECKPOINT, MAX_TERMS, MEASUREMENT_HAS_VELOCITY};
+use mrm_protocol::{
+    COMMAND_BAD_MEASUREMENT, JointCommand, JointMeasurement, MAX_CHECKPOINT, MAX_TERMS, MEASUREMENT_HAS_VELOCITY,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::controller::JointController;

@@ -151,11 +151,7 @@ pub fn main_with_spec(spec_path: &std::path::Path, bare: bool) -> std::process::
         Ok(s) => s,
         Err(code) => return code,
     };
-    if bare {
-        run_process(&spec, &mut Echo { joint: spec.joint as u32 })
-    } else {
-        run_process(&spec, &mut AgentCore::new(&spec))
-    }
+    if bare { run_process(&spec, &mut Echo { joint: spec.joint as u32 }) } else { run_process(&spec, &mut AgentCore::new(&spec)) }
 }
 
 /// Reads an agent spec file; on failure prints why and returns the exit code (2).

@@ -24,12 +24,12 @@ pub mod robust;
 use serde::{Deserialize, Serialize};
 
 use crate::estimator::VelocityEstimator;
-use crate::params::{BasisKind, ControllerParams, CostInput, FrictionSign, SDotSource, U3Source, Variant};
 pub use crate::interface::LocalInput;
 use crate::interface::{Controller, RestoreError};
-use mrm_protocol::record::TermDeclaration;
+use crate::params::{BasisKind, ControllerParams, CostInput, FrictionSign, SDotSource, U3Source, Variant};
 use critic::{Basis, NEURONS};
 use jtf::FrictionEstimate;
+use mrm_protocol::record::TermDeclaration;
 
 /// The command and every internal term of one step (for the run log).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -271,8 +271,32 @@ impl JointController {
 /// terms of the step, then the critic, u-action and p-action weights after it (held through
 /// fallback).
 pub const TERM_NAMES: [&str; 26] = [
-    "e", "e_dot", "s", "u1", "u2f", "u2h", "u3", "probe", "p_hat", "s_dot", "hji_residual", "wc1", "wc2", "wc3", "wc4", "wc5",
-    "wa1", "wa2", "wa3", "wa4", "wa5", "wp1", "wp2", "wp3", "wp4", "wp5",
+    "e",
+    "e_dot",
+    "s",
+    "u1",
+    "u2f",
+    "u2h",
+    "u3",
+    "probe",
+    "p_hat",
+    "s_dot",
+    "hji_residual",
+    "wc1",
+    "wc2",
+    "wc3",
+    "wc4",
+    "wc5",
+    "wa1",
+    "wa2",
+    "wa3",
+    "wa4",
+    "wa5",
+    "wp1",
+    "wp2",
+    "wp3",
+    "wp4",
+    "wp5",
 ];
 
 /// How many of [`TERM_NAMES`] are instantaneous (the rest are the held weights).

@@ -89,7 +89,10 @@ impl TickEngine {
             return Err(PlantError { key: "joint".into(), message: format!("{} references for {n} joints", references.len()) });
         }
         if terms.len() != n {
-            return Err(PlantError { key: "joint".into(), message: format!("term declarations for {} joints of {n}", terms.len()) });
+            return Err(PlantError {
+                key: "joint".into(),
+                message: format!("term declarations for {} joints of {n}", terms.len()),
+            });
         }
         Ok(TickEngine {
             reject_above: spec.joints.iter().map(|j| j.motor_torque_limit_nm * reject_above_limit_factor).collect(),

@@ -17,13 +17,21 @@ pub enum PlantProcessError {
     #[error("shutdown requested during start-up")]
     ShutdownDuringStartup,
     /// Some agents did not report ready in time.
-    #[error("agents of joints {} did not report ready within {after_s} s", joint_list(.missing))]
+    #[error(
+        "agents of joints {} did not report ready within {after_s} s (runtime.startup_timeout_s); see {}",
+        joint_list(.missing),
+        log_list(.missing)
+    )]
     AgentsNotReady {
         /// (index, name) of each joint whose agent was missing.
         missing: Vec<(usize, String)>,
         /// `runtime.startup_timeout_s`.
         after_s: f64,
     },
+}
+
+fn log_list(missing: &[(usize, String)]) -> String {
+    missing.iter().map(|(j, _)| format!("logs/agent-{j}.log")).collect::<Vec<_>>().join(", ")
 }
 
 fn joint_list(missing: &[(usize, String)]) -> String {

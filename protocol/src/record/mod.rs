@@ -19,7 +19,9 @@ pub mod schema;
 mod writer;
 
 pub use reader::{LogReader, PairedLog, ZSTD_MAGIC};
-pub use schema::{RecordSchema, TermDeclaration, TermDeclarationError, TermValues, V1_TERMS, check_declarations, joint_record_bytes};
+pub use schema::{
+    RecordSchema, TermDeclaration, TermDeclarationError, TermValues, V1_TERMS, check_declarations, joint_record_bytes,
+};
 pub use writer::{Compression, FLUSH_EVERY_TICKS, LogWriter, RecordConfig};
 
 /// `JointRecord::status` bits.
@@ -163,12 +165,7 @@ pub fn csv_row<W: std::io::Write>(
 /// run-specific (no run id, no time), so the logs of two runs of the same configuration are
 /// comparable byte for byte.
 pub fn log_header(joint_names: &[String], terms: &[Vec<String>], control_period_s: f64) -> String {
-    let header = LogHeader {
-        record: LOG_RECORD.into(),
-        control_period_s,
-        joints: joint_names.to_vec(),
-        terms: terms.to_vec(),
-    };
+    let header = LogHeader { record: LOG_RECORD.into(), control_period_s, joints: joint_names.to_vec(), terms: terms.to_vec() };
     serde_json::to_string(&header).expect("a log header serialises")
 }
 
@@ -312,7 +309,11 @@ pub fn write_csv_from_log(bin: &std::path::Path, csv_path: &std::path::Path) -> 
 /// [`write_csv_from_log`] from a reader of the log `bin` (a following one writes the CSV while
 /// the run goes on): the CSV appears, renamed into place, once the reader has ended; on an error
 /// no partial file is left.
-pub fn write_csv_from_reader(reader: LogReader, bin: &std::path::Path, csv_path: &std::path::Path) -> Result<u64, RecordFileError> {
+pub fn write_csv_from_reader(
+    reader: LogReader,
+    bin: &std::path::Path,
+    csv_path: &std::path::Path,
+) -> Result<u64, RecordFileError> {
     let tmp = csv_path.with_extension("csv.tmp");
     let written = write_csv_stream(reader, bin, csv_path, &tmp);
     if written.is_err() {

@@ -91,8 +91,20 @@ pub fn check_declarations(terms: &[TermDeclaration]) -> Result<(), TermDeclarati
 }
 
 /// The common fields of every joint record, in record order (before the terms).
-pub const COMMON_COLUMNS: [&str; 12] =
-    ["q", "qd", "qdd", "q_des", "qd_des", "tau_cmd", "tau_applied", "tau_s", "tau_s_true", "friction", "contact_torque", "encoder"];
+pub const COMMON_COLUMNS: [&str; 12] = [
+    "q",
+    "qd",
+    "qdd",
+    "q_des",
+    "qd_des",
+    "tau_cmd",
+    "tau_applied",
+    "tau_s",
+    "tau_s_true",
+    "friction",
+    "contact_torque",
+    "encoder",
+];
 
 /// The bytes of a joint record with `terms` terms: 12 common `f64`, the terms, a `u32` status.
 pub const fn joint_record_bytes(terms: usize) -> usize {
@@ -102,8 +114,32 @@ pub const fn joint_record_bytes(terms: usize) -> usize {
 /// The terms of a log whose header names none (`TickRecord v1`, before controllers declared
 /// their terms): the paper's law's, which every joint ran then.
 pub const V1_TERMS: [&str; 26] = [
-    "e", "e_dot", "s", "u1", "u2f", "u2h", "u3", "probe", "p_hat", "s_dot", "hji_residual", "wc1", "wc2", "wc3", "wc4", "wc5",
-    "wa1", "wa2", "wa3", "wa4", "wa5", "wp1", "wp2", "wp3", "wp4", "wp5",
+    "e",
+    "e_dot",
+    "s",
+    "u1",
+    "u2f",
+    "u2h",
+    "u3",
+    "probe",
+    "p_hat",
+    "s_dot",
+    "hji_residual",
+    "wc1",
+    "wc2",
+    "wc3",
+    "wc4",
+    "wc5",
+    "wa1",
+    "wa2",
+    "wa3",
+    "wa4",
+    "wa5",
+    "wp1",
+    "wp2",
+    "wp3",
+    "wp4",
+    "wp5",
 ];
 
 /// The values of one joint's declared terms at one tick (fixed capacity, no allocation).
@@ -256,7 +292,8 @@ impl super::TickRecord {
 
     /// The frame body, encoded.
     pub fn encode(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(24 + self.joints.iter().map(|r| joint_record_bytes(r.terms.len as usize)).sum::<usize>());
+        let mut out =
+            Vec::with_capacity(24 + self.joints.iter().map(|r| joint_record_bytes(r.terms.len as usize)).sum::<usize>());
         self.encode_into(&mut out);
         out
     }
@@ -308,13 +345,13 @@ mod tests {
         let dup = [TermDeclaration::instantaneous("e"), TermDeclaration::held("e")];
         assert_eq!(check_declarations(&dup), Err(TermDeclarationError::Duplicate { name: "e".into() }));
         for bad in ["", "a,b", "1x", "é"] {
-            assert!(matches!(check_declarations(&[TermDeclaration::held(bad)]), Err(TermDeclarationError::BadName { .. })), "{bad}");
+            assert!(
+                matches!(check_declarations(&[TermDeclaration::held(bad)]), Err(TermDeclarationError::BadName { .. })),
+                "{bad}"
+            );
         }
         for reserved in ["q", "tau_cmd", "status", "joint"] {
-            assert!(matches!(
-                check_declarations(&[TermDeclaration::held(reserved)]),
-                Err(TermDeclarationError::Reserved { .. })
-            ));
+            assert!(matches!(check_declarations(&[TermDeclaration::held(reserved)]), Err(TermDeclarationError::Reserved { .. })));
         }
     }
 

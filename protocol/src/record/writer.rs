@@ -165,7 +165,9 @@ mod tests {
     }
 
     fn write(dir: &Path, config: &RecordConfig, recs: &[TickRecord]) -> PathBuf {
-        let mut w = LogWriter::create(dir, &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3), config).unwrap();
+        let mut w =
+            LogWriter::create(dir, &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3), config)
+                .unwrap();
         for r in recs {
             w.write(r).unwrap();
         }
@@ -200,7 +202,12 @@ mod tests {
         let dir = tempdir("cut");
         let recs = records(3500);
         let config = RecordConfig { compression: Compression::Zstd, zstd_level: 3 };
-        let mut w = LogWriter::create(&dir, &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3), &config).unwrap();
+        let mut w = LogWriter::create(
+            &dir,
+            &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3),
+            &config,
+        )
+        .unwrap();
         let mut flushed_len = Vec::new();
         for r in &recs {
             w.write(r).unwrap();
@@ -239,7 +246,12 @@ mod tests {
                 (ticks, r.truncated())
             })
         };
-        let mut w = LogWriter::create(&dir, &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3), &config).unwrap();
+        let mut w = LogWriter::create(
+            &dir,
+            &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3),
+            &config,
+        )
+        .unwrap();
         for (k, r) in records(2300).iter().enumerate() {
             w.write(r).unwrap();
             if k % 500 == 0 {

@@ -39,7 +39,7 @@ pub enum RunFailure {
     },
     /// A process ended the run: it died, reported a failure, or was killed with no restart
     /// allowed.
-    #[error("{process} {what}{}", log_suffix(.log_tail))]
+    #[error("{process} {what}{}", log_suffix(.process, .log_tail))]
     Process {
         /// `plant` or `agent-J`.
         process: String,
@@ -49,12 +49,17 @@ pub enum RunFailure {
         log_tail: String,
     },
     /// An agent was restarted more often than its restart budget allows.
-    #[error("{process} {what}: restart limit exceeded ({max_restarts} restarts within {window_s} s); stopping the run")]
+    #[error(
+        "{process} {what}: restart limit exceeded ({max_restarts} restarts within {window_s} s); stopping the run{}",
+        log_suffix(.process, .log_tail)
+    )]
     RestartLimit {
         /// `agent-J`.
         process: String,
         /// How it ended this time.
         what: String,
+        /// The last lines of its log (empty when it wrote nothing).
+        log_tail: String,
         /// `restart.max_restarts`.
         max_restarts: u32,
         /// `restart.window_s`.
@@ -87,11 +92,11 @@ pub fn exit_failure(verdict: ExitVerdict, process: String, status: String, log_t
             Some(RunFailure::Process { process, what: format!("{what} and its restart policy is {p:?}"), log_tail })
         }
         ExitAction::FailLimit { max_restarts, window_s } => {
-            Some(RunFailure::RestartLimit { process, what, max_restarts, window_s })
+            Some(RunFailure::RestartLimit { process, what, log_tail, max_restarts, window_s })
         }
     }
 }
 
-fn log_suffix(tail: &str) -> String {
-    if tail.is_empty() { String::new() } else { format!("; its last output:\n{tail}") }
+fn log_suffix(process: &str, tail: &str) -> String {
+    if tail.is_empty() { String::new() } else { format!("; the last lines of logs/{process}.log:\n{tail}") }
 }

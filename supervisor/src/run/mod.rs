@@ -223,9 +223,10 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     let variants_started = Instant::now();
     let Prepared { dir, specs, .. } = &prepared;
     let with_variants = !specs.plant.bare_transport && !opts.no_reference;
-    let reference = (with_variants && !specs.plant.faults.faults.is_empty()).then(|| reference_run(specs, dir)).flatten();
+    let exe = opts.exe.clone().unwrap_or_else(|| std::env::current_exe().expect("current executable"));
+    let reference = (with_variants && !specs.plant.faults.faults.is_empty()).then(|| reference_run(specs, dir, &exe)).flatten();
     let collision_free =
-        (with_variants && !specs.plant.plant.collisions.is_empty()).then(|| collision_free_run(specs, dir)).flatten();
+        (with_variants && !specs.plant.plant.collisions.is_empty()).then(|| collision_free_run(specs, dir, &exe)).flatten();
     let reference_runs_s = variants_started.elapsed().as_secs_f64();
     if let Some(Err(e)) = csv.and_then(csv_beside::CsvBeside::finish) {
         tracing::error!("cannot write ticks.csv: {e}");
@@ -432,17 +433,18 @@ fn rt_section(specs: &Specs, processes: Vec<summary::RtProcess>, plant: Option<&
 
 /// The fault-free reference of a run with faults: the same config and seed, in-process (which
 /// gives the same log as a distributed lockstep run), in `DIR/reference/`. Returns its log.
-fn reference_run(specs: &Specs, dir: &Path) -> Option<std::path::PathBuf> {
-    variant_run(specs, &mrm_protocol::layout::reference_dir(dir), false)
+fn reference_run(specs: &Specs, dir: &Path, exe: &Path) -> Option<std::path::PathBuf> {
+    variant_run(specs, &mrm_protocol::layout::reference_dir(dir), false, exe)
 }
 
 /// The collision-free (and fault-free) twin of a run with collisions, in `DIR/collision_free/`.
-fn collision_free_run(specs: &Specs, dir: &Path) -> Option<std::path::PathBuf> {
-    variant_run(specs, &mrm_protocol::layout::collision_free_dir(dir), true)
+fn collision_free_run(specs: &Specs, dir: &Path, exe: &Path) -> Option<std::path::PathBuf> {
+    variant_run(specs, &mrm_protocol::layout::collision_free_dir(dir), true, exe)
 }
 
-/// Runs the variant in `ref_dir` and writes its CSV (streamed); returns its run log.
-fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Option<std::path::PathBuf> {
+/// Runs the variant in `ref_dir` and writes its CSV (streamed); returns its run log. In
+/// process, unless a joint runs a module program: then as processes, lockstep (the same log).
+fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool, exe: &Path) -> Option<std::path::PathBuf> {
     let ref_dir = ref_dir.to_path_buf();
     std::fs::create_dir_all(&ref_dir).ok()?;
     let mut plant = specs.plant.clone();
@@ -460,16 +462,47 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool) -> Optio
             a
         })
         .collect();
-    let ref_specs = Specs { plant, agents, placement: Placement::default() };
+    let programs = specs.placement.programs.iter().any(Option::is_some);
+    let placement = Placement { programs: specs.placement.programs.clone(), ..Placement::default() };
+    let mut ref_specs = Specs { plant, agents, placement };
     let mut log = EventLog::create(&ref_dir).ok()?;
     let log_path = ref_specs.plant.record.log_path(&ref_dir);
     let csv = csv_beside::CsvBeside::start(&log_path, &ref_dir);
-    let (exit, _, _) = in_process::run(&ref_specs, &ref_dir, &mut log, false);
+    let exit = if programs {
+        variant_processes(&mut ref_specs, &ref_dir, exe, &mut log)?
+    } else {
+        in_process::run(&ref_specs, &ref_dir, &mut log, false).0
+    };
     let _ = csv.finish();
     if !matches!(exit, RunExit::Completed) {
         return None;
     }
     Some(log_path)
+}
+
+/// A variant run as processes (module programs cannot run in process): its own run identity
+/// and spec files under `ref_dir`, lockstep.
+fn variant_processes(specs: &mut Specs, ref_dir: &Path, exe: &Path, log: &mut EventLog) -> Option<RunExit> {
+    let run = RunIdentity::unique();
+    let lock = RunLock::acquire(&run, ref_dir).ok()?;
+    specs.plant.run_id = run.id().to_string();
+    specs.plant.mode = RunMode::Lockstep;
+    for a in &mut specs.agents {
+        a.run_id = run.id().to_string();
+    }
+    std::fs::create_dir_all(mrm_protocol::layout::spec_dir(ref_dir)).ok()?;
+    std::fs::create_dir_all(mrm_protocol::layout::logs_dir(ref_dir)).ok()?;
+    let write = |name: &str, v: &dyn erased::Json| {
+        let p = mrm_protocol::layout::spec_dir(ref_dir).join(name);
+        std::fs::write(&p, v.json()).ok().map(|_| p)
+    };
+    let plant_spec = write("plant.json", &specs.plant)?;
+    let agent_specs: Vec<PathBuf> =
+        specs.agents.iter().map(|a| write(&format!("joint_{}.json", a.joint), a)).collect::<Option<_>>()?;
+    let d = distributed::run(&run, specs, exe, &plant_spec, &agent_specs, ref_dir, log, false);
+    drop(lock);
+    clean::remove_run_resources(&run);
+    Some(d.exit)
 }
 
 mod erased {

@@ -36,7 +36,12 @@ impl RunChild {
         let out = File::create(log)?;
         let err = out.try_clone()?;
         let mut cmd = Command::new(exe);
-        cmd.args(args).envs(envs.iter().copied()).stdin(Stdio::null()).stdout(out).stderr(err).env("MRM_PARENT_PID", std::process::id().to_string());
+        cmd.args(args)
+            .envs(envs.iter().copied())
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .env("MRM_PARENT_PID", std::process::id().to_string());
         // Its own process group: a terminal's Ctrl-C reaches only the supervisor.
         cmd.process_group(0);
         // SAFETY: only async-signal-safe calls (prctl, sched_setaffinity) between fork and exec;

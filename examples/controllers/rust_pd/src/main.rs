@@ -26,11 +26,7 @@ impl Controller for Pd {
 
     fn step(&mut self, x: &LocalInput, terms: &mut [f64]) -> f64 {
         let qd = if x.velocity_rad_s.is_nan() {
-            if self.previous_position_rad.is_nan() {
-                0.0
-            } else {
-                (x.encoder_position_rad - self.previous_position_rad) / x.dt_s
-            }
+            if self.previous_position_rad.is_nan() { 0.0 } else { (x.encoder_position_rad - self.previous_position_rad) / x.dt_s }
         } else {
             x.velocity_rad_s
         };

@@ -52,10 +52,15 @@ impl Ctx<'_> {
         let mut argv = vec![exe.to_string_lossy().into_owned()];
         for a in &command[1..] {
             let candidate = base.join(a);
-            argv.push(if !a.starts_with('-') && candidate.is_file() { candidate.to_string_lossy().into_owned() } else { a.clone() });
+            argv.push(if !a.starts_with('-') && candidate.is_file() {
+                candidate.to_string_lossy().into_owned()
+            } else {
+                a.clone()
+            });
         }
         let params = serde_json::Value::Object(j.controller.params.clone().unwrap_or_default());
-        let declaration = declare(&argv, &params).map_err(|why| self.at(&key, format!("joint '{joint_name}': `{}`: {why}", argv.join(" "))))?;
+        let declaration =
+            declare(&argv, &params).map_err(|why| self.at(&key, format!("joint '{joint_name}': `{}`: {why}", argv.join(" "))))?;
         if declaration.protocol_fingerprint != ModuleDeclaration::this_fingerprint() {
             return Err(self.at(
                 &key,
@@ -82,7 +87,10 @@ fn find_program(program: &str, base: &Path) -> Result<PathBuf, String> {
         return if executable(&path) {
             Ok(std::fs::canonicalize(&path).unwrap_or(path))
         } else if path.exists() {
-            Err(format!("{} is not an executable file (chmod +x, or name its interpreter first: [\"python3\", \"{program}\"])", path.display()))
+            Err(format!(
+                "{} is not an executable file (chmod +x, or name its interpreter first: [\"python3\", \"{program}\"])",
+                path.display()
+            ))
         } else {
             Err(format!("{} does not exist (a program path is relative to the config file's directory)", path.display()))
         };
@@ -156,7 +164,11 @@ fn declare(argv: &[String], params: &serde_json::Value) -> Result<ModuleDeclarat
         lines[lines.len().saturating_sub(12)..].join("\n    ")
     };
     if !status.success() {
-        return Err(format!("exited with {} when asked to declare itself:\n    {}", crate::run::spawn::describe(status), tail(&err)) + &hint(&err));
+        return Err(format!(
+            "exited with {} when asked to declare itself:\n    {}",
+            crate::run::spawn::describe(status),
+            tail(&err)
+        ) + &hint(&err));
     }
     let Some(line) = out.lines().rev().find(|l| !l.trim().is_empty()) else {
         return Err(format!(

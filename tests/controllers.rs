@@ -1,0 +1,292 @@
+//! A user's controller as a joint module: the Rust PD (examples/controllers/rust_pd) and the
+//! Python PD (examples/controllers/pd.py through python/mrm_agent) run the paper's experiment
+//! under the supervisor, log their own terms, give the same ticks.bin as each other, take the
+//! same faults as a built-in module, and every way a module program can be wrong is refused
+//! with the joint, the key and the file. The Python cases are skipped (with a note) when
+//! `mrm_agent` is not installed, unless MRM_REQUIRE_PYTHON=1 (CI installs it and sets it).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use common::*;
+
+/// The Rust PD module, built by the workspace beside `mrm`.
+fn rust_pd() -> PathBuf {
+    Path::new(mrm()).with_file_name("rust_pd")
+}
+
+fn python_has_mrm_agent() -> bool {
+    let ok = Command::new("python3").args(["-c", "import mrm_agent"]).output().map(|o| o.status.success()).unwrap_or(false);
+    if !ok {
+        assert!(std::env::var("MRM_REQUIRE_PYTHON").is_err(), "MRM_REQUIRE_PYTHON is set but `import mrm_agent` fails");
+        eprintln!("skipped: the Python package mrm_agent is not installed (pip install ./python)");
+    }
+    ok
+}
+
+fn example(name: &str) -> String {
+    repo().join("examples/controllers").join(name).to_string_lossy().into_owned()
+}
+
+/// `mrm run CONFIG --out DIR -q extra...`.
+fn run_with(config: &str, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["run", config, "--out", out.to_str().unwrap(), "-q"];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
+fn rust_pd_command() -> String {
+    format!("joint.controller.command=[\"{}\"]", rust_pd().display())
+}
+
+fn assert_ok(o: &Output) {
+    assert!(o.status.success(), "mrm failed:\n{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Every row of ticks.csv as (column -> text).
+fn csv_rows(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(dir.join("ticks.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    (header, lines.map(|l| l.split(',').map(String::from).collect()).collect())
+}
+
+/// The PD's arithmetic recomputed from the log: e = encoder - q_des, tau = -kp e - kd e_dot,
+/// on every tick its command was applied.
+#[test]
+fn the_rust_pd_module_logs_its_terms_and_its_torque_is_its_law() {
+    let _serial = serial();
+    let out = temp_dir("rust-pd");
+    let o = run_with(&example("paper_2dof_rust_pd.toml"), &out, &["--set", &rust_pd_command(), "--duration", "12"]);
+    assert_ok(&o);
+    let (header, rows) = csv_rows(&out);
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name} in {header:?}"));
+    let (e, e_dot, enc, q_des, tau, status) =
+        (col("e"), col("e_dot"), col("encoder"), col("q_des"), col("tau_cmd"), col("status"));
+    assert_eq!(header.len(), 19, "12 common columns, tick/t/joint/joint_name, 2 terms, status: {header:?}");
+    let f = |r: &Vec<String>, c: usize| r[c].parse::<f64>().unwrap();
+    let mut checked = 0;
+    for r in rows.iter().filter(|r| r[status] == "1") {
+        assert_eq!(f(r, e), f(r, enc) - f(r, q_des), "e at tick {}", r[0]);
+        assert_eq!(f(r, tau), -2.0 * f(r, e) - 0.08 * f(r, e_dot), "torque at tick {}", r[0]);
+        checked += 1;
+    }
+    assert!(checked > 20_000, "{checked} applied records");
+    // The collision-free twin ran the same module (as processes), not the built-in controller.
+    let (twin_header, twin) = csv_rows(&out.join("collision_free"));
+    assert_eq!(twin_header, header);
+    assert!(twin.iter().filter(|r| r[status] == "1").count() > 20_000);
+    assert_nothing_left(&out);
+}
+
+#[test]
+fn lockstep_runs_of_a_module_program_are_identical_run_to_run() {
+    let _serial = serial();
+    let (a, b) = (temp_dir("pd-a"), temp_dir("pd-b"));
+    for d in [&a, &b] {
+        assert_ok(&run_with(
+            &example("paper_2dof_rust_pd.toml"),
+            d,
+            &["--set", &rust_pd_command(), "--duration", "11", "--no-reference"],
+        ));
+    }
+    assert_eq!(std::fs::read(a.join("ticks.bin")).unwrap(), std::fs::read(b.join("ticks.bin")).unwrap());
+}
+
+/// The Rust and the Python PD implement the same arithmetic: the same ticks.bin, byte for byte.
+#[test]
+fn the_python_pd_gives_the_rust_pd_ticks_bin_in_lockstep() {
+    let _serial = serial();
+    if !python_has_mrm_agent() {
+        return;
+    }
+    let (rust, python) = (temp_dir("rust"), temp_dir("python"));
+    assert_ok(&run_with(&example("paper_2dof_rust_pd.toml"), &rust, &["--set", &rust_pd_command(), "--no-reference"]));
+    assert_ok(&run_with(&example("paper_2dof_python_pd.toml"), &python, &["--no-reference"]));
+    let (r, p) = (std::fs::read(rust.join("ticks.bin")).unwrap(), std::fs::read(python.join("ticks.bin")).unwrap());
+    assert!(r.len() > 1_000_000, "{} bytes", r.len());
+    assert!(r == p, "the Rust and the Python PD logs differ");
+    assert_nothing_left(&python);
+}
+
+/// A kill of a Python module and of a Rust one: the same fallback ticks, the same log.
+#[test]
+fn a_killed_python_module_falls_back_and_restarts_like_a_rust_one() {
+    let _serial = serial();
+    if !python_has_mrm_agent() {
+        return;
+    }
+    let (rust, python) = (temp_dir("rust-kill"), temp_dir("python-kill"));
+    let faults = ["--fault", "kill:joint=1@3s", "--duration", "6", "--no-reference"];
+    let mut r_args = vec!["--set", "run.mode=lockstep"];
+    let cmd = rust_pd_command();
+    r_args.extend_from_slice(&["--set", &cmd]);
+    r_args.extend_from_slice(&faults);
+    assert_ok(&run_with(&example("paper_2dof_rust_pd.toml"), &rust, &r_args));
+    assert_ok(&run_with(&example("paper_2dof_python_pd.toml"), &python, &faults));
+    let fallback = |d: &Path| summary(d)["joints"][1]["fallback_ticks"].as_u64().unwrap();
+    let restarts = |d: &Path| summary(d)["joints"][1]["restarts"].as_u64().unwrap();
+    assert!(fallback(&rust) > 0, "the kill put joint 1 in fallback");
+    assert_eq!(restarts(&rust), 1);
+    assert_eq!(restarts(&python), 1);
+    assert!(
+        fallback(&rust).abs_diff(fallback(&python)) <= 1,
+        "fallback ticks: Rust {}, Python {}",
+        fallback(&rust),
+        fallback(&python)
+    );
+}
+
+#[test]
+fn the_python_package_speaks_this_protocol_build() {
+    let text = std::fs::read_to_string(repo().join("python/mrm_agent/messages.py")).unwrap();
+    let line = text.lines().find(|l| l.starts_with("PROTOCOL_FINGERPRINT = ")).expect("PROTOCOL_FINGERPRINT in messages.py");
+    let theirs = line.trim_start_matches("PROTOCOL_FINGERPRINT = ").trim_matches('"');
+    let ours = format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT);
+    assert_eq!(
+        theirs, ours,
+        "python/mrm_agent/messages.py was written for another protocol build: update its layouts and fingerprint"
+    );
+}
+
+/// A shell script that declares `declaration` and does `then` when started for a run.
+fn script(dir: &Path, name: &str, declaration: &str, then: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let p = dir.join(name);
+    std::fs::write(&p, format!("#!/bin/sh\nif [ \"$MRM_AGENT_DECLARE\" = 1 ]; then echo '{declaration}'; exit 0; fi\n{then}\n"))
+        .unwrap();
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    p
+}
+
+fn declaration(terms: &[&str]) -> String {
+    let terms: Vec<String> = terms.iter().map(|t| format!("{{\"name\":\"{t}\"}}")).collect();
+    format!("{{\"protocol_fingerprint\":\"{:016x}\",\"terms\":[{}]}}", mrm_protocol::PROTOCOL_FINGERPRINT, terms.join(","))
+}
+
+/// A copy of the paper's config in `dir` whose joint 1 has `controller`.
+fn config_with(dir: &Path, controller: &str) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("configs/paper_2dof.toml")).unwrap();
+    let first = "controller = { profile = \"paper_1khz_safe\", variant = \"full\" }";
+    let text = text.replacen(first, &format!("controller = {controller}"), 1);
+    let p = dir.join("arm.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn module_programs_that_cannot_run_are_refused_before_the_run() {
+    let dir = temp_dir("bad-modules");
+    std::fs::write(dir.join("plain.txt"), "not a program").unwrap();
+    script(&dir, "dup.sh", &declaration(&["e", "e"]), "exit 0");
+    script(&dir, "reserved.sh", &declaration(&["tau_s"]), "exit 0");
+    let many: Vec<String> = (0..49).map(|k| format!("t{k}")).collect();
+    script(&dir, "many.sh", &declaration(&many.iter().map(String::as_str).collect::<Vec<_>>()), "exit 0");
+    script(&dir, "other.sh", r#"{"protocol_fingerprint":"0000000000000000","terms":[],"build":"an old build"}"#, "exit 0");
+    std::fs::write(dir.join("silent.sh"), "#!/bin/sh\nexit 0\n").unwrap();
+    std::fs::set_permissions(dir.join("silent.sh"), std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let cases: &[(&str, &str)] = &[
+        (r#"{ command = ["./missing"] }"#, "does not exist"),
+        (r#"{ command = ["no-such-program-anywhere"] }"#, "no program `no-such-program-anywhere` in PATH"),
+        (r#"{ command = ["./plain.txt"] }"#, "is not an executable file"),
+        (r#"{ command = ["./dup.sh"] }"#, "the term name 'e' is declared twice"),
+        (r#"{ command = ["./reserved.sh"] }"#, "is a common column"),
+        (r#"{ command = ["./many.sh"] }"#, "49 terms declared; at most 48"),
+        (r#"{ command = ["./other.sh"] }"#, "speaks protocol 0000000000000000 (an old build)"),
+        (r#"{ command = ["./silent.sh"] }"#, "printed no declaration"),
+        (r#"{ command = [] }"#, "must name a program"),
+        (r#"{ params = { kp = 1.0 } }"#, "needs `command` beside it"),
+    ];
+    for (controller, expected) in cases {
+        let cfg = config_with(&dir, controller);
+        let o = run(&["validate", cfg.to_str().unwrap()]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{controller}: {err}");
+        assert!(err.contains(expected), "{controller}: expected `{expected}` in:\n{err}");
+        assert!(err.contains("arm.toml") && err.contains("joint[0].controller"), "{controller}: names the file and key:\n{err}");
+    }
+}
+
+#[test]
+fn a_module_program_is_refused_in_process() {
+    let dir = temp_dir("in-process");
+    script(&dir, "ok.sh", &declaration(&[]), "exit 0");
+    let cfg = config_with(&dir, r#"{ command = ["./ok.sh"] }"#);
+    let o = run_with(cfg.to_str().unwrap(), &dir.join("run"), &["--in-process"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("joint[0].controller.command") && stderr(&o).contains("drop `--in-process`"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_module_that_exits_at_start_ends_the_run_with_its_log() {
+    let _serial = serial();
+    let dir = temp_dir("exits");
+    script(&dir, "exits.sh", &declaration(&[]), "echo 'cannot find my calibration' >&2\nexit 3");
+    let cfg = config_with(&dir, r#"{ command = ["./exits.sh"] }"#);
+    let out = dir.join("run");
+    let o = run_with(cfg.to_str().unwrap(), &out, &["--duration", "11"]);
+    let err = stderr(&o);
+    assert!(!o.status.success());
+    assert!(err.contains("agent-0 exited unexpectedly (exit code 3)") && err.contains("restart limit exceeded"), "{err}");
+    assert!(err.contains("logs/agent-0.log") && err.contains("cannot find my calibration"), "{err}");
+    assert_nothing_left(&out);
+}
+
+#[test]
+fn a_module_that_never_connects_is_named_with_its_log_after_the_startup_timeout() {
+    let _serial = serial();
+    let dir = temp_dir("never");
+    let sleeper = script(&dir, "never.sh", &declaration(&[]), "exec sleep 600");
+    let cfg = config_with(&dir, r#"{ command = ["./never.sh"] }"#);
+    let out = dir.join("run");
+    let o = run_with(cfg.to_str().unwrap(), &out, &["--duration", "11", "--set", "runtime.startup_timeout_s=1.5"]);
+    let err = stderr(&o);
+    assert!(!o.status.success());
+    assert!(err.contains("joints 0 (joint1) did not report ready within 1.5 s") && err.contains("logs/agent-0.log"), "{err}");
+    assert!(processes_mentioning(sleeper.to_str().unwrap()).is_empty(), "the module was left running");
+    assert_nothing_left(&out);
+}
+
+/// An exception in `step`: the traceback in the joint's log, the module treated as dead.
+#[test]
+fn a_python_module_that_raises_in_step_is_dead_and_its_traceback_is_in_its_log() {
+    let _serial = serial();
+    if !python_has_mrm_agent() {
+        return;
+    }
+    let dir = temp_dir("raises");
+    std::fs::write(
+        dir.join("raises.py"),
+        "import mrm_agent\n\nclass Bad:\n    terms = ()\n    def __init__(self, params):\n        pass\n    def step(self, obs):\n        if obs.t > 0.5:\n            raise ZeroDivisionError('the law divided by zero')\n        return 0.0\n\nmrm_agent.serve(Bad)\n",
+    )
+    .unwrap();
+    let cfg = config_with(&dir, r#"{ command = ["python3", "raises.py"] }"#);
+    let out = dir.join("run");
+    let o = run_with(cfg.to_str().unwrap(), &out, &["--duration", "11", "--restart", "never"]);
+    let err = stderr(&o);
+    assert!(!o.status.success());
+    assert!(err.contains("agent-0 exited unexpectedly (exit code 1)"), "{err}");
+    let log = std::fs::read_to_string(out.join("logs/agent-0.log")).unwrap();
+    assert!(log.contains("Traceback") && log.contains("ZeroDivisionError: the law divided by zero"), "{log}");
+    assert_nothing_left(&out);
+}
+
+#[test]
+fn a_python_module_without_mrm_agent_says_how_to_install_it() {
+    if !python_has_mrm_agent() {
+        return;
+    }
+    let dir = temp_dir("no-package");
+    std::fs::copy(repo().join("examples/controllers/pd.py"), dir.join("pd.py")).unwrap();
+    // -S: no site-packages, so no mrm_agent.
+    let cfg = config_with(&dir, r#"{ command = ["python3", "-S", "pd.py"], params = { kp = 1.0, kd = 0.1 } }"#);
+    let o = run(&["validate", cfg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("pip install ./python"), "{}", stderr(&o));
+}
