@@ -193,6 +193,18 @@ class _Agent:
         self.obs.joint = self.joint
         self.command = msg.JointCommand()
         self.stop = False
+        # The wait strategy of the run (`runtime.wait`): poll with sched_yield for `spin_us`
+        # (spin_then_block) or up to the 100 ms timeout (yield) before blocking on the wake event.
+        wait = spec.get("wait", "block")
+        self.spin_s = {"spin_then_block": float(spec.get("spin_us", 0)) * 1e-6, "yield": 0.1}.get(wait, 0.0)
+
+    def _spin(self, subscriber):
+        deadline = time.perf_counter() + self.spin_s
+        while time.perf_counter() < deadline and not self.stop:
+            os.sched_yield()
+            if subscriber.has_samples():
+                return True
+        return False
 
     def run(self):
         for s in (signal.SIGTERM, signal.SIGINT):
@@ -209,6 +221,8 @@ class _Agent:
                 warm = self._restore(r)
             m = _latest(ports.measurements, msg.JointMeasurement)
             if m is None:
+                if self.spin_s > 0.0 and self._spin(ports.measurements):
+                    continue
                 if not ports.wake.timed_wait(timeout) and ports.shutdown_requested(self.joint):
                     return 0
                 continue

@@ -170,7 +170,8 @@ impl Supervisor<'_> {
             return Ok(p);
         }
         let spec = self.agent_specs[j].to_string_lossy().to_string();
-        if let Some(argv) = &self.specs.placement.programs[j] {
+        // The bare transport measures the transport alone: the built-in echo, whatever the module.
+        if let Some(argv) = self.specs.placement.programs[j].as_ref().filter(|_| !self.specs.plant.bare_transport) {
             let args: Vec<&str> = argv[1..].iter().map(String::as_str).collect();
             let envs = [(mrm_protocol::module::SPEC_ENV, spec.as_str())];
             let program = PathBuf::from(&argv[0]);

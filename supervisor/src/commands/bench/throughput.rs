@@ -153,6 +153,8 @@ struct Robot {
     path: PathBuf,
     /// Run duration; `None` for the synthetic chains, whose text already holds the ticks.
     duration_s: Option<f64>,
+    /// Whether a joint runs a module program (which has no in-process run).
+    programs: bool,
 }
 
 /// A real configuration to measure beside the synthetic chains.
@@ -182,7 +184,7 @@ pub fn throughput(
     for &n in joints {
         let cfg = root.join(format!("bench_{n}dof.toml"));
         std::fs::write(&cfg, synthetic_config(n, ticks)).map_err(BenchError::io(&cfg))?;
-        robots.push(Robot { label: "synthetic".into(), joints: n, text: None, path: cfg, duration_s: None });
+        robots.push(Robot { label: "synthetic".into(), joints: n, text: None, path: cfg, duration_s: None, programs: false });
     }
     for c in configs {
         let loaded = config::load(&c.path)?;
@@ -204,22 +206,35 @@ pub fn throughput(
         };
         let label =
             if c.sets.is_empty() { loaded.config.name.clone() } else { format!("{} {}", loaded.config.name, c.sets.join(" ")) };
-        // The rate as the --sets leave it.
-        let rate = match &text {
-            Some(t) => config::load_str(t, &c.path)?.config.run.control_rate_hz,
-            None => loaded.config.run.control_rate_hz,
+        // The rate and the controllers as the --sets leave them.
+        let (rate, programs) = match &text {
+            Some(t) => {
+                let l = config::load_str(t, &c.path)?;
+                (l.config.run.control_rate_hz, l.joints.iter().any(|j| j.program.is_some()))
+            }
+            None => (loaded.config.run.control_rate_hz, loaded.joints.iter().any(|j| j.program.is_some())),
         };
         let duration = ticks as f64 / rate;
-        robots.push(Robot { label, joints: loaded.plant.model.dof(), text, path: c.path.clone(), duration_s: Some(duration) });
+        robots.push(Robot {
+            label,
+            joints: loaded.plant.model.dof(),
+            text,
+            path: c.path.clone(),
+            duration_s: Some(duration),
+            programs,
+        });
     }
-    for Robot { label: robot, joints: n, text, path, duration_s } in &robots {
+    for Robot { label: robot, joints: n, text, path, duration_s, programs } in &robots {
         let duration = *duration_s;
         let source = match text {
             Some(text) => Source::Text { text, path },
             None => Source::File(path),
         };
-        progress(&format!("{robot} ({n} joints): in-process"));
-        in_process.push((robot.clone(), *n, measure(&source, duration, &root, None, false, true, repeats)?));
+        // A module program is a process of its own: no in-process run.
+        if !programs {
+            progress(&format!("{robot} ({n} joints): in-process"));
+            in_process.push((robot.clone(), *n, measure(&source, duration, &root, None, false, true, repeats)?));
+        }
         for &w in waits {
             progress(&format!("{robot} ({n} joints), {}: bare transport and full system", mrm_protocol::config_text(&w)));
             // Interleave bare and full repeats so drifts of the machine hit both alike.
@@ -264,14 +279,14 @@ pub fn throughput_table(r: &ThroughputReport) -> String {
     for c in &r.cells {
         let inproc = r.in_process.iter().find(|(robot, n, _)| *n == c.joints && *robot == c.robot).map(|(_, _, m)| m);
         s.push_str(&format!(
-            "| {} | {} | {} | {:.0} | {:.0} | {:.2} | {:.0} | {} / {} | {} | {} / {} |\n",
+            "| {} | {} | {} | {:.0} | {:.0} | {:.2} | {} | {} / {} | {} | {} / {} |\n",
             c.robot,
             c.joints,
             mrm_protocol::config_text(&c.wait),
             c.bare.ticks_per_s,
             c.full.ticks_per_s,
             c.full_over_bare,
-            inproc.map(|m| m.ticks_per_s).unwrap_or(0.0),
+            num(inproc.map(|m| m.ticks_per_s), 0),
             num(inproc.and_then(|m| m.physics_us_mean), 1),
             num(inproc.and_then(|m| m.physics_us_p99), 1),
             num(c.full.evaluations_per_tick, 1),
