@@ -410,6 +410,14 @@ pub enum BenchCommand {
         /// `--transport zenoh`: a zenoh configuration file.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
+        /// A module program to measure on every joint beside the built-in module, as a TOML
+        /// array: `--module '["python3", "examples/controllers/pd.py"]'` (paths relative to
+        /// the working directory).
+        #[arg(long, value_name = "COMMAND")]
+        module: Option<String>,
+        /// The `params` table of `--module`, as a TOML inline table: `--module-params '{ kp = 2.0, kd = 0.08 }'`.
+        #[arg(long, value_name = "TABLE", requires = "module")]
+        module_params: Option<String>,
     },
 }
 

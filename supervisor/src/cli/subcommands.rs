@@ -543,6 +543,41 @@ fn bench_throughput(command: BenchCommand) -> Result<(), CliError> {
     Ok(())
 }
 
+/// `--module COMMAND --module-params TABLE` of `mrm bench latency`: the command's program and
+/// file arguments made absolute against the working directory.
+fn module_under_test(command: &str, params: Option<&str>) -> Result<commands::bench::latency::ModuleUnderTest, CliError> {
+    let bad = |what: &str| CliError::input(format!("--module {command}: {what}"));
+    let argv: Vec<String> = match crate::config::set::parse_value(command) {
+        toml::Value::Array(items) => items
+            .into_iter()
+            .map(|v| v.as_str().map(String::from).ok_or_else(|| bad("every entry must be a string")))
+            .collect::<Result<_, _>>()?,
+        _ => return Err(bad("must be a TOML array of strings, e.g. '[\"python3\", \"pd.py\"]'")),
+    };
+    if argv.is_empty() {
+        return Err(bad("names no program"));
+    }
+    let cwd = std::env::current_dir().map_err(|e| CliError::failed(format!("working directory: {e}")))?;
+    let absolute = |a: &String, program: bool| {
+        let p = cwd.join(a);
+        if (program && a.contains('/')) || (!program && !a.starts_with('-') && p.is_file()) {
+            p.to_string_lossy().into_owned()
+        } else {
+            a.clone()
+        }
+    };
+    let argv: Vec<String> = argv.iter().enumerate().map(|(k, a)| absolute(a, k == 0)).collect();
+    let params = match params.map(crate::config::set::parse_value) {
+        None => serde_json::Map::new(),
+        Some(toml::Value::Table(t)) => match serde_json::to_value(t) {
+            Ok(serde_json::Value::Object(m)) => m,
+            _ => return Err(CliError::input("--module-params: not representable as JSON")),
+        },
+        Some(_) => return Err(CliError::input("--module-params: must be a TOML inline table, e.g. '{ kp = 2.0 }'")),
+    };
+    Ok(commands::bench::latency::ModuleUnderTest { command: argv, params })
+}
+
 /// `mrm bench latency`.
 fn bench_latency(command: BenchCommand) -> Result<(), CliError> {
     let BenchCommand::Latency {
@@ -561,11 +596,14 @@ fn bench_latency(command: BenchCommand) -> Result<(), CliError> {
         listen,
         host,
         zenoh_config,
+        module,
+        module_params,
     } = command
     else {
         unreachable!()
     };
     use commands::bench::latency::{self, LatencyBenchOptions, Rate, RemoteTransport};
+    let module = module.map(|m| module_under_test(&m, module_params.as_deref())).transpose()?;
     let remote = match (transport.as_str(), listen, host) {
         ("zenoh", Some(listen), Some(host)) => Some(RemoteTransport { listen, host, zenoh_config }),
         ("zenoh", _, _) => return Err(CliError::input("--transport zenoh needs --listen ENDPOINT and --host NAME")),
@@ -592,6 +630,7 @@ fn bench_latency(command: BenchCommand) -> Result<(), CliError> {
         rt,
         plots_dir: (!no_plots).then(|| out.clone()),
         remote,
+        module,
     };
     let mut progress = |m: &str| eprintln!("bench: {m}");
     let report = latency::latency(&opts, &mut progress).map_err(CliError::failed)?;

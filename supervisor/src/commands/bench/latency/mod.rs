@@ -105,6 +105,18 @@ pub struct LatencyBenchOptions {
     pub plots_dir: Option<PathBuf>,
     /// `--transport zenoh`: every joint on this host daemon, beside the bare zenoh round trip.
     pub remote: Option<RemoteTransport>,
+    /// `--module`: a module program measured on every joint beside the built-in module.
+    pub module: Option<ModuleUnderTest>,
+}
+
+/// `--module COMMAND --module-params TABLE`: a user's module program.
+#[derive(Clone, Debug)]
+pub struct ModuleUnderTest {
+    /// The program and its arguments (absolute paths: the benchmark's configs live in a
+    /// temporary directory).
+    pub command: Vec<String>,
+    /// Its `params` table.
+    pub params: serde_json::Map<String, serde_json::Value>,
 }
 
 /// `--transport zenoh`: where the remote joints run.
@@ -131,6 +143,7 @@ impl Default for LatencyBenchOptions {
             rt: false,
             plots_dir: None,
             remote: None,
+            module: None,
         }
     }
 }
@@ -184,6 +197,12 @@ pub struct LatencyCell {
     /// Round-trip p50 of the full system over the bare zenoh round trip's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub p50_full_over_zenoh: Option<f64>,
+    /// `--module`: the full system with the module program on every joint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub module: Option<SideStats>,
+    /// Round-trip p50 of the module program's side over the built-in module's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p50_module_over_full: Option<f64>,
     /// Why a side could not be measured.
     pub error: Option<String>,
 }
@@ -259,6 +278,9 @@ pub struct LatencyBenchReport {
     pub cells: Vec<LatencyCell>,
     /// The cost of timestamping, per joint count.
     pub timestamp_cost: Vec<TimestampCost>,
+    /// `--module`: the program measured beside the built-in module (empty without it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub module_command: Vec<String>,
 }
 
 fn median_percentiles(v: &[Percentiles]) -> Percentiles {
@@ -306,15 +328,38 @@ struct Cell<'a> {
     wait: WaitStrategy,
 }
 
+/// What runs in the joint modules of a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Side {
+    /// The echo of the bare transport.
+    Bare,
+    /// The built-in module.
+    Full,
+    /// `--module`'s program.
+    Module,
+}
+
 /// One run of a cell; returns its latency report (and the summary's `rt` section).
 fn run_once(
     cell: &Cell<'_>,
     root: &Path,
     opts: &LatencyBenchOptions,
-    bare: bool,
+    side: Side,
     timestamps: bool,
 ) -> Result<(LatencyReport, Option<crate::run::summary::RtSection>, f64), BenchError> {
+    let bare = side == Side::Bare;
     let mut loaded = config::load(cell.config)?;
+    if let (Side::Module, Some(m)) = (side, &opts.module) {
+        let mut c = loaded.config.clone();
+        for j in &mut c.joints {
+            j.controller = joint_agent::ControllerConfig {
+                command: Some(m.command.clone()),
+                params: Some(m.params.clone()),
+                ..Default::default()
+            };
+        }
+        loaded = config::resolve(c, &loaded.text, &loaded.path)?;
+    }
     if let Some(r) = &opts.remote {
         let mut c = loaded.config.clone();
         for j in &mut c.joints {
@@ -396,15 +441,22 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
                 let cell = Cell { config: &cfg, rate, wait };
                 let mut full = Vec::new();
                 let mut bare = Vec::new();
+                let mut module = Vec::new();
                 let mut zenoh_bare = Vec::new();
                 let mut error = None;
                 // Interleave the sides so that drifts of the machine hit both alike.
                 for _ in 0..opts.repeats.max(1) {
-                    match run_once(&cell, root, opts, true, true) {
+                    match run_once(&cell, root, opts, Side::Bare, true) {
                         Ok((l, _, _)) => bare.push(l),
                         Err(e) => error = Some(format!("bare transport: {e}")),
                     }
-                    match run_once(&cell, root, opts, false, true) {
+                    if opts.module.is_some() {
+                        match run_once(&cell, root, opts, Side::Module, true) {
+                            Ok((l, _, _)) => module.push(l),
+                            Err(e) => error = Some(format!("module program: {e}")),
+                        }
+                    }
+                    match run_once(&cell, root, opts, Side::Full, true) {
                         Ok((l, rt, _)) => {
                             full.push(l);
                             if rt_granted.is_none() {
@@ -423,6 +475,11 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
                 let zenoh_bare = (!zenoh_bare.is_empty()).then(|| median_percentiles(&zenoh_bare));
                 let full = (!full.is_empty()).then(|| combine(&full));
                 let bare = (!bare.is_empty()).then(|| combine(&bare));
+                let module = (!module.is_empty()).then(|| combine(&module));
+                let p50_module_over_full = match (&module, &full) {
+                    (Some(m), Some(f)) if f.round_trip.p50_us > 0.0 => Some(m.round_trip.p50_us / f.round_trip.p50_us),
+                    _ => None,
+                };
                 let ratio = |f: fn(&Percentiles) -> f64| match (&full, &bare) {
                     (Some(a), Some(b)) if f(&b.round_trip) > 0.0 => Some(f(&a.round_trip) / f(&b.round_trip)),
                     _ => None,
@@ -441,6 +498,8 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
                     p99_full_over_bare: ratio(|p| p.p99_us),
                     full,
                     bare,
+                    module,
+                    p50_module_over_full,
                     error,
                 });
             }
@@ -454,8 +513,8 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
             let mut with = Vec::new();
             let mut without = Vec::new();
             for _ in 0..opts.timestamp_cost_repeats {
-                with.push(run_once(&cell, root, opts, false, true)?.2);
-                without.push(run_once(&cell, root, opts, false, false)?.2);
+                with.push(run_once(&cell, root, opts, Side::Full, true)?.2);
+                without.push(run_once(&cell, root, opts, Side::Full, false)?.2);
             }
             let (w, wo) = (median(&with), median(&without));
             timestamp_cost.push(TimestampCost {
@@ -478,6 +537,7 @@ fn sweep(opts: &LatencyBenchOptions, root: &Path, progress: &mut dyn FnMut(&str)
         rt_granted,
         cells,
         timestamp_cost,
+        module_command: opts.module.as_ref().map(|m| m.command.clone()).unwrap_or_default(),
     })
 }
 

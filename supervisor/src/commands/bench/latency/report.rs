@@ -97,6 +97,34 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
             ));
         }
     }
+    if r.cells.iter().any(|c| c.module.is_some()) {
+        s.push_str(&format!(
+            "\nModule program `{}` on every joint beside the built-in module (round trip, us; agent compute p50, us):\n\n| joints | rate | wait | built-in p50 | module p50 | p50 module/built-in | built-in p99 | module p99 | built-in compute | module compute | built-in deadline misses | module deadline misses |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            r.module_command.join(" ")
+        ));
+        let misses = |x: Option<&SideStats>| match x.and_then(|s| s.deadline_misses.zip(s.deadline_miss_fraction)) {
+            Some((m, fr)) => format!("{m} ({:.3} %)", 100.0 * fr),
+            None => "n/a".into(),
+        };
+        for c in r.cells.iter().filter(|c| c.module.is_some()) {
+            let (f, m) = (c.full.as_ref(), c.module.as_ref());
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                c.joints,
+                c.rate.label(),
+                config_text(&c.wait),
+                opt(f.map(|x| x.round_trip.p50_us), 1),
+                opt(m.map(|x| x.round_trip.p50_us), 1),
+                opt(c.p50_module_over_full, 2),
+                opt(f.map(|x| x.round_trip.p99_us), 1),
+                opt(m.map(|x| x.round_trip.p99_us), 1),
+                opt(f.map(|x| x.agent_compute.p50_us), 1),
+                opt(m.map(|x| x.agent_compute.p50_us), 1),
+                misses(f),
+                misses(m),
+            ));
+        }
+    }
     for c in r.cells.iter().filter(|c| c.error.is_some()) {
         s.push_str(&format!(
             "\nnote: {} joints, {}, {}: {}\n",
