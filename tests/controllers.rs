@@ -290,3 +290,38 @@ fn a_python_module_without_mrm_agent_says_how_to_install_it() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("pip install ./python"), "{}", stderr(&o));
 }
+
+/// `mrm compare`: the paper's law and a PD module in one table and one set of figures; runs of
+/// different experiments are refused.
+#[test]
+fn compare_puts_the_paper_law_and_a_pd_module_side_by_side() {
+    let _serial = serial();
+    let dir = temp_dir("compare");
+    let (paper, pd, other) = (dir.join("paper"), dir.join("pd"), dir.join("three"));
+    assert_ok(&run_config("paper_2dof.toml", &paper, &["--duration", "11"]));
+    assert_ok(&run_with(&example("paper_2dof_rust_pd.toml"), &pd, &["--set", &rust_pd_command(), "--duration", "11"]));
+    let out = dir.join("cmp");
+    let o = run(&["compare", paper.to_str().unwrap(), pd.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ok(&o);
+    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| joint") && !l.starts_with("| joint |")).collect();
+    assert_eq!(rows.len(), 4, "a row per joint and run:\n{md}");
+    assert!(rows[0].contains("| paper | paper_1khz_safe / full |") && rows[1].contains("| pd | program rust_pd |"), "{md}");
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    let deviation = |run: usize| c["runs"][run]["metrics"][0]["peak_collision_deviation_rad"].as_f64().unwrap();
+    assert!(deviation(0) > 0.0 && deviation(1) > 0.0, "both runs measured against their collision-free twins");
+    for f in ["compare_position_error.png", "compare_torque.png", "compare_deviation.png"] {
+        assert!(std::fs::metadata(out.join(f)).map(|m| m.len() > 10_000).unwrap_or(false), "{f}");
+    }
+    assert_ok(&run_config("three_dof.toml", &other, &["--duration", "1"]));
+    let o = run(&["compare", paper.to_str().unwrap(), other.to_str().unwrap(), "--out", dir.join("cmp2").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is not of the experiment of") && stderr(&o).contains("joints"), "{}", stderr(&o));
+}
+
+#[test]
+fn bench_latency_refuses_a_module_that_is_not_a_command_array() {
+    let o = run(&["bench", "latency", "--module", "python3 pd.py", "--joints", "1", "--rates", "max"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--module python3 pd.py: must be a TOML array of strings"), "{}", stderr(&o));
+}

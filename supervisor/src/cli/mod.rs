@@ -170,6 +170,17 @@ pub enum Command {
         #[arg(long)]
         against: Option<PathBuf>,
     },
+    /// Runs of one experiment side by side (controllers, parameters, faults): one table and
+    /// overlaid figures of the position errors, torques and collision deviations (docs/controllers.md).
+    Compare {
+        /// Two or more run directories.
+        #[arg(required = true, num_args = 2..)]
+        runs: Vec<PathBuf>,
+        /// Output directory: compare.md, compare.json and the figures (default
+        /// `runs/<timestamp>-compare/`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// The tick log of a run as CSV or MCAP (Foxglove, PlotJuggler), cut to a window and joints.
     Export {
         /// The run directory.

@@ -102,6 +102,7 @@ pub fn dispatch(cli: Cli) -> ExitCode {
         }
         Command::Run { .. } => run(cli.command),
         Command::Report { run_dir, against } => report(&run_dir, against.as_deref()),
+        Command::Compare { runs, out } => compare(&runs, out),
         Command::Export { run_dir, format, from_s, to_s, joints, out } => {
             export(crate::commands::export::ExportRequest { run_dir, format, from_s, to_s, joints, out })
         }
@@ -197,6 +198,18 @@ fn dynamics(
     let stdin = std::io::stdin().lock();
     let stdout = std::io::BufWriter::new(std::io::stdout().lock());
     commands::dynamics::run(model, stdin, stdout).map_err(CliError::input)
+}
+
+/// `mrm compare`.
+fn compare(runs: &[PathBuf], out: Option<PathBuf>) -> Result<(), CliError> {
+    let out = default_out(out, "compare");
+    let c = crate::commands::compare::compare(runs, &out).map_err(CliError::input)?;
+    print(&c.table);
+    for f in &c.figures {
+        println(f.display());
+    }
+    println(out.join("compare.md").display());
+    Ok(())
 }
 
 fn report(run_dir: &Path, against: Option<&Path>) -> Result<(), CliError> {

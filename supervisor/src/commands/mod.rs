@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod campaign;
+pub mod compare;
 pub mod dynamics;
 pub mod export;
 pub mod init;
