@@ -439,3 +439,115 @@ fn a_standby_daemon_of_the_same_name_takes_over_when_the_first_one_is_killed() {
     assert_ne!(connected[1], welcomed, "the standby took over: {connected:?}");
     assert!(has_event(&out, |e| matches!(e, RunEvent::JointUp { joint: 1, .. })));
 }
+
+/// The Rust PD module, built by the workspace beside `mrm`.
+fn rust_pd() -> String {
+    std::path::Path::new(mrm()).with_file_name("rust_pd").to_string_lossy().into_owned()
+}
+
+/// `mrm run` of examples/controllers/paper_2dof_rust_pd.toml with joint 0's PD local, joint 1
+/// on host `b` with `controller`.
+fn pd_run(out: &Path, endpoint: &str, controller: &str) -> std::process::Output {
+    let cfg = repo().join("examples/controllers/paper_2dof_rust_pd.toml");
+    let local = format!("joint[0].controller.command=[\"{}\"]", rust_pd());
+    let remote = format!("joint[1].controller={controller}");
+    run(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+        "--duration",
+        "11",
+        "--no-reference",
+        "--listen",
+        endpoint,
+        "--set",
+        &local,
+        "--set",
+        "joint[1].host=b",
+        "--set",
+        &remote,
+    ])
+}
+
+#[test]
+fn loopback_a_module_program_of_a_hosts_allow_list_gives_the_all_local_log() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let work = temp_dir("allow");
+    let allow = format!("pd={}", rust_pd());
+    let _b = daemon_with(&endpoint, "b", work.to_str().unwrap(), &["--allow", &allow]);
+    let out = temp_dir("remote-pd");
+    ok(&pd_run(&out, &endpoint, r#"{program="pd",terms=["e","e_dot"],params={kp=2.0,kd=0.08}}"#));
+    let local = temp_dir("local-pd");
+    let cfg = repo().join("examples/controllers/paper_2dof_rust_pd.toml");
+    let all = format!("joint.controller.command=[\"{}\"]", rust_pd());
+    ok(&run(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--out",
+        local.to_str().unwrap(),
+        "-q",
+        "--duration",
+        "11",
+        "--no-reference",
+        "--set",
+        &all,
+    ]));
+    same_log(&out, &local);
+    assert!(has_event(
+        &out,
+        |e| matches!(e, RunEvent::ProcessStarted { joint: Some(1), command, .. } if command.contains("on host b"))
+    ));
+}
+
+#[test]
+fn loopback_a_program_outside_a_hosts_allow_list_or_declaring_other_terms_is_refused_and_never_run() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let work = temp_dir("allow-refused");
+    let allow = format!("pd={}", rust_pd());
+    let _b = daemon_with(&endpoint, "b", work.to_str().unwrap(), &["--allow", &allow]);
+    let cases = [
+        (r#"{program="sh",terms=[]}"#, "host b has no module program `sh` in its allow list (allowed: pd)"),
+        (
+            r#"{program="pd",terms=["e"],params={kp=2.0,kd=0.08}}"#,
+            "module program `pd` of host b: declares the terms [e, e_dot] where the configuration lists [e]",
+        ),
+    ];
+    for (controller, expected) in cases {
+        let out = temp_dir("refused-pd");
+        let o = pd_run(&out, &endpoint, controller);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{controller}: the run must fail");
+        assert!(err.contains(expected), "{controller}: expected `{expected}` in:\n{err}");
+    }
+    // Nothing but the allowed program's declaration ran on the host: no module log anywhere.
+    let logs: Vec<_> = walk(&work).into_iter().filter(|p| p.to_string_lossy().contains("module-")).collect();
+    assert!(logs.is_empty(), "{logs:?}");
+}
+
+#[test]
+fn a_command_on_a_remote_joint_is_refused_at_load_with_the_allow_list_way() {
+    let cfg = repo().join("examples/controllers/paper_2dof_rust_pd.toml");
+    let out = temp_dir("command-remote");
+    let o = run(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--set", "joint[1].host=b"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("joint[1].controller.command") && err.contains("never runs a command sent over the network"), "{err}");
+    assert!(err.contains("mrm host --allow NAME=COMMAND"), "{err}");
+}
+
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}

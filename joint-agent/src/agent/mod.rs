@@ -63,6 +63,13 @@ pub struct AgentSpec {
     /// program refuses a spec of another build).
     #[serde(default)]
     pub protocol_fingerprint: String,
+    /// On a remote host: the entry of the host's allow list to run as this joint's module
+    /// (`[joint.controller] program`); none for the built-in module.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub module_program: Option<String>,
+    /// With `module_program`: the terms the configuration expects it to declare.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub module_terms: Vec<mrm_protocol::record::TermDeclaration>,
 }
 
 fn default_true() -> bool {
@@ -258,6 +265,8 @@ mod tests {
             rt: Default::default(),
             controller_params: serde_json::Value::Null,
             protocol_fingerprint: String::new(),
+            module_program: None,
+            module_terms: Vec::new(),
         }
     }
 

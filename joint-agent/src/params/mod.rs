@@ -150,6 +150,27 @@ pub enum FrictionSign {
     Reference,
 }
 
+/// A term as `[joint.controller] terms` lists it: a name (an instantaneous term) or a full
+/// declaration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum TermSpec {
+    /// An instantaneous term.
+    Name(String),
+    /// A declaration with `held`.
+    Declared(mrm_protocol::record::TermDeclaration),
+}
+
+impl TermSpec {
+    /// The declaration.
+    pub fn declaration(&self) -> mrm_protocol::record::TermDeclaration {
+        match self {
+            TermSpec::Name(n) => mrm_protocol::record::TermDeclaration::instantaneous(n),
+            TermSpec::Declared(d) => d.clone(),
+        }
+    }
+}
+
 macro_rules! controller_params {
     ($( $(#[doc = $doc:literal])* $name:ident : $ty:ty ),* $(,)?) => {
         /// The complete, resolved parameter set of one joint's controller (SI).
@@ -175,10 +196,19 @@ macro_rules! controller_params {
             /// relative to the config file; a bare name is looked up in `PATH`). Default: none.
             #[serde(default, skip_serializing_if = "Option::is_none")]
             pub command: Option<Vec<String>>,
-            /// The program's parameters, handed to it unchanged as JSON (only with `command`).
-            /// Default: an empty table.
+            /// The program's parameters, handed to it unchanged as JSON (with `command` or
+            /// `program`). Default: an empty table.
             #[serde(default, skip_serializing_if = "Option::is_none")]
             pub params: Option<serde_json::Map<String, serde_json::Value>>,
+            /// On a remote host (`host = ...`): the name of an entry of that host's allow list
+            /// (`mrm host --allow NAME=COMMAND`), the module program to run there. Default: none.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub program: Option<String>,
+            /// With `program`: the terms it logs, in order (names, or `{ name, held }` tables);
+            /// the host checks that the program declares exactly these before it runs it.
+            /// Default: none.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub terms: Option<Vec<TermSpec>>,
             $(
                 $(#[doc = $doc])*
                 #[serde(default, skip_serializing_if = "Option::is_none")]

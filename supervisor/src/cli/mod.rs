@@ -160,6 +160,12 @@ pub enum Command {
         /// Exit when the first run ends.
         #[arg(long)]
         once: bool,
+        /// A module program this host may run, `NAME=COMMAND` (repeatable): a joint with
+        /// `host = THIS` and `[joint.controller] program = "NAME"` runs COMMAND (split on
+        /// whitespace, paths relative to the working directory). Nothing else is ever run: a
+        /// command never comes over the network.
+        #[arg(long, value_name = "NAME=COMMAND")]
+        allow: Vec<String>,
     },
     /// Figures and metrics of a run (PNG files and metrics.md in the run directory).
     Report {
@@ -293,6 +299,9 @@ pub enum Command {
         /// Remote agent: a zenoh configuration file.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
+        /// Remote agent: the argv (JSON) of the allow-list entry to relay to (set by `mrm host`).
+        #[arg(long, value_name = "JSON", requires = "zenoh_connect")]
+        module_program: Option<String>,
     },
 }
 

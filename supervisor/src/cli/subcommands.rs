@@ -44,24 +44,46 @@ fn current_exe() -> Result<PathBuf, CliError> {
 }
 
 #[cfg(feature = "zenoh")]
-fn remote_agent(spec: &Path, bare: bool, connect: &str, token: u64, zenoh_config: Option<&Path>) -> ExitCode {
+fn remote_agent(
+    spec: &Path,
+    bare: bool,
+    connect: &str,
+    token: u64,
+    zenoh_config: Option<&Path>,
+    program: Option<&str>,
+) -> ExitCode {
     let link = crate::remote::agent::RemoteLink { connect, zenoh_config, token };
-    crate::remote::agent::main_with_spec(spec, &link, bare)
+    let argv: Option<Vec<String>> = match program.map(serde_json::from_str) {
+        None => None,
+        Some(Ok(v)) => Some(v),
+        Some(Err(e)) => {
+            eprintln!("error: --module-program: not a JSON array of strings: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    crate::remote::agent::main_with_spec(spec, &link, bare, argv.as_deref())
 }
 
 #[cfg(not(feature = "zenoh"))]
-fn remote_agent(_: &Path, _: bool, _: &str, _: u64, _: Option<&Path>) -> ExitCode {
+fn remote_agent(_: &Path, _: bool, _: &str, _: u64, _: Option<&Path>, _: Option<&str>) -> ExitCode {
     eprintln!("error: this mrm was built without the `zenoh` feature: no remote agents");
     ExitCode::from(2)
 }
 
 #[cfg(feature = "zenoh")]
-fn host(connect: String, name: Option<String>, zenoh_config: Option<PathBuf>, work_dir: Option<PathBuf>, once: bool) -> ExitCode {
-    crate::remote::daemon::main(crate::remote::daemon::HostOptions { connect, name, zenoh_config, work_dir, once })
+fn host(
+    connect: String,
+    name: Option<String>,
+    zenoh_config: Option<PathBuf>,
+    work_dir: Option<PathBuf>,
+    once: bool,
+    allow: Vec<String>,
+) -> ExitCode {
+    crate::remote::daemon::main(crate::remote::daemon::HostOptions { connect, name, zenoh_config, work_dir, once, allow })
 }
 
 #[cfg(not(feature = "zenoh"))]
-fn host(_: String, _: Option<String>, _: Option<PathBuf>, _: Option<PathBuf>, _: bool) -> ExitCode {
+fn host(_: String, _: Option<String>, _: Option<PathBuf>, _: Option<PathBuf>, _: bool, _: Vec<String>) -> ExitCode {
     eprintln!("error: this mrm was built without the `zenoh` feature: `mrm host` is not available");
     ExitCode::from(2)
 }
@@ -77,12 +99,12 @@ pub fn dispatch(cli: Cli) -> ExitCode {
             child_setup();
             return joint_agent::agent::process::main_with_spec(&spec, bare);
         }
-        Command::Agent { spec, bare, zenoh_connect: Some(connect), token, zenoh_config } => {
+        Command::Agent { spec, bare, zenoh_connect: Some(connect), token, zenoh_config, module_program } => {
             child_setup();
-            return remote_agent(&spec, bare, &connect, token.unwrap_or(0), zenoh_config.as_deref());
+            return remote_agent(&spec, bare, &connect, token.unwrap_or(0), zenoh_config.as_deref(), module_program.as_deref());
         }
-        Command::Host { connect, name, zenoh_config, work_dir, once } => {
-            return host(connect, name, zenoh_config, work_dir, once);
+        Command::Host { connect, name, zenoh_config, work_dir, once, allow } => {
+            return host(connect, name, zenoh_config, work_dir, once, allow);
         }
         Command::Validate { config } => validate(&config),
         Command::Init { urdf, out, catalogue, locks, margin, duration } => init(urdf, out, catalogue, &locks, margin, duration),

@@ -218,10 +218,13 @@ fn table(runs: &[ComparedRun], collision_s: Option<f64>) -> String {
 /// Per run and joint: decimated (t, e), (t, tau_applied) and, with a collision-free twin,
 /// (t, |q - q_free|).
 struct Curves {
-    error: Vec<Vec<(f64, f64)>>,
-    torque: Vec<Vec<(f64, f64)>>,
-    deviation: Option<Vec<Vec<(f64, f64)>>>,
+    error: PerJoint,
+    torque: PerJoint,
+    deviation: Option<PerJoint>,
 }
+
+/// Per joint, a decimated curve.
+type PerJoint = Vec<Vec<(f64, f64)>>;
 
 fn curves(r: &ComparedRun) -> Result<Curves, CompareError> {
     let run_log = mrm_protocol::layout::ticks_log(&r.dir);
@@ -250,7 +253,7 @@ fn figures(runs: &[ComparedRun], collision_s: Option<f64>, out: &Path) -> Result
     let names: Vec<String> = runs[0].summary.joints.iter().map(|j| j.name.clone()).collect();
     let marks =
         Marks { lines: collision_s.map(|t| vec![(t, "collision".to_string())]).unwrap_or_default(), ..Default::default() };
-    let panels = |pick: &dyn Fn(&Curves) -> Option<&Vec<Vec<(f64, f64)>>>, y_label: &str| -> Vec<Panel> {
+    let panels = |pick: &dyn Fn(&Curves) -> Option<&PerJoint>, y_label: &str| -> Vec<Panel> {
         names
             .iter()
             .enumerate()

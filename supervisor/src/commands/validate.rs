@@ -88,10 +88,12 @@ pub fn describe(loaded: &Loaded) -> String {
         let overrides = jc.controller.overridden();
         if let Some(program) = &s.program {
             let terms: Vec<&str> = program.declaration.terms.iter().map(|t| t.name.as_str()).collect();
+            let what =
+                if program.argv.is_empty() { program.declaration.build.clone() } else { format!("`{}`", program.argv.join(" ")) };
             let _ = writeln!(
                 out,
-                "      controller: module program `{}`, params {}; logs {} term(s): {}",
-                program.argv.join(" "),
+                "      controller: module program {}, params {}; logs {} term(s): {}",
+                what,
                 program.params,
                 terms.len(),
                 if terms.is_empty() { "none".to_string() } else { terms.join(", ") }

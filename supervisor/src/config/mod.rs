@@ -21,7 +21,7 @@ use plant_sim::model::RobotModel;
 pub use error::{ConfigError, Invalid};
 pub use faults::{FaultConfig, JointRef, RestartConfig, parse_fault_spec};
 use mrm_protocol::faults::FaultPlan;
-pub use resolve::{resolve, valid_host_name};
+pub use resolve::{allow_list_command, declared_as, resolve, valid_host_name};
 pub use schema::*;
 
 pub use mrm_protocol::RunMode as Mode;
@@ -49,8 +49,11 @@ pub struct ModuleProgram {
     pub argv: Vec<String>,
     /// Its `params` table.
     pub params: serde_json::Value,
-    /// What it declared: its terms and protocol build.
+    /// What it declared: its terms and protocol build (for a host's entry: what the
+    /// configuration lists, which the host checks).
     pub declaration: mrm_protocol::module::ModuleDeclaration,
+    /// On a remote host: the entry of its allow list (`argv` is then empty).
+    pub host_entry: Option<String>,
 }
 
 impl JointSetup {

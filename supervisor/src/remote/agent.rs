@@ -35,8 +35,13 @@ pub struct RemoteLink<'a> {
     pub token: u64,
 }
 
-/// Runs the agent of `spec` over zenoh until shutdown.
-pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool) -> Result<(), RemoteError> {
+/// Runs the agent of `spec` over zenoh until shutdown; with `program` (an entry of the host's
+/// allow list, checked by the daemon), relays to that program ([`super::bridge`]).
+pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<(&[String], &Path)>) -> Result<(), RemoteError> {
+    let mut bridge = match program {
+        Some((argv, dir)) => Some(super::bridge::ProgramBridge::start(spec, argv, dir)?),
+        None => None,
+    };
     let session = session::open(Role::Connect, link.connect, link.zenoh_config)?;
     let j = spec.joint;
     let down = session.declare_subscriber(down_key(&spec.run_id, j)).wait().map_err(declare_error("down subscriber"))?;
@@ -63,6 +68,9 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool) -> Result<(), Re
             if wait::termination_requested() {
                 return Ok(());
             }
+            if let Some(why) = bridge.as_mut().and_then(|b| b.exited()) {
+                return Err(RemoteError::Module(format!("the module program exited ({why})")));
+            }
             continue;
         };
         let receive_ns = stamp();
@@ -70,13 +78,31 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool) -> Result<(), Re
         match wire::tag(&frame) {
             Some(JointRestore::TAG) => {
                 if let Some(r) = wire::decode::<JointRestore>(&frame) {
-                    responder.restore(&r);
-                    warm = r.flags & RESTORE_WARM != 0;
+                    match &bridge {
+                        // The program reports its own warm start in its commands.
+                        Some(b) => b.restore(&r),
+                        None => {
+                            responder.restore(&r);
+                            warm = r.flags & RESTORE_WARM != 0;
+                        }
+                    }
                 }
             }
             Some(JointMeasurement::TAG) => {
                 let Some(m) = wire::decode::<JointMeasurement>(&frame) else { continue };
-                let mut cmd = responder.respond(&m, receive_ns);
+                let mut cmd = match bridge.as_mut() {
+                    None => responder.respond(&m, receive_ns),
+                    Some(b) => match b.respond(&m, Duration::from_millis(100)) {
+                        Ok(mut c) => {
+                            c.agent_receive_ns = receive_ns;
+                            c
+                        }
+                        Err(super::bridge::NoCommand::Late) => continue,
+                        Err(super::bridge::NoCommand::Exited(why)) => {
+                            return Err(RemoteError::Module(format!("the module program exited ({why})")));
+                        }
+                    },
+                };
                 if warm {
                     cmd.flags |= COMMAND_WARM_START;
                 }
@@ -91,8 +117,9 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool) -> Result<(), Re
     }
 }
 
-/// Entry point of `mrm agent --zenoh-connect`: reads the spec and runs until shutdown.
-pub fn main_with_spec(spec_path: &Path, link: &RemoteLink<'_>, bare: bool) -> ExitCode {
+/// Entry point of `mrm agent --zenoh-connect`: reads the spec and runs until shutdown
+/// (`program`: the argv of the host's allow-list entry to relay to).
+pub fn main_with_spec(spec_path: &Path, link: &RemoteLink<'_>, bare: bool, program: Option<&[String]>) -> ExitCode {
     wait::install_termination_handler();
     let spec: AgentSpec = match std::fs::read_to_string(spec_path)
         .map_err(|e| e.to_string())
@@ -108,7 +135,8 @@ pub fn main_with_spec(spec_path: &Path, link: &RemoteLink<'_>, bare: bool) -> Ex
     for r in mrm_protocol::rt::apply(&spec.rt, &spec.rt.agent_cpus) {
         eprintln!("warning: agent {}: real-time request refused: {r}", spec.joint);
     }
-    match run(&spec, link, bare) {
+    let dir = spec_path.parent().unwrap_or(Path::new("."));
+    match run(&spec, link, bare, program.map(|argv| (argv, dir))) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: agent {}: {e}", spec.joint);

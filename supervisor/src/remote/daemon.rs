@@ -16,6 +16,7 @@
 //! | `--zenoh-config` | none | a zenoh configuration file (TLS, access control); the agents get it too |
 //! | `--work-dir` | `$TMPDIR/mrm-host-<name>` | specs and agent logs, per run |
 //! | `--once` | off | exit after one run |
+//! | `--allow NAME=COMMAND` | none | a module program this host may run for a joint whose config names `program = "NAME"` (repeatable); the daemon checks its declaration against the joint's `terms` before it runs it, and refuses (reports) any other name |
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -45,6 +46,12 @@ enum StartError {
     /// The agent process cannot be started.
     #[error("cannot start {}: {source}", exe.display())]
     Spawn { exe: PathBuf, source: std::io::Error },
+    /// The joint names a module program this host does not allow.
+    #[error("host {host} has no module program `{entry}` in its allow list ({}); it never runs a command sent over the network", if allowed.is_empty() { "which is empty: mrm host --allow NAME=COMMAND".to_string() } else { format!("allowed: {}", allowed.join(", ")) })]
+    NotAllowed { host: String, entry: String, allowed: Vec<String> },
+    /// The allowed program does not declare what the joint's configuration lists.
+    #[error("module program `{entry}` of host {host}: {why}")]
+    Declaration { host: String, entry: String, why: String },
 }
 
 /// The options of `mrm host`.
@@ -60,6 +67,8 @@ pub struct HostOptions {
     pub work_dir: Option<PathBuf>,
     /// Exit after one run.
     pub once: bool,
+    /// `--allow NAME=COMMAND`: the module programs this host may run.
+    pub allow: Vec<String>,
 }
 
 /// The machine's host name.
@@ -90,6 +99,8 @@ struct Daemon {
     standby: bool,
     /// This process's random id (orders come on its own key).
     instance: String,
+    /// `--allow`: entry name -> argv.
+    allow: BTreeMap<String, Vec<String>>,
 }
 
 /// Runs the daemon until it is refused, interrupted, or (`--once`) its run ends.
@@ -105,6 +116,16 @@ pub fn main(opts: HostOptions) -> ExitCode {
         eprintln!("error: {}: {e}", work_dir.display());
         return ExitCode::from(2);
     }
+    let allow = match allow_list(&opts.allow) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    for (entry, argv) in &allow {
+        eprintln!("host {name}: may run module program `{entry}`: {}", argv.join(" "));
+    }
     let session = match connect(&opts) {
         Ok(Some(s)) => s,
         Ok(None) => return ExitCode::SUCCESS,
@@ -114,7 +135,7 @@ pub fn main(opts: HostOptions) -> ExitCode {
         }
     };
     let instance = format!("{:016x}", super::new_token(std::process::id() as usize));
-    let mut d = Daemon { opts, name, work_dir, session, run_id: None, agents: BTreeMap::new(), standby: false, instance };
+    let mut d = Daemon { opts, name, work_dir, session, run_id: None, agents: BTreeMap::new(), standby: false, instance, allow };
     match d.serve() {
         Ok(code) => code,
         Err(e) => {
@@ -123,6 +144,25 @@ pub fn main(opts: HostOptions) -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+/// The `--allow NAME=COMMAND` entries, resolved against the working directory.
+fn allow_list(entries: &[String]) -> Result<BTreeMap<String, Vec<String>>, String> {
+    let cwd = std::env::current_dir().map_err(|e| format!("working directory: {e}"))?;
+    let mut allow = BTreeMap::new();
+    for e in entries {
+        let Some((name, command)) = e.split_once('=') else {
+            return Err(format!("--allow {e}: expected NAME=COMMAND"));
+        };
+        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+            return Err(format!("--allow {e}: `{name}` is not an entry name (letters, digits, `_`, `-`)"));
+        }
+        let argv = crate::config::allow_list_command(command, &cwd).map_err(|why| format!("--allow {e}: {why}"))?;
+        if allow.insert(name.to_string(), argv).is_some() {
+            return Err(format!("--allow {e}: `{name}` is given twice"));
+        }
+    }
+    Ok(allow)
 }
 
 /// Opens the client session, retrying every 500 ms until the supervisor listens (`None`:
@@ -304,6 +344,21 @@ impl Daemon {
         let spec_path = dir.join(format!("joint_{joint}.json"));
         let text = serde_json::to_string_pretty(spec).expect("an agent spec serialises");
         std::fs::write(&spec_path, text).map_err(|source| StartError::Write { path: spec_path.clone(), source })?;
+        let program = match &spec.module_program {
+            None => None,
+            Some(entry) => {
+                let Some(argv) = self.allow.get(entry) else {
+                    return Err(StartError::NotAllowed {
+                        host: self.name.clone(),
+                        entry: entry.clone(),
+                        allowed: self.allow.keys().cloned().collect(),
+                    });
+                };
+                crate::config::declared_as(argv, &spec.controller_params, &spec.module_terms)
+                    .map_err(|why| StartError::Declaration { host: self.name.clone(), entry: entry.clone(), why })?;
+                Some(serde_json::to_string(argv).expect("an argv serialises"))
+            }
+        };
         let exe = std::env::current_exe().map_err(StartError::OwnExecutable)?;
         let spec_arg = spec_path.display().to_string();
         let token_arg = token.to_string();
@@ -322,6 +377,9 @@ impl Daemon {
         }
         if bare {
             args.push("--bare");
+        }
+        if let Some(p) = &program {
+            args.extend(["--module-program", p.as_str()]);
         }
         RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &[], &logs.join(format!("agent-{joint}.log")), None)
             .map_err(|source| StartError::Spawn { exe, source })

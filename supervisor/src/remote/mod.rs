@@ -29,6 +29,7 @@
 //! | `mrm/run/<run id>/joint/<i>/up` | command frames, attachment = the agent's 8-byte token | agent i -> gateway |
 
 pub mod agent;
+pub mod bridge;
 pub mod daemon;
 pub mod gateway;
 pub mod hosts;

@@ -46,6 +46,9 @@ pub enum RemoteError {
         /// zenoh's message.
         message: String,
     },
+    /// A module program of the host's allow list could not be started or ended.
+    #[error("{0}")]
+    Module(String),
 }
 
 /// The role of a session.

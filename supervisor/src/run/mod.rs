@@ -445,6 +445,16 @@ fn collision_free_run(specs: &Specs, dir: &Path, exe: &Path) -> Option<std::path
 /// Runs the variant in `ref_dir` and writes its CSV (streamed); returns its run log. In
 /// process, unless a joint runs a module program: then as processes, lockstep (the same log).
 fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool, exe: &Path) -> Option<std::path::PathBuf> {
+    // A module program on a remote host runs only there; the variant would need the host again.
+    if let Some(a) = specs.agents.iter().find(|a| a.module_program.is_some()) {
+        tracing::warn!(joint = a.joint, "no reference run: joint {} runs a module program on a remote host", a.joint);
+        eprintln!(
+            "note: no {} run: joint {} runs a module program on a remote host (`--no-reference` skips this note)",
+            ref_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            a.joint
+        );
+        return None;
+    }
     let ref_dir = ref_dir.to_path_buf();
     std::fs::create_dir_all(&ref_dir).ok()?;
     let mut plant = specs.plant.clone();

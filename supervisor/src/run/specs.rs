@@ -93,12 +93,23 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
             rt: c.runtime.rt.clone(),
             controller_params: j.program.as_ref().map(|p| p.params.clone()).unwrap_or_default(),
             protocol_fingerprint: mrm_protocol::module::ModuleDeclaration::this_fingerprint(),
+            module_program: j.program.as_ref().and_then(|p| p.host_entry.clone()),
+            module_terms: j
+                .program
+                .as_ref()
+                .filter(|p| p.host_entry.is_some())
+                .map(|p| p.declaration.terms.clone())
+                .unwrap_or_default(),
         })
         .collect();
     let base = loaded.path.parent().unwrap_or(Path::new("."));
     let placement = Placement {
         hosts: c.joints.iter().map(|j| j.host.clone()).collect(),
-        programs: loaded.joints.iter().map(|j| j.program.as_ref().map(|p| p.argv.clone())).collect(),
+        programs: loaded
+            .joints
+            .iter()
+            .map(|j| j.program.as_ref().filter(|p| p.host_entry.is_none()).map(|p| p.argv.clone()))
+            .collect(),
         listen: c.runtime.listen.clone(),
         zenoh_config: c
             .runtime

@@ -17,6 +17,8 @@ mod faults;
 mod geometry;
 mod module;
 
+pub use module::{allow_list_command, declared_as};
+
 use std::path::Path;
 
 use joint_agent::ControllerParams;

@@ -26,6 +26,9 @@ impl Ctx<'_> {
     pub(super) fn module_program(&self, i: usize, joint_name: &str) -> Result<Option<ModuleProgram>, ConfigError> {
         let j = &self.config.joints[i];
         let key = format!("joint[{i}].controller.command");
+        if j.controller.program.is_some() || j.controller.terms.is_some() {
+            return self.host_program(i, joint_name).map(Some);
+        }
         let Some(command) = &j.controller.command else {
             if j.controller.params.is_some() {
                 return Err(self.at(
@@ -35,11 +38,13 @@ impl Ctx<'_> {
             }
             return Ok(None);
         };
-        if j.host.is_some() {
+        if let Some(host) = &j.host {
             return Err(self.at(
                 &key,
                 format!(
-                    "joint '{joint_name}': a module program on another host is not supported yet (a host daemon runs only the built-in module); run this joint on this machine"
+                    "joint '{joint_name}' runs on host '{host}', whose daemon never runs a command sent over the network: \
+                     name an entry of its allow list instead (`program = \"NAME\"` with `terms = [...]`; the host's operator \
+                     starts it with `mrm host --allow NAME=COMMAND`)"
                 ),
             ));
         }
@@ -75,8 +80,86 @@ impl Ctx<'_> {
         }
         check_declarations(&declaration.terms)
             .map_err(|e| self.at(&key, format!("joint '{joint_name}': `{}` declares its terms wrongly: {e}", argv.join(" "))))?;
-        Ok(Some(ModuleProgram { argv, params, declaration }))
+        Ok(Some(ModuleProgram { argv, params, declaration, host_entry: None }))
     }
+
+    /// Joint `i`'s `program` (an entry of its host's allow list) with the terms the config
+    /// lists for it: the host runs it and checks its declaration against them.
+    fn host_program(&self, i: usize, joint_name: &str) -> Result<ModuleProgram, ConfigError> {
+        let j = &self.config.joints[i];
+        let key = |k: &str| format!("joint[{i}].controller.{k}");
+        let Some(entry) = &j.controller.program else {
+            return Err(self.at(
+                &key("terms"),
+                "`terms` goes with `program` (an entry of a host's allow list); a `command` declares its own terms",
+            ));
+        };
+        if j.host.is_none() {
+            return Err(self.at(
+                &key("program"),
+                format!("joint '{joint_name}': `program` names an entry of a remote host's allow list and needs `host`; on this machine name the program itself with `command = [...]`"),
+            ));
+        }
+        if j.controller.command.is_some() {
+            return Err(self.at(&key("program"), "`program` and `command` exclude each other"));
+        }
+        if entry.is_empty() || !entry.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+            return Err(self.at(&key("program"), format!("`{entry}` is not an entry name (letters, digits, `_`, `-`)")));
+        }
+        let Some(terms) = &j.controller.terms else {
+            return Err(self.at(&key("program"), format!("joint '{joint_name}': list the terms `{entry}` logs (`terms = [\"e\", ...]`, `[]` for none): the host checks its declaration against them")));
+        };
+        let terms: Vec<_> = terms.iter().map(joint_agent::params::TermSpec::declaration).collect();
+        check_declarations(&terms).map_err(|e| self.at(&key("terms"), e.to_string()))?;
+        let params = serde_json::Value::Object(j.controller.params.clone().unwrap_or_default());
+        let declaration = ModuleDeclaration {
+            protocol_fingerprint: ModuleDeclaration::this_fingerprint(),
+            terms,
+            build: format!("entry `{entry}` of host '{}'", j.host.as_deref().unwrap_or_default()),
+        };
+        Ok(ModuleProgram { argv: Vec::new(), params, declaration, host_entry: Some(entry.clone()) })
+    }
+}
+
+/// The argv of `command` as a host's allow list gives it (`mrm host --allow NAME=COMMAND`):
+/// split on whitespace, the program and each argument naming an existing file made absolute
+/// against `base`, the program checked to be executable.
+pub fn allow_list_command(command: &str, base: &Path) -> Result<Vec<String>, String> {
+    let words: Vec<&str> = command.split_whitespace().collect();
+    let Some(program) = words.first() else { return Err("names no program".into()) };
+    let exe = find_program(program, base)?;
+    let mut argv = vec![exe.to_string_lossy().into_owned()];
+    for a in &words[1..] {
+        let candidate = base.join(a);
+        argv.push(if !a.starts_with('-') && candidate.is_file() {
+            candidate.to_string_lossy().into_owned()
+        } else {
+            a.to_string()
+        });
+    }
+    Ok(argv)
+}
+
+/// Asks `argv` for its declaration with `params` and checks it against this build and the
+/// `expected` terms (what a host does before it runs an entry of its allow list).
+pub fn declared_as(
+    argv: &[String],
+    params: &serde_json::Value,
+    expected: &[mrm_protocol::record::TermDeclaration],
+) -> Result<(), String> {
+    let d = declare(argv, params)?;
+    if d.protocol_fingerprint != ModuleDeclaration::this_fingerprint() {
+        return Err(format!(
+            "speaks protocol {} where this host speaks {}",
+            d.protocol_fingerprint,
+            ModuleDeclaration::this_fingerprint()
+        ));
+    }
+    if d.terms != expected {
+        let names = |t: &[mrm_protocol::record::TermDeclaration]| t.iter().map(|t| t.name.clone()).collect::<Vec<_>>().join(", ");
+        return Err(format!("declares the terms [{}] where the configuration lists [{}]", names(&d.terms), names(expected)));
+    }
+    Ok(())
 }
 
 /// The executable `program` names: a path (with a `/`) relative to `base`, else the first
