@@ -3,6 +3,7 @@
 //! ends in `Ok` or a [`CliError`] carrying its exit code ([`exit`]). Tests parse the
 //! invocations the docs show with [`Cli`].
 
+mod bench;
 pub mod exit;
 pub mod subcommands;
 

@@ -273,6 +273,18 @@ fn schema_of(title: &str, example: &serde_json::Value) -> serde_json::Value {
     s
 }
 
+/// The `/events` channel: one line of events.jsonl per message.
+fn add_event_channel<W: std::io::Write + std::io::Seek>(out: &mut mcap::Writer<W>) -> Result<u16, Failure> {
+    let event_schema = serde_json::json!({
+        "title": "mrm.Event",
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "type": "object",
+        "description": "One line of events.jsonl (docs/outputs.md)",
+    });
+    let event_schema_id = out.add_schema("mrm.Event", "jsonschema", event_schema.to_string().as_bytes()).map_err(write_err)?;
+    out.add_channel(event_schema_id, "/events", "json", &BTreeMap::new()).map_err(write_err)
+}
+
 fn write_mcap(
     reader: &mut LogReader,
     tmp: &Path,
@@ -320,14 +332,7 @@ fn write_mcap(
     let plant_schema_id =
         out.add_schema("mrm.PlantState", "jsonschema", plant_schema.to_string().as_bytes()).map_err(write_err)?;
     let plant_channel = out.add_channel(plant_schema_id, "/plant", "json", &no_meta).map_err(write_err)?;
-    let event_schema = serde_json::json!({
-        "title": "mrm.Event",
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "type": "object",
-        "description": "One line of events.jsonl (docs/outputs.md)",
-    });
-    let event_schema_id = out.add_schema("mrm.Event", "jsonschema", event_schema.to_string().as_bytes()).map_err(write_err)?;
-    let event_channel = out.add_channel(event_schema_id, "/events", "json", &no_meta).map_err(write_err)?;
+    let event_channel = add_event_channel(&mut out)?;
 
     let mut buf = Vec::with_capacity(4096);
     let mut sequence = 0u32;

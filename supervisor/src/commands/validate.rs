@@ -85,29 +85,7 @@ pub fn describe(loaded: &Loaded) -> String {
             module.max_velocity_rad_s.map(|v| format!("{v:.4} rad/s")).unwrap_or_else(|| "not rated".into()),
         );
         let s = &loaded.joints[i];
-        let overrides = jc.controller.overridden();
-        if let Some(program) = &s.program {
-            let terms: Vec<&str> = program.declaration.terms.iter().map(|t| t.name.as_str()).collect();
-            let what =
-                if program.argv.is_empty() { program.declaration.build.clone() } else { format!("`{}`", program.argv.join(" ")) };
-            let _ = writeln!(
-                out,
-                "      controller: module program {}, params {}; logs {} term(s): {}",
-                what,
-                program.params,
-                terms.len(),
-                if terms.is_empty() { "none".to_string() } else { terms.join(", ") }
-            );
-        } else {
-            let _ = writeln!(
-                out,
-                "      controller: profile {}, variant {}{}; B = {:.1} rad/s^2 per N m",
-                mrm_protocol::config_text(&jc.controller.profile),
-                mrm_protocol::config_text(&s.variant),
-                if overrides.is_empty() { String::new() } else { format!(", overrides: {}", overrides.join(", ")) },
-                s.params.input_gain(),
-            );
-        }
+        let _ = writeln!(out, "      controller: {}", controller_line(&jc.controller, s));
         let _ = writeln!(out, "      reference = {}", mrm_protocol::config_text(&s.reference));
     }
     let total: f64 = m.joints.iter().map(|j| j.body.mass).sum();
@@ -130,4 +108,28 @@ pub fn describe(loaded: &Loaded) -> String {
         let _ = writeln!(out, "obstacle[{k}] = {}", mrm_protocol::config_text(o));
     }
     out
+}
+
+/// What `validate` says of a joint's controller: the module program and its terms, or the
+/// built-in law's profile, variant and overrides.
+fn controller_line(config: &joint_agent::ControllerConfig, s: &crate::config::JointSetup) -> String {
+    if let Some(program) = &s.program {
+        let terms: Vec<&str> = program.declaration.terms.iter().map(|t| t.name.as_str()).collect();
+        let what =
+            if program.argv.is_empty() { program.declaration.build.clone() } else { format!("`{}`", program.argv.join(" ")) };
+        return format!(
+            "module program {what}, params {}; logs {} term(s): {}",
+            program.params,
+            terms.len(),
+            if terms.is_empty() { "none".to_string() } else { terms.join(", ") }
+        );
+    }
+    let overrides = config.overridden();
+    format!(
+        "profile {}, variant {}{}; B = {:.1} rad/s^2 per N m",
+        mrm_protocol::config_text(&config.profile),
+        mrm_protocol::config_text(&s.variant),
+        if overrides.is_empty() { String::new() } else { format!(", overrides: {}", overrides.join(", ")) },
+        s.params.input_gain(),
+    )
 }
