@@ -325,3 +325,59 @@ fn bench_latency_refuses_a_module_that_is_not_a_command_array() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--module python3 pd.py: must be a TOML array of strings"), "{}", stderr(&o));
 }
+
+/// A Python module file in `dir` whose class is `body` (indented by 4).
+fn python_module(dir: &Path, name: &str, body: &str) {
+    std::fs::write(dir.join(name), format!("import math, time\nimport mrm_agent\n\nclass M:\n{body}\n\nmrm_agent.serve(M)\n"))
+        .unwrap();
+}
+
+/// A non-finite torque and a wrong number of term values are refused by the plant and counted,
+/// and the fallback applies, as for a built-in module.
+#[test]
+fn a_python_modules_nan_torques_and_wrong_term_counts_are_rejected_and_counted() {
+    let _serial = serial();
+    if !python_has_mrm_agent() {
+        return;
+    }
+    let dir = temp_dir("rejects");
+    python_module(
+        &dir,
+        "bad.py",
+        "    terms = ('a', 'b')\n    def __init__(self, params):\n        self.n = 0\n    def step(self, obs):\n        self.n += 1\n        if self.n % 2:\n            return math.nan, (1.0, 2.0)\n        return 0.0, (1.0,)\n",
+    );
+    let cfg = config_with(&dir, r#"{ command = ["python3", "bad.py"] }"#);
+    let out = dir.join("run");
+    assert_ok(&run_with(cfg.to_str().unwrap(), &out, &["--duration", "2", "--set", "collision.start_s=1", "--no-reference"]));
+    let j = &summary(&out)["joints"][0];
+    assert_eq!(j["rejected_commands"].as_u64(), Some(2000), "{j}");
+    assert_eq!(j["applied_ticks"].as_u64(), Some(0), "{j}");
+    assert!(j["fallback_ticks"].as_u64().unwrap() >= 1999, "{j}");
+    let events = std::fs::read_to_string(out.join("events.jsonl")).unwrap();
+    assert!(events.contains("wrong_term_count") || events.contains("rejected"), "the rejections are in the event log");
+}
+
+/// A module that hangs in `step`: the plant's watchdog declares it down and the fallback
+/// applies; the run ends and leaves nothing running.
+#[test]
+fn a_python_module_that_hangs_in_step_is_declared_down_by_the_watchdog() {
+    let _serial = serial();
+    if !python_has_mrm_agent() {
+        return;
+    }
+    let dir = temp_dir("hangs");
+    python_module(
+        &dir,
+        "hangs.py",
+        "    terms = ()\n    def __init__(self, params):\n        pass\n    def step(self, obs):\n        if obs.t > 0.5:\n            time.sleep(3600)\n        return 0.0\n",
+    );
+    let cfg = config_with(&dir, r#"{ command = ["python3", "hangs.py"] }"#);
+    let out = dir.join("run");
+    let o = run_with(cfg.to_str().unwrap(), &out, &["--duration", "2", "--set", "collision.start_s=1", "--no-reference"]);
+    let events = std::fs::read_to_string(out.join("events.jsonl")).unwrap();
+    assert!(events.contains("\"kind\":\"joint_down\""), "the watchdog declared the joint down:\n{events}\n{}", stderr(&o));
+    let s = summary(&out);
+    assert!(s["joints"][0]["fallback_ticks"].as_u64().unwrap() > 1000, "{s}");
+    assert_eq!(s["deterministic"], false);
+    assert_nothing_left(&out);
+}

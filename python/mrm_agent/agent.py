@@ -162,6 +162,34 @@ class _Ports:
                 stop = True
 
 
+def _apply_rt(spec, joint):
+    """The run's real-time requests for agents (`runtime.rt`: CPU affinity, SCHED_FIFO,
+    locked memory), as the Rust agent applies them; what the kernel refuses is a warning."""
+    rt = spec.get("rt") or {}
+    refused = []
+    cpus = rt.get("agent_cpus") or []
+    if cpus:
+        try:
+            os.sched_setaffinity(0, set(cpus))
+        except OSError as e:
+            refused.append(f"CPU affinity {cpus}: {e}")
+    prio = rt.get("fifo_priority")
+    if prio:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(prio)))
+        except OSError as e:
+            refused.append(f"SCHED_FIFO priority {prio}: {e}")
+    if rt.get("lock_memory"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
+                raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
+        except OSError as e:
+            refused.append(f"locked memory: {e}")
+    for r in refused:
+        print(f"warning: agent {joint}: real-time request refused: {r}", file=sys.stderr, flush=True)
+
+
 def _latest(subscriber, t):
     last = None
     while True:
@@ -209,6 +237,7 @@ class _Agent:
     def run(self):
         for s in (signal.SIGTERM, signal.SIGINT):
             signal.signal(s, self._on_signal)
+        _apply_rt(self.spec, self.joint)
         ports = _Ports(self.spec)
         ports.send(msg.JointCommand(tick=msg.READY_TICK, joint=self.joint, flags=msg.COMMAND_READY))
         print(f"agent {self.joint}: ready (mrm_agent, Python {platform.python_version()})", file=sys.stderr, flush=True)
