@@ -551,3 +551,86 @@ fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
     }
     out
 }
+
+/// A rogue supervisor (this test, on the daemon's endpoint) orders a daemon around with run ids
+/// that are paths: nothing is created outside the daemon's work directory, and a spawn that
+/// cannot be carried out is reported instead of dropped.
+#[test]
+fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the_work_directory() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let root = temp_dir("crafted");
+    let work = root.join("work");
+    let rogue = session::open(Role::Listen, &endpoint, None).unwrap();
+    let reports = rogue.declare_subscriber(report_key("b")).wait().unwrap();
+    let _b = daemon(&endpoint, "b", work.to_str().unwrap());
+    let next_report = || -> Report {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            if let Ok(Some(s)) = reports.recv_timeout(Duration::from_millis(100))
+                && let Ok(r) = serde_json::from_slice::<Report>(&s.payload().to_bytes())
+            {
+                return r;
+            }
+            assert!(Instant::now() < deadline, "no report from the daemon");
+        }
+    };
+    let instance = loop {
+        if let Report::Hello(h) = next_report() {
+            break h.instance;
+        }
+    };
+    let order = |o: &Order| rogue.put(order_key("b", &instance), serde_json::to_string(o).unwrap()).wait().unwrap();
+    let outside = root.join("escaped");
+    let absolute = std::env::temp_dir().join(format!("mrm-crafted-{}", std::process::id()));
+    let long = "a".repeat(300);
+    let spec = |run_id: &str| joint_agent::agent::AgentSpec {
+        run_id: run_id.into(),
+        joint: 0,
+        name: "j".into(),
+        params: joint_agent::ControllerParams::profile(joint_agent::Profile::Paper1khzSafe, 1.2e-5, 100.0),
+        variant: joint_agent::Variant::Full,
+        control_period_s: 1e-3,
+        wait: mrm_protocol::wait::WaitStrategy::Block,
+        spin_us: 0,
+        startup_timeout_s: 1.0,
+        faults: vec![],
+        timestamps: true,
+        rt: Default::default(),
+        controller_params: serde_json::Value::Null,
+        protocol_fingerprint: String::new(),
+        module_program: None,
+        module_terms: vec![],
+    };
+    // Each welcome is refused, so the spawn that follows it finds no run: refused and reported.
+    for (k, run_id) in [format!("../{}", outside.file_name().unwrap().to_string_lossy()), absolute.display().to_string(), long]
+        .into_iter()
+        .enumerate()
+    {
+        order(&Order::Welcome { run_id: run_id.clone() });
+        std::thread::sleep(Duration::from_millis(200));
+        order(&Order::Spawn { joint: 0, token: 5 + k as u64, spec: Box::new(spec(&run_id)), bare: true });
+        let refused = loop {
+            if let Report::SpawnFailed { error, .. } = next_report() {
+                break error;
+            }
+        };
+        assert!(refused.contains("not in a run"), "{run_id}: {refused}");
+    }
+    // Welcomed into a real run, a spawn for another run id is refused too.
+    order(&Order::Welcome { run_id: "okrun1".into() });
+    std::thread::sleep(Duration::from_millis(300));
+    order(&Order::Spawn { joint: 0, token: 9, spec: Box::new(spec("../x")), bare: true });
+    let refused = loop {
+        if let Report::SpawnFailed { error, .. } = next_report() {
+            break error;
+        }
+    };
+    assert!(refused.contains("is for run ../x"), "{refused}");
+    assert!(!outside.exists() && !absolute.exists(), "a path run id created a directory");
+    let inside: Vec<String> =
+        std::fs::read_dir(&work).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(inside.iter().all(|n| n == "okrun1"), "{inside:?}");
+    use std::os::unix::fs::PermissionsExt;
+    assert_eq!(std::fs::metadata(&work).unwrap().permissions().mode() & 0o777, 0o700, "the work directory is private");
+}

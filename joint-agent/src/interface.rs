@@ -43,6 +43,10 @@ pub enum RestoreError {
         /// Values a checkpoint of this controller holds.
         expected: usize,
     },
+    /// The module has stepped (or resumed) already: a checkpoint is taken only before a
+    /// (re)started module's first measurement.
+    #[error("a checkpoint arrived after the module's first step")]
+    AfterStart,
     /// A value that no checkpoint of this controller holds (NaN, infinite, out of range).
     #[error("checkpoint value {index} is {value}, which no checkpoint of this controller holds")]
     BadValue {

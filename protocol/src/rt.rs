@@ -55,8 +55,11 @@ pub fn apply(request: &RtRequest, cpus: &[usize]) -> Vec<String> {
             refused.push(format!("mlockall: {}", std::io::Error::last_os_error()));
         }
     }
-    if !cpus.is_empty() {
-        // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it.
+    if let Some(&c) = cpus.iter().find(|&&c| c >= libc::CPU_SETSIZE as usize) {
+        refused.push(format!("CPU {c}: beyond the {} CPUs a CPU set holds", libc::CPU_SETSIZE));
+    } else if !cpus.is_empty() {
+        // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET writes inside it (every
+        // index is below CPU_SETSIZE, checked above).
         let r = unsafe {
             let mut set: libc::cpu_set_t = std::mem::zeroed();
             for &c in cpus {

@@ -54,6 +54,11 @@ pub fn tag(frame: &[u8]) -> Option<u8> {
     frame.first().copied()
 }
 
+/// The length of `T`'s frame: its tag byte and its bytes.
+pub const fn frame_len<T: Wire>() -> usize {
+    1 + std::mem::size_of::<T>()
+}
+
 /// The message of a frame, if it is a `T` frame of the right length (any alignment).
 pub fn decode<T: Wire>(frame: &[u8]) -> Option<T> {
     match frame.split_first() {

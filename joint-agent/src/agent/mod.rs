@@ -132,6 +132,11 @@ impl<C: Controller> AgentCore<C> {
         &self.controller
     }
 
+    /// Whether this core has handled a measurement or taken a checkpoint.
+    pub fn started(&self) -> bool {
+        self.last_tick.is_some()
+    }
+
     /// Measurements refused so far.
     pub fn rejected(&self) -> u64 {
         self.rejected
@@ -140,6 +145,9 @@ impl<C: Controller> AgentCore<C> {
     /// Resumes the controller from a checkpoint (warm restart) taken at `checkpoint_tick`. A
     /// checkpoint the controller refuses leaves it cold (and its tick unset).
     pub fn restore(&mut self, checkpoint: &[f64], checkpoint_tick: u64) -> Result<(), RestoreError> {
+        if self.started() {
+            return Err(RestoreError::AfterStart);
+        }
         self.controller.restore_from(checkpoint)?;
         self.last_tick = Some(checkpoint_tick);
         Ok(())
@@ -297,6 +305,24 @@ mod tests {
         assert_eq!(other.checkpoint(), cp);
         // Resumed after the checkpoint's tick, both continue identically.
         assert_eq!(other.command(&measurement(50), 0), core.command(&measurement(50), 0));
+    }
+
+    /// A checkpoint is taken only by a module that has not stepped: a restore arriving later
+    /// (a replayed or forged frame) changes nothing, nor does a second one.
+    #[test]
+    fn a_restore_after_the_first_step_is_refused_and_changes_nothing() {
+        let mut core = AgentCore::new(&spec());
+        for k in 0..10 {
+            core.command(&measurement(k), 0);
+        }
+        let state = core.checkpoint();
+        let fresh = AgentCore::new(&spec()).checkpoint();
+        assert_eq!(core.restore(&fresh, 3), Err(RestoreError::AfterStart));
+        assert_eq!(core.checkpoint(), state);
+        let mut restarted = AgentCore::new(&spec());
+        restarted.restore(&state, 9).unwrap();
+        assert_eq!(restarted.restore(&fresh, 3), Err(RestoreError::AfterStart), "only one restore");
+        assert_eq!(restarted.checkpoint(), state);
     }
 
     #[test]

@@ -112,7 +112,7 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSet
     loop {
         let outcome = wait::wait_until(spec.wait, spin, &inbox.wake, Duration::from_millis(100), || {
             if let Some(r) = ipc::receive_latest(&inbox.restores) {
-                warm = responder.restore(&r);
+                warm |= responder.restore(&r);
             }
             if let Some(m) = ipc::receive_latest(&inbox.measurements) {
                 receive_ns = stamp();

@@ -101,7 +101,12 @@ pub fn dispatch(cli: Cli) -> ExitCode {
         }
         Command::Agent { spec, bare, zenoh_connect: Some(connect), token, zenoh_config, module_program } => {
             child_setup();
-            return remote_agent(&spec, bare, &connect, token.unwrap_or(0), zenoh_config.as_deref(), module_program.as_deref());
+            let token = token.or_else(|| std::env::var("MRM_AGENT_TOKEN").ok().and_then(|t| t.parse().ok()));
+            let Some(token) = token else {
+                eprintln!("error: a remote agent needs its token (MRM_AGENT_TOKEN, set by `mrm host`, or --token)");
+                return ExitCode::from(2);
+            };
+            return remote_agent(&spec, bare, &connect, token, zenoh_config.as_deref(), module_program.as_deref());
         }
         Command::Host { connect, name, zenoh_config, work_dir, once, allow } => {
             return host(connect, name, zenoh_config, work_dir, once, allow);

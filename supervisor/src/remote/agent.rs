@@ -16,13 +16,15 @@ use joint_agent::agent::process::{Echo, Responder};
 use joint_agent::agent::{AgentCore, AgentSpec};
 use mrm_protocol::wait;
 use mrm_protocol::wire::{self, FrameBuffer, MAX_FRAME, Wire};
-use mrm_protocol::{
-    COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, RunControl, clock, control,
-};
+use mrm_protocol::{COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RunControl, clock, control};
 use zenoh::Wait;
 
 use super::session::{self, Role, declare_error};
 use super::{RemoteError, down_key, up_key};
+
+/// The environment variable that carries the incarnation's token to a remote agent (set by the
+/// daemon; the argv is readable by every user of the machine).
+pub const TOKEN_ENV: &str = "MRM_AGENT_TOKEN";
 
 /// How the remote agent reaches its gateway.
 #[derive(Clone, Debug)]
@@ -81,10 +83,9 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
                     match &bridge {
                         // The program reports its own warm start in its commands.
                         Some(b) => b.restore(&r),
-                        None => {
-                            responder.restore(&r);
-                            warm = r.flags & RESTORE_WARM != 0;
-                        }
+                        // Warm only if the controller took the checkpoint (a refused one, or one
+                        // arriving after the first measurement, leaves it as it was).
+                        None => warm |= responder.restore(&r),
                     }
                 }
             }
@@ -109,7 +110,10 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
                 cmd.agent_send_ns = stamp();
                 send(&cmd);
             }
-            Some(RunControl::TAG) if wire::decode::<RunControl>(&frame).is_some_and(|c| c.command == control::SHUTDOWN) => {
+            Some(RunControl::TAG)
+                if wire::decode::<RunControl>(&frame)
+                    .is_some_and(|c| c.command == control::SHUTDOWN && (c.joint < 0 || c.joint as usize == j)) =>
+            {
                 return Ok(());
             }
             _ => {}

@@ -112,7 +112,7 @@ pub fn main(opts: HostOptions) -> ExitCode {
         return ExitCode::from(2);
     }
     let work_dir = opts.work_dir.clone().unwrap_or_else(|| default_work_dir(&name));
-    if let Err(e) = std::fs::create_dir_all(&work_dir) {
+    if let Err(e) = std::fs::create_dir_all(&work_dir).and_then(|()| private(&work_dir)) {
         eprintln!("error: {}: {e}", work_dir.display());
         return ExitCode::from(2);
     }
@@ -144,6 +144,15 @@ pub fn main(opts: HostOptions) -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+/// Agents one daemon runs at most (one per joint of a run).
+const MAX_AGENTS: usize = crate::config::MAX_JOINTS;
+
+/// Makes `dir` readable by this user only (specs and logs of the daemon's agents).
+fn private(dir: &std::path::Path) -> std::io::Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
 }
 
 /// The `--allow NAME=COMMAND` entries, resolved against the working directory.
@@ -284,6 +293,12 @@ impl Daemon {
     fn on_order(&mut self, order: Order) -> Option<ExitCode> {
         match order {
             Order::Welcome { run_id } => {
+                // The run id names a directory under the work directory: a run id and nothing
+                // else (no `/`, `..`, absolute paths, over-long names).
+                if let Err(e) = mrm_protocol::names::RunIdentity::parse(&run_id) {
+                    eprintln!("host {}: welcome refused: {e}", self.name);
+                    return None;
+                }
                 if self.run_id.as_deref() != Some(run_id.as_str()) && self.agents.is_empty() {
                     eprintln!("host {}: joined run {run_id}", self.name);
                     self.run_id = Some(run_id);
@@ -302,6 +317,12 @@ impl Daemon {
             }
             Order::Spawn { joint, token, spec, bare } => self.spawn(joint, token, &spec, bare),
             Order::Signal { joint, token, signal } => {
+                // Only the signals of process faults and shutdown.
+                let allowed = [libc::SIGKILL, libc::SIGSTOP, libc::SIGCONT, libc::SIGTERM, libc::SIGINT];
+                if !allowed.contains(&signal) {
+                    eprintln!("host {}: signal {signal} for joint {joint} refused", self.name);
+                    return None;
+                }
                 if let Some(a) = self.agents.get(&joint).filter(|a| a.token == token) {
                     a.child.signal(signal);
                 }
@@ -321,7 +342,22 @@ impl Daemon {
     }
 
     fn spawn(&mut self, joint: usize, token: u64, spec: &AgentSpec, bare: bool) {
-        let Some(run_id) = self.run_id.clone() else { return };
+        // An order that cannot be carried out is reported, never dropped silently.
+        let run_id = match &self.run_id {
+            None => {
+                let error = "this host is not in a run (no welcome yet)".to_string();
+                return self.report(&Report::SpawnFailed { joint, token, error });
+            }
+            Some(r) if *r != spec.run_id || spec.joint != joint => {
+                let error = format!("the spawn order is for run {} joint {}, this host is in run {r}", spec.run_id, spec.joint);
+                return self.report(&Report::SpawnFailed { joint, token, error });
+            }
+            Some(r) => r.clone(),
+        };
+        if self.agents.len() >= MAX_AGENTS && !self.agents.contains_key(&joint) {
+            let error = format!("this host runs {MAX_AGENTS} agents already");
+            return self.report(&Report::SpawnFailed { joint, token, error });
+        }
         if let Some(mut old) = self.agents.remove(&joint) {
             old.child.signal(libc::SIGKILL);
             let s = old.child.stop(Duration::from_secs(1));
@@ -341,6 +377,7 @@ impl Daemon {
         let dir = self.work_dir.join(run_id);
         let logs = dir.join("logs");
         std::fs::create_dir_all(&logs).map_err(|source| StartError::Write { path: logs.clone(), source })?;
+        private(&dir).map_err(|source| StartError::Write { path: dir.clone(), source })?;
         let spec_path = dir.join(format!("joint_{joint}.json"));
         let text = serde_json::to_string_pretty(spec).expect("an agent spec serialises");
         std::fs::write(&spec_path, text).map_err(|source| StartError::Write { path: spec_path.clone(), source })?;
@@ -363,15 +400,8 @@ impl Daemon {
         let spec_arg = spec_path.display().to_string();
         let token_arg = token.to_string();
         let config_arg = self.opts.zenoh_config.as_ref().map(|p| p.display().to_string());
-        let mut args = vec![
-            "agent",
-            "--spec",
-            spec_arg.as_str(),
-            "--zenoh-connect",
-            self.opts.connect.as_str(),
-            "--token",
-            token_arg.as_str(),
-        ];
+        // The token goes through the environment, not the argv (which any user can read).
+        let mut args = vec!["agent", "--spec", spec_arg.as_str(), "--zenoh-connect", self.opts.connect.as_str()];
         if let Some(c) = &config_arg {
             args.extend(["--zenoh-config", c.as_str()]);
         }
@@ -381,7 +411,8 @@ impl Daemon {
         if let Some(p) = &program {
             args.extend(["--module-program", p.as_str()]);
         }
-        RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &[], &logs.join(format!("agent-{joint}.log")), None)
+        let envs = [(super::agent::TOKEN_ENV, token_arg.as_str())];
+        RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &envs, &logs.join(format!("agent-{joint}.log")), None)
             .map_err(|source| StartError::Spawn { exe, source })
     }
 

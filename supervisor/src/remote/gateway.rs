@@ -226,7 +226,11 @@ fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool,
         let arrived_ns = clock::monotonic_ns();
         let token = sample.attachment().and_then(|a| <[u8; 8]>::try_from(a.to_bytes().as_ref()).ok()).map(u64::from_le_bytes);
         let current = gate.token.load(Ordering::Acquire);
-        let command = wire::decode::<JointCommand>(&sample.payload().to_bytes());
+        // The length first: a frame of another size is refused before anything is copied.
+        let payload = sample.payload();
+        let command = (payload.len() == wire::frame_len::<JointCommand>())
+            .then(|| wire::decode::<JointCommand>(&payload.to_bytes()))
+            .flatten();
         let (Some(mut command), true) = (command, current != 0 && token == Some(current)) else {
             gate.refused.fetch_add(1, Ordering::Relaxed);
             continue;
@@ -246,8 +250,9 @@ pub fn map_agent_stamps(c: &mut JointCommand, arrived_ns: u64) {
     }
     let compute = c.agent_send_ns - c.agent_receive_ns;
     let network = arrived_ns.saturating_sub(c.plant_publish_ns).saturating_sub(compute);
-    c.agent_receive_ns = c.plant_publish_ns + network / 2;
-    c.agent_send_ns = c.agent_receive_ns + compute;
+    // Saturating: the stamps come from the network and may be anything.
+    c.agent_receive_ns = c.plant_publish_ns.saturating_add(network / 2);
+    c.agent_send_ns = c.agent_receive_ns.saturating_add(compute);
 }
 
 #[cfg(test)]
@@ -262,6 +267,11 @@ mod tests {
             JointCommand { plant_publish_ns: 1000, agent_receive_ns: 5_000_000, agent_send_ns: 5_000_030, ..Default::default() };
         map_agent_stamps(&mut c, 1230);
         assert_eq!((c.agent_receive_ns, c.agent_send_ns), (1100, 1130));
+        // Crafted stamps near u64::MAX saturate instead of overflowing.
+        let mut crafted =
+            JointCommand { plant_publish_ns: u64::MAX - 1, agent_receive_ns: 1, agent_send_ns: u64::MAX, ..Default::default() };
+        map_agent_stamps(&mut crafted, u64::MAX);
+        assert_eq!((crafted.agent_receive_ns, crafted.agent_send_ns), (u64::MAX - 1, u64::MAX));
         let mut unstamped = JointCommand { plant_publish_ns: 0, agent_receive_ns: 7, agent_send_ns: 9, ..Default::default() };
         map_agent_stamps(&mut unstamped, 1230);
         assert_eq!((unstamped.agent_receive_ns, unstamped.agent_send_ns), (7, 9));

@@ -25,6 +25,9 @@ use super::gateway::JointGate;
 use super::session::declare_error;
 use super::{Hello, Order, RemoteError, Report, boot_id, fingerprint, new_token, order_key, version};
 
+/// Refused duplicate daemons remembered (and noted in the event log) per host name.
+const MAX_REFUSED_RECORDED: usize = 64;
+
 /// Something the event log should say about the hosts.
 #[derive(Clone, Debug, PartialEq)]
 pub enum HostNote {
@@ -270,6 +273,11 @@ impl HostDirectory {
     }
 
     fn on_hello(&mut self, host: String, hello: Hello) {
+        // The instance becomes part of a key expression: 16 hex digits, nothing else (a `*`
+        // would reach every daemon of the name).
+        if hello.instance.len() != 16 || !hello.instance.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return;
+        }
         let Some(state) = self.hosts.get_mut(&host) else { return };
         if let Some(current) = &state.hello {
             if current.instance == hello.instance {
@@ -282,7 +290,9 @@ impl HostDirectory {
                 "a daemon named `{host}` is already connected (pid {} on {}); this one is pid {} on {}",
                 current.pid, current.hostname, hello.pid, hello.hostname
             );
-            if !state.duplicates_refused.insert((hello.pid, hello.hostname.clone())) {
+            // Bounded: a flood of hellos from new pids is refused without growing the record.
+            let full = state.duplicates_refused.len() >= MAX_REFUSED_RECORDED;
+            if full || !state.duplicates_refused.insert((hello.pid, hello.hostname.clone())) {
                 // Said once already: it waits as a standby.
                 self.send_to(&host, &hello.instance, &Order::Refused { reason, retry: true });
                 return;

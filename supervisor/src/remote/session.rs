@@ -93,8 +93,14 @@ pub fn config(role: Role, endpoint: &str, user_file: Option<&Path>) -> Result<ze
     }
     set(&mut c, "scouting/multicast/enabled", "false")?;
     set(&mut c, "scouting/gossip/enabled", "false")?;
+    // zenoh accepts messages of up to 1 GiB by default, which every side would then parse:
+    // nothing mrm sends is near this bound (a spawn order with its spec is a few kB).
+    set(&mut c, "transport/link/rx/max_message_size", &MAX_MESSAGE_BYTES.to_string())?;
     Ok(c)
 }
+
+/// The largest zenoh message a session accepts, bytes.
+pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
 
 /// Opens a session of `role` on `endpoint`.
 pub fn open(role: Role, endpoint: &str, user_file: Option<&Path>) -> Result<Session, RemoteError> {
@@ -123,6 +129,7 @@ mod tests {
         assert_eq!(json("mode"), "\"router\"");
         assert_eq!(json("listen/endpoints"), r#"["tcp/127.0.0.1:7447"]"#);
         assert_eq!(json("scouting/multicast/enabled"), "false");
+        assert_eq!(json("transport/link/rx/max_message_size"), MAX_MESSAGE_BYTES.to_string(), "bounded messages");
         assert_eq!(json("transport/unicast/lowlatency"), "true", "the user's own setting is kept");
         std::fs::write(&f, "{ mode: ").unwrap();
         let e = config(Role::Connect, "tcp/127.0.0.1:7447", Some(&f)).unwrap_err();

@@ -49,7 +49,7 @@ impl RunChild {
         let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
         let pin = match cpus {
             Some(list) if !list.is_empty() => {
-                for &c in list {
+                for &c in list.iter().filter(|&&c| c < libc::CPU_SETSIZE as usize) {
                     unsafe { libc::CPU_SET(c, &mut set) };
                 }
                 true

@@ -247,7 +247,7 @@ class _Agent:
         while not self.stop:
             r = _latest(ports.restores, msg.JointRestore)
             if r is not None:
-                warm = self._restore(r)
+                warm = self._restore(r) or warm
             m = _latest(ports.measurements, msg.JointMeasurement)
             if m is None:
                 if self.spin_s > 0.0 and self._spin(ports.measurements):
@@ -276,6 +276,10 @@ class _Agent:
 
     def _restore(self, r):
         if not r.flags & msg.RESTORE_WARM:
+            return False
+        if self.last_tick is not None:
+            # A checkpoint comes before a (re)started module's first measurement, never later.
+            print(f"warning: agent {self.joint}: a restore after the first step refused", file=sys.stderr, flush=True)
             return False
         values = list(r.checkpoint[: min(r.checkpoint_len, msg.MAX_CHECKPOINT)])
         restore = getattr(self.controller, "restore", None)
