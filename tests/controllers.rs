@@ -83,6 +83,14 @@ fn the_rust_pd_module_logs_its_terms_and_its_torque_is_its_law() {
     assert_eq!(twin_header, header);
     assert!(twin.iter().filter(|r| r[status] == "1").count() > 20_000);
     assert_nothing_left(&out);
+    // `mrm report` draws the PD's own terms and claims none of the paper's.
+    assert_ok(&run(&["report", out.to_str().unwrap()]));
+    assert!(out.join("controller_terms.png").is_file());
+    assert!(!out.join("fig2b_critic_weights.png").exists() && !out.join("hji_residual.png").exists());
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let j = &m["joints"][0];
+    assert!(j["critic_weights_end"].is_null() && j["rms_terms_nm"].is_null() && j["hji_rms_last_s"].is_null(), "{j}");
+    assert!(j["peak_collision_deviation_rad"].as_f64().unwrap() > 0.0);
 }
 
 #[test]

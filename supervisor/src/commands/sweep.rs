@@ -318,11 +318,11 @@ fn row(cell: &SweepCell, index: usize, j: Option<&JointMetrics>) -> Vec<(&'stati
         ("peak torque (N m)", m(&|j| format!("{:.4}", j.peak_torque_nm))),
         ("RMS torque (N m)", m(&|j| format!("{:.4}", j.rms_torque_nm))),
         ("chattering (N m/s)", m(&|j| format!("{:.3}", j.chattering_index_nm_per_s))),
-        ("critic w_c1 at end", m(&|j| format!("{:.3e}", j.critic_weights_end[0]))),
-        ("weight drift last 2 s", m(&|j| format!("{:.2e}", j.critic_weight_drift_last_2s))),
-        ("RMS u3 (N m)", m(&|j| format!("{:.2e}", j.rms_terms_nm[3]))),
-        ("RMS u2f (N m)", m(&|j| format!("{:.2e}", j.rms_terms_nm[1]))),
-        ("HJI RMS last 1 s", m(&|j| format!("{:.2e}", j.hji_rms_last_s))),
+        ("critic w_c1 at end", m(&|j| opt_e(j.critic_weights_end.map(|w| w[0]), 3))),
+        ("weight drift last 2 s", m(&|j| opt_e(j.critic_weight_drift_last_2s, 2))),
+        ("RMS u3 (N m)", m(&|j| opt_e(j.rms_terms_nm.map(|r| r[3]), 2))),
+        ("RMS u2f (N m)", m(&|j| opt_e(j.rms_terms_nm.map(|r| r[1]), 2))),
+        ("HJI RMS last 1 s", m(&|j| opt_e(j.hji_rms_last_s, 2))),
         ("fallback ticks", cell.fallback_ticks.get(index).map(|v| v.to_string()).unwrap_or_else(|| "-".into())),
         ("rejected commands", cell.rejected_commands.get(index).map(|v| v.to_string()).unwrap_or_else(|| "-".into())),
         ("non-finite", cell.nan_count.to_string()),
@@ -486,15 +486,15 @@ pub fn csv(r: &SweepReport) -> Result<String, csv::Error> {
             rec.push(f(j.map(|j| j.peak_torque_nm)));
             rec.push(f(j.map(|j| j.rms_torque_nm)));
             rec.push(f(j.map(|j| j.chattering_index_nm_per_s)));
-            rec.push(f(j.map(|j| j.critic_weights_end[0])));
-            rec.push(f(j.map(|j| j.critic_weight_drift_last_2s)));
+            rec.push(f(j.and_then(|j| j.critic_weights_end.map(|w| w[0]))));
+            rec.push(f(j.and_then(|j| j.critic_weight_drift_last_2s)));
             for term in 0..4 {
-                rec.push(f(j.map(|j| j.rms_terms_nm[term])));
+                rec.push(f(j.and_then(|j| j.rms_terms_nm.map(|r| r[term]))));
             }
             rec.push(f(j.and_then(|j| j.peak_velocity_deviation_rad_s)));
             rec.push(f(j.and_then(|j| j.velocity_deviation_settling_time_s)));
-            rec.push(f(j.map(|j| j.hji_rms_first_s)));
-            rec.push(f(j.map(|j| j.hji_rms_last_s)));
+            rec.push(f(j.and_then(|j| j.hji_rms_first_s)));
+            rec.push(f(j.and_then(|j| j.hji_rms_last_s)));
             rec.push(count(&c.fallback_ticks));
             rec.push(count(&c.rejected_commands));
             rec.push(c.nan_count.to_string());
@@ -504,4 +504,9 @@ pub fn csv(r: &SweepReport) -> Result<String, csv::Error> {
     }
     let bytes = w.into_inner().map_err(|e| csv::Error::from(e.into_error()))?;
     Ok(String::from_utf8(bytes).expect("the table's fields are UTF-8 strings"))
+}
+
+/// `v` in scientific notation with `digits` digits, `-` when absent.
+fn opt_e(v: Option<f64>, digits: usize) -> String {
+    v.map(|x| format!("{x:.digits$e}")).unwrap_or_else(|| "-".into())
 }

@@ -26,9 +26,11 @@ pub struct JointMetrics {
     /// From the collision until the velocity deviation first falls below 10 % of its peak, s.
     pub velocity_deviation_first_below_s: Option<f64>,
     /// RMS of u1 (eq. 18), u2f (eq. 23), u2h (eq. 29) and u3 (eq. 43) over the run, N m
-    /// (motor side; ticks in fallback left out).
-    pub rms_terms_nm: [f64; 4],
-    /// The critic weight w_c1 at 10 %, 20 %, ..., 100 % of the run, with the times, s.
+    /// (motor side; ticks in fallback left out). `None` for a controller that does not log
+    /// them (the paper's terms), as for the three below.
+    pub rms_terms_nm: Option<[f64; 4]>,
+    /// The critic weight w_c1 at 10 %, 20 %, ..., 100 % of the run, with the times, s (empty
+    /// for a controller without critic weights).
     pub critic_w1_history: Vec<(f64, f64)>,
     /// RMS e before the collision (whole run without one), rad.
     pub rms_e_before_rad: f64,
@@ -41,13 +43,13 @@ pub struct JointMetrics {
     /// Total variation of the applied torque per second, N m/s.
     pub chattering_index_nm_per_s: f64,
     /// Critic weights at the last tick.
-    pub critic_weights_end: [f64; 5],
+    pub critic_weights_end: Option<[f64; 5]>,
     /// Largest change of a critic weight over the last 2 s.
-    pub critic_weight_drift_last_2s: f64,
+    pub critic_weight_drift_last_2s: Option<f64>,
     /// RMS of the HJI residual over the first second.
-    pub hji_rms_first_s: f64,
+    pub hji_rms_first_s: Option<f64>,
     /// RMS of the HJI residual over the last second.
-    pub hji_rms_last_s: f64,
+    pub hji_rms_last_s: Option<f64>,
 }
 
 /// Root mean square of the finite values (0 when there are none).
@@ -279,7 +281,11 @@ pub fn compute(
     let metrics = joints
         .into_iter()
         .zip(names)
-        .map(|(acc, name)| {
+        .zip(&paper)
+        .map(|((acc, name), terms)| {
+            let has_torques = terms.torques.iter().all(Option::is_some);
+            let has_weights = terms.critic_weights.iter().all(Option::is_some);
+            let has_hji = terms.hji_residual.is_some();
             let w_back = acc.weights_back.unwrap_or(acc.weights_end);
             let drift = acc.weights_end.iter().zip(&w_back).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             let compared = after && compared;
@@ -296,17 +302,17 @@ pub fn compute(
                 } else {
                     None
                 },
-                rms_terms_nm: acc.terms.map(|t| t.value()),
-                critic_w1_history: acc.w1_history,
+                rms_terms_nm: has_torques.then(|| acc.terms.map(|t| t.value())),
+                critic_w1_history: if has_weights { acc.w1_history } else { Vec::new() },
                 rms_e_before_rad: acc.e_before.value(),
                 rms_e_after_rad: after.then(|| acc.e_after.value()),
                 peak_torque_nm: acc.peak_tau,
                 rms_torque_nm: acc.tau.value(),
                 chattering_index_nm_per_s: acc.tau_variation / duration.max(period),
-                critic_weights_end: acc.weights_end,
-                critic_weight_drift_last_2s: drift,
-                hji_rms_first_s: acc.hji_first.value(),
-                hji_rms_last_s: acc.hji_last.value(),
+                critic_weights_end: has_weights.then_some(acc.weights_end),
+                critic_weight_drift_last_2s: has_weights.then_some(drift),
+                hji_rms_first_s: has_hji.then(|| acc.hji_first.value()),
+                hji_rms_last_s: has_hji.then(|| acc.hji_last.value()),
             }
         })
         .collect();
@@ -342,9 +348,13 @@ pub fn metrics_table(m: &[JointMetrics], collision_s: Option<f64>) -> String {
     s.push_str("| joint | peak abs e after (rad) | peak abs e_dot after (rad/s) | peak deviation from collision-free (rad) | deviation settles (<10 % of peak) after (s) | RMS e before (rad) | RMS e after (rad) | peak torque (N m) | RMS torque (N m) | chattering (N m/s) | critic weights at end | weight drift last 2 s | HJI RMS first 1 s | HJI RMS last 1 s |\n");
     s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for j in m {
-        let w: Vec<String> = j.critic_weights_end.iter().map(|w| format!("{w:.3e}")).collect();
+        let w = match j.critic_weights_end {
+            Some(w) => format!("[{}]", w.iter().map(|w| format!("{w:.3e}")).collect::<Vec<_>>().join(", ")),
+            None => "-".into(),
+        };
+        let e2 = |v: Option<f64>| v.map(|x| format!("{x:.2e}")).unwrap_or_else(|| "-".into());
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {:.3e} | {} | {:.4} | {:.4} | {:.3} | [{}] | {:.2e} | {:.2e} | {:.2e} |\n",
+            "| {} | {} | {} | {} | {} | {:.3e} | {} | {:.4} | {:.4} | {:.3} | {} | {} | {} | {} |\n",
             j.name,
             fmt_opt(j.peak_abs_e_after_collision_rad, 3),
             fmt_opt(j.peak_abs_e_dot_after_collision_rad_s, 3),
@@ -359,10 +369,10 @@ pub fn metrics_table(m: &[JointMetrics], collision_s: Option<f64>) -> String {
             j.peak_torque_nm,
             j.rms_torque_nm,
             j.chattering_index_nm_per_s,
-            w.join(", "),
-            j.critic_weight_drift_last_2s,
-            j.hji_rms_first_s,
-            j.hji_rms_last_s
+            w,
+            e2(j.critic_weight_drift_last_2s),
+            e2(j.hji_rms_first_s),
+            e2(j.hji_rms_last_s)
         ));
     }
     s.push_str("\n| joint | peak velocity deviation from collision-free (rad/s) | first below 10 % of peak after (s) | stays below 10 % after (s) | RMS u1 (N m) | RMS u2f (N m) | RMS u2h (N m) | RMS u3 (N m) |\n");
@@ -373,16 +383,17 @@ pub fn metrics_table(m: &[JointMetrics], collision_s: Option<f64>) -> String {
             (Some(_), Some(t)) => format!("{t:.3}"),
             (Some(_), None) => "not within the run".to_string(),
         };
+        let term = |k: usize| fmt_opt(j.rms_terms_nm.map(|r| r[k]), 3);
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {:.3e} | {:.3e} | {:.3e} | {:.3e} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
             j.name,
             fmt_opt(j.peak_velocity_deviation_rad_s, 3),
             t(j.velocity_deviation_first_below_s),
             t(j.velocity_deviation_settling_time_s),
-            j.rms_terms_nm[0],
-            j.rms_terms_nm[1],
-            j.rms_terms_nm[2],
-            j.rms_terms_nm[3]
+            term(0),
+            term(1),
+            term(2),
+            term(3)
         ));
     }
     if let Some(first) = m.first().filter(|j| !j.critic_w1_history.is_empty()) {
@@ -439,6 +450,33 @@ mod tests {
         (run, free)
     }
 
+    /// A controller that logs none of the paper's terms: the common metrics as for the paper's,
+    /// the paper-term metrics absent (not zeros or NaN).
+    #[test]
+    fn a_controller_without_the_papers_terms_gets_no_paper_term_metrics() {
+        let (run, free) = synthetic();
+        let strip = |records: Vec<TickRecord>| -> Vec<TickRecord> {
+            records
+                .into_iter()
+                .map(|mut r| {
+                    for j in &mut r.joints {
+                        j.terms = TermValues::zeros(2);
+                    }
+                    r
+                })
+                .collect()
+        };
+        let (run, free) = (strip(run), strip(free));
+        let schema = RecordSchema::new(vec!["j".into()], vec![vec!["e".into(), "e_dot".into()]]);
+        let m = &compute_records(&run, &schema, 0.01, Some(1.0), Some(&free))[0];
+        assert_eq!((m.rms_terms_nm, m.critic_weights_end, m.critic_weight_drift_last_2s), (None, None, None));
+        assert_eq!((m.hji_rms_first_s, m.hji_rms_last_s), (None, None));
+        assert!(m.critic_w1_history.is_empty());
+        assert!((m.peak_collision_deviation_rad.unwrap() - 1.0).abs() < 1e-12, "the common metrics stay");
+        let table = metrics_table(std::slice::from_ref(m), Some(1.0));
+        assert!(!table.contains("NaN") && !table.contains("w_c1 at"), "{table}");
+    }
+
     #[test]
     fn the_streamed_metrics_have_the_values_of_a_known_run() {
         let (run, free) = synthetic();
@@ -457,8 +495,8 @@ mod tests {
         assert!(close(m.peak_torque_nm, 1.0) && close(m.rms_torque_nm, 1.0));
         // The torque changes by 2 at each of 399 steps over 3.99 s.
         assert!(close(m.chattering_index_nm_per_s, 200.0));
-        assert_eq!(m.rms_terms_nm, [2.0, 0.0, 0.0, 0.5]);
-        assert!(close(m.hji_rms_first_s, 1.0) && close(m.hji_rms_last_s, 3.0));
+        assert_eq!(m.rms_terms_nm, Some([2.0, 0.0, 0.0, 0.5]));
+        assert!(close(m.hji_rms_first_s.unwrap(), 1.0) && close(m.hji_rms_last_s.unwrap(), 3.0));
         // w_c1 at each tenth: ticks 39, 79, ..., 399.
         let expected: Vec<(f64, f64)> = (1..=10).map(|i| ((40 * i - 1) as f64 * 0.01, (40 * i - 1) as f64)).collect();
         assert_eq!(m.critic_w1_history.len(), 10);
@@ -466,8 +504,8 @@ mod tests {
             assert!(close(got.0, want.0) && close(got.1, want.1), "{got:?} vs {want:?}");
         }
         // Over the last 2 s (from tick 199) w_c1 moved by 200 and w_c5 by 7.
-        assert!(close(m.critic_weight_drift_last_2s, 200.0));
-        assert_eq!(m.critic_weights_end[4], 7.0);
+        assert!(close(m.critic_weight_drift_last_2s.unwrap(), 200.0));
+        assert_eq!(m.critic_weights_end.unwrap()[4], 7.0);
     }
 
     #[test]

@@ -4,6 +4,8 @@
 //! - `fig1a_position_error.png`, `fig1b_velocity_error.png` (the paper's Fig. 1, all joints),
 //!   `fig2a_control_torque.png`, `fig2b_critic_weights.png` (Fig. 2), and `hji_residual.png`;
 //!   collision instants marked, fault windows shaded;
+//!   for a joint whose controller is not the paper's, `controller_terms.png` draws the terms it
+//!   declares, and the paper-only figures and metrics leave it out;
 //! - `deviation.png` when a reference run is available (`--against`, else `RUN_DIR/reference/`
 //!   for runs with faults, else `RUN_DIR/collision_free/` for runs with collisions);
 //! - `metrics.md`, and the same numbers in `metrics.json`.
@@ -246,7 +248,13 @@ struct Curves {
     hji: Vec<Vec<(f64, f64)>>,
     /// Whether a reference log was read beside the run's.
     compared: bool,
+    /// Per joint whose controller does not log the paper's terms: its own declared terms
+    /// (the first [`DECLARED_SHOWN`]), named.
+    declared: Vec<Vec<(String, Vec<(f64, f64)>)>>,
 }
+
+/// Declared terms of a user's controller drawn per joint.
+const DECLARED_SHOWN: usize = 8;
 
 impl Curves {
     fn gather(
@@ -270,7 +278,14 @@ impl Curves {
                 *w = metrics::Rms::default();
             }
         };
-        let paper = metrics::PaperTerms::of(&spec.record_schema());
+        let schema = spec.record_schema();
+        let paper = metrics::PaperTerms::of(&schema);
+        // A user's controller (no u1..u3): its own terms instead of the paper's.
+        let own: Vec<usize> = (0..n)
+            .map(|j| if paper[j].torques.iter().any(Option::is_some) { 0 } else { schema.terms[j].len().min(DECLARED_SHOWN) })
+            .collect();
+        let mut declared: Vec<Vec<Decimated>> =
+            own.iter().map(|&k| (0..k).map(|_| Decimated::new(total, decimate::BUCKETS)).collect()).collect();
         let mut plot_pass = StreamPass::open(run_dir, reference_dir);
         for (rec, reference) in plot_pass.by_ref() {
             for (j, r) in rec.joints.iter().enumerate().take(n) {
@@ -282,6 +297,9 @@ impl Curves {
                     compared = true;
                 }
                 hji_window[j].add(paper[j].hji_residual(r));
+                for (k, d) in declared[j].iter_mut().enumerate() {
+                    d.push(rec.t, r.terms.at(Some(k)));
+                }
             }
             if in_window == 0 {
                 window_t = rec.t;
@@ -297,7 +315,18 @@ impl Curves {
             close_window(&mut hji, &mut hji_window, window_t);
         }
         let finish = |c: Vec<Decimated>| -> Vec<Vec<(f64, f64)>> { c.into_iter().map(Decimated::finish).collect() };
-        Ok(Curves { series: curves.into_iter().map(finish).collect(), deviation: finish(deviation), hji: finish(hji), compared })
+        let declared = declared
+            .into_iter()
+            .enumerate()
+            .map(|(j, d)| d.into_iter().enumerate().map(|(k, c)| (schema.terms[j][k].clone(), c.finish())).collect())
+            .collect();
+        Ok(Curves {
+            series: curves.into_iter().map(finish).collect(),
+            deviation: finish(deviation),
+            hji: finish(hji),
+            compared,
+            declared,
+        })
     }
 }
 
@@ -311,7 +340,10 @@ fn figures(
 ) -> Result<(Vec<PathBuf>, Option<PathBuf>), ReportError> {
     let names = &spec.joint_names;
     let n = names.len();
-    let Curves { series: mut curves, deviation, hji, compared } = curves;
+    let Curves { series: mut curves, deviation, hji, compared, declared } = curves;
+    let paper = metrics::PaperTerms::of(&spec.record_schema());
+    let paper_joints: Vec<usize> = (0..n).filter(|&j| paper[j].torques.iter().any(Option::is_some)).collect();
+    let weight_joints: Vec<usize> = (0..n).filter(|&j| paper[j].critic_weights[0].is_some()).collect();
     let mut take = |curve: usize, j: usize| std::mem::take(&mut curves[curve][j]);
     let per_joint = |curve: usize, take: &mut dyn FnMut(usize, usize) -> Vec<(f64, f64)>| -> Vec<Series> {
         (0..n).map(|j| Series { label: names[j].clone(), points: take(curve, j) }).collect()
@@ -359,8 +391,9 @@ fn figures(
         }],
         &torque_marks,
     )?;
-    let term_panels: Vec<Panel> = (0..n)
-        .map(|j| Panel {
+    let term_panels: Vec<Panel> = paper_joints
+        .iter()
+        .map(|&j| Panel {
             title: format!("controller terms of {} and the true friction (motor side)", names[j]),
             y_label: "torque (N m)".into(),
             series: TERM_LABELS
@@ -370,21 +403,43 @@ fn figures(
                 .collect(),
         })
         .collect();
-    fig("controller_terms.png", "Controller terms", term_panels, marks)?;
-    let weight_panels: Vec<Panel> = (0..n)
-        .map(|j| Panel {
+    // A user's controller's own terms, per joint.
+    let own_panels: Vec<Panel> = declared
+        .into_iter()
+        .enumerate()
+        .filter(|(_, d)| !d.is_empty())
+        .map(|(j, d)| Panel {
+            title: format!("terms logged by the controller of {}", names[j]),
+            y_label: "value (declared unit)".into(),
+            series: d.into_iter().map(|(label, points)| Series { label, points }).collect(),
+        })
+        .collect();
+    let term_panels: Vec<Panel> = term_panels.into_iter().chain(own_panels).collect();
+    if !term_panels.is_empty() {
+        fig("controller_terms.png", "Controller terms", term_panels, marks)?;
+    }
+    let weight_panels: Vec<Panel> = weight_joints
+        .iter()
+        .map(|&j| Panel {
             title: format!("critic weights w_c of {}", names[j]),
             y_label: "weight".into(),
             series: (0..5).map(|k| Series { label: format!("w_c{}", k + 1), points: take(8 + k, j) }).collect(),
         })
         .collect();
-    fig("fig2b_critic_weights.png", "Fig. 2(b): critic NN weights", weight_panels, marks)?;
-    fig(
-        "hji_residual.png",
-        "HJI residual (RMS over 0.1 s windows)",
-        vec![Panel { title: "e_c of eq. (38)".into(), y_label: "RMS residual".into(), series: labelled(hji) }],
-        marks,
-    )?;
+    // The paper's Fig. 2(b) and the HJI residual exist only for joints running its law.
+    if !weight_panels.is_empty() {
+        fig("fig2b_critic_weights.png", "Fig. 2(b): critic NN weights", weight_panels, marks)?;
+    }
+    let hji: Vec<Series> =
+        labelled(hji).into_iter().enumerate().filter(|(j, _)| paper[*j].hji_residual.is_some()).map(|(_, s)| s).collect();
+    if !hji.is_empty() {
+        fig(
+            "hji_residual.png",
+            "HJI residual (RMS over 0.1 s windows)",
+            vec![Panel { title: "e_c of eq. (38)".into(), y_label: "RMS residual".into(), series: hji }],
+            marks,
+        )?;
+    }
     let mut used_reference = None;
     if let Some(ref_dir) = reference_dir.filter(|_| compared) {
         fig(
