@@ -278,45 +278,55 @@ pub fn compute(
     }
     let after = marks.collision_tick < ticks;
     let duration = (ticks.max(2) - 1) as f64 * period;
-    let metrics = joints
-        .into_iter()
-        .zip(names)
-        .zip(&paper)
-        .map(|((acc, name), terms)| {
-            let has_torques = terms.torques.iter().all(Option::is_some);
-            let has_weights = terms.critic_weights.iter().all(Option::is_some);
-            let has_hji = terms.hji_residual.is_some();
-            let w_back = acc.weights_back.unwrap_or(acc.weights_end);
-            let drift = acc.weights_end.iter().zip(&w_back).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            let compared = after && compared;
-            JointMetrics {
-                name: name.clone(),
-                peak_abs_e_after_collision_rad: after.then_some(acc.peak_e_after),
-                peak_abs_e_dot_after_collision_rad_s: after.then_some(acc.peak_ed_after),
-                peak_collision_deviation_rad: compared.then_some(acc.position.peak),
-                deviation_settling_time_s: if compared { acc.position.settling_s(period) } else { None },
-                peak_velocity_deviation_rad_s: compared.then_some(acc.velocity.peak),
-                velocity_deviation_settling_time_s: if compared { acc.velocity.settling_s(period) } else { None },
-                velocity_deviation_first_below_s: if compared {
-                    acc.velocity.first_below.map(|i| i as f64 * period)
-                } else {
-                    None
-                },
-                rms_terms_nm: has_torques.then(|| acc.terms.map(|t| t.value())),
-                critic_w1_history: if has_weights { acc.w1_history } else { Vec::new() },
-                rms_e_before_rad: acc.e_before.value(),
-                rms_e_after_rad: after.then(|| acc.e_after.value()),
-                peak_torque_nm: acc.peak_tau,
-                rms_torque_nm: acc.tau.value(),
-                chattering_index_nm_per_s: acc.tau_variation / duration.max(period),
-                critic_weights_end: has_weights.then_some(acc.weights_end),
-                critic_weight_drift_last_2s: has_weights.then_some(drift),
-                hji_rms_first_s: has_hji.then(|| acc.hji_first.value()),
-                hji_rms_last_s: has_hji.then(|| acc.hji_last.value()),
-            }
-        })
-        .collect();
+    let compared = after && compared;
+    let span = Span { after, compared, period, duration };
+    let metrics = joints.into_iter().zip(names).zip(&paper).map(|((acc, name), terms)| acc.finish(name, terms, span)).collect();
     (metrics, ticks)
+}
+
+/// What the metrics of every joint share: whether the run went past the collision, whether a
+/// collision-free log was compared, the period and the run's length, s.
+#[derive(Clone, Copy)]
+struct Span {
+    after: bool,
+    compared: bool,
+    period: f64,
+    duration: f64,
+}
+
+impl Joint {
+    /// The metrics of a joint from its accumulated sums; the paper-term metrics only if its
+    /// controller logs those terms.
+    fn finish(self, name: &str, terms: &PaperTerms, span: Span) -> JointMetrics {
+        let Span { after, compared, period, duration } = span;
+        let acc = self;
+        let has_torques = terms.torques.iter().all(Option::is_some);
+        let has_weights = terms.critic_weights.iter().all(Option::is_some);
+        let has_hji = terms.hji_residual.is_some();
+        let w_back = acc.weights_back.unwrap_or(acc.weights_end);
+        let drift = acc.weights_end.iter().zip(&w_back).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        JointMetrics {
+            name: name.to_string(),
+            peak_abs_e_after_collision_rad: after.then_some(acc.peak_e_after),
+            peak_abs_e_dot_after_collision_rad_s: after.then_some(acc.peak_ed_after),
+            peak_collision_deviation_rad: compared.then_some(acc.position.peak),
+            deviation_settling_time_s: if compared { acc.position.settling_s(period) } else { None },
+            peak_velocity_deviation_rad_s: compared.then_some(acc.velocity.peak),
+            velocity_deviation_settling_time_s: if compared { acc.velocity.settling_s(period) } else { None },
+            velocity_deviation_first_below_s: if compared { acc.velocity.first_below.map(|i| i as f64 * period) } else { None },
+            rms_terms_nm: has_torques.then(|| acc.terms.map(|t| t.value())),
+            critic_w1_history: if has_weights { acc.w1_history } else { Vec::new() },
+            rms_e_before_rad: acc.e_before.value(),
+            rms_e_after_rad: after.then(|| acc.e_after.value()),
+            peak_torque_nm: acc.peak_tau,
+            rms_torque_nm: acc.tau.value(),
+            chattering_index_nm_per_s: acc.tau_variation / duration.max(period),
+            critic_weights_end: has_weights.then_some(acc.weights_end),
+            critic_weight_drift_last_2s: has_weights.then_some(drift),
+            hji_rms_first_s: has_hji.then(|| acc.hji_first.value()),
+            hji_rms_last_s: has_hji.then(|| acc.hji_last.value()),
+        }
+    }
 }
 
 /// [`compute`] over records held in memory.

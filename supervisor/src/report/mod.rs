@@ -250,8 +250,11 @@ struct Curves {
     compared: bool,
     /// Per joint whose controller does not log the paper's terms: its own declared terms
     /// (the first [`DECLARED_SHOWN`]), named.
-    declared: Vec<Vec<(String, Vec<(f64, f64)>)>>,
+    declared: Vec<Vec<NamedCurve>>,
 }
+
+/// A named, decimated curve.
+type NamedCurve = (String, Vec<(f64, f64)>);
 
 /// Declared terms of a user's controller drawn per joint.
 const DECLARED_SHOWN: usize = 8;
@@ -330,6 +333,20 @@ impl Curves {
     }
 }
 
+/// A user's controller's own terms: a panel per joint that has them.
+fn own_term_panels(declared: Vec<Vec<NamedCurve>>, names: &[String]) -> Vec<Panel> {
+    declared
+        .into_iter()
+        .enumerate()
+        .filter(|(_, d)| !d.is_empty())
+        .map(|(j, d)| Panel {
+            title: format!("terms logged by the controller of {}", names[j]),
+            y_label: "value (declared unit)".into(),
+            series: d.into_iter().map(|(label, points)| Series { label, points }).collect(),
+        })
+        .collect()
+}
+
 /// Plots the figures; returns their paths and the reference the deviation figure used.
 fn figures(
     run_dir: &Path,
@@ -403,18 +420,7 @@ fn figures(
                 .collect(),
         })
         .collect();
-    // A user's controller's own terms, per joint.
-    let own_panels: Vec<Panel> = declared
-        .into_iter()
-        .enumerate()
-        .filter(|(_, d)| !d.is_empty())
-        .map(|(j, d)| Panel {
-            title: format!("terms logged by the controller of {}", names[j]),
-            y_label: "value (declared unit)".into(),
-            series: d.into_iter().map(|(label, points)| Series { label, points }).collect(),
-        })
-        .collect();
-    let term_panels: Vec<Panel> = term_panels.into_iter().chain(own_panels).collect();
+    let term_panels: Vec<Panel> = term_panels.into_iter().chain(own_term_panels(declared, names)).collect();
     if !term_panels.is_empty() {
         fig("controller_terms.png", "Controller terms", term_panels, marks)?;
     }
