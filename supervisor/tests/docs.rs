@@ -13,18 +13,24 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
 }
 
-/// README.md and every markdown file of docs/ (and examples' READMEs), with their text.
+/// Every markdown file of the repository (README, CHANGELOG, docs/, examples' and fixtures'
+/// READMEs, python/), with its text; build output, runs and hidden directories left out.
 fn documents() -> Vec<(PathBuf, String)> {
-    let mut files = vec![repo().join("README.md"), repo().join("CHANGELOG.md")];
-    for dir in ["docs", "examples/python", "examples/reproduce"] {
-        if let Ok(entries) = std::fs::read_dir(repo().join(dir)) {
-            for e in entries.flatten() {
-                if e.path().extension().is_some_and(|x| x == "md") {
-                    files.push(e.path());
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if p.is_dir() {
+                if !name.starts_with('.') && !["target", "runs", "build", "node_modules"].contains(&name.as_str()) {
+                    walk(&p, out);
                 }
+            } else if p.extension().is_some_and(|x| x == "md") {
+                out.push(p);
             }
         }
     }
+    let mut files = Vec::new();
+    walk(&repo(), &mut files);
     files.sort();
     files.into_iter().map(|f| (f.clone(), std::fs::read_to_string(&f).unwrap())).collect()
 }
@@ -272,7 +278,9 @@ fn every_config_key_the_docs_name_exists() {
             let key = span.split(['=', ' ']).next().unwrap_or("");
             let root = key.split(['.', '[']).next().unwrap_or("");
             let dotted = key.contains('.') && key.chars().all(|c| c.is_ascii_alphanumeric() || "._[]".contains(c));
-            if !dotted || !roots.contains(&root) || key.ends_with('.') || key.contains("..") {
+            let file_name =
+                [".sh", ".py", ".toml", ".md", ".json", ".rs", ".png", ".csv", ".bin", ".log"].iter().any(|e| key.ends_with(e));
+            if !dotted || file_name || !roots.contains(&root) || key.ends_with('.') || key.contains("..") {
                 continue;
             }
             // `modules.NAME.x`, `links.NAME`: placeholders for names.
@@ -326,6 +334,57 @@ fn every_config_key_the_docs_name_exists() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     assert!(checked > 100, "only {checked} keys checked");
+}
+
+/// The docs speak as the project, of the project: no first person, no sessions, workplaces or
+/// issues of the people who wrote them, no "reference set we were given".
+#[test]
+fn the_docs_speak_as_the_project() {
+    let first_person = regex_lite_words(&["I", "I've", "I'm", "I'd", "we", "We", "our", "Our", "ours", "myself", "ourselves"]);
+    let phrases = [
+        "this session",
+        "the session's",
+        "this workplace",
+        "this machine kind",
+        "the issue's",
+        "the issue ",
+        "shared reference set",
+        "the project was given",
+        "the text this project worked from",
+    ];
+    let mut failures = Vec::new();
+    for (file, text) in documents() {
+        let name = file.strip_prefix(repo()).unwrap().display().to_string();
+        let mut in_code = false;
+        for (n, line) in text.lines().enumerate() {
+            if line.trim_start().starts_with("```") {
+                in_code = !in_code;
+                continue;
+            }
+            if in_code {
+                continue;
+            }
+            // Code spans are quoted text, not the project's voice.
+            let prose: String = line.split('`').step_by(2).collect::<Vec<_>>().join(" ");
+            let words: Vec<&str> =
+                prose.split(|c: char| !(c.is_alphanumeric() || "'_/".contains(c))).filter(|w| !w.is_empty()).collect();
+            // `I` as a symbol (`Q = I`, `I = m l^2`) is math: the pronoun is followed by a word.
+            let pronoun_i = words.windows(2).any(|w| w[0] == "I" && w[1].starts_with(|c: char| c.is_ascii_lowercase()))
+                && !prose.contains("I = ");
+            if let Some(w) = words.iter().find(|w| **w != "I" && first_person.contains(*w)).or(pronoun_i.then_some(&"I")) {
+                failures.push(format!("{name}:{}: first person `{w}`: {line}", n + 1));
+            }
+            let lower = prose.to_lowercase();
+            if let Some(p) = phrases.iter().find(|p| lower.contains(*p)) {
+                failures.push(format!("{name}:{}: `{}`: {line}", n + 1, p.trim()));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+fn regex_lite_words(words: &[&'static str]) -> std::collections::BTreeSet<&'static str> {
+    words.iter().copied().collect()
 }
 
 /// No doc names a file outside the repository, an issue, or a note that is not in it.
