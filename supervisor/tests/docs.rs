@@ -383,6 +383,47 @@ fn the_docs_speak_as_the_project() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// A commit a doc cites (a word of 7 to 12 lowercase hex digits, with digits and letters)
+/// exists in the repository's history.
+#[test]
+fn every_commit_the_docs_cite_exists() {
+    let Ok(out) = std::process::Command::new("git").args(["-C", repo().to_str().unwrap(), "rev-list", "--all"]).output() else {
+        eprintln!("skipped: git is not available");
+        return;
+    };
+    if !out.status.success() {
+        eprintln!("skipped: not a git checkout");
+        return;
+    }
+    let shallow = std::process::Command::new("git")
+        .args(["-C", repo().to_str().unwrap(), "rev-parse", "--is-shallow-repository"])
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "true")
+        .unwrap_or(true);
+    if shallow {
+        eprintln!("skipped: a shallow clone does not hold the history the docs cite");
+        return;
+    }
+    let history = String::from_utf8_lossy(&out.stdout).into_owned();
+    let mut failures = Vec::new();
+    for (file, text) in documents() {
+        let name = file.strip_prefix(repo()).unwrap().display().to_string();
+        for (n, line) in text.lines().enumerate() {
+            let words: Vec<&str> = line.split(|c: char| !c.is_ascii_alphanumeric()).filter(|w| !w.is_empty()).collect();
+            for w in &words {
+                let hexish = (7..=12).contains(&w.len())
+                    && w.bytes().all(|b| b.is_ascii_hexdigit() && !b.is_ascii_uppercase())
+                    && w.bytes().any(|b| b.is_ascii_digit())
+                    && w.bytes().any(|b| b.is_ascii_alphabetic());
+                if hexish && !history.lines().any(|c| c.starts_with(w)) {
+                    failures.push(format!("{name}:{}: commit {w} is not in the history", n + 1));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 fn regex_lite_words(words: &[&'static str]) -> std::collections::BTreeSet<&'static str> {
     words.iter().copied().collect()
 }

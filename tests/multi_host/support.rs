@@ -91,6 +91,18 @@ impl Namespaces {
             eprintln!("skipped: the namespace tests need root, ip and unshare");
             return None;
         }
+        // Root without the capabilities (an unprivileged container) cannot make namespaces:
+        // try once, and skip rather than fail.
+        let probe = format!("mrm-probe-{}", unique());
+        if !sh(&["ip", "netns", "add", &probe]) {
+            eprintln!("skipped: network namespaces cannot be created here (no CAP_SYS_ADMIN / CAP_NET_ADMIN)");
+            return None;
+        }
+        let _ = sh(&["ip", "netns", "del", &probe]);
+        if !sh(&["unshare", "--mount", "true"]) {
+            eprintln!("skipped: mount namespaces cannot be created here");
+            return None;
+        }
         let id = unique();
         let n = Namespaces {
             a: format!("mrm-a-{id}"),
