@@ -350,3 +350,22 @@ fn an_mcap_export_holds_every_value_of_the_log() {
     }
     assert!(out.contains("/plant: 2000 messages") && out.contains("ok: "), "{out}");
 }
+
+/// `[record] csv`: after the run (the default) and beside it give the same file; `off` none.
+#[test]
+fn the_csv_written_after_the_run_is_the_csv_written_beside_it() {
+    let _serial = serial();
+    let dirs: Vec<_> = ["after", "beside", "off"].iter().map(|m| (m, temp_dir(&format!("csv-{m}")))).collect();
+    for (mode, dir) in &dirs {
+        let o = run_config("three_dof.toml", dir, &["--duration", "2", "--set", &format!("record.csv={mode}")]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let csv = |d: &std::path::Path| std::fs::read(d.join("ticks.csv")).ok();
+    let after = csv(&dirs[0].1).expect("ticks.csv after the run");
+    assert!(after.len() > 100_000);
+    assert_eq!(Some(after), csv(&dirs[1].1), "after and beside write the same bytes");
+    assert!(csv(&dirs[2].1).is_none(), "off writes none");
+    let default = temp_dir("csv-default");
+    assert!(run_config("three_dof.toml", &default, &["--duration", "2"]).status.success());
+    assert_eq!(csv(&default), csv(&dirs[0].1), "the default is after");
+}

@@ -22,7 +22,7 @@ pub use reader::{LogReader, PairedLog, ZSTD_MAGIC};
 pub use schema::{
     RecordSchema, TermDeclaration, TermDeclarationError, TermValues, V1_TERMS, check_declarations, joint_record_bytes,
 };
-pub use writer::{Compression, FLUSH_EVERY_TICKS, LogWriter, RecordConfig};
+pub use writer::{Compression, CsvMode, FLUSH_EVERY_TICKS, LogWriter, RecordConfig};
 
 /// `JointRecord::status` bits.
 pub mod status {

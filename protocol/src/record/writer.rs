@@ -48,11 +48,29 @@ pub struct RecordConfig {
     /// zstd level, 1 (fastest) to 19 (smallest); used with `compression = "zstd"`.
     #[serde(default = "default_zstd_level")]
     pub zstd_level: i32,
+    /// When `ticks.csv` is written: `after` the run (the default), `beside` it while it goes,
+    /// or `off` (`mrm export RUN --format csv` writes it later).
+    #[serde(default)]
+    pub csv: CsvMode,
+}
+
+/// `[record] csv`: when `ticks.csv` is written.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum CsvMode {
+    /// From `ticks.bin` once the run has ended: nothing competes with the control loop.
+    #[default]
+    After,
+    /// By a thread at `SCHED_IDLE` that follows the log while the run goes (less to do at the
+    /// end; on two cores it slowed six_dof's lockstep loop by 30 %).
+    Beside,
+    /// Not at all.
+    Off,
 }
 
 impl Default for RecordConfig {
     fn default() -> Self {
-        RecordConfig { compression: Compression::None, zstd_level: default_zstd_level() }
+        RecordConfig { compression: Compression::None, zstd_level: default_zstd_level(), csv: CsvMode::After }
     }
 }
 
@@ -180,7 +198,7 @@ mod tests {
         let dir = tempdir("roundtrip");
         let recs = records(2500);
         let plain = write(&dir, &RecordConfig::default(), &recs);
-        let zst = write(&dir, &RecordConfig { compression: Compression::Zstd, zstd_level: 3 }, &recs);
+        let zst = write(&dir, &RecordConfig { compression: Compression::Zstd, zstd_level: 3, ..Default::default() }, &recs);
         assert_eq!(zst.file_name().unwrap(), "ticks.bin.zst");
         let (plain_bytes, zst_bytes) = (std::fs::read(&plain).unwrap(), std::fs::read(&zst).unwrap());
         assert_eq!(zstd::stream::decode_all(&zst_bytes[..]).unwrap(), plain_bytes);
@@ -201,7 +219,7 @@ mod tests {
     fn a_compressed_log_cut_anywhere_reads_to_its_last_flush() {
         let dir = tempdir("cut");
         let recs = records(3500);
-        let config = RecordConfig { compression: Compression::Zstd, zstd_level: 3 };
+        let config = RecordConfig { compression: Compression::Zstd, zstd_level: 3, ..Default::default() };
         let mut w = LogWriter::create(
             &dir,
             &log_header(&["a".into(), "b".into()], &[vec!["e".into(), "u".into()], vec![]], 1e-3),
@@ -235,7 +253,7 @@ mod tests {
         use std::sync::Arc;
         use std::sync::atomic::{AtomicBool, Ordering};
         let dir = tempdir("follow");
-        let config = RecordConfig { compression: Compression::Zstd, zstd_level: 1 };
+        let config = RecordConfig { compression: Compression::Zstd, zstd_level: 1, ..Default::default() };
         let path = config.log_path(&dir);
         let done = Arc::new(AtomicBool::new(false));
         let follower = {

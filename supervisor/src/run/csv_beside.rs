@@ -1,12 +1,13 @@
-//! `ticks.csv` written beside the run: a thread follows the run log while the plant writes it
-//! and formats the CSV as the ticks come, so that little is left to do when the run ends.
+//! `ticks.csv` written beside the run (`[record] csv = "beside"`): a thread follows the run log
+//! while the plant writes it and formats the CSV as the ticks come, so that little is left to do
+//! when the run ends.
 //!
-//! Formatting ~40 floats per joint and tick costs about as much as a lockstep tick; done after
-//! the run it added 35-40 % to the wall time of a six_dof run. The thread runs under
-//! `SCHED_IDLE`: it takes only CPU time nothing else wants, so it never competes with the
-//! plant or the agents (a realtime run's deadlines stay theirs), and it catches up once the
-//! run has ended. The lossless record stays `ticks.bin` (or `ticks.bin.zst`); `mrm export` rewrites the CSV (or a
-//! cut of it) on demand.
+//! The thread runs under `SCHED_IDLE`, and still costs on two cores: six_dof's lockstep loop ran
+//! at 14.9k ticks/s beside it against 20.4k with the CSV written after the run, and a realtime
+//! run missed about three times the deadlines (docs/benchmarks.md, "The CSV beside a run"). So the
+//! default is `after`: the same file from `ticks.bin` once the run has ended, in about the same
+//! total time. The lossless record stays `ticks.bin` (or `ticks.bin.zst`); `mrm export` rewrites
+//! the CSV (or a cut of it) on demand.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

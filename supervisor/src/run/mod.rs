@@ -28,6 +28,7 @@ use std::time::Instant;
 use mrm_protocol::RunMode;
 use mrm_protocol::faults::RestartPolicy;
 use mrm_protocol::names::RunIdentity;
+use mrm_protocol::record::CsvMode;
 use mrm_protocol::wait::WaitStrategy;
 use plant_sim::runtime::process::{PlantSummary, write_atomic};
 
@@ -206,8 +207,8 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     let mut prepared = prepare(&loaded, opts)?;
     let started = Instant::now();
     let Prepared { dir, run, specs, log, plant_spec, agent_specs, .. } = &mut prepared;
-    let csv = (!specs.plant.bare_transport && !opts.no_csv)
-        .then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(dir), dir));
+    let csv_mode = if specs.plant.bare_transport || opts.no_csv { CsvMode::Off } else { specs.plant.record.csv };
+    let csv = (csv_mode == CsvMode::Beside).then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(dir), dir));
     let ran = if opts.in_process {
         let (exit, plant, restarts) = in_process::run(specs, dir, log, opts.progress);
         Ran { exit, plant, restarts, rt_states: vec![], hosts: vec![] }
@@ -230,6 +231,17 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     let reference_runs_s = variants_started.elapsed().as_secs_f64();
     if let Some(Err(e)) = csv.and_then(csv_beside::CsvBeside::finish) {
         tracing::error!("cannot write ticks.csv: {e}");
+    }
+    if csv_mode == CsvMode::After {
+        let log_path = specs.plant.record.log_path(dir);
+        if log_path.is_file() {
+            if opts.progress {
+                eprintln!("writing ticks.csv (`[record] csv = \"off\"` or --no-csv skips it; `mrm export` writes it later)");
+            }
+            if let Err(e) = mrm_protocol::record::write_csv_from_log(&log_path, &mrm_protocol::layout::ticks_csv(dir)) {
+                tracing::error!("cannot write ticks.csv: {e}");
+            }
+        }
     }
     let mut summary = summarize(&loaded, &prepared.run, specs, dir, &ran.exit, ran.plant.as_ref(), wall, !opts.in_process);
     complete_summary(&mut summary, specs, dir, &ran, reference.as_deref(), collision_free.is_some());
