@@ -28,7 +28,7 @@ fn options(robot: &Value) -> UrdfOptions {
         .and_then(Value::as_object)
         .map(|o| o.iter().map(|(k, v)| (k.clone(), v.as_f64().unwrap())).collect::<BTreeMap<_, _>>())
         .unwrap_or_default();
-    UrdfOptions { locked_joints: locked }
+    UrdfOptions { locked_joints: locked, ..Default::default() }
 }
 
 fn floats(v: &Value) -> Vec<f64> {

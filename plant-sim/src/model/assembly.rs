@@ -251,5 +251,13 @@ pub fn assemble(
         previous_output = output;
     }
     frames.push(Frame { name: "tool".into(), joint: Some(instances.len() - 1), placement: previous_output });
-    Ok(RobotModel { name: robot_name.to_string(), base_link: "base".into(), joints, frames, gravity, rotor_model })
+    Ok(RobotModel {
+        name: robot_name.to_string(),
+        base_link: "base".into(),
+        joints,
+        frames,
+        gravity,
+        rotor_model,
+        balanced_inertias: Vec::new(),
+    })
 }

@@ -56,6 +56,10 @@ pub enum Command {
         /// `run.duration_s` of the written file, s.
         #[arg(long, default_value_t = 10.0)]
         duration: f64,
+        /// Balance link inertias that violate the triangle inequality instead of refusing the
+        /// URDF (`[robot] balance_inertia = true` in the written file; each change is listed).
+        #[arg(long)]
+        balance_inertia: bool,
     },
     /// Evaluate the robot's dynamics for JSON lines read from stdin.
     Dynamics {

@@ -112,7 +112,9 @@ pub fn dispatch(cli: Cli) -> ExitCode {
             return host(connect, name, zenoh_config, work_dir, once, allow);
         }
         Command::Validate { config } => validate(&config),
-        Command::Init { urdf, out, catalogue, locks, margin, duration } => init(urdf, out, catalogue, &locks, margin, duration),
+        Command::Init { urdf, out, catalogue, locks, margin, duration, balance_inertia } => {
+            init(urdf, out, catalogue, &locks, margin, duration, balance_inertia)
+        }
         Command::Dynamics { urdf, locks, rotor_inertia, gear_ratio, config } => {
             dynamics(urdf, &locks, rotor_inertia, gear_ratio, config)
         }
@@ -167,13 +169,14 @@ fn init(
     locks: &[String],
     margin: f64,
     duration: f64,
+    balance_inertia: bool,
 ) -> Result<(), CliError> {
     use commands::init;
     let locks = parse_locks(locks)?;
     let out = out.unwrap_or_else(|| {
         PathBuf::from(format!("{}.toml", urdf.file_stem().map(|s| s.to_string_lossy()).unwrap_or("robot".into())))
     });
-    let opts = init::InitOptions { urdf, out, catalogue, locks, margin, duration_s: duration };
+    let opts = init::InitOptions { urdf, out, catalogue, locks, margin, duration_s: duration, balance_inertia };
     let report = init::init(&opts).map_err(|e| match e {
         init::InitError::Io { .. } => CliError::failed(e),
         _ => CliError::input(e),
@@ -437,6 +440,10 @@ fn run(command: Command) -> Result<(), CliError> {
     };
     mrm_protocol::wait::install_termination_handler();
     let loaded = apply_sets(config::load(&config).map_err(CliError::input)?, &config, &sets)?;
+    // Never silent: a balanced inertia is said at every run.
+    for note in &loaded.model().balanced_inertias {
+        eprintln!("note: {}: [robot] balance_inertia: {note}", config.display());
+    }
     if let Some(d) = duration {
         for (c, col) in loaded.config.collisions.iter().enumerate() {
             if col.start_s >= d {

@@ -50,6 +50,8 @@ pub struct InitOptions {
     pub margin: f64,
     /// `run.duration_s` of the written file, s.
     pub duration_s: f64,
+    /// Balance link inertias that violate the triangle inequality (`[robot] balance_inertia`).
+    pub balance_inertia: bool,
 }
 
 /// Everything that can go wrong.
@@ -401,7 +403,10 @@ pub fn init(opts: &InitOptions) -> Result<InitReport, InitError> {
     let text = std::fs::read_to_string(&opts.urdf).map_err(|source| UrdfError::Io { file: opts.urdf.clone(), source })?;
     let table = joint_table(&text, &opts.urdf)?;
     let locked = automatic_locks(&table, &opts.locks);
-    let urdf_options = UrdfOptions { locked_joints: locked.iter().map(|(k, v, _)| (k.clone(), *v)).collect() };
+    let urdf_options = UrdfOptions {
+        locked_joints: locked.iter().map(|(k, v, _)| (k.clone(), *v)).collect(),
+        balance_inertia: opts.balance_inertia,
+    };
     let model = load_urdf_with(&opts.urdf, &urdf_options)?;
 
     let starts: Vec<(f64, f64)> = model.joints.iter().map(|j| start_and_swing(j.limits.lower_rad, j.limits.upper_rad)).collect();
@@ -498,6 +503,17 @@ fn render_config(
         }
         let entries: Vec<String> = locked.iter().map(|(k, v, _)| format!("{} = {v:?}", toml_key(k))).collect();
         let _ = writeln!(t, "locked_joints = {{ {} }}", entries.join(", "));
+    }
+    if opts.balance_inertia {
+        let _ =
+            writeln!(t, "# Link inertias that violate the triangle inequality are balanced (docs/config.md, `balance_inertia`):");
+        for note in &model.balanced_inertias {
+            let _ = writeln!(t, "#   {note}");
+        }
+        if model.balanced_inertias.is_empty() {
+            let _ = writeln!(t, "#   (none of this URDF's needs it)");
+        }
+        let _ = writeln!(t, "balance_inertia = true");
     }
     let mut used: Vec<&str> = choices.iter().map(|c| c.module.as_str()).collect();
     used.sort();

@@ -90,6 +90,9 @@ pub fn describe(loaded: &Loaded) -> String {
     }
     let total: f64 = m.joints.iter().map(|j| j.body.mass).sum();
     let _ = writeln!(out, "  total moving mass {total:.3} kg");
+    for note in &m.balanced_inertias {
+        let _ = writeln!(out, "  [robot] balance_inertia: {note}");
+    }
     for (k, p) in c.collisions.iter().enumerate() {
         let _ = writeln!(
             out,

@@ -248,6 +248,11 @@ pub struct RobotConfig {
     /// gripper's fingers, a floating base bolted down. Mimic joints follow their locked leader.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub locked_joints: BTreeMap<String, f64>,
+    /// A URDF link inertia that violates the triangle inequality (`I1 + I2 < I3`, which no rigid
+    /// body has) is balanced, its two smaller principal moments raised to `I1 + I2 = I3`,
+    /// instead of refused; every change is printed and listed by `mrm validate`. Default `false`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub balance_inertia: bool,
 }
 
 /// One `[[joint]]`: a joint module instance, in chain order.

@@ -29,6 +29,10 @@ pub struct UrdfOptions {
     /// Joints fixed at a position before the model is built (rad for revolute and continuous
     /// joints, m for prismatic ones, 0 for planar and floating joints: at their `<origin>`).
     pub locked_joints: BTreeMap<String, f64>,
+    /// A link inertia that violates the triangle inequality is balanced
+    /// ([`crate::model::BodyInertia::balanced`]) instead of refused, and reported in
+    /// [`crate::model::RobotModel::balanced_inertias`].
+    pub balance_inertia: bool,
 }
 
 /// Everything that can go wrong reading a URDF file.

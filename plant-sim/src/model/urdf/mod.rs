@@ -89,7 +89,7 @@ pub fn joint_table(text: &str, file: &Path) -> Result<Vec<UrdfJoint>, UrdfError>
         UrdfError::Xml { location: Location { file: file.to_path_buf(), line: pos.row, column: pos.col }, message: e.to_string() }
     })?;
     let options = UrdfOptions::default();
-    let reader = Reader { doc: &doc, file, options: &options };
+    let reader = Reader { doc: &doc, file, options: &options, balanced: Default::default() };
     reader.check_not_xacro()?;
     let mut joints: Vec<JointData<'_, '_>> = Vec::new();
     for node in doc.root_element().children().filter(|n| n.is_element() && n.has_tag_name("joint")) {
@@ -122,13 +122,15 @@ pub fn parse_urdf_with(text: &str, file: &Path, options: &UrdfOptions) -> Result
         let pos = e.pos();
         UrdfError::Xml { location: Location { file: file.to_path_buf(), line: pos.row, column: pos.col }, message: e.to_string() }
     })?;
-    Reader { doc: &doc, file, options }.read()
+    Reader { doc: &doc, file, options, balanced: Default::default() }.read()
 }
 
 struct Reader<'a, 'input> {
     doc: &'a Document<'input>,
     file: &'a Path,
     options: &'a UrdfOptions,
+    /// What `balance_inertia` changed, one line per link.
+    balanced: std::cell::RefCell<Vec<String>>,
 }
 
 /// URDF joint types (the specification's six).

@@ -129,7 +129,7 @@ const GRIPPER: &str = r#"<joint name="finger_l" type="prismatic"><parent link="l
   <transmission"#;
 
 fn with_options(text: &str, locked: &[(&str, f64)]) -> Result<RobotModel, UrdfError> {
-    let options = UrdfOptions { locked_joints: locked.iter().map(|(k, v)| (k.to_string(), *v)).collect() };
+    let options = UrdfOptions { locked_joints: locked.iter().map(|(k, v)| (k.to_string(), *v)).collect(), ..Default::default() };
     parse_urdf_with(text, Path::new("test.urdf"), &options)
 }
 
@@ -242,4 +242,41 @@ fn xml_syntax_errors_carry_a_position() {
 #[test]
 fn a_joint_naming_a_missing_link_is_refused() {
     expect_err(&TWO_LINK.replace(r#"<child link="l2"/>"#, r#"<child link="l9"/>"#), &["no link named 'l9'"]);
+}
+
+/// A link whose inertia violates the triangle inequality (I1 + I2 - I3 = -1/3 of I3, in rotated
+/// axes): refused with the way out named; with `balance_inertia`, loaded with the two smaller
+/// principal moments raised to I1 + I2 = I3, the largest, the principal axes, the mass and the
+/// centre of mass kept, and the change reported.
+#[test]
+fn a_triangle_inequality_violation_is_refused_or_balanced_on_request() {
+    let bad = r#"<link name="l2"><inertial><origin xyz="0 0 0" rpy="0.3 -0.2 0.5"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.03" ixy="0" ixz="0" iyz="0"/></inertial></link>"#;
+    let text = TWO_LINK.replacen(
+        r#"<link name="l2"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>"#,
+        bad,
+        1,
+    );
+    assert_ne!(text, TWO_LINK);
+    let e = parse(&text).expect_err("refused by default");
+    assert!(e.to_string().contains("triangle inequality") && e.to_string().contains("balance_inertia = true"), "{e}");
+    let options = UrdfOptions { balance_inertia: true, ..Default::default() };
+    let m = parse_urdf_with(&text, Path::new("test.urdf"), &options).unwrap();
+    assert_eq!(m.balanced_inertias.len(), 1, "{:?}", m.balanced_inertias);
+    assert!(m.balanced_inertias[0].contains("link 'l2'"), "{:?}", m.balanced_inertias);
+    // The link's own balanced tensor: l2 carries the merged tool0, so balance the file's tensor
+    // independently here and compare principal moments and axes.
+    let rot = nalgebra::Rotation3::from_euler_angles(0.3, -0.2, 0.5);
+    let tensor =
+        rot.matrix() * nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(0.01, 0.01, 0.03)) * rot.matrix().transpose();
+    let body = crate::model::BodyInertia { mass: 1.0, com: nalgebra::Vector3::zeros(), inertia_com: tensor };
+    let balanced = body.balanced().expect("needs balancing");
+    let moments = balanced.principal_moments();
+    for (got, want) in moments.iter().zip([0.015, 0.015, 0.03]) {
+        assert!((got - want).abs() < 1e-14, "{moments:?}");
+    }
+    // The largest principal axis is the file's z axis, rotated: unchanged.
+    let axis = rot * nalgebra::Vector3::z();
+    assert!(((balanced.inertia_com * axis) - 0.03 * axis).norm() < 1e-14);
+    assert!(balanced.validate().is_ok());
+    assert!(body.balanced().unwrap().balanced().is_none(), "a balanced body needs nothing more");
 }

@@ -51,6 +51,7 @@ impl<'a, 'input> Reader<'a, 'input> {
             frames,
             gravity: Vec3::new(0.0, 0.0, -9.81),
             rotor_model: RotorModel::Armature,
+            balanced_inertias: self.balanced.take(),
         };
         // Each <inertial> was checked on its own; fixed links merged into their parents can
         // still make a body that is not physical (e.g. a child mass 1e200 m away: the parallel
@@ -191,7 +192,7 @@ impl<'a, 'input> Reader<'a, 'input> {
             if let Some(b) = body {
                 let is_body_link = model_joints[b].link_name == link;
                 if let Some((inertia, node)) = &data.inertial {
-                    self.check_physical(link, inertia, *node)?;
+                    let inertia = self.check_physical(link, inertia, *node)?;
                     let placed = inertia.transformed(&pose_in_body);
                     let merged = model_joints[b].body.merged(&placed);
                     if !is_body_link && let Err(e) = merged.validate().and_then(|()| merged.check_plausible()) {

@@ -158,18 +158,47 @@ impl<'a, 'input> Reader<'a, 'input> {
         Ok(Some((body, inertial)))
     }
 
-    /// Checks a link's own mass properties before they enter the dynamics.
-    pub(super) fn check_physical(&self, name: &str, body: &BodyInertia, inertial: Node<'_, '_>) -> Result<(), UrdfError> {
+    /// Checks a link's own mass properties before they enter the dynamics; returns them, or
+    /// their balanced form when `balance_inertia` is set and the triangle inequality is all
+    /// that fails.
+    pub(super) fn check_physical(
+        &self,
+        name: &str,
+        body: &BodyInertia,
+        inertial: Node<'_, '_>,
+    ) -> Result<BodyInertia, UrdfError> {
         let context = format!("link '{name}' / inertial");
         match body.validate() {
-            Ok(()) => Ok(()),
+            Ok(()) => Ok(*body),
+            Err(InertiaProblem::TriangleInequality { moments, slack, .. })
+                if self.options.balance_inertia
+                    && let Some(b) = body.balanced().filter(|b| b.validate().is_ok()) =>
+            {
+                let after = b.principal_moments();
+                let show = |m: [f64; 3]| format!("[{:.6e}, {:.6e}, {:.6e}]", m[0], m[1], m[2]);
+                let (before_text, after_text) = (show(moments), show(after));
+                self.balanced.borrow_mut().push(format!(
+                    "link '{name}': inertia balanced (I1 + I2 - I3 was {slack:.3e} of I3): principal moments {before_text} -> {after_text} kg m^2 \
+                     (the two smaller raised by {:.3e} kg m^2 each, {:.2} % and {:.2} %)",
+                    after[0] - moments[0],
+                    100.0 * (after[0] - moments[0]) / moments[0].abs().max(f64::MIN_POSITIVE),
+                    100.0 * (after[1] - moments[1]) / moments[1].abs().max(f64::MIN_POSITIVE),
+                ));
+                Ok(b)
+            }
             Err(p @ (InertiaProblem::NegativeMass { .. } | InertiaProblem::NotFinite { what: "mass" })) => {
                 let mass = inertial.children().find(|c| c.has_tag_name("mass")).unwrap_or(inertial);
                 Err(self.bad_attr(mass, &context, "value", p.to_string()))
             }
             Err(p) => {
                 let inertia = inertial.children().find(|c| c.has_tag_name("inertia")).unwrap_or(inertial);
-                Err(self.bad_element(inertia, &context, format!("non-physical inertia: {p}")))
+                let hint = if matches!(p, InertiaProblem::TriangleInequality { .. }) {
+                    "; fix the file, or set `[robot] balance_inertia = true` (`mrm init --balance-inertia`) to raise the two \
+                     smaller principal moments to I1 + I2 = I3 (reported, never silent)"
+                } else {
+                    ""
+                };
+                Err(self.bad_element(inertia, &context, format!("non-physical inertia: {p}{hint}")))
             }
         }
     }

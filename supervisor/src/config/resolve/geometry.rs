@@ -41,7 +41,7 @@ fn module_of<'c>(cx: &Ctx<'c>, i: usize, j: &JointConfig) -> Result<&'c ModuleTy
 fn from_urdf(cx: &Ctx<'_>, urdf: &str) -> Result<RobotModel, ConfigError> {
     let c = cx.config;
     let file = cx.path.parent().unwrap_or(Path::new(".")).join(urdf);
-    let options = UrdfOptions { locked_joints: c.robot.locked_joints.clone() };
+    let options = UrdfOptions { locked_joints: c.robot.locked_joints.clone(), balance_inertia: c.robot.balance_inertia };
     let mut model = load_urdf_with(&file, &options).map_err(|source| match source {
         UrdfError::UnknownLockedJoint { joint, joints, .. } => cx.hinted(
             &format!("robot.locked_joints.{joint}"),
