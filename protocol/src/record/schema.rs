@@ -112,7 +112,9 @@ pub const fn joint_record_bytes(terms: usize) -> usize {
 }
 
 /// The terms of a log whose header names none (`TickRecord v1`, before controllers declared
-/// their terms): the paper's law's, which every joint ran then.
+/// their terms): the paper's law's, which every joint ran then. Frozen with that format: the
+/// law's current list (`joint_agent::controller::TERM_NAMES`, the same today) may change, this
+/// one may not.
 pub const V1_TERMS: [&str; 26] = [
     "e",
     "e_dot",
