@@ -369,3 +369,51 @@ fn the_csv_written_after_the_run_is_the_csv_written_beside_it() {
     assert!(run_config("three_dof.toml", &default, &["--duration", "2"]).status.success());
     assert_eq!(csv(&default), csv(&dirs[0].1), "the default is after");
 }
+
+/// `physics.steps_distribution`: every tick counted once, at its own number of integrator
+/// steps; RK4 takes its `substeps` every tick, `rk4_adaptive` varies, and the distribution's
+/// mean is the reported `steps_per_tick`.
+#[test]
+fn the_summary_counts_the_ticks_of_each_number_of_integrator_steps() {
+    let dist = |integrator: &str| {
+        let out = temp_dir(&format!("steps-{integrator}"));
+        let o = run_config(
+            "six_dof.toml",
+            &out,
+            &[
+                "--in-process",
+                "--duration",
+                "3",
+                "--no-csv",
+                "--no-reference",
+                "--set",
+                &format!("plant.integrator={integrator}"),
+            ],
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let p = summary(&out)["physics"].clone();
+        let d: Vec<(u64, u64)> = p["steps_distribution"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| (b["steps"].as_u64().unwrap(), b["ticks"].as_u64().unwrap()))
+            .collect();
+        (p, d)
+    };
+    let (p, d) = dist("rk4");
+    let substeps = summary_substeps();
+    assert_eq!(d, vec![(substeps, p["ticks"].as_u64().unwrap())]);
+    let (p, d) = dist("rk4_adaptive");
+    let ticks: u64 = d.iter().map(|b| b.1).sum();
+    assert_eq!(ticks, p["ticks"].as_u64().unwrap());
+    assert!(d.len() > 2 && d[0].0 == 1 && d.last().unwrap().0 == substeps, "{d:?}");
+    let mean = d.iter().map(|(s, t)| (s * t) as f64).sum::<f64>() / ticks as f64;
+    assert!((mean - p["steps_per_tick"].as_f64().unwrap()).abs() < 1e-9, "{mean} vs {}", p["steps_per_tick"]);
+}
+
+/// configs/six_dof.toml's `plant.substeps`.
+fn summary_substeps() -> u64 {
+    let text = std::fs::read_to_string(repo().join("configs/six_dof.toml")).unwrap();
+    let t: toml::Table = toml::from_str(&text).unwrap();
+    t["plant"]["substeps"].as_integer().unwrap() as u64
+}

@@ -34,13 +34,31 @@ pub struct PhysicsCost {
     pub us_per_tick_p99: f64,
     /// See `us_per_tick_mean`.
     pub us_per_tick_max: f64,
+    /// How many ticks took each number of accepted integrator steps (substeps of `rk4` and
+    /// `rk4_adaptive`, steps of `ros34pw2`), the step counts ascending; the last bucket,
+    /// [`STEP_BUCKETS`], counts that many or more.
+    pub steps_distribution: Vec<StepCount>,
 }
+
+/// One bucket of [`PhysicsCost::steps_distribution`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct StepCount {
+    /// Accepted integrator steps in a tick.
+    pub steps: u32,
+    /// Ticks that took that many.
+    pub ticks: u64,
+}
+
+/// Step counts of [`PhysicsCost::steps_distribution`] kept apart; more fall in the last one.
+pub const STEP_BUCKETS: usize = 256;
 
 /// Times [`Plant::step`] and keeps the counts for [`PhysicsCost`]. Recording allocates nothing.
 #[derive(Debug)]
 pub struct PhysicsMeter {
     histogram: Histogram<u64>,
     ticks: u64,
+    /// Ticks per number of accepted steps (index = steps, the last: that many or more).
+    steps: Box<[u64; STEP_BUCKETS + 1]>,
 }
 
 impl Default for PhysicsMeter {
@@ -52,16 +70,23 @@ impl Default for PhysicsMeter {
 impl PhysicsMeter {
     /// An empty meter (ns resolution, 3 significant digits, up to 100 s per tick).
     pub fn new() -> PhysicsMeter {
-        PhysicsMeter { histogram: Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid bounds"), ticks: 0 }
+        PhysicsMeter {
+            histogram: Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid bounds"),
+            ticks: 0,
+            steps: Box::new([0; STEP_BUCKETS + 1]),
+        }
     }
 
     /// Steps `plant` with `commands` and records the time it took.
     pub fn step(&mut self, plant: &mut Plant, commands: &[f64]) {
+        let before = plant.integrator_steps().0;
         let start = Instant::now();
         plant.step(commands);
         let ns = start.elapsed().as_nanos() as u64;
         self.histogram.saturating_record(ns.max(1));
         self.ticks += 1;
+        let steps = (plant.integrator_steps().0 - before) as usize;
+        self.steps[steps.min(STEP_BUCKETS)] += 1;
     }
 
     /// The cost so far.
@@ -80,6 +105,13 @@ impl PhysicsMeter {
             us_per_tick_p50: us(self.histogram.value_at_quantile(0.5)),
             us_per_tick_p99: us(self.histogram.value_at_quantile(0.99)),
             us_per_tick_max: us(self.histogram.max()),
+            steps_distribution: self
+                .steps
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| **t > 0)
+                .map(|(steps, &ticks)| StepCount { steps: steps as u32, ticks })
+                .collect(),
         }
     }
 }
