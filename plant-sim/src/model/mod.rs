@@ -13,6 +13,7 @@
 //! - SI units throughout: m, kg, kg m^2, rad.
 
 pub mod assembly;
+mod balance;
 mod problem;
 pub mod urdf;
 
@@ -192,28 +193,6 @@ impl BodyInertia {
         com: Vector3::new(0.0, 0.0, 0.0),
         inertia_com: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
     };
-
-    /// The body with the smallest change of its inertia that makes it obey the triangle
-    /// inequality: in the tensor's principal axes, the two smaller moments are raised by half of
-    /// `I3 - I1 - I2` each (so that `I1 + I2 = I3`), the largest, the axes, the mass and the
-    /// centre of mass kept. `None` if the body obeys it already. (MuJoCo's `balanceinertia`
-    /// instead sets all three moments to their mean, which moves the largest one too.)
-    pub fn balanced(&self) -> Option<BodyInertia> {
-        let sym = 0.5 * (self.inertia_com + self.inertia_com.transpose());
-        let eig = SymmetricEigen::new(sym);
-        let mut order = [0usize, 1, 2];
-        order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-        let [a, b, c] = order.map(|k| eig.eigenvalues[k]);
-        let deficit = c - a - b;
-        if deficit <= 0.0 {
-            return None;
-        }
-        let mut moments = eig.eigenvalues;
-        moments[order[0]] += 0.5 * deficit;
-        moments[order[1]] += 0.5 * deficit;
-        let inertia_com = eig.eigenvectors * Matrix3::from_diagonal(&moments) * eig.eigenvectors.transpose();
-        Some(BodyInertia { mass: self.mass, com: self.com, inertia_com })
-    }
 
     /// Principal moments of the (symmetrised) tensor about the COM, ascending.
     pub fn principal_moments(&self) -> [f64; 3] {
