@@ -110,10 +110,9 @@ impl ProgramBridge {
         let listener = self.ports.plant_wake.take().expect("the plant-wake listener is held between calls");
         let mut answer = None;
         let outcome = wait::wait_until(self.wait, self.spin, &listener, timeout, || {
-            while let Some(c) = ipc::receive_latest(&self.ports.commands[j]) {
-                if c.tick != u64::MAX && c.tick >= m.tick {
-                    answer = Some(c);
-                }
+            // The newest command, if it answers this measurement (older ones are late answers).
+            if let Some(c) = ipc::receive_latest(&self.ports.commands[j]).filter(|c| c.tick != u64::MAX && c.tick >= m.tick) {
+                answer = Some(c);
             }
             answer.is_some()
         });

@@ -48,21 +48,13 @@ impl Ctx<'_> {
                 ),
             ));
         }
-        let Some(program) = command.first().filter(|p| !p.is_empty()) else {
+        if command.first().is_none_or(|p| p.is_empty()) {
             return Err(self.at(&key, "must name a program: command = [\"program\", \"arg\", ...]"));
-        };
+        }
         let base = self.path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         let base = std::fs::canonicalize(base).unwrap_or_else(|_| base.to_path_buf());
-        let exe = find_program(program, &base).map_err(|why| self.at(&key, format!("joint '{joint_name}': {why}")))?;
-        let mut argv = vec![exe.to_string_lossy().into_owned()];
-        for a in &command[1..] {
-            let candidate = base.join(a);
-            argv.push(if !a.starts_with('-') && candidate.is_file() {
-                candidate.to_string_lossy().into_owned()
-            } else {
-                a.clone()
-            });
-        }
+        let words: Vec<&str> = command.iter().map(String::as_str).collect();
+        let argv = resolve_argv(&words, &base).map_err(|why| self.at(&key, format!("joint '{joint_name}': {why}")))?;
         let params = serde_json::Value::Object(j.controller.params.clone().unwrap_or_default());
         let declaration =
             declare(&argv, &params).map_err(|why| self.at(&key, format!("joint '{joint_name}': `{}`: {why}", argv.join(" "))))?;
@@ -126,8 +118,16 @@ impl Ctx<'_> {
 /// against `base`, the program checked to be executable.
 pub fn allow_list_command(command: &str, base: &Path) -> Result<Vec<String>, String> {
     let words: Vec<&str> = command.split_whitespace().collect();
-    let Some(program) = words.first() else { return Err("names no program".into()) };
-    let exe = find_program(program, base)?;
+    if words.is_empty() {
+        return Err("names no program".into());
+    }
+    resolve_argv(&words, base)
+}
+
+/// `words` (a program and its arguments) as they are run: the program found
+/// ([`find_program`]), each argument that names an existing file under `base` made absolute.
+fn resolve_argv(words: &[&str], base: &Path) -> Result<Vec<String>, String> {
+    let exe = find_program(words[0], base)?;
     let mut argv = vec![exe.to_string_lossy().into_owned()];
     for a in &words[1..] {
         let candidate = base.join(a);

@@ -16,6 +16,14 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 
 /// The report as markdown tables (round trip of the full system beside the bare transport,
 /// then the hops, then the timestamping cost).
+/// A side's realtime deadline misses with their fraction, `n/a` back-to-back.
+fn misses(side: Option<&SideStats>) -> String {
+    match side.and_then(|s| s.deadline_misses.zip(s.deadline_miss_fraction)) {
+        Some((m, fr)) => format!("{m} ({:.3} %)", 100.0 * fr),
+        None => "n/a".into(),
+    }
+}
+
 pub fn latency_table(r: &LatencyBenchReport) -> String {
     let mut s = String::from(
         "| joints | rate | wait | p50 us | p90 us | p99 us | p99.9 us | p99.99 us | max us | deadline misses | bare p50 us | bare p99 us | p50 full/bare | tick jitter p99 us | CPU steal % |\n\
@@ -25,10 +33,7 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
         let f = c.full.as_ref();
         let b = c.bare.as_ref();
         let rt = |x: Option<&SideStats>, g: fn(&Percentiles) -> f64| opt(x.map(|s| g(&s.round_trip)), 1);
-        let misses = match f.and_then(|s| s.deadline_misses.zip(s.deadline_miss_fraction)) {
-            Some((m, fr)) => format!("{m} ({:.3} %)", 100.0 * fr),
-            None => "n/a".into(),
-        };
+        let missed = misses(f);
         s.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             c.joints,
@@ -40,7 +45,7 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
             rt(f, |p| p.p99_9_us),
             rt(f, |p| p.p99_99_us),
             rt(f, |p| p.max_us),
-            if c.error.is_some() && f.is_none() { "failed".into() } else { misses },
+            if c.error.is_some() && f.is_none() { "failed".into() } else { missed },
             rt(b, |p| p.p50_us),
             rt(b, |p| p.p99_us),
             opt(c.p50_full_over_bare, 2),
@@ -102,10 +107,6 @@ pub fn latency_table(r: &LatencyBenchReport) -> String {
             "\nModule program `{}` on every joint beside the built-in module (round trip, us; agent compute p50, us):\n\n| joints | rate | wait | built-in p50 | module p50 | p50 module/built-in | built-in p99 | module p99 | built-in compute | module compute | built-in deadline misses | module deadline misses |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
             r.module_command.join(" ")
         ));
-        let misses = |x: Option<&SideStats>| match x.and_then(|s| s.deadline_misses.zip(s.deadline_miss_fraction)) {
-            Some((m, fr)) => format!("{m} ({:.3} %)", 100.0 * fr),
-            None => "n/a".into(),
-        };
         for c in r.cells.iter().filter(|c| c.module.is_some()) {
             let (f, m) = (c.full.as_ref(), c.module.as_ref());
             s.push_str(&format!(
