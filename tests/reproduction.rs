@@ -243,7 +243,8 @@ fn a_numeric_sweep_axis_gets_its_curves() {
 
 /// docs/reproduction.md agrees with what `examples/reproduce/run_all.sh` regenerates: every
 /// table marked `<!-- table: TITLE -->` is, digit for digit, the section TITLE that
-/// `examples/reproduce/tables.py` condenses from the regenerated sweeps and reports, and every
+/// `examples/reproduce/tables.py` condenses from the regenerated sweeps and reports (`--check`;
+/// the verdict included), and every
 /// figure the page shows is regenerated. About 2 min on 2 cores: run by `.ci/run`
 /// (`cargo test --release --test reproduction -- --ignored`).
 #[test]
@@ -262,22 +263,16 @@ fn every_table_of_the_reproduction_page_is_regenerated_by_run_all() {
     assert!(o.status.success(), "run_all.sh failed:\n{}", String::from_utf8_lossy(&o.stderr));
     let doc_path = repo().join("docs/reproduction.md");
     let doc = std::fs::read_to_string(&doc_path).unwrap();
-    let filled = out.join("reproduction.md");
-    std::fs::write(&filled, &doc).unwrap();
     let py = std::process::Command::new("python3")
         .arg(repo().join("examples/reproduce/tables.py"))
         .arg(&out)
-        .arg("--fill")
-        .arg(&filled)
+        .arg("--check")
+        .arg(&doc_path)
         .output()
         .expect("python3");
     assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
-    let regenerated = std::fs::read_to_string(&filled).unwrap();
-    for (k, (a, b)) in doc.lines().zip(regenerated.lines()).enumerate() {
-        assert_eq!(a, b, "docs/reproduction.md:{}: the table differs from the regenerated one", k + 1);
-    }
-    assert_eq!(doc.lines().count(), regenerated.lines().count(), "docs/reproduction.md: table lengths differ");
-    assert!(doc.lines().filter(|l| l.starts_with("<!-- table: ")).count() >= 13, "the page's tables are no longer marked");
+    assert!(doc.lines().filter(|l| l.starts_with("<!-- table: ")).count() >= 14, "the page's tables are no longer marked");
+    assert!(doc.contains("<!-- table: Verdict -->"), "the verdict is no longer generated");
     // Every figure the page shows is one run_all.sh writes.
     for name in doc.split("](figures/").skip(1).map(|s| &s[..s.find(')').unwrap()]) {
         assert!(

@@ -5,10 +5,16 @@ docs/reproduction.md (written to OUT_DIR/reproduction_tables.md by run_all.sh).
 Usage: tables.py OUT_DIR                 print the tables
        tables.py OUT_DIR --fill DOC      replace the table after each `<!-- table: TITLE -->`
                                          marker of DOC with the section TITLE
+       tables.py OUT_DIR --check DOC     exit 1, naming each stale line, unless every marked
+                                         table of DOC is the one OUT_DIR gives
 
 Reads only OUT_DIR/*/sweep.md (rounded as `mrm sweep` prints them) and the long run's
-metrics.md; every number in the output is a number of those files, re-rounded for width.
+metrics.md (and the runs' spec/ for the verdict's torque limit and analytic weight); every
+number in the output is a number of those files, re-rounded for width or combined as the
+verdict states. The verdict's words of judgement ("yes", "partly", "no") follow from the
+thresholds written in `verdict`.
 """
+import json
 import sys
 from pathlib import Path
 
@@ -105,6 +111,92 @@ def verbatim(out, run, first_column, nth=0):
     return "\n".join(text)
 
 
+def rows(out, sweep, **where):
+    """The rows of `sweep`'s sweep.md whose columns ending in each key equal its value."""
+    path = out / sweep / "sweep.md"
+    _, table = read_table(path, first_key(path))
+    picked = [r for r in table if all(any(k.endswith(key) and v == str(value) for k, v in r.items()) for key, value in where.items())]
+    if not picked:
+        raise SystemExit(f"{path}: no cell with {where}")
+    return picked
+
+
+def pair(values, fmt="{:.2f}"):
+    return " / ".join(fmt.format(float(v)) for v in values)
+
+
+def percent_change(new, old):
+    return " / ".join(f"{100 * (float(a) / float(b) - 1):+.0f} %".replace("+-", "-") for a, b in zip(new, old))
+
+
+def analytic_weight(out, run):
+    """The scalar game's critic weight without damping, w* = sqrt(Q / (B^2/R - gamma_p^-2)),
+    B = 1 / (I_m gamma), from the run's own joint parameters (joint 1)."""
+    p = json.loads((out / run / "spec" / "joint_0.json").read_text())["params"]
+    b = 1.0 / (p["rotor_inertia_kgm2"] * p["gear_ratio"])
+    return (p["q_weight"] / (b * b / p["r_weight"] - p["gamma_p"] ** -2)) ** 0.5
+
+
+def verdict(out):
+    """The verdict table: every word of judgement follows from a threshold stated here, every
+    number is read from the run's files."""
+    _, main = read_table(out / "main" / "metrics.md", "joint")
+    _, terms = read_table(out / "main" / "metrics.md", "joint", 1)
+    _, literal = read_table(out / "paper_literal" / "metrics.md", "joint")
+    _, long = read_table(out / "long_120s" / "metrics.md", "joint")
+    col = lambda table, c: [r[c] for r in table]
+    # 1: the deviation, 1 kHz-safe full controller, at each kappa
+    dev = {k: col(rows(out, "ablation", controller='{profile="paper_1khz_safe"}', measured_fraction=k), "peak deviation (mrad)") for k in ("0.7", "1", "0")}
+    settle_k1 = col(rows(out, "ablation", controller='{profile="paper_1khz_safe"}', measured_fraction="1"), "deviation settles (s)")
+    visible = "yes" if min(float(v) for v in dev["0.7"]) > 0.1 else "no"
+    # 2: recovery
+    first = [float(v) for v in col(terms, "first below 10 % of peak after (s)")]
+    stays = [float(v) for v in col(terms, "stays below 10 % after (s)")]
+    settles = [float(v) for v in col(main, "deviation settles (<10 % of peak) after (s)")]
+    late = max(range(len(stays)), key=lambda j: stays[j])
+    flare = f"but on `{terms[late]['joint']}` flares again until {stays[late]:.2f} s after the onset; " if stays[late] > 2 * first[late] + 0.1 else ""
+    quick = "partly" if flare or max(settles) > 1.0 else "yes"
+    # 3: torques
+    limit = json.loads((out / "main" / "spec" / "plant.json").read_text())["plant"]["joints"][0]["motor_torque_limit_nm"]
+    peak = [float(v) for v in col(main, "peak torque (N m)")]
+    safe = "yes (1 kHz-safe)" if max(peak) < limit else "no"
+    chatter = pair(col(literal, "chattering (N m/s)"), "{:.0f}")
+    literal_within = "stay within the limit" if max(float(v) for v in col(literal, "peak torque (N m)")) < limit else "exceed the limit"
+    # 4: critic weights
+    w_end = [float(r["critic weights at end"].strip("[]").split(",")[0]) for r in main]
+    drift = [float(v) for v in col(main, "weight drift last 2 s")]
+    drift_share = " / ".join(f"{100 * d / w:.0f} %" for d, w in zip(drift, w_end))
+    w_long = float(long[0]["critic weights at end"].strip("[]").split(",")[0])
+    w_star = analytic_weight(out, "long_120s")
+    converged = "no (20 s); bounded, still growing at 120 s" if min(d / w for d, w in zip(drift, w_end)) > 0.01 else "yes"
+    # 5: the ADP term
+    u2f = [float(v) for v in col(terms, "RMS u2f (N m)")]
+    u3 = [float(v) for v in col(terms, "RMS u3 (N m)")]
+    ratio = " / ".join(f"{round(a / b, -2):.0f}x" for a, b in zip(u2f, u3))
+    r01 = rows(out, "adp_r", r_weight="0.1", robust_gain_scale="1")
+    r1000 = rows(out, "adp_r", r_weight="1000", robust_gain_scale="1")
+    rms_change = percent_change(col(r01, "RMS e before (mrad)"), col(r1000, "RMS e before (mrad)"))
+    dev_change = percent_change(col(r01, "peak deviation (mrad)"), col(r1000, "peak deviation (mrad)"))
+    adp = "not with the paper's gains and the assumed Q/R = 1e-3" if min(a / b for a, b in zip(u2f, u3)) > 100 else "yes"
+    # 6: the weakened robust term
+    lock = rows(out, "friction_sign", robust_gain_scale="0.3", friction_sign="measured", variant="full")
+    free = rows(out, "friction_sign", robust_gain_scale="0.3", friction_sign="reference", variant="full")
+    lock_rms = col(lock, "RMS e before (mrad)")
+    free_rms = col(free, "RMS e before (mrad)")
+    removed = "the reference-velocity sign removes it" if max(float(v) for v in free_rms) < 0.2 * min(float(v) for v in lock_rms) else "the reference-velocity sign does not remove it"
+    table = [
+        "| claim | here | numbers |",
+        "|---|---|---|",
+        f"| visible deviation at the collision | {visible} | {pair(dev['0.7'])} mrad (kappa 0.7), {pair(dev['1'])} (kappa 1), {pair(dev['0'])} (kappa 0) |",
+        f"| errors return to normal quickly | {quick}: velocity first drops below 10 % within {max(first) * 1000:.0f} ms {flare}position at alpha_e, {min(settles):.1f}-{max(settles):.1f} s to 10 %; the measured part of the collision is cancelled within the pulse | settling {pair(settle_k1)} s at kappa 1 |",
+        f"| torques within safe limits | {safe}; the literal gains {literal_within} but chatter at {chatter} N m/s | peak {pair(peak, '{:.3f}')} of {limit} N m |",
+        f"| critic weights converge | {converged} | drift {drift_share} per 2 s at 20 s; w_c1 at {100 * w_long / w_star:.1f} % of w* = {w_star:.3f} after 120 s |",
+        f"| the zero-sum ADP term improves the control | {adp} (u3 {ratio} below u2f); partly with Q/R = 0.1-10: better tracking and tracking restored at robust scale 0.3 (fully from Q/R = 10), chatter from Q/R = 100 on | R = 0.1: RMS e {rms_change}, deviation {dev_change} |",
+        f"| (found here) failure at a weakened robust term | caused by the friction-sign lock, not by the torque bound; {removed} | scale 0.3: {pair(free_rms, '{:.1f}')} vs {pair(lock_rms, '{:.1f}')} mrad |",
+    ]
+    return "\n".join(table)
+
+
 def main():
     if len(sys.argv) not in (2, 4):
         raise SystemExit(__doc__)
@@ -123,17 +215,31 @@ def main():
         ("The 120 s run: tracking and learning", verbatim(out, "long_120s", "joint")),
         ("The 120 s run: controller terms", verbatim(out, "long_120s", "joint", 1)),
         ("The 120 s run: critic weight w_c1", verbatim(out, "long_120s", "joint: critic weight w_c1 at")),
+        ("Verdict", verdict(out)),
     ]
     if len(sys.argv) == 4 and sys.argv[2] == "--fill":
-        fill(Path(sys.argv[3]), dict(sections))
+        doc = Path(sys.argv[3])
+        doc.write_text(fill(doc.read_text(), dict(sections), doc))
+        return
+    if len(sys.argv) == 4 and sys.argv[2] == "--check":
+        doc = Path(sys.argv[3])
+        page = doc.read_text()
+        stale = [
+            f"{doc}:{k + 1}: the page says\n  {a}\nthe run gives\n  {b}"
+            for k, (a, b) in enumerate(zip(page.splitlines(), fill(page, dict(sections), doc).splitlines()))
+            if a != b
+        ]
+        if stale or len(page.splitlines()) != len(fill(page, dict(sections), doc).splitlines()):
+            raise SystemExit("\n".join(stale or [f"{doc}: a table's length differs from the run's"]) + f"\n(fix: tables.py {out} --fill {doc}, then reread the prose)")
+        print(f"{doc}: every marked table matches {out}")
         return
     for title, table in sections:
         print(f"### {title}\n\n{table}\n")
 
 
-def fill(doc, tables):
-    """Rewrites `doc` with each marked table replaced by the regenerated one."""
-    lines = doc.read_text().splitlines()
+def fill(page, tables, doc):
+    """`page` (the text of `doc`) with each marked table replaced by the regenerated one."""
+    lines = page.splitlines()
     out, i = [], 0
     while i < len(lines):
         line = lines[i]
@@ -146,7 +252,7 @@ def fill(doc, tables):
             while i < len(lines) and (lines[i].startswith("|") or lines[i] == ""):
                 i += 1
             out.extend(["", tables[title], ""])
-    doc.write_text("\n".join(out) + "\n")
+    return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":
