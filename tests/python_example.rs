@@ -103,3 +103,41 @@ fn the_numpy_reader_decodes_ticks_bin_like_the_rust_reader() {
     assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
     assert_eq!(serde_json::from_slice::<serde_json::Value>(&p.stdout).unwrap(), py);
 }
+
+/// `examples/python/compare_logs.py` (the integrator tables of docs/benchmarks.md): a run
+/// against itself differs by exactly zero; against the same run under another integrator it
+/// reports the differences the Rust reader computes, and both runs' evaluations per tick.
+#[test]
+fn compare_logs_reports_zero_for_the_same_run_and_the_rust_readers_differences_for_another() {
+    if !python_has_numpy() {
+        assert!(std::env::var("MRM_REQUIRE_PYTHON").is_err(), "MRM_REQUIRE_PYTHON is set but `import numpy` fails");
+        eprintln!("skipped: python3 with numpy is not installed (pip install numpy)");
+        return;
+    }
+    let _serial = serial();
+    let (a, b) = (temp_dir("compare-rk4"), temp_dir("compare-adaptive"));
+    for (out, integrator) in [(&a, "rk4"), (&b, "rk4_adaptive")] {
+        let set = format!("plant.integrator={integrator}");
+        let o = run_config("paper_2dof.toml", out, &["--duration", "1", "--in-process", "--no-reference", "--set", &set]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let script = repo().join("examples/python/compare_logs.py");
+    let compare = |x: &std::path::Path, y: &std::path::Path| -> serde_json::Value {
+        let p = Command::new("python3").args([script.to_str().unwrap(), x.to_str().unwrap(), y.to_str().unwrap(), "--json"]).output().unwrap();
+        assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+        serde_json::from_slice(&p.stdout).unwrap()
+    };
+    let same = compare(&a, &a);
+    for field in ["q", "qd", "tau_s"] {
+        assert_eq!(same[field]["max"], 0.0, "{field}");
+    }
+    let other = compare(&a, &b);
+    let (_, ra, _) = mrm_protocol::record::read_log(&a.join("ticks.bin")).unwrap();
+    let (_, rb, _) = mrm_protocol::record::read_log(&b.join("ticks.bin")).unwrap();
+    assert_eq!(other["ticks"].as_u64().unwrap() as usize, ra.len());
+    let max_q = ra.iter().zip(&rb).flat_map(|(x, y)| x.joints.iter().zip(&y.joints).map(|(p, q)| (q.q - p.q).abs())).fold(0.0, f64::max);
+    assert!(max_q > 0.0, "the integrators agree to the last bit: the comparison checks nothing");
+    assert_eq!(other["q"]["max"].as_f64().unwrap(), max_q);
+    assert_eq!(other["physics"][0]["evaluations_per_tick"], 40.0);
+    assert!(other["physics"][1]["evaluations_per_tick"].as_f64().unwrap() < 40.0);
+}

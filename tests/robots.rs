@@ -32,6 +32,7 @@ fn every_published_arm_runs_from_the_configuration_mrm_init_writes() {
     let robots = accepted_robots();
     assert!(robots.len() >= 15);
     let mut failures = Vec::new();
+    let mut rms_range = (f64::INFINITY, 0.0_f64, 0_usize);
     for name in &robots {
         let urdf = corpus().join(format!("robots/{name}.urdf"));
         let cfg = dir.join(format!("{name}.toml"));
@@ -66,6 +67,7 @@ fn every_published_arm_runs_from_the_configuration_mrm_init_writes() {
             let fallback = j["fallback_ticks"].as_u64().unwrap();
             let saturated = j["saturated_ticks"].as_u64().unwrap();
             let rms = j["rms_error_rad"].as_f64().unwrap();
+            rms_range = (rms_range.0.min(rms), rms_range.1.max(rms), rms_range.2 + 1);
             if fallback > 0 {
                 failures.push(format!("{name}/{jn}: {fallback} fallback ticks"));
             }
@@ -82,6 +84,14 @@ fn every_published_arm_runs_from_the_configuration_mrm_init_writes() {
             }
         }
     }
+    // The range docs/controller.md quotes (`cargo test --release --test robots -- --nocapture`).
+    println!(
+        "{} arms, {} joints: RMS tracking error {:.2} to {:.1} mrad over the first 2 s",
+        robots.len(),
+        rms_range.2,
+        rms_range.0 * 1e3,
+        rms_range.1 * 1e3
+    );
     assert!(failures.is_empty(), "{} problems:\n{}", failures.len(), failures.join("\n"));
 }
 

@@ -68,7 +68,8 @@ fn shell_words(line: &str) -> Vec<String> {
 }
 
 /// The `mrm ...` commands of a document: `(line, is_invocation)`. Lines of shell code blocks
-/// (```sh, or untagged; continuations joined) are invocations, parsed whole; inline code spans
+/// (```sh, or untagged; continuations joined; behind `ip netns exec NAME` or `sudo` too) are
+/// invocations, parsed whole; inline code spans
 /// starting with `mrm ` are mentions (`mrm run --in-process`, `mrm run CONFIG --fault SPEC`):
 /// their subcommand and every flag they name must exist.
 fn commands(text: &str) -> Vec<(String, bool)> {
@@ -77,6 +78,17 @@ fn commands(text: &str) -> Vec<(String, bool)> {
         // Leading environment assignments (`FOO=bar mrm ...`).
         while let Some((first, rest)) = l.split_once(' ') {
             if first.contains('=') && !first.starts_with('-') && first.chars().next().is_some_and(|c| c.is_ascii_uppercase()) {
+                l = rest.trim().to_string();
+            } else {
+                break;
+            }
+        }
+        // Invocations run inside a network namespace or as root: `ip netns exec NAME mrm ...`,
+        // `sudo mrm ...`.
+        loop {
+            if let Some(rest) = l.strip_prefix("ip netns exec ") {
+                l = rest.split_once(' ').map(|(_, r)| r.trim().to_string()).unwrap_or_default();
+            } else if let Some(rest) = l.strip_prefix("sudo ") {
                 l = rest.trim().to_string();
             } else {
                 break;
@@ -205,6 +217,13 @@ fn key_exists(schema: &Value, key: &str) -> bool {
     }
     let segments: Vec<&str> = key.split('.').collect();
     walk(schema, schema, &segments)
+}
+
+#[test]
+fn invocations_behind_ip_netns_exec_and_sudo_are_checked() {
+    let text = "```sh\nip netns exec mrm-a mrm run configs/three_dof.toml \\\n  --listen tcp/10.0.0.1:7447\nsudo mrm bench soak\n```\n";
+    let found: Vec<String> = commands(text).into_iter().filter(|(_, invocation)| *invocation).map(|(l, _)| l).collect();
+    assert_eq!(found, ["mrm run configs/three_dof.toml --listen tcp/10.0.0.1:7447", "mrm bench soak"]);
 }
 
 #[test]
@@ -465,4 +484,27 @@ fn the_docs_are_self_contained() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Every table of docs/benchmarks.md marked `<!-- bench: NAME -->` is the one
+/// `examples/bench/tables.py` renders from the JSON `mrm bench` wrote (docs/bench/): a table
+/// edited by hand, or JSON replaced without `--fill`, fails here.
+#[test]
+fn the_benchmark_tables_are_rendered_from_the_committed_json() {
+    let doc = std::fs::read_to_string(repo().join("docs/benchmarks.md")).unwrap();
+    assert!(doc.matches("<!-- bench: ").count() >= 8, "docs/benchmarks.md lost its generated tables");
+    let o = match std::process::Command::new("python3")
+        .arg(repo().join("examples/bench/tables.py"))
+        .arg("--check")
+        .arg(repo().join("docs/benchmarks.md"))
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => {
+            assert!(std::env::var("MRM_REQUIRE_PYTHON").is_err(), "MRM_REQUIRE_PYTHON is set but python3 cannot run: {e}");
+            eprintln!("skipped: python3 cannot run ({e})");
+            return;
+        }
+    };
+    assert!(o.status.success(), "{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
 }

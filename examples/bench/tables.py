@@ -1,0 +1,246 @@
+#!/usr/bin/env python3
+"""The benchmark tables of docs/benchmarks.md, rendered from the JSON that `mrm bench` wrote
+(committed under docs/bench/).
+
+Usage: tables.py                          print every table
+       tables.py --fill docs/benchmarks.md   replace the table after each `<!-- bench: NAME -->`
+       tables.py --check docs/benchmarks.md  exit 1, naming each stale line, unless every
+                                              marked table is the one the JSON gives
+
+Each table's JSON and the command that wrote it are listed in TABLES below; the words of
+judgement in the target tables ("yes", "no") follow from the thresholds written beside them.
+After a new `mrm bench` run: write its JSON into docs/bench/, run --fill, reread the prose.
+"""
+import json
+import math
+import sys
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parents[2] / "docs" / "bench"
+
+
+def load(name):
+    return json.loads((BENCH / name).read_text())
+
+
+def row(*cells):
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def header(*names):
+    return [row(*names), "|" + "---|" * len(names)]
+
+
+def in_process(report, cell):
+    for robot, joints, m in report["in_process"]:
+        if robot == cell["robot"] and joints == cell["joints"]:
+            return m
+    return None
+
+
+def ticks(x):
+    return f"{x:.0f}"
+
+
+def physics(m):
+    if not m or m.get("physics_us_mean") is None:
+        return "-"
+    return f"{m['physics_us_mean']:.1f} / {m['physics_us_p99']:.1f}"
+
+
+def lockstep():
+    """`mrm bench throughput --json docs/bench/throughput_lockstep.json` (defaults)."""
+    r = load("throughput_lockstep.json")
+    t = header("joints", "wait", "bare transport ticks/s", "full system ticks/s", "full/bare time per tick", "in-process ticks/s", "agent RSS / PSS (kB)")
+    for c in r["cells"]:
+        m = in_process(r, c)
+        t.append(row(c["joints"], c["wait"], ticks(c["bare"]["ticks_per_s"]), ticks(c["full"]["ticks_per_s"]), f"{c['full_over_bare']:.2f}", ticks(m["ticks_per_s"]) if m else "-", f"{c['full']['agent_rss_kb']} / {c['full']['agent_pss_kb']}"))
+    return t
+
+
+def lockstep_targets():
+    r = load("throughput_lockstep.json")
+    cells = r["cells"]
+    best = lambda n: max((c for c in cells if c["joints"] == n), key=lambda c: c["full"]["ticks_per_s"])
+    def rate(n, target):
+        b = best(n)
+        others = ", ".join(f"{c['full']['ticks_per_s'] / 1e3:.0f}k ({c['wait']})" for c in cells if c["joints"] == n and c is not b)
+        met = "yes" if b["full"]["ticks_per_s"] >= target else "**no**"
+        return row(f"n = {n} >= {target // 1000}k ticks/s", f"{b['full']['ticks_per_s'] / 1e3:.0f}k ({b['wait']}); {others}", f"{met} ({b['wait']})")
+    spinning = [c for c in cells if c["wait"] != "block"]
+    ratio_ok = sorted({c["joints"] for c in spinning if min(d["full_over_bare"] for d in spinning if d["joints"] == c["joints"]) <= 1.5})
+    ratio_bad = sorted({c["joints"] for c in spinning} - set(ratio_ok))
+    ratios = "; ".join(f"n = {n}: " + " / ".join(f"{c['full_over_bare']:.2f} ({c['wait']})" for c in spinning if c["joints"] == n) for n in sorted({c["joints"] for c in spinning}))
+    rss = [c["full"]["agent_rss_kb"] for c in cells]
+    pss = [c["full"]["agent_pss_kb"] for c in cells]
+    t = header("target", "measured", "met")
+    t.append(rate(2, 100000))
+    t.append(rate(6, 50000))
+    t.append(row("full time per tick <= 1.5x the bare transport's (yield or spin_then_block)", ratios, ("yes for n = " + ", ".join(map(str, ratio_ok)) if ratio_ok else "no") + ("; no for n = " + ", ".join(map(str, ratio_bad)) if ratio_bad else "")))
+    t.append(row("RSS per agent <= 8 MB", f"{min(rss) / 1e3:.1f}-{max(rss) / 1e3:.1f} MB (PSS {min(pss) / 1e3:.1f}-{max(pss) / 1e3:.1f} MB)", "yes" if max(rss) <= 8000 else "**no**"))
+    return t
+
+
+def exponent(points):
+    """The least-squares slope of log y against log x (as `mrm bench throughput --plot`)."""
+    logs = [(math.log(x), math.log(y)) for x, y in points if x > 0 and y > 0]
+    mx = sum(p[0] for p in logs) / len(logs)
+    my = sum(p[1] for p in logs) / len(logs)
+    return sum((p[0] - mx) * (p[1] - my) for p in logs) / sum((p[0] - mx) ** 2 for p in logs)
+
+
+def size():
+    """`mrm bench throughput --joints 2,6,12,24,48 --wait yield --ticks 5000 --repeats 3
+    --plot docs/figures/cost_vs_size.png --json docs/bench/cost_vs_size.json`."""
+    r = load("cost_vs_size.json")
+    t = header("joints", "in-process ticks/s", "distributed ticks/s (yield)", "bare transport ticks/s", "full/bare", "physics us/tick mean / p99")
+    for c in r["cells"]:
+        m = in_process(r, c)
+        t.append(row(c["joints"], ticks(m["ticks_per_s"]), ticks(c["full"]["ticks_per_s"]), ticks(c["bare"]["ticks_per_s"]), f"{c['full_over_bare']:.2f}", physics(m)))
+    return t
+
+
+def size_exponents():
+    r = load("cost_vs_size.json")
+    series = [
+        ("in-process ticks/s", [(m[1], m[2]["ticks_per_s"]) for m in r["in_process"]]),
+        ("distributed ticks/s (yield)", [(c["joints"], c["full"]["ticks_per_s"]) for c in r["cells"]]),
+        ("bare transport ticks/s", [(c["joints"], c["bare"]["ticks_per_s"]) for c in r["cells"]]),
+        ("physics us per tick", [(m[1], m[2]["physics_us_mean"]) for m in r["in_process"]]),
+    ]
+    t = header("series", "fitted exponent of n")
+    t += [row(name, f"{exponent(points):.2f}") for name, points in series]
+    return t
+
+
+def integrator_name(robot):
+    return "**rk4_adaptive**" if robot.endswith("plant.integrator=rk4_adaptive") else "rk4 x10"
+
+
+def integrators():
+    """`mrm bench throughput --joints 6 --config configs/six_dof.toml --config configs/paper_2dof.toml
+    --variant plant.integrator=rk4_adaptive --wait yield --ticks 10000 --repeats 3
+    --json docs/bench/throughput_integrators.json`."""
+    r = load("throughput_integrators.json")
+    t = header("config", "integrator", "distributed ticks/s", "bare ticks/s", "full/bare", "in-process ticks/s", "physics us/tick mean / p99", "evaluations/tick")
+    for c in r["cells"]:
+        if c["robot"] == "synthetic":
+            continue
+        m = in_process(r, c)
+        t.append(row(c["robot"].split()[0], integrator_name(c["robot"]), ticks(c["full"]["ticks_per_s"]), ticks(c["bare"]["ticks_per_s"]), f"{c['full_over_bare']:.2f}", ticks(m["ticks_per_s"]), physics(m), f"{c['full']['evaluations_per_tick']:.1f}"))
+    return t
+
+
+def integrator_targets():
+    r = load("throughput_integrators.json")
+    cell = lambda robot: next(c for c in r["cells"] if c["robot"] == robot)
+    six, six_a = cell("six_dof"), cell("six_dof plant.integrator=rk4_adaptive")
+    two_a = cell("paper_2dof plant.integrator=rk4_adaptive")
+    ip = lambda c: in_process(r, c)["ticks_per_s"]
+    yes = lambda ok: "yes" if ok else "**no**"
+    t = header("target", "measured (rk4_adaptive)", "met")
+    t.append(row("six_dof in process >= 5x rk4 x10's rate", f"{ip(six_a) / 1e3:.1f}k against {ip(six) / 1e3:.1f}k: {ip(six_a) / ip(six):.1f}x", yes(ip(six_a) >= 5 * ip(six))))
+    t.append(row("six_dof distributed >= 35k ticks/s", f"{six_a['full']['ticks_per_s'] / 1e3:.1f}k", yes(six_a["full"]["ticks_per_s"] >= 35000)))
+    t.append(row("six_dof distributed <= 1.3x the bare transport's time per tick", f"{six_a['full_over_bare']:.2f}x", yes(six_a["full_over_bare"] <= 1.3)))
+    t.append(row("paper_2dof distributed >= 90k ticks/s", f"{two_a['full']['ticks_per_s'] / 1e3:.1f}k", yes(two_a["full"]["ticks_per_s"] >= 90000)))
+    return t
+
+
+def rate_name(rate):
+    return "back-to-back" if rate == "back_to_back" else f"{rate['hz']:.0f} Hz"
+
+
+def us(x):
+    return f"{x:.1f}"
+
+
+def latency_grid():
+    """`mrm bench latency --out runs/bench-latency --json docs/bench/latency_grid.json` (the
+    default grid: joints 1, 2, 6, 12 x 500 Hz to 4 kHz and back-to-back x three waits)."""
+    r = load("latency_grid.json")
+    t = header("joints", "rate", "wait", "p50", "p99", "p99.9", "max", "misses", "bare p50", "p50 full/bare", "jitter p99", "steal %")
+    for c in r["cells"]:
+        f, b = c["full"], c["bare"]
+        if c.get("error"):
+            t.append(row(c["joints"], rate_name(c["rate"]), c["wait"], "failed: " + c["error"], *["-"] * 8))
+            continue
+        rt = f["round_trip"]
+        misses = "n/a" if c["rate"] == "back_to_back" else ("0" if f["deadline_misses"] == 0 else f"{100 * f['deadline_miss_fraction']:.3f} %")
+        jitter = "-" if c["rate"] == "back_to_back" else us(f["tick_jitter"]["p99_us"])
+        t.append(row(c["joints"], rate_name(c["rate"]), c["wait"], us(rt["p50_us"]), us(rt["p99_us"]), us(rt["p99_9_us"]), us(rt["max_us"]), misses, us(b["round_trip"]["p50_us"]), f"{c['p50_full_over_bare']:.2f}", jitter, f"{f['cpu_steal_percent']:.1f}"))
+    return t
+
+
+def latency_hops():
+    """The hops of the 6-joint 1 kHz cells of the grid, p50 / p99 us."""
+    r = load("latency_grid.json")
+    t = header("wait", "plant->agent", "agent compute", "agent->plant", "round trip")
+    for c in r["cells"]:
+        if c["joints"] == 6 and c["rate"] != "back_to_back" and c["rate"]["hz"] == 1000 and not c.get("error"):
+            f = c["full"]
+            t.append(row(c["wait"], *(f"{us(f[h]['p50_us'])} / {us(f[h]['p99_us'])}" for h in ("plant_to_agent", "agent_compute", "agent_to_plant", "round_trip"))))
+    return t
+
+
+def latency_targets():
+    r = load("latency_grid.json")
+    cells = [c for c in r["cells"] if not c.get("error")]
+    over = [c for c in cells if c["p50_full_over_bare"] > 1.3]
+    listed = ", ".join(f"{c['joints']} j {rate_name(c['rate'])} {c['wait']} {c['p50_full_over_bare']:.2f}" for c in over)
+    costs = r["timestamp_cost"]
+    t = header("target", "measured", "met")
+    t.append(row("p50 within 1.3x of the bare transport, every cell", f"{len(cells) - len(over)} of {len(r['cells'])} cells" + (f"; over: {listed}" if over else ""), "yes" if not over and len(cells) == len(r["cells"]) else "**no**"))
+    t.append(row("timestamping costs < 5 % throughput", ", ".join(f"{c['cost_percent']:+.1f} % ({c['joints']} j)" for c in costs), "yes" if all(c["cost_percent"] < 5 for c in costs) else "**no**: " + ", ".join(f"{c['joints']} j" for c in costs if c["cost_percent"] >= 5)))
+    return t
+
+
+TABLES = {
+    "lockstep": lockstep,
+    "lockstep targets": lockstep_targets,
+    "size": size,
+    "size exponents": size_exponents,
+    "integrators": integrators,
+    "integrator targets": integrator_targets,
+    "latency grid": latency_grid,
+    "latency hops": latency_hops,
+    "latency targets": latency_targets,
+}
+
+
+def fill(page):
+    lines, out, i = page.splitlines(), [], 0
+    while i < len(lines):
+        line = lines[i]
+        out.append(line)
+        i += 1
+        if line.startswith("<!-- bench: ") and line.endswith(" -->"):
+            name = line[len("<!-- bench: "):-len(" -->")]
+            if name not in TABLES:
+                raise SystemExit(f"no bench table named {name!r} (known: {', '.join(TABLES)})")
+            while i < len(lines) and (lines[i].startswith("|") or lines[i] == ""):
+                i += 1
+            out.extend([""] + TABLES[name]() + [""])
+    return "\n".join(out) + "\n"
+
+
+def main(argv):
+    if len(argv) == 1:
+        for name, render in TABLES.items():
+            print(f"### {name}\n\n" + "\n".join(render()) + "\n")
+        return
+    if len(argv) != 3 or argv[1] not in ("--fill", "--check"):
+        raise SystemExit(__doc__)
+    doc = Path(argv[2])
+    page = doc.read_text()
+    filled = fill(page)
+    if argv[1] == "--fill":
+        doc.write_text(filled)
+        return
+    stale = [f"{doc}:{k + 1}: the page says\n  {a}\nthe JSON gives\n  {b}" for k, (a, b) in enumerate(zip(page.splitlines(), filled.splitlines())) if a != b]
+    if stale or page.count("\n") != filled.count("\n"):
+        raise SystemExit("\n".join(stale or [f"{doc}: a table's length differs from the JSON's"]) + f"\n(fix: {argv[0]} --fill {doc}, then reread the prose)")
+    print(f"{doc}: every marked table matches docs/bench/")
+
+
+if __name__ == "__main__":
+    main(sys.argv)
