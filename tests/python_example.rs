@@ -123,7 +123,10 @@ fn compare_logs_reports_zero_for_the_same_run_and_the_rust_readers_differences_f
     }
     let script = repo().join("examples/python/compare_logs.py");
     let compare = |x: &std::path::Path, y: &std::path::Path| -> serde_json::Value {
-        let p = Command::new("python3").args([script.to_str().unwrap(), x.to_str().unwrap(), y.to_str().unwrap(), "--json"]).output().unwrap();
+        let p = Command::new("python3")
+            .args([script.to_str().unwrap(), x.to_str().unwrap(), y.to_str().unwrap(), "--json"])
+            .output()
+            .unwrap();
         assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
         serde_json::from_slice(&p.stdout).unwrap()
     };
@@ -135,7 +138,8 @@ fn compare_logs_reports_zero_for_the_same_run_and_the_rust_readers_differences_f
     let (_, ra, _) = mrm_protocol::record::read_log(&a.join("ticks.bin")).unwrap();
     let (_, rb, _) = mrm_protocol::record::read_log(&b.join("ticks.bin")).unwrap();
     assert_eq!(other["ticks"].as_u64().unwrap() as usize, ra.len());
-    let max_q = ra.iter().zip(&rb).flat_map(|(x, y)| x.joints.iter().zip(&y.joints).map(|(p, q)| (q.q - p.q).abs())).fold(0.0, f64::max);
+    let max_q =
+        ra.iter().zip(&rb).flat_map(|(x, y)| x.joints.iter().zip(&y.joints).map(|(p, q)| (q.q - p.q).abs())).fold(0.0, f64::max);
     assert!(max_q > 0.0, "the integrators agree to the last bit: the comparison checks nothing");
     assert_eq!(other["q"]["max"].as_f64().unwrap(), max_q);
     assert_eq!(other["physics"][0]["evaluations_per_tick"], 40.0);

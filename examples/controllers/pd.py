@@ -25,6 +25,8 @@ def gain(params, name):
 
 class PD:
     terms = ("e", "e_dot")
+    # checkpoint() holds the whole state: a hot standby twin can run this controller.
+    checkpoint_complete = True
 
     def __init__(self, params):
         self.kp = gain(params, "kp")

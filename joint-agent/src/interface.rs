@@ -83,4 +83,11 @@ pub trait Controller {
     fn restore_from(&mut self, state: &[f64]) -> Result<(), RestoreError> {
         if state.is_empty() { Ok(()) } else { Err(RestoreError::Length { got: state.len(), expected: 0 }) }
     }
+
+    /// Whether [`Controller::checkpoint_into`] captures the whole state, so that a controller
+    /// restored from it steps bit for bit as the checkpointed one would have. A hot standby
+    /// twin (docs/faults.md) needs it; the default says no.
+    fn checkpoint_is_complete(&self) -> bool {
+        false
+    }
 }

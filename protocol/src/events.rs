@@ -54,6 +54,20 @@ pub enum RejectReason {
     WrongTermCount,
 }
 
+/// What ended a module's turn (hot standby).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TakeoverCause {
+    /// A planned kill.
+    Kill,
+    /// A planned stall.
+    Stall,
+    /// The process died (the supervisor saw it exit).
+    Died,
+    /// It fell silent (the watchdog).
+    Silent,
+}
+
 /// How a joint came back.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -146,6 +160,46 @@ pub enum RunEvent {
         signal: AgentSignal,
         /// The fault that asks for it.
         fault: usize,
+        /// The module slot whose process to signal (a, unless the joint has a hot standby).
+        #[serde(default)]
+        slot: crate::ModuleSlot,
+    },
+    /// Hot standby: the twin's commands are applied from this tick on (the active module was
+    /// killed, stalled, died or fell silent); `slot` is the new active module's.
+    StandbyTakeover {
+        /// The joint.
+        joint: usize,
+        /// The slot now active.
+        slot: crate::ModuleSlot,
+        /// What ended the previous active module's turn.
+        cause: TakeoverCause,
+    },
+    /// Hot standby: a twin is in step, restored from the active module's checkpoint (or from
+    /// the start of the run).
+    StandbyUp {
+        /// The joint.
+        joint: usize,
+        /// The twin's slot.
+        slot: crate::ModuleSlot,
+    },
+    /// Hot standby: the twin stopped (killed, stalled, died or silent); the joint runs on its
+    /// active module alone until a new twin is up.
+    StandbyDown {
+        /// The joint.
+        joint: usize,
+        /// The twin's slot.
+        slot: crate::ModuleSlot,
+        /// What stopped it.
+        cause: TakeoverCause,
+    },
+    /// Hot standby: the twin's answer to a tick differs from the active module's (torque or
+    /// checkpoint, bit for bit): their states are no longer equal. Reported once until the
+    /// twin is replaced.
+    StandbyDiverged {
+        /// The joint.
+        joint: usize,
+        /// The twin's slot.
+        slot: crate::ModuleSlot,
     },
     /// Lockstep: the plant waits for the restarted agent of a planned kill.
     AwaitingRestart {
@@ -325,6 +379,10 @@ impl RunEvent {
             | FaultStarted { joint, .. }
             | FaultEnded { joint, .. }
             | RequestSignal { joint, .. }
+            | StandbyTakeover { joint, .. }
+            | StandbyUp { joint, .. }
+            | StandbyDown { joint, .. }
+            | StandbyDiverged { joint, .. }
             | AwaitingRestart { joint }
             | SignalSent { joint, .. }
             | ProcessKilled { joint, .. }
@@ -387,6 +445,10 @@ const FAULT_STARTED: u32 = 8;
 const FAULT_ENDED: u32 = 9;
 const REQUEST_SIGNAL: u32 = 10;
 const AWAITING_RESTART: u32 = 11;
+const STANDBY_TAKEOVER: u32 = 12;
+const STANDBY_UP: u32 = 13;
+const STANDBY_DOWN: u32 = 14;
+const STANDBY_DIVERGED: u32 = 15;
 
 /// Both directions of a unit enum's wire code, from one table.
 macro_rules! wire_codes {
@@ -411,6 +473,19 @@ wire_codes!(reason_code, reason_of, RejectReason {
     WrongTermCount = 5,
 });
 wire_codes!(comeback_code, comeback_of, Comeback { Cold = 0, Warm = 1, Recovered = 2 });
+wire_codes!(cause_code, cause_of, TakeoverCause { Kill = 0, Stall = 1, Died = 2, Silent = 3 });
+
+fn slot_value(slot: crate::ModuleSlot) -> f64 {
+    slot.index() as f64
+}
+
+fn slot_of(value: f64) -> Option<crate::ModuleSlot> {
+    match value {
+        0.0 => Some(crate::ModuleSlot::A),
+        1.0 => Some(crate::ModuleSlot::B),
+        _ => None,
+    }
+}
 
 impl RunEvent {
     /// The event as the plant sends it over iceoryx2, at `tick` and `monotonic_ns`; `None`
@@ -433,7 +508,13 @@ impl RunEvent {
             FaultEnded { fault, joint, fault_kind } => {
                 (FAULT_ENDED, joint as i32, fault_kind_code(fault_kind), fault as u32, 0.0)
             }
-            RequestSignal { joint, signal, fault } => (REQUEST_SIGNAL, joint as i32, signal_code(signal), fault as u32, 0.0),
+            RequestSignal { joint, signal, fault, slot } => {
+                (REQUEST_SIGNAL, joint as i32, signal_code(signal), fault as u32, slot_value(slot))
+            }
+            StandbyTakeover { joint, slot, cause } => (STANDBY_TAKEOVER, joint as i32, cause_code(cause), 0, slot_value(slot)),
+            StandbyUp { joint, slot } => (STANDBY_UP, joint as i32, 0, 0, slot_value(slot)),
+            StandbyDown { joint, slot, cause } => (STANDBY_DOWN, joint as i32, cause_code(cause), 0, slot_value(slot)),
+            StandbyDiverged { joint, slot } => (STANDBY_DIVERGED, joint as i32, 0, 0, slot_value(slot)),
             AwaitingRestart { joint } => (AWAITING_RESTART, joint as i32, 0, 0, 0.0),
             _ => return None,
         };
@@ -459,7 +540,13 @@ impl RunEvent {
             TICK_LATE => RunEvent::TickLate { late_us: s.value },
             FAULT_STARTED => RunEvent::FaultStarted { fault, joint: joint?, fault_kind: fault_kind_of(s.detail)? },
             FAULT_ENDED => RunEvent::FaultEnded { fault, joint: joint?, fault_kind: fault_kind_of(s.detail)? },
-            REQUEST_SIGNAL => RunEvent::RequestSignal { joint: joint?, signal: signal_of(s.detail)?, fault },
+            REQUEST_SIGNAL => {
+                RunEvent::RequestSignal { joint: joint?, signal: signal_of(s.detail)?, fault, slot: slot_of(s.value)? }
+            }
+            STANDBY_TAKEOVER => RunEvent::StandbyTakeover { joint: joint?, slot: slot_of(s.value)?, cause: cause_of(s.detail)? },
+            STANDBY_UP => RunEvent::StandbyUp { joint: joint?, slot: slot_of(s.value)? },
+            STANDBY_DOWN => RunEvent::StandbyDown { joint: joint?, slot: slot_of(s.value)?, cause: cause_of(s.detail)? },
+            STANDBY_DIVERGED => RunEvent::StandbyDiverged { joint: joint?, slot: slot_of(s.value)? },
             AWAITING_RESTART => RunEvent::AwaitingRestart { joint: joint? },
             _ => return None,
         })
@@ -482,7 +569,13 @@ mod tests {
             RunEvent::TickLate { late_us: 1234.5 },
             RunEvent::FaultStarted { fault: 2, joint: 1, fault_kind: FaultKind::Stall },
             RunEvent::FaultEnded { fault: 2, joint: 1, fault_kind: FaultKind::Stall },
-            RunEvent::RequestSignal { joint: 1, signal: AgentSignal::Stop, fault: 2 },
+            RunEvent::RequestSignal { joint: 1, signal: AgentSignal::Stop, fault: 2, slot: crate::ModuleSlot::A },
+            RunEvent::RequestSignal { joint: 1, signal: AgentSignal::Kill, fault: 3, slot: crate::ModuleSlot::B },
+            RunEvent::StandbyTakeover { joint: 2, slot: crate::ModuleSlot::B, cause: TakeoverCause::Kill },
+            RunEvent::StandbyTakeover { joint: 2, slot: crate::ModuleSlot::A, cause: TakeoverCause::Silent },
+            RunEvent::StandbyUp { joint: 2, slot: crate::ModuleSlot::A },
+            RunEvent::StandbyDown { joint: 0, slot: crate::ModuleSlot::B, cause: TakeoverCause::Died },
+            RunEvent::StandbyDiverged { joint: 1, slot: crate::ModuleSlot::B },
             RunEvent::AwaitingRestart { joint: 0 },
         ]
     }

@@ -67,6 +67,32 @@ pub struct FaultSpec {
     pub probability: f64,
     /// Corruption (corrupt faults).
     pub value: CorruptValue,
+    /// Which of the joint's modules it acts on: the active one (the default) or its hot
+    /// standby twin (`target = "standby"`).
+    #[serde(default)]
+    pub target: FaultTarget,
+}
+
+/// Which module of a joint a fault acts on. Without a hot standby a joint has one module,
+/// the active one; with `standby = "hot"` a second process runs beside it (docs/faults.md,
+/// "Hot standby").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultTarget {
+    /// The module whose commands the plant applies.
+    #[default]
+    Active,
+    /// The hot standby twin.
+    Standby,
+}
+
+impl std::fmt::Display for FaultTarget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            FaultTarget::Active => "active",
+            FaultTarget::Standby => "standby",
+        })
+    }
 }
 
 impl FaultSpec {

@@ -67,7 +67,7 @@ pub fn config_text<T: serde::Serialize + ?Sized>(value: &T) -> String {
 
 /// Bumped by hand when a format that is not a message layout changes: the service naming
 /// scheme, the run-log record, the spec files (faults, references) the supervisor writes.
-pub const PROTOCOL_REVISION: u32 = 3;
+pub const PROTOCOL_REVISION: u32 = 4;
 
 /// A fingerprint of the protocol, fixed at compile time: every message's name, size, alignment,
 /// and each field's name, offset and type (checked against the field: a type written here that

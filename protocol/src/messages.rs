@@ -188,8 +188,52 @@ pub struct PlantStatus {
 pub mod control {
     /// Stop cleanly: flush logs, drop ports, exit.
     pub const SHUTDOWN: u32 = 1;
-    /// Supervisor to plant: the agent of `joint` died without a planned kill.
+    /// Supervisor to plant: the agent of `joint` (its module slot a) died without a planned
+    /// kill.
     pub const JOINT_DIED: u32 = 2;
+    /// Supervisor to plant: the process in module slot b of `joint` (hot standby) died
+    /// without a planned kill.
+    pub const SLOT_B_DIED: u32 = 3;
+}
+
+/// One of the two module processes of a joint with a hot standby (docs/faults.md, "Hot
+/// standby"). Slot a is the joint's only module without a standby; the plant applies the
+/// commands of one slot (the active module) while the other's process (the twin) runs the
+/// same controller on the same measurements. A takeover swaps the roles, not the slots.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ModuleSlot {
+    /// Slot a: `mrm/joint/<i>/command`, process `agent-<i>`.
+    #[default]
+    A,
+    /// Slot b: `mrm/joint/<i>/b/command`, process `agent-<i>b`.
+    B,
+}
+
+impl ModuleSlot {
+    /// The other slot.
+    pub fn other(self) -> ModuleSlot {
+        match self {
+            ModuleSlot::A => ModuleSlot::B,
+            ModuleSlot::B => ModuleSlot::A,
+        }
+    }
+
+    /// 0 for a, 1 for b.
+    pub fn index(self) -> usize {
+        match self {
+            ModuleSlot::A => 0,
+            ModuleSlot::B => 1,
+        }
+    }
+
+    /// The name of joint `j`'s process in this slot: `agent-<j>` or `agent-<j>b`.
+    pub fn process_name(self, j: usize) -> String {
+        match self {
+            ModuleSlot::A => format!("agent-{j}"),
+            ModuleSlot::B => format!("agent-{j}b"),
+        }
+    }
 }
 
 /// Supervisor to every process of the run.

@@ -33,6 +33,10 @@ pub struct ModuleDeclaration {
     /// What it is (`"mrm_agent 0.1.0 (Python 3.12.3)"`, `"rust_pd 0.1.0"`), for messages.
     #[serde(default)]
     pub build: String,
+    /// Its checkpoint holds the controller's whole state: a restored controller steps exactly
+    /// as the checkpointed one would have (a hot standby twin needs it). Absent: no.
+    #[serde(default)]
+    pub checkpoint: bool,
 }
 
 impl ModuleDeclaration {

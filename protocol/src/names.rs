@@ -100,6 +100,23 @@ impl RunIdentity {
         format!("mrm/joint/{joint}/restore")
     }
 
+    /// The command service of joint `i`'s module slot: slot a is [`RunIdentity::command_service`],
+    /// slot b (a hot standby's second process) `mrm/joint/<i>/b/command`.
+    pub fn slot_command_service(joint: usize, slot: crate::ModuleSlot) -> String {
+        match slot {
+            crate::ModuleSlot::A => Self::command_service(joint),
+            crate::ModuleSlot::B => format!("mrm/joint/{joint}/b/command"),
+        }
+    }
+
+    /// The restore service of joint `i`'s module slot (slot b: `mrm/joint/<i>/b/restore`).
+    pub fn slot_restore_service(joint: usize, slot: crate::ModuleSlot) -> String {
+        match slot {
+            crate::ModuleSlot::A => Self::restore_service(joint),
+            crate::ModuleSlot::B => format!("mrm/joint/{joint}/b/restore"),
+        }
+    }
+
     /// `mrm/joint/<i>/wake`.
     pub fn agent_wake_service(joint: usize) -> String {
         format!("mrm/joint/{joint}/wake")

@@ -16,7 +16,7 @@ use iceoryx2::prelude::{EventId, ipc};
 
 use crate::ipc::{self as mipc, IpcError, PubSubQos};
 use crate::names::RunIdentity;
-use crate::{EventSample, JointCommand, JointMeasurement, JointRestore, PlantStatus, RunControl, control};
+use crate::{EventSample, JointCommand, JointMeasurement, JointRestore, ModuleSlot, PlantStatus, RunControl, control};
 
 /// A publisher of `T` on shared memory.
 pub type Pub<T> = Publisher<ipc::Service, T, ()>;
@@ -26,7 +26,9 @@ pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
 /// Keeps the service handles of a bundle alive as long as its ports.
 type Services = Vec<Box<dyn std::any::Any>>;
 
-const MEASUREMENT_QOS: PubSubQos = PubSubQos { max_publishers: 1, max_subscribers: 4, buffer: 4, history: 0 };
+// Subscribers: the module, its hot-standby twin, a restarted process before iceoryx2 has
+// reclaimed a dead one's port, and an observer (`examples/python/subscribe_measurements.py`).
+const MEASUREMENT_QOS: PubSubQos = PubSubQos { max_publishers: 1, max_subscribers: 6, buffer: 4, history: 0 };
 const COMMAND_QOS: PubSubQos = PubSubQos { max_publishers: 1, max_subscribers: 2, buffer: 16, history: 0 };
 const RESTORE_QOS: PubSubQos = PubSubQos { max_publishers: 1, max_subscribers: 2, buffer: 2, history: 0 };
 const STATUS_QOS: PubSubQos = PubSubQos { max_publishers: 1, max_subscribers: 4, buffer: 16, history: 1 };
@@ -35,9 +37,9 @@ const EVENTS_QOS: PubSubQos = PubSubQos { max_publishers: 1, max_subscribers: 2,
 /// What reaches joint `j`'s module: its measurements and restores, the plant's wake-up, the
 /// run's control messages.
 pub struct JointInbox {
-    /// `mrm/joint/<j>/measurement`.
+    /// `mrm/joint/<j>/measurement` (shared by both module slots of a hot standby).
     pub measurements: Sub<JointMeasurement>,
-    /// `mrm/joint/<j>/restore`.
+    /// `mrm/joint/<j>/restore` (slot b: `mrm/joint/<j>/b/restore`).
     pub restores: Sub<JointRestore>,
     /// `mrm/joint/<j>/wake`: the plant notifies after each measurement.
     pub wake: Listener<ipc::Service>,
@@ -47,11 +49,17 @@ pub struct JointInbox {
 }
 
 impl JointInbox {
-    /// Opens joint `j`'s incoming services (created by the plant), waiting up to `timeout`
-    /// for them to exist.
-    pub fn open(node: &Node<ipc::Service>, run: &RunIdentity, j: usize, timeout: Duration) -> Result<JointInbox, IpcError> {
+    /// Opens the incoming services of joint `j`'s module in `slot` (created by the plant),
+    /// waiting up to `timeout` for them to exist.
+    pub fn open(
+        node: &Node<ipc::Service>,
+        run: &RunIdentity,
+        j: usize,
+        slot: ModuleSlot,
+        timeout: Duration,
+    ) -> Result<JointInbox, IpcError> {
         let m_name = RunIdentity::measurement_service(j);
-        let r_name = RunIdentity::restore_service(j);
+        let r_name = RunIdentity::slot_restore_service(j, slot);
         let w_name = RunIdentity::agent_wake_service(j);
         let m = mipc::open_pubsub::<JointMeasurement>(node, run, &m_name, timeout)?;
         let r = mipc::open_pubsub::<JointRestore>(node, run, &r_name, timeout)?;
@@ -81,7 +89,8 @@ impl JointInbox {
 
 /// What joint `j`'s module sends: its commands, with the wake-up of the plant.
 pub struct JointOutbox {
-    /// `mrm/joint/<j>/command` (one publisher: the joint's module).
+    /// `mrm/joint/<j>/command` (one publisher: the joint's module; slot b:
+    /// `mrm/joint/<j>/b/command`).
     pub commands: Pub<JointCommand>,
     plant_wake: Notifier<ipc::Service>,
     event_id: EventId,
@@ -89,9 +98,16 @@ pub struct JointOutbox {
 }
 
 impl JointOutbox {
-    /// Opens joint `j`'s outgoing services (created by the plant), waiting up to `timeout`.
-    pub fn open(node: &Node<ipc::Service>, run: &RunIdentity, j: usize, timeout: Duration) -> Result<JointOutbox, IpcError> {
-        let c_name = RunIdentity::command_service(j);
+    /// Opens the outgoing services of joint `j`'s module in `slot` (created by the plant),
+    /// waiting up to `timeout`.
+    pub fn open(
+        node: &Node<ipc::Service>,
+        run: &RunIdentity,
+        j: usize,
+        slot: ModuleSlot,
+        timeout: Duration,
+    ) -> Result<JointOutbox, IpcError> {
+        let c_name = RunIdentity::slot_command_service(j, slot);
         let c = mipc::open_pubsub::<JointCommand>(node, run, &c_name, timeout)?;
         let w = mipc::open_event(node, run, RunIdentity::PLANT_WAKE_SERVICE, timeout)?;
         Ok(JointOutbox {
@@ -119,9 +135,19 @@ pub struct JointPorts {
 }
 
 impl JointPorts {
-    /// Opens joint `j`'s services, waiting up to `timeout` for the plant to create them.
-    pub fn open(node: &Node<ipc::Service>, run: &RunIdentity, j: usize, timeout: Duration) -> Result<JointPorts, IpcError> {
-        Ok(JointPorts { inbox: JointInbox::open(node, run, j, timeout)?, outbox: JointOutbox::open(node, run, j, timeout)? })
+    /// Opens the services of joint `j`'s module in `slot`, waiting up to `timeout` for the
+    /// plant to create them.
+    pub fn open(
+        node: &Node<ipc::Service>,
+        run: &RunIdentity,
+        j: usize,
+        slot: ModuleSlot,
+        timeout: Duration,
+    ) -> Result<JointPorts, IpcError> {
+        Ok(JointPorts {
+            inbox: JointInbox::open(node, run, j, slot, timeout)?,
+            outbox: JointOutbox::open(node, run, j, slot, timeout)?,
+        })
     }
 }
 
@@ -133,8 +159,10 @@ pub struct PlantPorts {
     pub commands: Vec<Sub<JointCommand>>,
     /// Per joint: its restores.
     pub restores: Vec<Pub<JointRestore>>,
-    /// Per joint: the wake-up of its module.
+    /// Per joint: the wake-up of its module (both slots of a hot standby listen).
     pub agent_wake: Vec<Notifier<ipc::Service>>,
+    /// Per joint with a hot standby: the commands and restores of its module slot b.
+    pub slot_b: Vec<Option<SlotB>>,
     /// `mrm/plant/wake`: modules notify it (event id = joint). An `Option` so that a wait can
     /// take it out while its poll borrows the rest.
     pub plant_wake: Option<Listener<ipc::Service>>,
@@ -147,12 +175,21 @@ pub struct PlantPorts {
     _services: Services,
 }
 
+/// The plant's side of a joint's module slot b (hot standby).
+pub struct SlotB {
+    /// `mrm/joint/<j>/b/command`.
+    pub commands: Sub<JointCommand>,
+    /// `mrm/joint/<j>/b/restore`.
+    pub restores: Pub<JointRestore>,
+}
+
 impl PlantPorts {
     /// Creates the services of a run of `n` joints (an existing one is an error: someone
-    /// else owns it).
-    pub fn create(node: &Node<ipc::Service>, run: &RunIdentity, n: usize) -> Result<PlantPorts, IpcError> {
+    /// else owns it); `standby[j]` adds joint j's module slot b.
+    pub fn create(node: &Node<ipc::Service>, run: &RunIdentity, n: usize, standby: &[bool]) -> Result<PlantPorts, IpcError> {
         let mut services: Services = Vec::new();
         let (mut measurements, mut commands, mut restores, mut agent_wake) = (vec![], vec![], vec![], vec![]);
+        let mut slot_b = Vec::with_capacity(n);
         for j in 0..n {
             let m = RunIdentity::measurement_service(j);
             let s = mipc::create_pubsub::<JointMeasurement>(node, run, &m, MEASUREMENT_QOS)?;
@@ -167,11 +204,22 @@ impl PlantPorts {
             restores.push(mipc::publisher(&s, &r)?);
             services.push(Box::new(s));
             let w = RunIdentity::agent_wake_service(j);
-            let s = mipc::create_event(node, run, &w, 2, 2)?;
+            let s = mipc::create_event(node, run, &w, 2, 4)?;
             agent_wake.push(mipc::notifier(&s, &w)?);
             services.push(Box::new(s));
+            if standby.get(j).copied().unwrap_or(false) {
+                let c = RunIdentity::slot_command_service(j, ModuleSlot::B);
+                let cs = mipc::create_pubsub::<JointCommand>(node, run, &c, COMMAND_QOS)?;
+                let r = RunIdentity::slot_restore_service(j, ModuleSlot::B);
+                let rs = mipc::create_pubsub::<JointRestore>(node, run, &r, RESTORE_QOS)?;
+                slot_b.push(Some(SlotB { commands: mipc::subscriber(&cs, &c)?, restores: mipc::publisher(&rs, &r)? }));
+                services.push(Box::new(cs));
+                services.push(Box::new(rs));
+            } else {
+                slot_b.push(None);
+            }
         }
-        let s = mipc::create_event(node, run, RunIdentity::PLANT_WAKE_SERVICE, n + 2, 2)?;
+        let s = mipc::create_event(node, run, RunIdentity::PLANT_WAKE_SERVICE, 2 * n + 2, 2)?;
         let plant_wake = mipc::listener(&s, RunIdentity::PLANT_WAKE_SERVICE)?;
         services.push(Box::new(s));
         let s = mipc::create_pubsub::<PlantStatus>(node, run, RunIdentity::STATUS_SERVICE, STATUS_QOS)?;
@@ -189,6 +237,7 @@ impl PlantPorts {
             commands,
             restores,
             agent_wake,
+            slot_b,
             plant_wake: Some(plant_wake),
             status,
             events,

@@ -73,6 +73,9 @@ def _declare(cls):
     declaration = {
         "protocol_fingerprint": msg.PROTOCOL_FINGERPRINT,
         "terms": _declarations(controller),
+        # A hot standby twin needs checkpoint() to hold the whole state (restore(values)
+        # resumes the controller exactly): the controller says so with checkpoint_complete.
+        "checkpoint": bool(getattr(controller, "checkpoint_complete", False)),
         "build": f"mrm_agent 0.1.0 (Python {platform.python_version()}) {os.path.abspath(sys.argv[0])}",
     }
     print(json.dumps(declaration), flush=True)
@@ -84,7 +87,8 @@ def serve(cls):
     `cls(params)` builds the controller from the joint's `params` table (a dict). It has
     `terms` (a sequence of names or `held(name)`), `step(obs)` returning the motor torque
     (N m, motor side) or `(torque, term_values)`, and optionally `checkpoint()` (a sequence of
-    at most 64 floats) and `restore(values)` for warm restarts. Exit codes: 0 after a shutdown,
+    at most 64 floats) and `restore(values)` for warm restarts; `checkpoint_complete = True`
+    says that they capture the whole state (a hot standby twin needs it). Exit codes: 0 after a shutdown,
     1 after an exception in the controller (its traceback in the joint's log), 2 for a bad
     start (no spec, another protocol build, bad params).
     """
@@ -118,15 +122,19 @@ class _Ports:
         iox2.set_log_level_from_env_or(iox2.LogLevel.Warn)
         config = iox2.config.global_config()
         config.global_cfg.prefix = iox2.FileName.new(f"mrm{spec['run_id']}_")
-        self.node = iox2.NodeBuilder.new().name(iox2.NodeName.new(f"agent-{spec['joint']}")).config(config).create(iox2.ServiceType.Ipc)
         j = spec["joint"]
+        # The module slot: "a" (the joint's only module without a hot standby) or "b" (its twin).
+        slot_b = spec.get("module_slot", "a") == "b"
+        name = f"agent-{j}b" if slot_b else f"agent-{j}"
+        self.node = iox2.NodeBuilder.new().name(iox2.NodeName.new(name)).config(config).create(iox2.ServiceType.Ipc)
+        own = f"mrm/joint/{j}/b" if slot_b else f"mrm/joint/{j}"
         deadline = time.monotonic() + float(spec.get("startup_timeout_s", 10.0))
         self._keep = []
         self.measurements = self._pubsub(f"mrm/joint/{j}/measurement", msg.JointMeasurement, deadline).subscriber_builder().create()
-        self.restores = self._pubsub(f"mrm/joint/{j}/restore", msg.JointRestore, deadline).subscriber_builder().create()
+        self.restores = self._pubsub(f"{own}/restore", msg.JointRestore, deadline).subscriber_builder().create()
         self.controls = self._pubsub("mrm/run/control", msg.RunControl, deadline).subscriber_builder().create()
         self.wake = self._event(f"mrm/joint/{j}/wake", deadline).listener_builder().create()
-        self.commands = self._pubsub(f"mrm/joint/{j}/command", msg.JointCommand, deadline).publisher_builder().create()
+        self.commands = self._pubsub(f"{own}/command", msg.JointCommand, deadline).publisher_builder().create()
         self.plant_wake = self._event("mrm/plant/wake", deadline).notifier_builder().create()
         self.event_id = iox2.EventId.new(j)
 

@@ -10,7 +10,7 @@ another build. A test of the repository (`tests/controllers.rs`) holds it equal 
 import ctypes
 
 #: `mrm_protocol::PROTOCOL_FINGERPRINT` of the layouts below, 16 hex digits.
-PROTOCOL_FINGERPRINT = "1a0bcca54d81a290"
+PROTOCOL_FINGERPRINT = "a7ea2d5062d686c5"
 
 #: `mrm_protocol::MAX_TERMS`: values a command carries for the declared terms.
 MAX_TERMS = 48

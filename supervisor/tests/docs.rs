@@ -221,7 +221,8 @@ fn key_exists(schema: &Value, key: &str) -> bool {
 
 #[test]
 fn invocations_behind_ip_netns_exec_and_sudo_are_checked() {
-    let text = "```sh\nip netns exec mrm-a mrm run configs/three_dof.toml \\\n  --listen tcp/10.0.0.1:7447\nsudo mrm bench soak\n```\n";
+    let text =
+        "```sh\nip netns exec mrm-a mrm run configs/three_dof.toml \\\n  --listen tcp/10.0.0.1:7447\nsudo mrm bench soak\n```\n";
     let found: Vec<String> = commands(text).into_iter().filter(|(_, invocation)| *invocation).map(|(l, _)| l).collect();
     assert_eq!(found, ["mrm run configs/three_dof.toml --listen tcp/10.0.0.1:7447", "mrm bench soak"]);
 }

@@ -70,6 +70,10 @@ pub struct AgentSpec {
     /// With `module_program`: the terms the configuration expects it to declare.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub module_terms: Vec<mrm_protocol::record::TermDeclaration>,
+    /// The joint's module slot this process serves: `a` (the only one without a hot
+    /// standby) or `b` (a hot standby's second process; docs/faults.md, "Hot standby").
+    #[serde(default)]
+    pub module_slot: mrm_protocol::ModuleSlot,
 }
 
 fn default_true() -> bool {
@@ -275,6 +279,7 @@ mod tests {
             protocol_fingerprint: String::new(),
             module_program: None,
             module_terms: Vec::new(),
+            module_slot: Default::default(),
         }
     }
 
@@ -357,6 +362,7 @@ mod tests {
             jitter_s: 0.0,
             probability: 0.0,
             value: CorruptValue::WrongJoint,
+            target: Default::default(),
         }];
         let mut core = AgentCore::new(&s);
         let joints: Vec<u32> = (0..7).map(|k| core.command(&measurement(k), 0).joint).collect();

@@ -97,9 +97,9 @@ pub fn run_agent<R: Responder>(spec: &AgentSpec, responder: &mut R) -> AgentExit
 fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSetupError> {
     let run = RunIdentity::parse(&spec.run_id)?;
     let j = spec.joint;
-    let node = ipc::node(&run, &format!("agent-{j}"))?;
+    let node = ipc::node(&run, &spec.module_slot.process_name(j))?;
     let timeout = Duration::from_secs_f64(spec.startup_timeout_s);
-    let JointPorts { inbox, outbox } = JointPorts::open(&node, &run, j, timeout)?;
+    let JointPorts { inbox, outbox } = JointPorts::open(&node, &run, j, spec.module_slot, timeout)?;
     outbox.send(JointCommand { tick: u64::MAX, joint: j as u32, flags: COMMAND_READY, ..Default::default() });
     tracing::info!(joint = j, "agent ready");
 

@@ -68,8 +68,12 @@ where
                 return ExitCode::from(2);
             }
         };
-        let declaration =
-            ModuleDeclaration { protocol_fingerprint: ModuleDeclaration::this_fingerprint(), terms: controller.terms(), build };
+        let declaration = ModuleDeclaration {
+            protocol_fingerprint: ModuleDeclaration::this_fingerprint(),
+            terms: controller.terms(),
+            build,
+            checkpoint: controller.checkpoint_is_complete(),
+        };
         println!("{}", serde_json::to_string(&declaration).expect("a declaration serializes"));
         return ExitCode::SUCCESS;
     }

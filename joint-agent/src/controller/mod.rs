@@ -334,6 +334,13 @@ impl Controller for JointController {
         JointController::term_declarations()
     }
 
+    /// The checkpoint holds every integral, weight and the velocity estimator: a restored
+    /// controller steps bit for bit as the checkpointed one
+    /// (`checkpoint_at_500_restored_into_a_fresh_controller_continues_bit_for_bit`, joint-agent/tests/properties.rs).
+    fn checkpoint_is_complete(&self) -> bool {
+        true
+    }
+
     fn step(&mut self, input: &LocalInput, terms: &mut [f64]) -> f64 {
         let out = JointController::step(self, input, input.dt_s);
         JointController::write_terms(&out, terms);

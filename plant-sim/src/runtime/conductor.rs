@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use mrm_protocol::events::RunEvent;
 use mrm_protocol::wait::WaitOutcome;
-use mrm_protocol::{JointCommand, JointRestore, RESTORE_WARM};
+use mrm_protocol::{JointCommand, JointRestore, ModuleSlot, RESTORE_WARM};
 
 use super::coordination::{Arrival, Coordinator, RestoreDue};
 use super::tick_core::TickCore;
@@ -45,15 +45,16 @@ pub trait Peers {
     /// progress, termination. May report deaths to `coord`.
     fn poll(&mut self, progress: Progress, coord: &mut Coordinator) -> Result<(), Self::Stop>;
 
-    /// Hands joint `restore.joint`'s agent its restore (warm or cold) before its next
-    /// measurement.
-    fn restore(&mut self, restore: &JointRestore);
+    /// Hands the agent in `slot` of joint `restore.joint` its restore (warm or cold) before
+    /// its next measurement.
+    fn restore(&mut self, slot: ModuleSlot, restore: &JointRestore);
 
     /// Joint `j`'s measurement of the current tick, stamped `publish_ns` (0 without stamps).
     fn publish(&mut self, j: usize, measurement: &mrm_protocol::JointMeasurement);
 
-    /// The next command that arrived from joint `j`, if any.
-    fn receive(&mut self, j: usize) -> Option<JointCommand>;
+    /// The next command that arrived from the module in `slot` of joint `j`, if any (slot b
+    /// exists only for a joint with a hot standby).
+    fn receive(&mut self, j: usize, slot: ModuleSlot) -> Option<JointCommand>;
 
     /// CLOCK_MONOTONIC now, ns (0 for a runner without a clock).
     fn now_ns(&self) -> u64;
@@ -137,6 +138,10 @@ impl<C: TickCore> Hub<C> {
     /// Lets the runner look at the world ([`Peers::poll`]), then hands on what it reported.
     pub fn poll<P: Peers>(&mut self, peers: &mut P) -> Result<(), P::Stop> {
         peers.poll(self.progress(), &mut self.coord)?;
+        // A death reported there may have handed a joint to its twin.
+        let k = self.core.tick();
+        let lockstep = self.coord.mode() == mrm_protocol::RunMode::Lockstep;
+        self.hand_over(peers, k, lockstep);
         self.flush(peers)
     }
 
@@ -156,6 +161,17 @@ impl<C: TickCore> Hub<C> {
     /// exactly at their resume tick, waiting for the agent if it is not up yet.
     fn serve_restores<P: Peers>(&mut self, peers: &mut P, k: u64, restart_wait: Duration) -> Result<(), P::Stop> {
         for j in 0..self.coord.joints() {
+            match self.coord.twin_restore_due(j, k) {
+                RestoreDue::No => {}
+                RestoreDue::Now => self.send_twin_restore(peers, j, k)?,
+                RestoreDue::AwaitAgent => {
+                    if self.await_restarted_twin(peers, j, k, restart_wait)? {
+                        self.send_twin_restore(peers, j, k)?;
+                    } else {
+                        self.coord.twin_restart_missed(j);
+                    }
+                }
+            }
             match self.coord.restore_due(j, k) {
                 RestoreDue::No => {}
                 RestoreDue::Now => self.send_restore(peers, j)?,
@@ -182,9 +198,55 @@ impl<C: TickCore> Hub<C> {
             r.checkpoint_len = c.checkpoint_len;
             r.checkpoint_tick = c.tick;
         }
-        peers.restore(&r);
+        peers.restore(self.coord.active_slot(j), &r);
         self.coord.restored(j, r.flags & RESTORE_WARM != 0, peers.now_ns());
         self.flush(peers)
+    }
+
+    /// Joint `j`'s restarted twin resumes from the active module's newest checkpoint (the
+    /// last valid command), always warm: it is in step from the measurement of tick `k`.
+    fn send_twin_restore<P: Peers>(&mut self, peers: &mut P, j: usize, k: u64) -> Result<(), P::Stop> {
+        let Some(slot) = self.coord.twin_slot(j) else { return Ok(()) };
+        let mut r = JointRestore { tick: self.core.tick(), joint: j as u32, ..Default::default() };
+        if let Some(c) = self.core.last_good(j) {
+            r.flags = RESTORE_WARM;
+            r.checkpoint = c.checkpoint;
+            r.checkpoint_len = c.checkpoint_len;
+            r.checkpoint_tick = c.tick;
+        }
+        peers.restore(slot, &r);
+        self.coord.twin_restored(j, k);
+        self.flush(peers)
+    }
+
+    /// Waits (bounded) for the READY of joint `j`'s restarted twin. Returns whether it came.
+    fn await_restarted_twin<P: Peers>(&mut self, peers: &mut P, j: usize, k: u64, wait: Duration) -> Result<bool, P::Stop> {
+        let deadline = Instant::now() + wait;
+        loop {
+            self.drain(peers, j, k, true)?;
+            if self.coord.twin_is_ready(j) {
+                return Ok(true);
+            }
+            self.poll(peers)?;
+            if !peers.nap(deadline) {
+                return Ok(self.coord.twin_is_ready(j));
+            }
+        }
+    }
+
+    /// After a takeover, the new active module's newest answer serves the tick it answers:
+    /// in lockstep the tick being assembled (if the joint's answer is still awaited), in
+    /// realtime through the delay line.
+    pub fn hand_over<P: Peers>(&mut self, peers: &mut P, k: u64, lockstep: bool) {
+        for j in 0..self.coord.joints() {
+            let Some(cmd) = self.coord.take_handed_answer(j) else { continue };
+            if !lockstep {
+                self.coord.offer_realtime(j, cmd, peers.now_ns());
+            } else if cmd.tick == k && self.coord.awaits_answer(j) {
+                let slot = self.core.classify(j, &cmd);
+                self.coord.answer_lockstep(j, k, slot);
+            }
+        }
     }
 
     /// Waits (bounded) for the READY of joint `j`'s restarted agent. Returns whether it came.
@@ -220,7 +282,13 @@ impl<C: TickCore> Hub<C> {
     /// tick `tick`. Realtime: every accepted command goes through the drop/delay shims into
     /// the delay line, from which [`Coordinator::pick_realtime`] chooses.
     pub fn drain<P: Peers>(&mut self, peers: &mut P, j: usize, tick: u64, lockstep: bool) -> Result<(), P::Stop> {
-        while let Some(cmd) = peers.receive(j) {
+        if let Some(twin) = self.coord.twin_slot(j) {
+            while let Some(cmd) = peers.receive(j, twin) {
+                self.coord.twin_arrival(j, &cmd, tick);
+            }
+        }
+        let active = self.coord.active_slot(j);
+        while let Some(cmd) = peers.receive(j, active) {
             let seen_ns = peers.now_ns();
             if self.coord.arrival(j, &cmd, tick, seen_ns) != Arrival::Accepted {
                 continue;
@@ -251,7 +319,7 @@ impl<C: TickCore> Hub<C> {
             let mut failed = None;
             let outcome = peers.wait(STATUS_SLICE, &mut |peers| {
                 for j in 0..self.coord.joints() {
-                    if self.coord.needs_reading(j)
+                    if (self.coord.needs_reading(j) || self.coord.twin_needs_reading(j))
                         && let Err(stop) = self.drain(peers, j, k, true)
                     {
                         failed = Some(stop);
@@ -270,6 +338,7 @@ impl<C: TickCore> Hub<C> {
                     self.poll(peers)?;
                     if started.elapsed() >= watchdog {
                         self.coord.watchdog_lockstep(started.elapsed().as_secs_f64() * 1e3);
+                        self.hand_over(peers, k, true);
                         return self.flush(peers);
                     }
                 }

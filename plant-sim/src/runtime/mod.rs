@@ -131,6 +131,9 @@ pub struct PlantRunSpec {
     /// How the run log is stored (`[record]`).
     #[serde(default)]
     pub record: mrm_protocol::record::RecordConfig,
+    /// Per joint: a hot standby twin runs beside its module (`standby = "hot"`; empty: none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub standby: Vec<bool>,
 }
 
 fn default_true() -> bool {

@@ -22,7 +22,7 @@ use mrm_protocol::names::RunIdentity;
 use mrm_protocol::ports::PlantPorts;
 use mrm_protocol::wait::{self, WaitOutcome};
 use mrm_protocol::{
-    COMMAND_READY, JointCommand, JointMeasurement, JointRestore, PlantStatus, RunMode, clock, control, plant_state,
+    COMMAND_READY, JointCommand, JointMeasurement, JointRestore, ModuleSlot, PlantStatus, RunMode, clock, control, plant_state,
 };
 
 use super::PlantRunSpec;
@@ -73,8 +73,17 @@ impl Peers for PlantPeers<'_> {
         Ok(())
     }
 
-    fn restore(&mut self, restore: &JointRestore) {
-        mipc::send(&self.ports.restores[restore.joint as usize], *restore);
+    fn restore(&mut self, slot: ModuleSlot, restore: &JointRestore) {
+        let j = restore.joint as usize;
+        match (slot, self.ports.slot_b.get(j)) {
+            (ModuleSlot::B, Some(Some(b))) => {
+                mipc::send(&b.restores, *restore);
+            }
+            (ModuleSlot::B, _) => {}
+            (ModuleSlot::A, _) => {
+                mipc::send(&self.ports.restores[j], *restore);
+            }
+        }
     }
 
     fn publish(&mut self, j: usize, m: &JointMeasurement) {
@@ -82,8 +91,12 @@ impl Peers for PlantPeers<'_> {
         let _ = self.ports.agent_wake[j].notify();
     }
 
-    fn receive(&mut self, j: usize) -> Option<JointCommand> {
-        match self.ports.commands[j].receive() {
+    fn receive(&mut self, j: usize, slot: ModuleSlot) -> Option<JointCommand> {
+        let commands = match slot {
+            ModuleSlot::A => &self.ports.commands[j],
+            ModuleSlot::B => &self.ports.slot_b[j].as_ref()?.commands,
+        };
+        match commands.receive() {
             Ok(Some(sample)) => Some(*sample.payload()),
             _ => None,
         }
@@ -143,7 +156,10 @@ impl PlantPeers<'_> {
             match c.command {
                 control::SHUTDOWN if c.joint < 0 => self.shutdown = true,
                 control::JOINT_DIED if c.joint >= 0 && (c.joint as usize) < coord.joints() => {
-                    coord.agent_died(c.joint as usize);
+                    coord.slot_died(c.joint as usize, ModuleSlot::A);
+                }
+                control::SLOT_B_DIED if c.joint >= 0 && (c.joint as usize) < coord.joints() => {
+                    coord.slot_died(c.joint as usize, ModuleSlot::B);
                 }
                 _ => {}
             }
@@ -169,9 +185,14 @@ impl PlantPeers<'_> {
         let deadline = Instant::now() + Duration::from_secs_f64(self.spec.startup_timeout_s);
         loop {
             for j in 0..n {
-                while let Some(c) = self.receive(j) {
+                while let Some(c) = self.receive(j, ModuleSlot::A) {
                     if c.flags & COMMAND_READY != 0 {
                         hub.coord.ready_at_startup(j);
+                    }
+                }
+                while let Some(c) = self.receive(j, ModuleSlot::B) {
+                    if c.flags & COMMAND_READY != 0 {
+                        hub.coord.twin_ready_at_startup(j);
                     }
                 }
             }
@@ -184,7 +205,10 @@ impl PlantPeers<'_> {
                 return Err(PlantProcessError::ShutdownDuringStartup);
             }
             if Instant::now() > deadline {
-                let missing = (0..n).filter(|j| !hub.coord.is_ready(*j)).map(|j| (j, self.spec.joint_names[j].clone())).collect();
+                let missing = (0..n)
+                    .filter(|j| !hub.coord.is_ready(*j) || (hub.coord.twin_slot(*j).is_some() && !hub.coord.twin_is_ready(*j)))
+                    .map(|j| (j, self.spec.joint_names[j].clone()))
+                    .collect();
                 return Err(PlantProcessError::AgentsNotReady { missing, after_s: self.spec.startup_timeout_s });
             }
             if self.last_status.elapsed() > STATUS_PERIOD {
@@ -249,18 +273,27 @@ fn realtime<C: TickCore>(hub: &mut Hub<C>, peers: &mut PlantPeers<'_>) -> Result
 /// deadline miss unless it answers `prev`), after the realtime watchdog; then steps.
 fn realtime_step<C: TickCore>(hub: &mut Hub<C>, peers: &mut PlantPeers<'_>, prev: u64) -> Result<(), Shutdown> {
     let watchdog_ns = peers.spec.watchdog_ms * 1_000_000;
+    let watchdog_ticks = ((peers.spec.watchdog_ms as f64 * 1e-3) / peers.spec.plant.control_period_s).ceil() as u64;
     for j in 0..hub.coord.joints() {
         hub.drain(peers, j, prev, false)?;
+        hub.coord.twin_watchdog(j, prev, watchdog_ticks);
         let slot = if hub.coord.presence(j) == Presence::Up {
             let picked = hub.coord.pick_realtime(j, prev, clock::monotonic_ns());
             // A late command is validated against its own tick.
             let slot = picked.map_or(Slot::Missing, |c| hub.core.classify_at(j, &c, c.tick));
-            if hub.coord.watchdog_realtime(j, clock::monotonic_ns(), watchdog_ns) { Slot::Down } else { slot }
+            if hub.coord.watchdog_realtime(j, clock::monotonic_ns(), watchdog_ns) {
+                // A twin that took over serves from the next tick (its newest answer is
+                // handed over below); this tick falls back.
+                Slot::Down
+            } else {
+                slot
+            }
         } else {
             Slot::Down
         };
         hub.coord.set_realtime_slot(j, slot);
     }
+    hub.hand_over(peers, prev, false);
     hub.flush(peers)?;
     hub.step(peers)
 }
@@ -342,7 +375,7 @@ fn drive<C: TickCore>(spec: &PlantRunSpec, core: C, mut summary: PlantSummary) -
         Err(e) => return fail(summary, e),
     };
     let n = spec.plant.model.dof();
-    let ports = match PlantPorts::create(&node, &run, n) {
+    let ports = match PlantPorts::create(&node, &run, n, &spec.standby) {
         Ok(p) => p,
         Err(e) => return fail(summary, e),
     };
@@ -362,7 +395,8 @@ fn drive<C: TickCore>(spec: &PlantRunSpec, core: C, mut summary: PlantSummary) -
                 0
             }),
     };
-    let coord = Coordinator::new(n, spec.mode, spec.plant.control_period_s, spec.plant.seed, &spec.faults);
+    let coord =
+        Coordinator::new(n, spec.mode, spec.plant.control_period_s, spec.plant.seed, &spec.faults).with_standby(&spec.standby);
     let mut hub = Hub::new(coord, core, spec.warm_restart);
     peers.publish_status(plant_state::STARTING, hub.progress(), &hub.coord);
     if let Err(e) = peers.startup(&mut hub) {

@@ -8,13 +8,13 @@
 //! JOINT  := 0-based joint index | joint name
 //! WHEN   := TIME | TIME ".." TIME
 //! TIME   := number ("s" | "ms" | "us")     (the unit is required)
-//! KEY    := d | jitter | p | value
+//! KEY    := d | jitter | p | value | target
 //! ```
 //!
 //! e.g. `kill:joint=1@6s`, `stall:joint=0@3s..3.5s`, `delay:joint=0@4s..6s,d=3ms,jitter=1ms`,
-//! `drop:joint=1@5s..7s,p=0.2`, `corrupt:joint=0@5s,value=nan`.
+//! `drop:joint=1@5s..7s,p=0.2`, `corrupt:joint=0@5s,value=nan`, `kill:joint=1@6s,target=standby`.
 
-use mrm_protocol::faults::{CorruptValue, FaultKind, RestartPolicy};
+use mrm_protocol::faults::{CorruptValue, FaultKind, FaultTarget, RestartPolicy};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -66,10 +66,18 @@ pub struct FaultConfig {
     /// `corrupt`: `nan`, `inf`, `absurd`, `stale_tick` or `wrong_joint`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value: Option<CorruptValue>,
+    /// Which of the joint's modules: `active` (default) or `standby` (its hot standby twin;
+    /// kill, stall and corrupt).
+    #[serde(default, skip_serializing_if = "is_active")]
+    pub target: FaultTarget,
     /// Where it came from when not from the file (`--fault SPEC`), for error messages.
     #[serde(skip)]
     #[schemars(skip)]
     pub origin: Option<String>,
+}
+
+fn is_active(t: &FaultTarget) -> bool {
+    *t == FaultTarget::Active
 }
 
 fn default_policy() -> RestartPolicy {
@@ -200,6 +208,7 @@ pub fn parse_fault_spec(spec: &str) -> Result<FaultConfig, FaultSpecError> {
         jitter_ms: None,
         probability: None,
         value: None,
+        target: FaultTarget::Active,
         origin: Some(format!("--fault `{spec}`")),
     };
     match when.split_once("..") {
@@ -225,7 +234,14 @@ pub fn parse_fault_spec(spec: &str) -> Result<FaultConfig, FaultSpecError> {
                     other => return Err(fail(format!("value=`{other}`: expected nan, inf, absurd, stale_tick or wrong_joint"))),
                 })
             }
-            other => return Err(fail(format!("unknown key `{other}` (d, jitter, p, value)"))),
+            "target" => {
+                f.target = match v.trim() {
+                    "active" => FaultTarget::Active,
+                    "standby" => FaultTarget::Standby,
+                    other => return Err(fail(format!("target=`{other}`: expected active or standby"))),
+                }
+            }
+            other => return Err(fail(format!("unknown key `{other}` (d, jitter, p, value, target)"))),
         }
     }
     Ok(f)
@@ -248,6 +264,8 @@ mod tests {
         let c = parse_fault_spec("corrupt:joint=joint1@5s,value=nan").unwrap();
         assert_eq!((c.joint, c.value), (JointRef::Name("joint1".into()), Some(CorruptValue::Nan)));
         assert_eq!(parse_fault_spec("kill:joint=0@250ms").unwrap().at_s, Some(0.25));
+        assert_eq!(parse_fault_spec("kill:joint=1@6s,target=standby").unwrap().target, FaultTarget::Standby);
+        assert_eq!(parse_fault_spec("kill:joint=1@6s").unwrap().target, FaultTarget::Active);
     }
 
     #[test]

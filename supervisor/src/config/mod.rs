@@ -40,6 +40,8 @@ pub struct JointSetup {
     /// The joint-module program that runs instead of the built-in controller
     /// (`[joint.controller] command`).
     pub program: Option<ModuleProgram>,
+    /// A hot standby twin runs beside this joint's module (`standby = "hot"`).
+    pub standby: bool,
 }
 
 /// A joint-module program, resolved and declared.

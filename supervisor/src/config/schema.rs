@@ -176,6 +176,25 @@ pub struct RuntimeConfig {
     /// `[runtime.zenoh]`: settings passed to zenoh.
     #[serde(default, skip_serializing_if = "ZenohConfig::is_empty")]
     pub zenoh: ZenohConfig,
+    /// Every joint's hot standby (`[[joint]] standby` overrides it): `none` (the default) or
+    /// `hot`, a second module process per joint that runs beside the first on the same
+    /// measurements and takes over when it dies or falls silent (docs/faults.md, "Hot
+    /// standby").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub standby: Option<Standby>,
+}
+
+/// Hot standby of a joint's module (docs/faults.md, "Hot standby").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+#[derive(clap::ValueEnum)]
+#[value(rename_all = "snake_case")]
+pub enum Standby {
+    /// One module process.
+    #[default]
+    None,
+    /// A twin process beside it, in step, applied when the first dies or falls silent.
+    Hot,
 }
 
 /// `[runtime.zenoh]`.
@@ -210,6 +229,7 @@ impl Default for RuntimeConfig {
             rt: Default::default(),
             listen: None,
             zenoh: ZenohConfig::default(),
+            standby: None,
         }
     }
 }
@@ -283,6 +303,9 @@ pub struct JointConfig {
     /// machine, over shared memory (docs/multi-host.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub host: Option<String>,
+    /// This joint's hot standby: `none` or `hot` (default: `[runtime] standby`, else `none`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub standby: Option<Standby>,
 }
 
 /// A whole configuration file.

@@ -49,7 +49,7 @@ impl ProgramBridge {
         let run = RunIdentity::unique();
         let j = spec.joint;
         let node = ipc::node(&run, &format!("bridge-{j}")).map_err(|e| fail(e.to_string()))?;
-        let ports = PlantPorts::create(&node, &run, j + 1).map_err(|e| fail(e.to_string()))?;
+        let ports = PlantPorts::create(&node, &run, j + 1, &[]).map_err(|e| fail(e.to_string()))?;
         let mut local = spec.clone();
         local.run_id = run.id().to_string();
         local.module_program = None;

@@ -152,7 +152,7 @@ fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBoo
     let ipc_err = |source| GatewayError::Ipc { joint: j, source };
     let open = || -> Result<_, GatewayError> {
         let node = mipc::node(run, &format!("gateway-{j}-down")).map_err(ipc_err)?;
-        let inbox = JointInbox::open(&node, run, j, wait.startup).map_err(ipc_err)?;
+        let inbox = JointInbox::open(&node, run, j, mrm_protocol::ModuleSlot::A, wait.startup).map_err(ipc_err)?;
         let publisher = session
             .declare_publisher(down_key(run.id(), j))
             .express(true)
@@ -205,7 +205,7 @@ fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool,
     let ipc_err = |source| GatewayError::Ipc { joint: j, source };
     let open = || -> Result<_, GatewayError> {
         let node = mipc::node(run, &format!("gateway-{j}-up")).map_err(ipc_err)?;
-        let outbox = JointOutbox::open(&node, run, j, wait.startup).map_err(ipc_err)?;
+        let outbox = JointOutbox::open(&node, run, j, mrm_protocol::ModuleSlot::A, wait.startup).map_err(ipc_err)?;
         let subscriber = session.declare_subscriber(up_key(run.id(), j)).wait().map_err(|e| GatewayError::Zenoh {
             joint: j,
             source: declare_error(format!("{} subscriber", up_key(run.id(), j)))(e),

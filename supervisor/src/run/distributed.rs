@@ -12,7 +12,7 @@ use mrm_protocol::ipc as mipc;
 use mrm_protocol::names::RunIdentity;
 use mrm_protocol::ports::SupervisorPorts;
 use mrm_protocol::wait;
-use mrm_protocol::{PlantStatus, control, plant_state};
+use mrm_protocol::{ModuleSlot, PlantStatus, control, plant_state};
 use plant_sim::runtime::process::PlantSummary;
 
 use super::RunFailure;
@@ -36,35 +36,49 @@ pub(super) struct Distributed {
     pub hosts: Vec<super::summary::RemoteHost>,
 }
 
+/// The spec files of a run's processes.
+pub(super) struct SpecFiles<'a> {
+    /// `spec/plant.json`.
+    pub plant: &'a Path,
+    /// Per joint, its module slot a's (`spec/joint_<i>.json`).
+    pub agents: &'a [PathBuf],
+    /// Per joint with a hot standby, its slot b's (`spec/joint_<i>b.json`).
+    pub twins: &'a [Option<PathBuf>],
+}
+
 /// Runs the plant and the agents as processes and supervises them to the end.
 pub(super) fn run(
     run: &RunIdentity,
     specs: &Specs,
     exe: &Path,
-    plant_spec: &Path,
-    agent_specs: &[PathBuf],
+    files: &SpecFiles<'_>,
     dir: &Path,
     log: &mut EventLog,
     progress: bool,
 ) -> Distributed {
+    let agent_specs = files.agents;
+    let n = agent_specs.len();
+    let standby: Vec<bool> = (0..n).map(|j| files.twins.get(j).is_some_and(Option::is_some)).collect();
     let mut sup = Supervisor {
         run,
         specs,
         dir,
         agent_specs,
+        twin_specs: files.twins,
+        twin_child: vec![None; n],
         plant_exe: sibling(exe, "plant-sim"),
         agent_exe: sibling(exe, "joint-agent"),
         exe,
         children: Vec::new(),
-        policy: SupervisorPolicy::new(&specs.plant.faults, agent_specs.len(), specs.plant.mode),
-        respawn_at_s: vec![None; agent_specs.len()],
+        policy: SupervisorPolicy::new(&specs.plant.faults, n, specs.plant.mode, &standby),
+        respawn_at_s: vec![None; 2 * n],
         log,
         started: Instant::now(),
         rt_states: Vec::new(),
         #[cfg(feature = "zenoh")]
         remote: None,
     };
-    let plant_spec = plant_spec.to_string_lossy().to_string();
+    let plant_spec = files.plant.to_string_lossy().to_string();
     let exit = match sup.connect_hosts() {
         Err(e) => RunExit::Failed(e),
         Ok(()) => match sup.spawn("plant", None, &["--spec", plant_spec.as_str()]) {
@@ -106,13 +120,19 @@ struct Supervisor<'a> {
     specs: &'a Specs,
     dir: &'a Path,
     agent_specs: &'a [PathBuf],
+    /// Per joint with a hot standby: its slot b's spec.
+    twin_specs: &'a [Option<PathBuf>],
+    /// Per joint with a hot standby: the index in `children` of its slot b process.
+    twin_child: Vec<Option<usize>>,
     exe: &'a Path,
     plant_exe: Option<PathBuf>,
     agent_exe: Option<PathBuf>,
-    /// The plant first, then agent j at `1 + j`.
+    /// The plant first, then agent j (slot a) at `1 + j`, then the slot b processes of the
+    /// joints with a hot standby (`twin_child`).
     children: Vec<Proc>,
     policy: SupervisorPolicy,
-    /// Per agent, when its granted respawn is due (the policy's clock, s).
+    /// Per module (slot a of joint j at `j`, slot b at `n + j`), when its granted respawn is
+    /// due (the policy's clock, s).
     respawn_at_s: Vec<Option<f64>>,
     log: &'a mut EventLog,
     started: Instant,
@@ -157,8 +177,20 @@ impl Supervisor<'_> {
     }
 
     fn spawn_agent(&mut self, j: usize) -> Result<Proc, RunFailure> {
+        self.spawn_module(j, ModuleSlot::A)
+    }
+
+    /// Starts joint `j`'s module process in `slot` (slot b: its hot standby's, from its own
+    /// spec file).
+    fn spawn_module(&mut self, j: usize, slot: ModuleSlot) -> Result<Proc, RunFailure> {
+        let spec_path = match slot {
+            ModuleSlot::A => self.agent_specs[j].clone(),
+            ModuleSlot::B => self.twin_specs[j].clone().expect("a twin spec for a standby joint"),
+        };
+        let name = slot.process_name(j);
         #[cfg(feature = "zenoh")]
-        if let Some(remote) = &self.remote
+        if slot == ModuleSlot::A
+            && let Some(remote) = &self.remote
             && let Some(p) = remote.spawn(j, &self.specs.agents[j], self.specs.plant.bare_transport)
         {
             self.log.supervisor(RunEvent::ProcessStarted {
@@ -169,19 +201,27 @@ impl Supervisor<'_> {
             });
             return Ok(p);
         }
-        let spec = self.agent_specs[j].to_string_lossy().to_string();
+        let spec = spec_path.to_string_lossy().to_string();
         // The bare transport measures the transport alone: the built-in echo, whatever the module.
         if let Some(argv) = self.specs.placement.programs[j].as_ref().filter(|_| !self.specs.plant.bare_transport) {
             let args: Vec<&str> = argv[1..].iter().map(String::as_str).collect();
             let envs = [(mrm_protocol::module::SPEC_ENV, spec.as_str())];
             let program = PathBuf::from(&argv[0]);
-            return self.spawn_program(&format!("agent-{j}"), Some(j), &program, &args, &envs);
+            return self.spawn_program(&name, Some(j), &program, &args, &envs);
         }
         let mut args = vec!["--spec", spec.as_str()];
         if self.specs.plant.bare_transport {
             args.push("--bare");
         }
-        self.spawn(&format!("agent-{j}"), Some(j), &args)
+        self.spawn(&name, Some(j), &args)
+    }
+
+    /// The index in `children` of joint `j`'s process in `slot`.
+    fn child_of(&self, j: usize, slot: ModuleSlot) -> Option<usize> {
+        match slot {
+            ModuleSlot::A => Some(1 + j),
+            ModuleSlot::B => self.twin_child[j],
+        }
     }
 
     fn agents(&self) -> usize {
@@ -212,6 +252,21 @@ impl Supervisor<'_> {
         for j in 0..self.agents() {
             match self.spawn_agent(j) {
                 Ok(c) => self.children.push(c),
+                Err(e) => {
+                    ports.shutdown();
+                    return Err(e);
+                }
+            }
+        }
+        for j in 0..self.agents() {
+            if self.twin_specs.get(j).is_none_or(Option::is_none) {
+                continue;
+            }
+            match self.spawn_module(j, ModuleSlot::B) {
+                Ok(c) => {
+                    self.twin_child[j] = Some(self.children.len());
+                    self.children.push(c);
+                }
                 Err(e) => {
                     ports.shutdown();
                     return Err(e);
@@ -279,7 +334,8 @@ impl Supervisor<'_> {
             let Some(record) = events::from_sample(sample.payload()) else { continue };
             self.log.write(&record);
             let Some(request) = self.policy.on_event(&record.event) else { continue };
-            let child = &self.children[1 + request.joint];
+            let Some(index) = self.child_of(request.joint, request.slot) else { continue };
+            let child = &self.children[index];
             if request.continue_first {
                 child.signal(libc::SIGCONT);
             }
@@ -358,26 +414,36 @@ impl Supervisor<'_> {
 
     /// Agents: deaths (planned or not), restart policies, respawns when they are due.
     fn watch_agents(&mut self, ports: &mut SupervisorPorts) -> Result<(), RunFailure> {
-        for j in 0..self.agents() {
-            if self.respawn_at_s[j].is_none()
-                && let Some(status) = self.children[1 + j].poll()
+        let n = self.agents();
+        for m in 0..2 * n {
+            let (j, slot) = if m < n { (m, ModuleSlot::A) } else { (m - n, ModuleSlot::B) };
+            let Some(index) = self.child_of(j, slot) else { continue };
+            if self.respawn_at_s[m].is_none()
+                && let Some(status) = self.children[index].poll()
             {
-                self.agent_exited(ports, j, status)?;
+                self.agent_exited(ports, j, slot, status)?;
             }
-            if self.respawn_at_s[j].is_some_and(|at| self.started.elapsed().as_secs_f64() >= at) {
-                self.respawn_at_s[j] = None;
-                let c = self.spawn_agent(j)?;
+            if self.respawn_at_s[m].is_some_and(|at| self.started.elapsed().as_secs_f64() >= at) {
+                self.respawn_at_s[m] = None;
+                let c = self.spawn_module(j, slot)?;
                 let restart = self.policy.restarts()[j];
                 self.log.supervisor(RunEvent::ProcessRestarted { joint: j, restart, place: c.place() });
-                self.children[1 + j] = c;
+                self.children[index] = c;
             }
         }
         Ok(())
     }
 
-    fn agent_exited(&mut self, ports: &mut SupervisorPorts, j: usize, status: ExitStatus) -> Result<(), RunFailure> {
-        let verdict = self.policy.on_agent_exit(j, !status.success(), self.started.elapsed().as_secs_f64());
-        let child = &self.children[1 + j];
+    fn agent_exited(
+        &mut self,
+        ports: &mut SupervisorPorts,
+        j: usize,
+        slot: ModuleSlot,
+        status: ExitStatus,
+    ) -> Result<(), RunFailure> {
+        let verdict = self.policy.on_module_exit(j, slot, !status.success(), self.started.elapsed().as_secs_f64());
+        let index = self.child_of(j, slot).expect("an exited module has a process");
+        let child = &self.children[index];
         let process = child.name().to_string();
         let described = spawn::describe(status);
         // A remote agent: say where and why (its host's report, or the host's loss).
@@ -391,10 +457,12 @@ impl Supervisor<'_> {
             RunEvent::ProcessDied { process: process.clone(), joint: Some(j), status: described.clone(), place }
         });
         if verdict.notify_plant {
-            ports.send(control::JOINT_DIED, j as i32);
+            let command = if slot == ModuleSlot::B { control::SLOT_B_DIED } else { control::JOINT_DIED };
+            ports.send(command, j as i32);
         }
         if let ExitAction::Respawn { at_s, .. } = verdict.action {
-            self.respawn_at_s[j] = Some(at_s);
+            let n = self.agents();
+            self.respawn_at_s[j + slot.index() * n] = Some(at_s);
         }
         match exit_failure(verdict, process, described, child.log_tail(8)) {
             None => Ok(()),
@@ -451,8 +519,10 @@ impl Supervisor<'_> {
     /// SIGINT/SIGTERM: continue stopped agents, ask the plant to stop and let it flush its log.
     fn interrupt(&mut self, ports: &mut SupervisorPorts) {
         self.log.supervisor(RunEvent::Interrupted);
-        for j in self.policy.stopped() {
-            self.children[1 + j].signal(libc::SIGCONT);
+        for (j, slot) in self.policy.stopped().collect::<Vec<_>>() {
+            if let Some(index) = self.child_of(j, slot) {
+                self.children[index].signal(libc::SIGCONT);
+            }
         }
         ports.shutdown();
         let t = Instant::now();

@@ -80,7 +80,7 @@ mod tests {
 
     #[test]
     fn a_plant_sample_becomes_a_plant_record_at_its_tick() {
-        let e = RunEvent::RequestSignal { joint: 1, signal: AgentSignal::Kill, fault: 0 };
+        let e = RunEvent::RequestSignal { joint: 1, signal: AgentSignal::Kill, fault: 0, slot: mrm_protocol::ModuleSlot::A };
         let r = from_sample(&e.to_sample(3, 0).unwrap()).unwrap();
         assert_eq!((r.source, r.tick, r.event), (EventSource::Plant, Some(3), e));
         let line = serde_json::to_string(&supervisor(RunEvent::Interrupted)).unwrap();

@@ -275,6 +275,7 @@ mod tests {
             jitter_s: 0.0,
             probability: 0.0,
             value: CorruptValue::Nan,
+            target: Default::default(),
         }
     }
 

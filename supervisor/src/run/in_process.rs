@@ -16,7 +16,7 @@ use joint_agent::agent::AgentCore;
 use mrm_protocol::events::{AgentSignal, RunEvent};
 use mrm_protocol::wait::{self, WaitOutcome};
 use mrm_protocol::{
-    COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, RunMode, layout,
+    COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, ModuleSlot, RESTORE_WARM, RunMode, layout,
 };
 use plant_sim::runtime::conductor::{self, Hub, LockstepParams, Peers, Progress};
 use plant_sim::runtime::coordination::Coordinator;
@@ -74,7 +74,10 @@ impl Peers for Cores<'_> {
         if wait::termination_requested() { Err(Stop::Interrupted) } else { Ok(()) }
     }
 
-    fn restore(&mut self, r: &JointRestore) {
+    fn restore(&mut self, slot: ModuleSlot, r: &JointRestore) {
+        if slot != ModuleSlot::A {
+            return;
+        }
         let agent = &mut self.agents[r.joint as usize];
         // As an agent process does: a checkpoint its controller refuses leaves it cold.
         let warm = r.flags & RESTORE_WARM != 0
@@ -93,7 +96,11 @@ impl Peers for Cores<'_> {
         }
     }
 
-    fn receive(&mut self, j: usize) -> Option<JointCommand> {
+    fn receive(&mut self, j: usize, slot: ModuleSlot) -> Option<JointCommand> {
+        // One controller core per joint: no hot standby in process.
+        if slot != ModuleSlot::A {
+            return None;
+        }
         self.agents[j].answer.take()
     }
 
@@ -153,7 +160,7 @@ pub(super) fn run(specs: &Specs, dir: &Path, log: &mut EventLog, progress: bool)
     let mut cores = Cores {
         specs,
         agents: specs.agents.iter().map(|s| Agent { core: Some(AgentCore::new(s)), warm: false, answer: None }).collect(),
-        policy: SupervisorPolicy::new(&p.faults, n, RunMode::Lockstep),
+        policy: SupervisorPolicy::new(&p.faults, n, RunMode::Lockstep, &[]),
         log,
         bar: progress_bar(progress, p.ticks),
         started: Instant::now(),

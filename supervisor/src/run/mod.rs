@@ -206,7 +206,7 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     check_runner(&loaded, opts)?;
     let mut prepared = prepare(&loaded, opts)?;
     let started = Instant::now();
-    let Prepared { dir, run, specs, log, plant_spec, agent_specs, .. } = &mut prepared;
+    let Prepared { dir, run, specs, log, plant_spec, agent_specs, twin_specs, .. } = &mut prepared;
     let csv_mode = if specs.plant.bare_transport || opts.no_csv { CsvMode::Off } else { specs.plant.record.csv };
     let csv = (csv_mode == CsvMode::Beside).then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(dir), dir));
     let ran = if opts.in_process {
@@ -214,7 +214,8 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         Ran { exit, plant, restarts, rt_states: vec![], hosts: vec![] }
     } else {
         let exe = opts.exe.clone().unwrap_or_else(|| std::env::current_exe().expect("current executable"));
-        let d = distributed::run(run, specs, &exe, plant_spec, agent_specs, dir, log, opts.progress);
+        let files = distributed::SpecFiles { plant: plant_spec, agents: agent_specs, twins: twin_specs };
+        let d = distributed::run(run, specs, &exe, &files, dir, log, opts.progress);
         Ran { exit: d.exit, plant: d.plant, restarts: d.restarts, rt_states: d.rt_states, hosts: d.hosts }
     };
     let wall = started.elapsed().as_secs_f64();
@@ -289,6 +290,23 @@ fn check_runner(loaded: &Loaded, opts: &RunOptions) -> Result<(), RunSetupError>
         )
         .into());
     }
+    if opts.in_process
+        && let Some(i) = loaded.joints.iter().position(|j| j.standby)
+    {
+        let key =
+            if loaded.config.joints[i].standby.is_some() { format!("joint[{i}].standby") } else { "runtime.standby".into() };
+        return Err(ConfigError::at_key(
+            &loaded.path,
+            &loaded.text,
+            &key,
+            format!(
+                "joint '{}' has a hot standby, a second module process: drop `--in-process` (an in-process run has one \
+                 controller per joint), or set `standby = \"none\"`",
+                loaded.joints[i].name
+            ),
+        )
+        .into());
+    }
     if !opts.in_process
         && loaded.config.runtime.listen.is_none()
         && let Some(i) = loaded.config.joints.iter().position(|j| j.host.is_some())
@@ -313,6 +331,8 @@ struct Prepared {
     specs: Specs,
     plant_spec: PathBuf,
     agent_specs: Vec<PathBuf>,
+    /// Per joint with a hot standby: its twin's spec file (`spec/joint_<i>b.json`).
+    twin_specs: Vec<Option<PathBuf>>,
     log: EventLog,
 }
 
@@ -356,6 +376,13 @@ fn prepare(loaded: &Loaded, opts: &RunOptions) -> Result<Prepared, RunSetupError
     for a in &specs.agents {
         agent_specs.push(write_json(&format!("joint_{}.json", a.joint), a)?);
     }
+    let mut twin_specs = Vec::new();
+    for t in &specs.twins {
+        twin_specs.push(match t {
+            Some(t) => Some(write_json(&format!("joint_{}b.json", t.joint), t)?),
+            None => None,
+        });
+    }
     let mut log = EventLog::create(&dir).map_err(|e| dir_error(&dir, e))?;
     // Crash safety: space held back for the final records, and a stand-in summary that says
     // `running` until the real one replaces it (still there, it means the supervisor died).
@@ -382,7 +409,7 @@ fn prepare(loaded: &Loaded, opts: &RunOptions) -> Result<Prepared, RunSetupError
         runner: if opts.in_process { "in_process" } else { "distributed" }.into(),
         joints: specs.agents.len(),
     });
-    Ok(Prepared { dir, run, lock, specs, plant_spec, agent_specs, log })
+    Ok(Prepared { dir, run, lock, specs, plant_spec, agent_specs, twin_specs, log })
 }
 
 /// The parts of the summary that come from the run's records: restarts, the fault metrics
@@ -471,6 +498,8 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool, exe: &Pa
     std::fs::create_dir_all(&ref_dir).ok()?;
     let mut plant = specs.plant.clone();
     plant.faults.faults.clear();
+    // The fault-free twin needs no standby: nothing fails in it.
+    plant.standby.clear();
     if without_collisions {
         plant.plant.collisions.clear();
     }
@@ -486,7 +515,8 @@ fn variant_run(specs: &Specs, ref_dir: &Path, without_collisions: bool, exe: &Pa
         .collect();
     let programs = specs.placement.programs.iter().any(Option::is_some);
     let placement = Placement { programs: specs.placement.programs.clone(), ..Placement::default() };
-    let mut ref_specs = Specs { plant, agents, placement };
+    let twins = vec![None; specs.agents.len()];
+    let mut ref_specs = Specs { plant, agents, twins, placement };
     let mut log = EventLog::create(&ref_dir).ok()?;
     let log_path = ref_specs.plant.record.log_path(&ref_dir);
     let csv = csv_beside::CsvBeside::start(&log_path, &ref_dir);
@@ -521,7 +551,8 @@ fn variant_processes(specs: &mut Specs, ref_dir: &Path, exe: &Path, log: &mut Ev
     let plant_spec = write("plant.json", &specs.plant)?;
     let agent_specs: Vec<PathBuf> =
         specs.agents.iter().map(|a| write(&format!("joint_{}.json", a.joint), a)).collect::<Option<_>>()?;
-    let d = distributed::run(&run, specs, exe, &plant_spec, &agent_specs, ref_dir, log, false);
+    let files = distributed::SpecFiles { plant: &plant_spec, agents: &agent_specs, twins: &vec![None; agent_specs.len()] };
+    let d = distributed::run(&run, specs, exe, &files, ref_dir, log, false);
     drop(lock);
     clean::remove_run_resources(&run);
     Some(d.exit)

@@ -4,16 +4,18 @@
 //! distributed run, simulated time in process), and a respawn comes out with the time it is
 //! due at, which the shell keeps.
 
-use mrm_protocol::RunMode;
 pub use mrm_protocol::events::AgentSignal;
 use mrm_protocol::events::RunEvent;
 use mrm_protocol::faults::{FaultPlan, RestartBudget, RestartDecision, RestartPolicy};
+use mrm_protocol::{ModuleSlot, RunMode};
 
 /// What an event asks of an agent process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SignalRequest {
     /// The agent.
     pub joint: usize,
+    /// Its module slot (b: a hot standby's second process).
+    pub slot: ModuleSlot,
     /// The signal.
     pub signal: AgentSignal,
     /// The fault that asks for it.
@@ -67,27 +69,40 @@ struct AgentWatch {
 /// See the module documentation.
 #[derive(Clone, Debug)]
 pub struct SupervisorPolicy {
+    /// Slot a of joint j at `j`, slot b (hot standby) at `n + j`.
     agents: Vec<AgentWatch>,
+    n: usize,
+    /// Per joint: it has a hot standby (whose death the plant hears of, planned or not).
+    standby: Vec<bool>,
     lockstep: bool,
 }
 
 impl SupervisorPolicy {
-    /// The policy of `n` agents under `plan` in time domain `mode`.
-    pub fn new(plan: &FaultPlan, n: usize, mode: RunMode) -> SupervisorPolicy {
-        let agents = (0..n)
-            .map(|j| AgentWatch {
-                planned_kill: false,
-                stopped: false,
-                budget: plan.restart.get(j).copied().map(RestartBudget::new),
-            })
-            .collect();
-        SupervisorPolicy { agents, lockstep: mode == RunMode::Lockstep }
+    /// The policy of `n` agents under `plan` in time domain `mode`; `standby[j]` gives joint
+    /// j a second module slot, with a restart budget of its own (the joint's policy).
+    pub fn new(plan: &FaultPlan, n: usize, mode: RunMode, standby: &[bool]) -> SupervisorPolicy {
+        let watch = |j: usize| AgentWatch {
+            planned_kill: false,
+            stopped: false,
+            budget: plan.restart.get(j).copied().map(RestartBudget::new),
+        };
+        let agents = (0..2 * n).map(|m| watch(m % n.max(1))).collect();
+        let standby = (0..n).map(|j| standby.get(j).copied().unwrap_or(false)).collect();
+        SupervisorPolicy { agents, n, standby, lockstep: mode == RunMode::Lockstep }
+    }
+
+    fn index(&self, joint: usize, slot: ModuleSlot) -> usize {
+        joint + slot.index() * self.n
     }
 
     /// An event of the run: the signal it asks for, if any.
     pub fn on_event(&mut self, event: &RunEvent) -> Option<SignalRequest> {
-        let RunEvent::RequestSignal { joint, signal, fault } = *event else { return None };
-        let a = self.agents.get_mut(joint)?;
+        let RunEvent::RequestSignal { joint, signal, fault, slot } = *event else { return None };
+        if joint >= self.n || (slot == ModuleSlot::B && !self.standby[joint]) {
+            return None;
+        }
+        let m = self.index(joint, slot);
+        let a = self.agents.get_mut(m)?;
         let continue_first = match signal {
             AgentSignal::Kill => {
                 a.planned_kill = true;
@@ -102,13 +117,23 @@ impl SupervisorPolicy {
                 false
             }
         };
-        Some(SignalRequest { joint, signal, fault, continue_first })
+        Some(SignalRequest { joint, slot, signal, fault, continue_first })
     }
 
-    /// Agent `j` exited at `now_s`, `abnormally` (a signal or a non-zero status).
+    /// Agent `j` (its module slot a) exited at `now_s`, `abnormally` (a signal or a non-zero
+    /// status).
     pub fn on_agent_exit(&mut self, j: usize, abnormal: bool, now_s: f64) -> ExitVerdict {
+        self.on_module_exit(j, ModuleSlot::A, abnormal, now_s)
+    }
+
+    /// The process in `slot` of joint `j` exited at `now_s`, `abnormally`. A joint with a hot
+    /// standby tells the plant of every death, planned or not: a realtime plant swaps the
+    /// roles on it.
+    pub fn on_module_exit(&mut self, j: usize, slot: ModuleSlot, abnormal: bool, now_s: f64) -> ExitVerdict {
         let lockstep = self.lockstep;
-        let a = &mut self.agents[j];
+        let standby = self.standby[j];
+        let m = self.index(j, slot);
+        let a = &mut self.agents[m];
         let planned = std::mem::take(&mut a.planned_kill);
         a.stopped = false;
         let action = match a.budget.as_mut() {
@@ -126,17 +151,24 @@ impl SupervisorPolicy {
                 }
             },
         };
-        ExitVerdict { planned, notify_plant: !planned, action }
+        ExitVerdict { planned, notify_plant: !planned || standby, action }
     }
 
-    /// Agents stopped by a stall now (they must be continued before they can terminate).
-    pub fn stopped(&self) -> impl Iterator<Item = usize> + '_ {
-        self.agents.iter().enumerate().filter(|(_, a)| a.stopped).map(|(j, _)| j)
+    /// Agents stopped by a stall now (they must be continued before they can terminate), as
+    /// (joint, slot).
+    pub fn stopped(&self) -> impl Iterator<Item = (usize, ModuleSlot)> + '_ {
+        let n = self.n;
+        self.agents
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| a.stopped)
+            .map(move |(m, _)| if m < n { (m, ModuleSlot::A) } else { (m - n, ModuleSlot::B) })
     }
 
-    /// Restarts of each agent over the run.
+    /// Restarts of each joint's module processes over the run (both slots).
     pub fn restarts(&self) -> Vec<u32> {
-        self.agents.iter().map(|a| a.budget.as_ref().map_or(0, RestartBudget::total)).collect()
+        let total = |a: &AgentWatch| a.budget.as_ref().map_or(0, RestartBudget::total);
+        (0..self.n).map(|j| total(&self.agents[j]) + total(&self.agents[self.n + j])).collect()
     }
 }
 
@@ -147,11 +179,11 @@ mod tests {
 
     fn policy(p: RestartPolicy, mode: RunMode) -> SupervisorPolicy {
         let spec = RestartSpec { policy: p, max_restarts: 2, window_s: 10.0, delay_s: 0.5, backoff: 2.0 };
-        SupervisorPolicy::new(&FaultPlan { faults: vec![], restart: vec![spec; 2] }, 2, mode)
+        SupervisorPolicy::new(&FaultPlan { faults: vec![], restart: vec![spec; 2] }, 2, mode, &[])
     }
 
     fn request(joint: usize, signal: AgentSignal) -> RunEvent {
-        RunEvent::RequestSignal { joint, signal, fault: 3 }
+        RunEvent::RequestSignal { joint, signal, fault: 3, slot: mrm_protocol::ModuleSlot::A }
     }
 
     #[test]
@@ -159,7 +191,7 @@ mod tests {
         let mut p = policy(RestartPolicy::OnFailure, RunMode::Realtime);
         let stop = p.on_event(&request(1, AgentSignal::Stop)).unwrap();
         assert_eq!((stop.joint, stop.signal, stop.fault, stop.continue_first), (1, AgentSignal::Stop, 3, false));
-        assert_eq!(p.stopped().collect::<Vec<_>>(), vec![1]);
+        assert_eq!(p.stopped().collect::<Vec<_>>(), vec![(1, ModuleSlot::A)]);
         let kill = p.on_event(&request(1, AgentSignal::Kill)).unwrap();
         assert_eq!((kill.signal, kill.continue_first), (AgentSignal::Kill, true));
         assert_eq!(p.stopped().count(), 0);
@@ -200,7 +232,25 @@ mod tests {
         let mut on_failure = policy(RestartPolicy::OnFailure, RunMode::Lockstep);
         assert_eq!(on_failure.on_agent_exit(0, false, 0.0).action, ExitAction::FailPolicy(RestartPolicy::OnFailure));
         assert!(matches!(on_failure.on_agent_exit(0, true, 0.0).action, ExitAction::Respawn { .. }));
-        let mut unsupervised = SupervisorPolicy::new(&FaultPlan::default(), 1, RunMode::Lockstep);
+        let mut unsupervised = SupervisorPolicy::new(&FaultPlan::default(), 1, RunMode::Lockstep, &[]);
         assert_eq!(unsupervised.on_agent_exit(0, true, 0.0).action, ExitAction::FailUnsupervised);
+    }
+
+    #[test]
+    fn a_standby_joint_signals_the_slot_the_plant_names_and_reports_every_death() {
+        let spec = RestartSpec { policy: RestartPolicy::OnFailure, max_restarts: 2, window_s: 10.0, delay_s: 0.5, backoff: 2.0 };
+        let mut p =
+            SupervisorPolicy::new(&FaultPlan { faults: vec![], restart: vec![spec; 2] }, 2, RunMode::Realtime, &[false, true]);
+        let kill_b = RunEvent::RequestSignal { joint: 1, signal: AgentSignal::Kill, fault: 0, slot: ModuleSlot::B };
+        assert_eq!(p.on_event(&kill_b).map(|r| (r.joint, r.slot)), Some((1, ModuleSlot::B)));
+        let planned = p.on_module_exit(1, ModuleSlot::B, true, 1.0);
+        assert!(planned.planned && planned.notify_plant, "the plant of a standby joint hears of a planned death too");
+        let other = p.on_module_exit(1, ModuleSlot::A, true, 1.0);
+        assert!(!other.planned, "the kill was slot b's");
+        let no_twin = RunEvent::RequestSignal { joint: 0, signal: AgentSignal::Kill, fault: 1, slot: ModuleSlot::B };
+        assert_eq!(p.on_event(&no_twin), None, "joint 0 has no slot b");
+        let plain = p.on_agent_exit(0, true, 2.0);
+        assert!(!plain.planned && plain.notify_plant);
+        assert_eq!(p.restarts(), vec![1, 2], "both slots' restarts count for the joint");
     }
 }

@@ -14,8 +14,10 @@ use crate::config::Loaded;
 pub struct Specs {
     /// The plant's.
     pub plant: PlantRunSpec,
-    /// One per joint.
+    /// One per joint (its module slot a).
     pub agents: Vec<AgentSpec>,
+    /// Per joint with a hot standby: its module slot b's (the twin at the start).
+    pub twins: Vec<Option<AgentSpec>>,
     /// Where the agents run (`[[joint]] host`, `runtime.listen`, `[runtime.zenoh]`).
     pub placement: Placement,
 }
@@ -67,6 +69,11 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
         latency_interval_s: c.runtime.latency_interval_s,
         rt: c.runtime.rt.clone(),
         record: c.record,
+        standby: if loaded.joints.iter().any(|j| j.standby) && !bare {
+            loaded.joints.iter().map(|j| j.standby).collect()
+        } else {
+            Vec::new()
+        },
     };
     let agents = loaded
         .joints
@@ -86,7 +93,11 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
                 .faults
                 .faults
                 .iter()
-                .filter(|f| f.joint == i && f.kind == mrm_protocol::faults::FaultKind::Corrupt)
+                .filter(|f| {
+                    f.joint == i
+                        && f.kind == mrm_protocol::faults::FaultKind::Corrupt
+                        && f.target == mrm_protocol::faults::FaultTarget::Active
+                })
                 .copied()
                 .collect(),
             timestamps: c.runtime.timestamps,
@@ -100,6 +111,29 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
                 .filter(|p| p.host_entry.is_some())
                 .map(|p| p.declaration.terms.clone())
                 .unwrap_or_default(),
+            module_slot: mrm_protocol::ModuleSlot::A,
+        })
+        .collect::<Vec<AgentSpec>>();
+    // A twin is the same module in slot b, injecting the corruptions that target the standby.
+    let twins = agents
+        .iter()
+        .zip(&plant.standby)
+        .map(|(a, hot)| {
+            hot.then(|| AgentSpec {
+                module_slot: mrm_protocol::ModuleSlot::B,
+                faults: loaded
+                    .faults
+                    .faults
+                    .iter()
+                    .filter(|f| {
+                        f.joint == a.joint
+                            && f.kind == mrm_protocol::faults::FaultKind::Corrupt
+                            && f.target == mrm_protocol::faults::FaultTarget::Standby
+                    })
+                    .copied()
+                    .collect(),
+                ..a.clone()
+            })
         })
         .collect();
     let base = loaded.path.parent().unwrap_or(Path::new("."));
@@ -118,5 +152,5 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
             .as_ref()
             .map(|f| std::fs::canonicalize(base.join(f)).unwrap_or_else(|_| base.join(f))),
     };
-    Specs { plant, agents, placement }
+    Specs { plant, agents, twins, placement }
 }

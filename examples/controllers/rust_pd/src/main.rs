@@ -53,6 +53,11 @@ impl Controller for Pd {
             _ => Err(RestoreError::Length { got: state.len(), expected: 1 }),
         }
     }
+
+    /// The previous position is all the state there is: a hot standby twin can run it.
+    fn checkpoint_is_complete(&self) -> bool {
+        true
+    }
 }
 
 /// `params.NAME` as a finite number >= 0.

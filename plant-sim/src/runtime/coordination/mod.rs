@@ -22,13 +22,15 @@
 //! allocate nothing while the event queue stays within its capacity.
 
 pub mod shims;
+pub mod standby;
 
-use mrm_protocol::events::{AgentSignal, Comeback, RunEvent};
+use mrm_protocol::events::{AgentSignal, Comeback, RunEvent, TakeoverCause};
 use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, RestartBudget, RestartDecision};
-use mrm_protocol::{COMMAND_READY, JointCommand, RunMode};
+use mrm_protocol::{COMMAND_READY, JointCommand, ModuleSlot, RunMode};
 
 use super::engine::Slot;
 use shims::{DelayLine, Delayed, Transit};
+pub use standby::TwinPresence;
 
 /// Where a joint's agent stands.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -121,6 +123,8 @@ pub struct Coordinator {
     windows: Vec<MissLedger>,
     /// The same outside every fault window: the run's own fault-free baseline.
     baseline: MissLedger,
+    /// Per joint, its hot standby ([`standby`]), if it has one.
+    standby: Vec<Option<standby::Standby>>,
 }
 
 /// Realtime deadline misses over a set of ticks (a fault's window, or the ticks outside every
@@ -171,6 +175,7 @@ impl Coordinator {
             window_left_up: false,
             windows: vec![MissLedger { ticks: 0, misses: vec![0; n] }; plan.faults.len()],
             baseline: MissLedger { ticks: 0, misses: vec![0; n] },
+            standby: vec![None; n],
         }
     }
 
@@ -203,6 +208,11 @@ impl Coordinator {
         }
     }
 
+    /// The run's time domain.
+    pub fn mode(&self) -> RunMode {
+        self.mode
+    }
+
     /// Joints.
     pub fn joints(&self) -> usize {
         self.joints.len()
@@ -218,9 +228,9 @@ impl Coordinator {
         self.joints[j].ready
     }
 
-    /// Whether every joint has announced READY.
+    /// Whether every joint has announced READY (both slots of a joint with a hot standby).
     pub fn all_ready(&self) -> bool {
-        self.joints.iter().all(|s| s.ready)
+        self.joints.iter().all(|s| s.ready) && self.twins_ready()
     }
 
     /// Whether nothing unplanned happened (no watchdog trip, no unexpected death or restart).
@@ -264,6 +274,7 @@ impl Coordinator {
             s.ready = false;
             s.last_seen_ns = now_ns;
         }
+        self.start_twins();
     }
 
     /// Starts and ends the planned faults of tick `k` (call once per tick, in order): events
@@ -278,13 +289,20 @@ impl Coordinator {
             self.next_edge += 1;
             let f = self.faults[i];
             let j = f.joint;
-            let signal = |signal| RunEvent::RequestSignal { joint: j, signal, fault: f.id };
+            let slot = self.fault_slot(&f);
+            let signal = |signal| RunEvent::RequestSignal { joint: j, signal, fault: f.id, slot };
             match edge {
                 Edge::Start => {
                     self.disturbing = Some(i);
                     self.window_left_up = false;
                     self.emit(RunEvent::FaultStarted { fault: f.id, joint: j, fault_kind: f.kind });
+                    let handled = match f.kind {
+                        FaultKind::Kill => self.standby_kill(&f, k),
+                        FaultKind::Stall => self.standby_stall_start(&f),
+                        _ => false,
+                    };
                     match f.kind {
+                        _ if handled => {}
                         FaultKind::Kill => {
                             self.emit(signal(AgentSignal::Kill));
                             if lockstep {
@@ -302,7 +320,7 @@ impl Coordinator {
                 }
                 Edge::End => {
                     self.emit(RunEvent::FaultEnded { fault: f.id, joint: j, fault_kind: f.kind });
-                    if f.kind == FaultKind::Stall {
+                    if f.kind == FaultKind::Stall && !self.standby_stall_end(&f, k) {
                         self.emit(signal(AgentSignal::Continue));
                         let s = &mut self.joints[j];
                         if s.presence == Presence::Stalled {
@@ -374,6 +392,24 @@ impl Coordinator {
 
     /// The supervisor reports that joint `j`'s agent died (an unplanned exit).
     pub fn agent_died(&mut self, j: usize) {
+        self.slot_died(j, ModuleSlot::A);
+    }
+
+    /// The supervisor reports that the process in `slot` of joint `j` died (an unplanned
+    /// exit): with a hot standby, the twin takes over (or the twin is down); else joint `j`
+    /// is down.
+    pub fn slot_died(&mut self, j: usize, slot: ModuleSlot) {
+        match self.standby_died(j, slot) {
+            standby::StandbyDeath::Handled => {
+                self.deterministic = false;
+                return;
+            }
+            standby::StandbyDeath::Expected => return,
+            standby::StandbyDeath::NoStandby => {}
+        }
+        if slot != self.active_slot(j) {
+            return;
+        }
         let s = &mut self.joints[j];
         if !matches!(s.presence, Presence::Killed { .. }) {
             s.presence = Presence::Down;
@@ -389,12 +425,16 @@ impl Coordinator {
         let s = &mut self.joints[j];
         s.last_seen_ns = now_ns;
         if cmd.flags & COMMAND_READY != 0 {
-            s.ready = true;
             if s.presence == Presence::Up {
                 // Restarted behind our back: it has not seen this tick's measurement.
-                s.presence = Presence::Down;
                 self.deterministic = false;
+                if self.active_restarted(j) {
+                    return Arrival::Ready;
+                }
+                let s = &mut self.joints[j];
+                s.presence = Presence::Down;
             }
+            self.joints[j].ready = true;
             return Arrival::Ready;
         }
         match s.presence {
@@ -419,6 +459,7 @@ impl Coordinator {
             *slot = if s.presence == Presence::Down { Slot::Down } else { Slot::Missing };
             s.answered = s.presence != Presence::Up;
         }
+        self.begin_twin_tick();
     }
 
     /// Lockstep: whether joint `j`'s command queue must be read (an awaited answer, or a
@@ -436,10 +477,13 @@ impl Coordinator {
     /// Lockstep: joint `j`'s first accepted answer to tick `k`, validated by the engine into
     /// `slot`, goes through the drop and delay shims (deterministic in ticks).
     pub fn answer_lockstep(&mut self, j: usize, k: u64, slot: Slot) {
-        let s = &mut self.joints[j];
-        if s.answered {
+        if self.joints[j].answered {
             return;
         }
+        if let Slot::Command(c) = &slot {
+            self.active_answered(j, c);
+        }
+        let s = &mut self.joints[j];
         s.answered = true;
         self.slots[j] = match shims::transit(&self.faults, self.seed, j, k) {
             Transit::Dropped => Slot::Missing,
@@ -460,15 +504,26 @@ impl Coordinator {
         };
     }
 
-    /// Lockstep: whether every up joint has answered.
+    /// Lockstep: whether every up joint has answered (and every twin that is up).
     pub fn all_answered(&self) -> bool {
-        self.joints.iter().all(|s| s.answered || s.presence != Presence::Up)
+        self.joints.iter().all(|s| s.answered || s.presence != Presence::Up) && self.twins_answered()
     }
 
     /// Lockstep: the watchdog fired after `silent_ms` without every answer: each up joint that
     /// has not answered is declared down (one [`RunEvent::JointDown`] each).
     pub fn watchdog_lockstep(&mut self, silent_ms: f64) {
         for j in 0..self.joints.len() {
+            if self.twin_needs_reading(j) && self.twin_presence(j) == Some(TwinPresence::Up) {
+                // The twin did not answer: it is down; the active module goes on alone.
+                self.twin_down(j, TakeoverCause::Silent, None);
+                self.deterministic = false;
+            }
+            let s = &self.joints[j];
+            if s.presence == Presence::Up && !s.answered && self.take_over(j, TakeoverCause::Silent, None) {
+                // The twin answered this tick: its answer is the joint's.
+                self.deterministic = false;
+                continue;
+            }
             let s = &mut self.joints[j];
             if s.presence == Presence::Up && !s.answered {
                 s.presence = Presence::Down;
@@ -504,6 +559,7 @@ impl Coordinator {
     /// Realtime: an accepted command of joint `j` arrived at `now_ns`; the shims decide when
     /// it becomes available (`delay + jitter` after its arrival) or whether it is lost.
     pub fn offer_realtime(&mut self, j: usize, cmd: JointCommand, now_ns: u64) {
+        self.active_answered(j, &cmd);
         let s = &mut self.joints[j];
         s.received_tick = Some(s.received_tick.map_or(cmd.tick, |t| t.max(cmd.tick)));
         let due_ns = match shims::transit(&self.faults, self.seed, j, cmd.tick) {
@@ -519,9 +575,16 @@ impl Coordinator {
     /// `prev` itself. The shell validates it against its own tick and calls
     /// [`Coordinator::set_realtime_slot`].
     pub fn pick_realtime(&mut self, j: usize, prev: u64, now_ns: u64) -> Option<JointCommand> {
+        // A hot standby's twin fills a tick its active module missed.
+        let twin = self.twin_answer_to(j, prev);
         let s = &mut self.joints[j];
         let last = s.last_applied_tick;
-        let newest = s.delay.take_newest(|e| e.due_ns <= now_ns && last.is_none_or(|l| e.cmd.tick > l));
+        let mut newest = s.delay.take_newest(|e| e.due_ns <= now_ns && last.is_none_or(|l| e.cmd.tick > l));
+        if newest.is_none_or(|c| c.tick != prev)
+            && let Some(t) = twin.filter(|t| last.is_none_or(|l| t.tick > l))
+        {
+            newest = Some(t);
+        }
         if let Some(cmd) = newest {
             s.last_applied_tick = Some(cmd.tick);
         }
@@ -550,8 +613,14 @@ impl Coordinator {
         if s.presence != Presence::Up || silent <= watchdog_ns {
             return false;
         }
-        s.presence = Presence::Down;
         self.deterministic = false;
+        if self.take_over(j, TakeoverCause::Silent, None) {
+            // The twin's commands serve the joint from here; it is heard of now.
+            self.joints[j].last_seen_ns = now_ns;
+            return false;
+        }
+        let s = &mut self.joints[j];
+        s.presence = Presence::Down;
         self.emit(RunEvent::JointDown { joint: j, silent_ms: silent as f64 / 1e6 });
         true
     }

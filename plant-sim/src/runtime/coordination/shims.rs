@@ -114,6 +114,7 @@ mod tests {
             jitter_s: 0.001,
             probability: 0.5,
             value: CorruptValue::Nan,
+            target: Default::default(),
         }
     }
 

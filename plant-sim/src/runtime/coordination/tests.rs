@@ -8,7 +8,18 @@ use mrm_protocol::faults::{CorruptValue, RestartPolicy, RestartSpec};
 const PERIOD: f64 = 1e-3;
 
 fn fault(id: usize, kind: FaultKind, joint: usize, start_tick: u64, end_tick: u64) -> FaultSpec {
-    FaultSpec { id, kind, joint, start_tick, end_tick, delay_s: 0.003, jitter_s: 0.0, probability: 1.0, value: CorruptValue::Nan }
+    FaultSpec {
+        id,
+        kind,
+        joint,
+        start_tick,
+        end_tick,
+        delay_s: 0.003,
+        jitter_s: 0.0,
+        probability: 1.0,
+        value: CorruptValue::Nan,
+        target: Default::default(),
+    }
 }
 
 fn restart(policy: RestartPolicy) -> RestartSpec {
@@ -45,14 +56,14 @@ fn events(c: &mut Coordinator) -> Vec<RunEvent> {
 /// The events of fault `f` starting (with the signal it asks for, if any).
 fn starts(f: usize, joint: usize, fault_kind: FaultKind, signal: Option<AgentSignal>) -> Vec<RunEvent> {
     let mut e = vec![RunEvent::FaultStarted { fault: f, joint, fault_kind }];
-    e.extend(signal.map(|signal| RunEvent::RequestSignal { joint, signal, fault: f }));
+    e.extend(signal.map(|signal| RunEvent::RequestSignal { joint, signal, fault: f, slot: mrm_protocol::ModuleSlot::A }));
     e
 }
 
 /// The events of fault `f` ending.
 fn ends(f: usize, joint: usize, fault_kind: FaultKind, signal: Option<AgentSignal>) -> Vec<RunEvent> {
     let mut e = vec![RunEvent::FaultEnded { fault: f, joint, fault_kind }];
-    e.extend(signal.map(|signal| RunEvent::RequestSignal { joint, signal, fault: f }));
+    e.extend(signal.map(|signal| RunEvent::RequestSignal { joint, signal, fault: f, slot: mrm_protocol::ModuleSlot::A }));
     e
 }
 

@@ -1,7 +1,7 @@
 //! `[[fault]]` (and `--fault`) resolved to ticks, and `[supervision]` / `[joint.restart]`: the
 //! restart policy of every joint.
 
-use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, RestartSpec};
+use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, FaultTarget, RestartSpec};
 use plant_sim::model::RobotModel;
 
 use super::Ctx;
@@ -10,7 +10,7 @@ use crate::config::{FaultConfig, JointRef, RestartConfig, locate};
 
 /// The fault plan: every fault checked (joint, times, parameters, no overlap on a joint) and
 /// each joint's restart policy.
-pub(super) fn resolve(cx: &Ctx<'_>, model: &RobotModel) -> Result<FaultPlan, ConfigError> {
+pub(super) fn resolve(cx: &Ctx<'_>, model: &RobotModel, standby: &[bool]) -> Result<FaultPlan, ConfigError> {
     let c = cx.config;
     let default = check_restart(cx, &c.supervision, "supervision")?;
     let mut restart = Vec::with_capacity(c.joints.len());
@@ -24,10 +24,11 @@ pub(super) fn resolve(cx: &Ctx<'_>, model: &RobotModel) -> Result<FaultPlan, Con
     for (i, f) in c.faults.iter().enumerate() {
         let at = FaultAt { cx, index: i, fault: f };
         let spec = at.resolve(model)?;
+        at.check_target(&spec, model, standby)?;
         let period = 1.0 / c.run.control_rate_hz;
-        if let Some(other) =
-            faults.iter().find(|o| o.joint == spec.joint && o.start_tick < spec.end_tick && spec.start_tick < o.end_tick)
-        {
+        if let Some(other) = faults.iter().find(|o| {
+            o.joint == spec.joint && o.target == spec.target && o.start_tick < spec.end_tick && spec.start_tick < o.end_tick
+        }) {
             return Err(at.err(
                 "start_s",
                 format!(
@@ -101,9 +102,37 @@ impl FaultAt<'_> {
             jitter_s: 0.0,
             probability: 0.0,
             value: f.value.unwrap_or_default(),
+            target: f.target,
         };
         self.parameters(&mut spec)?;
         Ok(spec)
+    }
+
+    /// `target = "standby"` needs the joint's hot standby, and acts by signals or the module's
+    /// own corruption: delay and drop act on the joint's link to the plant, not on one module.
+    fn check_target(&self, spec: &FaultSpec, model: &RobotModel, standby: &[bool]) -> Result<(), ConfigError> {
+        if spec.target != FaultTarget::Standby {
+            return Ok(());
+        }
+        let name = &model.joints[spec.joint].name;
+        if !standby.get(spec.joint).copied().unwrap_or(false) {
+            return Err(self.err(
+                "target",
+                format!(
+                    "joint '{name}' has no hot standby (set `standby = \"hot\"` on it or in [runtime]) for a fault to target"
+                ),
+            ));
+        }
+        if matches!(spec.kind, FaultKind::Delay | FaultKind::Drop) {
+            return Err(self.err(
+                "target",
+                format!(
+                    "a {} fault acts on the commands the plant applies, not on one module: target the active module (the default)",
+                    spec.kind
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The joint, by index or by name.

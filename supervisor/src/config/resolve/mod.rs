@@ -53,7 +53,8 @@ pub fn resolve(config: Config, text: &str, path: &Path) -> Result<Loaded, Config
     let (initial_q, initial_qd) = cx.initial_state(&model, &joints)?;
     let plant = cx.plant_spec(model, initial_q, initial_qd);
     cx.check_plant(&plant)?;
-    let faults = faults::resolve(&cx, &plant.model)?;
+    let standby: Vec<bool> = joints.iter().map(|j| j.standby).collect();
+    let faults = faults::resolve(&cx, &plant.model, &standby)?;
     Ok(Loaded { path: path.to_path_buf(), text: text.to_string(), config, plant, joints, faults })
 }
 
@@ -231,15 +232,54 @@ impl Ctx<'_> {
             let mut params = ControllerParams::for_module(j.controller.profile, module);
             j.controller.apply_overrides(&mut params);
             params.validate().map_err(self.invalid(&format!("joint[{i}].controller")))?;
+            let program = self.module_program(i, &model.joints[i].name)?;
+            let standby = self.standby(i, &model.joints[i].name, program.as_ref())?;
             joints.push(JointSetup {
                 name: model.joints[i].name.clone(),
                 params,
                 variant: j.controller.variant,
                 reference: j.reference,
-                program: self.module_program(i, &model.joints[i].name)?,
+                program,
+                standby,
             });
         }
         Ok(joints)
+    }
+
+    /// Joint `i`'s hot standby (`[[joint]] standby`, else `[runtime] standby`): a twin needs
+    /// a module whose checkpoint holds its whole state, and runs on this machine.
+    fn standby(&self, i: usize, joint_name: &str, program: Option<&crate::config::ModuleProgram>) -> Result<bool, ConfigError> {
+        let j = &self.config.joints[i];
+        let (value, key) = match (j.standby, self.config.runtime.standby) {
+            (Some(v), _) => (v, format!("joint[{i}].standby")),
+            (None, Some(v)) => (v, "runtime.standby".to_string()),
+            (None, None) => return Ok(false),
+        };
+        if value == crate::config::Standby::None {
+            return Ok(false);
+        }
+        if let Some(host) = &j.host {
+            return Err(self.at(
+                &key,
+                format!(
+                    "joint '{joint_name}' runs on host '{host}': a hot standby twin runs on this machine beside a local                      module only (remote twins are not supported); remove `host` or set `standby = \"none\"` for it"
+                ),
+            ));
+        }
+        if let Some(p) = program
+            && !p.declaration.checkpoint
+        {
+            return Err(self.at(
+                &key,
+                format!(
+                    "joint '{joint_name}': its module `{}` does not declare a complete checkpoint, so a twin could not be \
+                     brought in step with it; declare one (Rust: `Controller::checkpoint_is_complete`, Python: \
+                     `checkpoint_complete = True`) or set `standby = \"none\"`",
+                    p.declaration.build
+                ),
+            ));
+        }
+        Ok(true)
     }
 
     /// `[[collision]]`: valid pulses that start within the run, on links that exist.

@@ -108,6 +108,7 @@ impl Ctx<'_> {
             protocol_fingerprint: ModuleDeclaration::this_fingerprint(),
             terms,
             build: format!("entry `{entry}` of host '{}'", j.host.as_deref().unwrap_or_default()),
+            checkpoint: false,
         };
         Ok(ModuleProgram { argv: Vec::new(), params, declaration, host_entry: Some(entry.clone()) })
     }

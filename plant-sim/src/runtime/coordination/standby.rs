@@ -1,0 +1,489 @@
+//! Hot standby in the coordination core: a joint with `standby = "hot"` has two module
+//! processes, one per [`ModuleSlot`]. The plant applies the commands of the *active* slot;
+//! the other slot's process, the *twin*, receives the same measurements, runs the same
+//! controller and answers every tick, and its answers are kept, compared with the active
+//! module's, and not applied.
+//!
+//! ```text
+//!   twin Up ── active killed / stalled / died / silent ──▶ takeover: roles swap, the
+//!      ▲                                                  old active's slot is the twin,
+//!      │                                                  Down until its new process
+//!      │  restore (warm, the active's checkpoint)         announces READY
+//!      └──────────────────────────────────────── twin Down { resume_at }
+//! ```
+//!
+//! - **Lockstep**: the plant waits for the twin's answer as for the active module's, so at a
+//!   takeover the twin has already seen every measurement the active one saw: the command for
+//!   the takeover tick comes from it, and no tick falls back. A planned kill or stall of the
+//!   active module swaps at the fault's tick; the new twin is restored at the tick the
+//!   joint's restart budget gives (the restart delay in simulated time), waiting for its
+//!   process, so runs stay deterministic.
+//! - **Realtime**: the takeover follows what is seen, never the fault plan: each tick the
+//!   active module's command is applied if it answered the tick, else the twin's if it did
+//!   (so a dead or silent active module costs no tick of fallback even before it is declared
+//!   down); the roles swap when the supervisor reports the death or the watchdog fires.
+//! - Every answer of either module to the same tick is compared (torque and checkpoint, bit
+//!   for bit, through a 64-bit digest): a difference is a [`RunEvent::StandbyDiverged`],
+//!   once until the twin is replaced.
+//!
+//! A stalled module cannot be resynchronised in place (a controller refuses a restore after
+//! its first step): when the stall of a module that lost its turn ends, the plant asks for it
+//! to be killed, and its restarted process becomes the new twin.
+
+use mrm_protocol::events::{AgentSignal, RunEvent, TakeoverCause};
+use mrm_protocol::faults::{FaultSpec, FaultTarget, RestartDecision};
+use mrm_protocol::{COMMAND_READY, JointCommand, ModuleSlot, RunMode};
+
+use super::{Coordinator, Presence, RestoreDue};
+
+/// Where a joint's twin stands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TwinPresence {
+    /// In step with the active module: answering every measurement.
+    Up,
+    /// Away (killed, stalled, died, silent, or replaced). `resume_at` (lockstep, planned): the
+    /// tick at which its restarted process is restored; `None`: as soon as it is ready.
+    Down {
+        /// Lockstep: the tick of the planned restore.
+        resume_at: Option<u64>,
+    },
+}
+
+/// The hot standby of one joint.
+#[derive(Clone, Debug)]
+pub(super) struct Standby {
+    active: ModuleSlot,
+    twin: TwinPresence,
+    /// A READY arrived from the twin's slot since its process went away.
+    ready: bool,
+    /// Lockstep: the twin's answer to the tick being assembled arrived (or none is awaited).
+    answered: bool,
+    /// The twin's newest answer.
+    newest: Option<JointCommand>,
+    /// (tick, digest) of the newest answer of each module, for the comparison.
+    active_digest: Option<(u64, u64)>,
+    twin_digest: Option<(u64, u64)>,
+    /// A divergence was reported since the twin was last restored.
+    diverged: bool,
+    /// The slot whose process is stopped by a stall now.
+    stalled: Option<ModuleSlot>,
+    /// The tick from which the twin is up (its answers are due from there).
+    up_since: u64,
+    /// At a takeover: the new active module's newest answer, for the shell to use
+    /// ([`Coordinator::take_handed_answer`]).
+    handed: Option<JointCommand>,
+    /// Per slot: deaths the plant already acted on (a planned kill it asked for, a restart
+    /// seen through its READY) whose report from the supervisor is still to come.
+    expected_deaths: [u32; 2],
+}
+
+/// What a death the supervisor reports means for a joint with a hot standby.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum StandbyDeath {
+    /// The joint has no standby: its own path applies.
+    NoStandby,
+    /// The twin took over, or the twin that was up is down: something unplanned.
+    Handled,
+    /// The process of a slot already known to be down (a planned kill): nothing new.
+    Expected,
+}
+
+impl Standby {
+    fn new() -> Standby {
+        Standby {
+            active: ModuleSlot::A,
+            twin: TwinPresence::Down { resume_at: None },
+            ready: false,
+            answered: true,
+            newest: None,
+            active_digest: None,
+            twin_digest: None,
+            diverged: false,
+            stalled: None,
+            up_since: 0,
+            handed: None,
+            expected_deaths: [0; 2],
+        }
+    }
+
+    fn twin_slot(&self) -> ModuleSlot {
+        self.active.other()
+    }
+}
+
+/// The digest of a command's torque and checkpoint, bit for bit (FNV-1a over the bits).
+fn digest(cmd: &JointCommand) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut mix = |v: u64| {
+        for b in v.to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x100_0000_01b3);
+        }
+    };
+    mix(cmd.torque_nm.to_bits());
+    for v in cmd.checkpoint() {
+        mix(v.to_bits());
+    }
+    h
+}
+
+impl Coordinator {
+    /// Gives joint `j` a hot standby for each `standby[j]`: both slots must announce READY
+    /// before the run starts, and both start cold, in step.
+    pub fn with_standby(mut self, standby: &[bool]) -> Coordinator {
+        for (j, s) in self.standby.iter_mut().enumerate() {
+            *s = standby.get(j).copied().unwrap_or(false).then(Standby::new);
+        }
+        self
+    }
+
+    /// The slot whose commands the plant applies for joint `j` (a, without a standby).
+    pub fn active_slot(&self, j: usize) -> ModuleSlot {
+        self.standby[j].as_ref().map_or(ModuleSlot::A, |s| s.active)
+    }
+
+    /// Joint `j`'s twin slot, if it has a standby.
+    pub fn twin_slot(&self, j: usize) -> Option<ModuleSlot> {
+        self.standby[j].as_ref().map(Standby::twin_slot)
+    }
+
+    /// Where joint `j`'s twin stands, if it has one.
+    pub fn twin_presence(&self, j: usize) -> Option<TwinPresence> {
+        self.standby[j].as_ref().map(|s| s.twin)
+    }
+
+    /// The module slot a fault acts on now.
+    pub(super) fn fault_slot(&self, f: &FaultSpec) -> ModuleSlot {
+        match f.target {
+            FaultTarget::Active => self.active_slot(f.joint),
+            FaultTarget::Standby => self.twin_slot(f.joint).unwrap_or(ModuleSlot::A),
+        }
+    }
+
+    /// A READY from joint `j`'s twin slot during start-up.
+    pub fn twin_ready_at_startup(&mut self, j: usize) {
+        if let Some(s) = self.standby[j].as_mut() {
+            s.ready = true;
+        }
+    }
+
+    /// Whether every twin has announced READY (start-up).
+    pub(super) fn twins_ready(&self) -> bool {
+        self.standby.iter().flatten().all(|s| s.ready)
+    }
+
+    /// At the start: every twin is up, in step (both modules start cold).
+    pub(super) fn start_twins(&mut self) {
+        for s in self.standby.iter_mut().flatten() {
+            s.twin = TwinPresence::Up;
+            s.ready = false;
+        }
+    }
+
+    /// Whether joint `j`'s twin slot must be read (an awaited answer, or a twin that is away
+    /// and may announce READY).
+    pub fn twin_needs_reading(&self, j: usize) -> bool {
+        self.standby[j].as_ref().is_some_and(|s| !s.answered || s.twin != TwinPresence::Up)
+    }
+
+    /// Lockstep: every twin that is up has answered the tick being assembled.
+    pub(super) fn twins_answered(&self) -> bool {
+        self.standby.iter().flatten().all(|s| s.answered || s.twin != TwinPresence::Up)
+    }
+
+    /// Lockstep: a new tick is assembled; twins that are up are awaited.
+    pub(super) fn begin_twin_tick(&mut self) {
+        for s in self.standby.iter_mut().flatten() {
+            s.answered = s.twin != TwinPresence::Up;
+        }
+    }
+
+    /// Something arrived on joint `j`'s twin slot while the plant assembles (lockstep) or
+    /// collects (realtime) tick `tick`. A READY marks the slot's process ready (and, from a
+    /// twin that was up, means it restarted behind the plant's back: it is down); an answer of
+    /// a twin that is up is kept and compared with the active module's.
+    pub fn twin_arrival(&mut self, j: usize, cmd: &JointCommand, tick: u64) {
+        let lockstep = self.mode == RunMode::Lockstep;
+        let Some(s) = self.standby[j].as_mut() else { return };
+        if cmd.flags & COMMAND_READY != 0 {
+            s.ready = true;
+            if s.twin == TwinPresence::Up {
+                s.twin = TwinPresence::Down { resume_at: None };
+                let slot = s.twin_slot();
+                self.emit(RunEvent::StandbyDown { joint: j, slot, cause: TakeoverCause::Died });
+            }
+            return;
+        }
+        if s.twin != TwinPresence::Up {
+            return;
+        }
+        if lockstep {
+            if cmd.tick != tick || s.answered {
+                return;
+            }
+            s.answered = true;
+        }
+        if s.newest.is_none_or(|n| cmd.tick >= n.tick) {
+            s.newest = Some(*cmd);
+        }
+        s.twin_digest = Some((cmd.tick, digest(cmd)));
+        self.compare(j);
+    }
+
+    /// The active module of joint `j` answered: its digest, for the comparison.
+    pub(super) fn active_answered(&mut self, j: usize, cmd: &JointCommand) {
+        if let Some(s) = self.standby[j].as_mut() {
+            s.active_digest = Some((cmd.tick, digest(cmd)));
+            self.compare(j);
+        }
+    }
+
+    fn compare(&mut self, j: usize) {
+        let Some(s) = self.standby[j].as_mut() else { return };
+        if let (Some((ta, da)), Some((tt, dt))) = (s.active_digest, s.twin_digest)
+            && ta == tt
+            && da != dt
+            && !s.diverged
+            && s.twin == TwinPresence::Up
+        {
+            s.diverged = true;
+            let slot = s.twin_slot();
+            self.emit(RunEvent::StandbyDiverged { joint: j, slot });
+        }
+    }
+
+    /// Joint `j`'s active module lost its turn (`cause`): if its twin is up, the roles swap
+    /// (a [`RunEvent::StandbyTakeover`]) and the old active slot is the twin, down until its
+    /// restarted process is restored at `resume_at` (or when ready). Returns whether the twin
+    /// took over.
+    pub(super) fn take_over(&mut self, j: usize, cause: TakeoverCause, resume_at: Option<u64>) -> bool {
+        let Some(s) = self.standby[j].as_mut() else { return false };
+        if s.twin != TwinPresence::Up {
+            return false;
+        }
+        s.active = s.active.other();
+        s.twin = TwinPresence::Down { resume_at };
+        s.ready = false;
+        s.handed = s.newest.take();
+        s.active_digest = None;
+        s.twin_digest = None;
+        s.answered = true;
+        let slot = s.active;
+        let js = &mut self.joints[j];
+        js.presence = Presence::Up;
+        self.emit(RunEvent::StandbyTakeover { joint: j, slot, cause });
+        true
+    }
+
+    /// Joint `j`'s twin stopped (`cause`): down until its restarted process is restored at
+    /// `resume_at` (or when ready).
+    pub(super) fn twin_down(&mut self, j: usize, cause: TakeoverCause, resume_at: Option<u64>) {
+        let Some(s) = self.standby[j].as_mut() else { return };
+        let was_up = s.twin == TwinPresence::Up;
+        s.twin = TwinPresence::Down { resume_at };
+        s.ready = false;
+        s.answered = true;
+        s.newest = None;
+        s.twin_digest = None;
+        if was_up {
+            let slot = s.twin_slot();
+            self.emit(RunEvent::StandbyDown { joint: j, slot, cause });
+        }
+    }
+
+    /// Lockstep, planned: the tick at which joint `j`'s module killed at tick `k` is back, if
+    /// its restart budget grants a restart (the restart delay in simulated time).
+    pub(super) fn planned_resume(&mut self, j: usize, k: u64) -> Option<u64> {
+        if self.mode != RunMode::Lockstep {
+            return None;
+        }
+        let period = self.period_s;
+        self.joints[j].restarts.as_mut().and_then(|b| match b.request(k as f64 * period, true) {
+            RestartDecision::Restart { delay_s, .. } => Some(k + ((delay_s / period).round() as u64).max(1)),
+            RestartDecision::PolicyForbids | RestartDecision::LimitExceeded => None,
+        })
+    }
+
+    /// A planned kill of fault `f` at tick `k` on a joint with a standby. Returns whether the
+    /// standby handled it (else the joint's own kill path applies).
+    pub(super) fn standby_kill(&mut self, f: &FaultSpec, k: u64) -> bool {
+        let j = f.joint;
+        if self.standby[j].is_none() {
+            return false;
+        }
+        let slot = self.fault_slot(f);
+        let lockstep = self.mode == RunMode::Lockstep;
+        let twin_up = self.twin_presence(j) == Some(TwinPresence::Up);
+        if f.target == FaultTarget::Active && lockstep && !twin_up {
+            // No twin to take over: the joint's own kill path (which asks for the signal).
+            return false;
+        }
+        self.emit(RunEvent::RequestSignal { joint: j, signal: AgentSignal::Kill, fault: f.id, slot });
+        if f.target == FaultTarget::Standby {
+            let resume_at = self.planned_resume(j, k);
+            self.expect_death(j, slot);
+            self.twin_down(j, TakeoverCause::Kill, resume_at);
+            return true;
+        }
+        if lockstep {
+            let resume_at = self.planned_resume(j, k);
+            self.expect_death(j, slot);
+            self.take_over(j, TakeoverCause::Kill, resume_at);
+        }
+        // Realtime: what is seen decides (the death the supervisor reports).
+        true
+    }
+
+    /// A planned stall of fault `f` starting at tick `k`. Returns whether the standby handled
+    /// it.
+    pub(super) fn standby_stall_start(&mut self, f: &FaultSpec) -> bool {
+        let j = f.joint;
+        let Some(s) = self.standby[j].as_ref() else { return false };
+        let slot = self.fault_slot(f);
+        let twin_up = s.twin == TwinPresence::Up;
+        if f.target == FaultTarget::Active && !twin_up {
+            return false;
+        }
+        self.emit(RunEvent::RequestSignal { joint: j, signal: AgentSignal::Stop, fault: f.id, slot });
+        if let Some(s) = self.standby[j].as_mut() {
+            s.stalled = Some(slot);
+        }
+        if f.target == FaultTarget::Standby {
+            self.twin_down(j, TakeoverCause::Stall, None);
+        } else if self.mode == RunMode::Lockstep {
+            self.take_over(j, TakeoverCause::Stall, None);
+        }
+        true
+    }
+
+    /// A planned stall of fault `f` ends at tick `k`. Returns whether the standby handled it:
+    /// the stopped process is continued, and if its slot is no longer the active one (it lost
+    /// its turn, or it was the twin) it is killed so that a restarted process replaces it.
+    pub(super) fn standby_stall_end(&mut self, f: &FaultSpec, k: u64) -> bool {
+        let j = f.joint;
+        let Some(stalled) = self.standby[j].as_mut().and_then(|s| s.stalled.take()) else { return false };
+        self.emit(RunEvent::RequestSignal { joint: j, signal: AgentSignal::Continue, fault: f.id, slot: stalled });
+        if stalled == self.active_slot(j) {
+            // Realtime, and the twin did not take over (it was down): the joint's own path.
+            let js = &mut self.joints[j];
+            if js.presence == Presence::Stalled {
+                js.presence = Presence::Up;
+            }
+            return true;
+        }
+        self.emit(RunEvent::RequestSignal { joint: j, signal: AgentSignal::Kill, fault: f.id, slot: stalled });
+        let resume_at = self.planned_resume(j, k);
+        self.expect_death(j, stalled);
+        self.twin_down(j, TakeoverCause::Stall, resume_at);
+        true
+    }
+
+    /// The supervisor's report of the death of joint `j`'s process in `slot` is due and
+    /// already acted on.
+    pub(super) fn expect_death(&mut self, j: usize, slot: ModuleSlot) {
+        if let Some(s) = self.standby[j].as_mut() {
+            s.expected_deaths[slot.index()] += 1;
+        }
+    }
+
+    /// A READY on joint `j`'s active slot while it is up: its process restarted behind the
+    /// plant's back (it died, and its restart announced itself before the supervisor's report
+    /// came). With a twin up, the twin takes over and the new process is the twin, ready to
+    /// be restored. Returns whether the standby handled it.
+    pub(super) fn active_restarted(&mut self, j: usize) -> bool {
+        let slot = self.active_slot(j);
+        if !self.take_over(j, TakeoverCause::Died, None) {
+            return false;
+        }
+        self.expect_death(j, slot);
+        if let Some(s) = self.standby[j].as_mut() {
+            s.ready = true;
+        }
+        true
+    }
+
+    /// The supervisor reports that the process in `slot` of joint `j` died.
+    pub(super) fn standby_died(&mut self, j: usize, slot: ModuleSlot) -> StandbyDeath {
+        let Some(s) = self.standby[j].as_mut() else { return StandbyDeath::NoStandby };
+        if s.expected_deaths[slot.index()] > 0 {
+            s.expected_deaths[slot.index()] -= 1;
+            return StandbyDeath::Expected;
+        }
+        if slot != s.active {
+            if s.twin != TwinPresence::Up {
+                return StandbyDeath::Expected;
+            }
+            self.twin_down(j, TakeoverCause::Died, None);
+            return StandbyDeath::Handled;
+        }
+        if self.take_over(j, TakeoverCause::Died, None) { StandbyDeath::Handled } else { StandbyDeath::NoStandby }
+    }
+
+    /// After a takeover: the new active module's newest answer (the shell classifies it and
+    /// uses it for the tick it answers).
+    pub fn take_handed_answer(&mut self, j: usize) -> Option<JointCommand> {
+        self.standby[j].as_mut().and_then(|s| s.handed.take())
+    }
+
+    /// Whether joint `j`'s twin must be restored at tick `k`.
+    pub fn twin_restore_due(&self, j: usize, k: u64) -> RestoreDue {
+        match self.standby[j].as_ref() {
+            Some(Standby { twin: TwinPresence::Down { resume_at: None }, ready: true, .. }) => RestoreDue::Now,
+            Some(Standby { twin: TwinPresence::Down { resume_at: Some(at) }, ready, .. }) if *at <= k => {
+                if *ready {
+                    RestoreDue::Now
+                } else {
+                    RestoreDue::AwaitAgent
+                }
+            }
+            _ => RestoreDue::No,
+        }
+    }
+
+    /// Whether a READY arrived from joint `j`'s twin slot since its process went away.
+    pub fn twin_is_ready(&self, j: usize) -> bool {
+        self.standby[j].as_ref().is_some_and(|s| s.ready)
+    }
+
+    /// The shell sent joint `j`'s twin its restore at tick `k`: it is up, in step from the
+    /// measurement of `k`.
+    pub fn twin_restored(&mut self, j: usize, k: u64) {
+        let Some(s) = self.standby[j].as_mut() else { return };
+        s.twin = TwinPresence::Up;
+        s.up_since = k;
+        s.ready = false;
+        s.diverged = false;
+        s.newest = None;
+        s.twin_digest = None;
+        let slot = s.twin_slot();
+        self.emit(RunEvent::StandbyUp { joint: j, slot });
+    }
+
+    /// The shell waited for joint `j`'s restarted twin and it did not come: it stays down.
+    pub fn twin_restart_missed(&mut self, j: usize) {
+        if let Some(s) = self.standby[j].as_mut() {
+            s.twin = TwinPresence::Down { resume_at: None };
+        }
+        self.deterministic = false;
+    }
+
+    /// Realtime: joint `j` has no command of its active module answering `prev`; the twin's
+    /// answer to `prev`, if it has one.
+    pub(super) fn twin_answer_to(&self, j: usize, prev: u64) -> Option<JointCommand> {
+        let s = self.standby[j].as_ref()?;
+        (s.twin == TwinPresence::Up).then_some(s.newest).flatten().filter(|c| c.tick == prev)
+    }
+
+    /// Realtime: the watchdog for joint `j`'s twin at `now_ns`: a twin whose newest answer is
+    /// more than `watchdog_ticks` behind `tick` is down.
+    pub fn twin_watchdog(&mut self, j: usize, tick: u64, watchdog_ticks: u64) {
+        let Some(s) = self.standby[j].as_ref() else { return };
+        if s.twin != TwinPresence::Up {
+            return;
+        }
+        let behind = tick.saturating_sub(s.newest.map_or(s.up_since, |c| c.tick));
+        if behind > watchdog_ticks {
+            self.twin_down(j, TakeoverCause::Silent, None);
+        }
+    }
+}
