@@ -602,6 +602,7 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
         module_program: None,
         module_terms: vec![],
         module_slot: Default::default(),
+        await_restore: false,
     };
     // Each welcome is refused, so the spawn that follows it finds no run: refused and reported.
     for (k, run_id) in [format!("../{}", outside.file_name().unwrap().to_string_lossy()), absolute.display().to_string(), long]

@@ -174,6 +174,14 @@ pub enum RunEvent {
         /// What ended the previous active module's turn.
         cause: TakeoverCause,
     },
+    /// Hot standby, realtime: the twin's command was applied for a tick its active module did
+    /// not answer in time (the first tick of such a run of ticks; the roles do not swap).
+    StandbyCovered {
+        /// The joint.
+        joint: usize,
+        /// The twin's slot.
+        slot: crate::ModuleSlot,
+    },
     /// Hot standby: a twin is in step, restored from the active module's checkpoint (or from
     /// the start of the run).
     StandbyUp {
@@ -381,6 +389,7 @@ impl RunEvent {
             | RequestSignal { joint, .. }
             | StandbyTakeover { joint, .. }
             | StandbyUp { joint, .. }
+            | StandbyCovered { joint, .. }
             | StandbyDown { joint, .. }
             | StandbyDiverged { joint, .. }
             | AwaitingRestart { joint }
@@ -449,6 +458,7 @@ const STANDBY_TAKEOVER: u32 = 12;
 const STANDBY_UP: u32 = 13;
 const STANDBY_DOWN: u32 = 14;
 const STANDBY_DIVERGED: u32 = 15;
+const STANDBY_COVERED: u32 = 16;
 
 /// Both directions of a unit enum's wire code, from one table.
 macro_rules! wire_codes {
@@ -515,6 +525,7 @@ impl RunEvent {
             StandbyUp { joint, slot } => (STANDBY_UP, joint as i32, 0, 0, slot_value(slot)),
             StandbyDown { joint, slot, cause } => (STANDBY_DOWN, joint as i32, cause_code(cause), 0, slot_value(slot)),
             StandbyDiverged { joint, slot } => (STANDBY_DIVERGED, joint as i32, 0, 0, slot_value(slot)),
+            StandbyCovered { joint, slot } => (STANDBY_COVERED, joint as i32, 0, 0, slot_value(slot)),
             AwaitingRestart { joint } => (AWAITING_RESTART, joint as i32, 0, 0, 0.0),
             _ => return None,
         };
@@ -547,6 +558,7 @@ impl RunEvent {
             STANDBY_UP => RunEvent::StandbyUp { joint: joint?, slot: slot_of(s.value)? },
             STANDBY_DOWN => RunEvent::StandbyDown { joint: joint?, slot: slot_of(s.value)?, cause: cause_of(s.detail)? },
             STANDBY_DIVERGED => RunEvent::StandbyDiverged { joint: joint?, slot: slot_of(s.value)? },
+            STANDBY_COVERED => RunEvent::StandbyCovered { joint: joint?, slot: slot_of(s.value)? },
             AWAITING_RESTART => RunEvent::AwaitingRestart { joint: joint? },
             _ => return None,
         })
@@ -576,6 +588,7 @@ mod tests {
             RunEvent::StandbyUp { joint: 2, slot: crate::ModuleSlot::A },
             RunEvent::StandbyDown { joint: 0, slot: crate::ModuleSlot::B, cause: TakeoverCause::Died },
             RunEvent::StandbyDiverged { joint: 1, slot: crate::ModuleSlot::B },
+            RunEvent::StandbyCovered { joint: 3, slot: crate::ModuleSlot::A },
             RunEvent::AwaitingRestart { joint: 0 },
         ]
     }

@@ -228,7 +228,10 @@ impl PlantPorts {
         let s = mipc::create_pubsub::<EventSample>(node, run, RunIdentity::EVENTS_SERVICE, EVENTS_QOS)?;
         let events = mipc::publisher(&s, RunIdentity::EVENTS_SERVICE)?;
         services.push(Box::new(s));
-        let control_qos = PubSubQos { max_publishers: 1, max_subscribers: n + 4, buffer: 8, history: 0 };
+        // Subscribers: the plant, every module process (two per joint with a hot standby) and
+        // restarted ones before iceoryx2 has reclaimed the dead ones' ports.
+        let modules = n + standby.iter().filter(|s| **s).count();
+        let control_qos = PubSubQos { max_publishers: 1, max_subscribers: 2 * modules + 4, buffer: 8, history: 0 };
         let s = mipc::create_pubsub::<RunControl>(node, run, RunIdentity::CONTROL_SERVICE, control_qos)?;
         let control = mipc::subscriber(&s, RunIdentity::CONTROL_SERVICE)?;
         services.push(Box::new(s));

@@ -252,11 +252,16 @@ class _Agent:
         warm = False
         handled = 0
         timeout = iox2.Duration.from_millis(100)
+        # A hot standby joint's module waits for the plant's restore before its first step.
+        restored = not self.spec.get("await_restore", False)
         while not self.stop:
             r = _latest(ports.restores, msg.JointRestore)
             if r is not None:
                 warm = self._restore(r) or warm
+                restored = True
             m = _latest(ports.measurements, msg.JointMeasurement)
+            if m is not None and not restored:
+                m = None
             if m is None:
                 if self.spin_s > 0.0 and self._spin(ports.measurements):
                     continue

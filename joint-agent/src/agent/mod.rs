@@ -74,6 +74,10 @@ pub struct AgentSpec {
     /// standby) or `b` (a hot standby's second process; docs/faults.md, "Hot standby").
     #[serde(default)]
     pub module_slot: mrm_protocol::ModuleSlot,
+    /// A hot standby joint's module takes no measurement before the plant's restore (cold at
+    /// the start of the run, warm for a new twin): the plant says when it is in step.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub await_restore: bool,
 }
 
 fn default_true() -> bool {
@@ -280,6 +284,7 @@ mod tests {
             module_program: None,
             module_terms: Vec::new(),
             module_slot: Default::default(),
+            await_restore: false,
         }
     }
 

@@ -109,12 +109,18 @@ fn run<R: Responder>(spec: &AgentSpec, responder: &mut R) -> Result<(), AgentSet
     let mut pending: Option<JointMeasurement> = None;
     let mut receive_ns = 0;
     let mut handled: u64 = 0;
+    // A hot standby joint's module waits for the plant's restore before its first step.
+    let mut restored = !spec.await_restore;
     loop {
         let outcome = wait::wait_until(spec.wait, spin, &inbox.wake, Duration::from_millis(100), || {
             if let Some(r) = ipc::receive_latest(&inbox.restores) {
                 warm |= responder.restore(&r);
+                restored = true;
             }
             if let Some(m) = ipc::receive_latest(&inbox.measurements) {
+                if !restored {
+                    return false;
+                }
                 receive_ns = stamp();
                 pending = Some(m);
                 return true;

@@ -217,6 +217,15 @@ impl PlantPeers<'_> {
             self.sleep(Duration::from_millis(10));
         }
         hub.coord.start(clock::monotonic_ns());
+        // A hot standby joint's modules wait for a restore before their first step: both
+        // start cold, in step.
+        for j in 0..n {
+            if hub.coord.twin_slot(j).is_some() {
+                let cold = JointRestore { tick: 0, joint: j as u32, ..Default::default() };
+                conductor::Peers::restore(self, ModuleSlot::A, &cold);
+                conductor::Peers::restore(self, ModuleSlot::B, &cold);
+            }
+        }
         self.publish_status(plant_state::READY, hub.progress(), &hub.coord);
         Ok(())
     }

@@ -5,9 +5,10 @@
 //! ticks its joint spent in fallback, the peak deviation of any joint from the fault-free
 //! reference run (same config and seed), and the recovery time: from the end of the fault until
 //! that deviation stays below 10 % of its peak. Each fault is analysed up to the next fault's
-//! start (or the end of the run).
+//! start (or the end of the run). With a hot standby: the takeover's delay (ticks and ms) and
+//! the time until a new twin is in step.
 
-use mrm_protocol::faults::{FaultKind, FaultPlan};
+use mrm_protocol::faults::{FaultKind, FaultPlan, FaultTarget};
 use mrm_protocol::record::{TickRecord, status};
 use serde::{Deserialize, Serialize};
 
@@ -24,6 +25,9 @@ pub struct FaultMetrics {
     pub joint: usize,
     /// Joint name.
     pub joint_name: String,
+    /// The module it acted on: `active` or `standby` (hot standby).
+    #[serde(default, skip_serializing_if = "is_active")]
+    pub target: FaultTarget,
     /// Start, s.
     pub start_s: f64,
     /// End of the window, s.
@@ -36,6 +40,20 @@ pub struct FaultMetrics {
     pub restart_ms: Option<f64>,
     /// Ticks the joint spent in fallback.
     pub fallback_ticks: u64,
+    /// Hot standby: ticks from the start to the first tick the twin's command served (a
+    /// takeover, or in realtime a tick it covered for the silent module; 0: the fault's first
+    /// tick).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub takeover_ticks: Option<u64>,
+    /// Hot standby: wall time from the signal that ended the module (the kill or the stall;
+    /// else the fault's start) to the first tick the twin's command served, ms (0 when the
+    /// twin served before the signal went out, as in lockstep).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub takeover_ms: Option<f64>,
+    /// Hot standby: wall time from the start until a new twin was in step again (restored
+    /// from the active module's checkpoint), ms.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub standby_restored_ms: Option<f64>,
     /// Largest `|q - q_ref|` of any joint, rad.
     pub peak_deviation_rad: Option<f64>,
     /// The joint where it occurred.
@@ -46,6 +64,10 @@ pub struct FaultMetrics {
     /// outside every fault window.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub collateral: Option<Collateral>,
+}
+
+fn is_active(t: &FaultTarget) -> bool {
+    *t == FaultTarget::Active
 }
 
 /// Collateral damage of a realtime fault: the other joints' deadline misses and the plant's
@@ -114,7 +136,15 @@ pub fn plant_event(events: &[EventRecord], joint: usize, from_tick: u64, is: imp
 /// Whether `e` shows a fault's effect on its joint: a fallback, a rejected command, a joint
 /// declared down.
 fn detects(e: &RunEvent) -> bool {
-    matches!(e, RunEvent::FallbackStart { .. } | RunEvent::CommandRejected { .. } | RunEvent::JointDown { .. })
+    matches!(
+        e,
+        RunEvent::FallbackStart { .. }
+            | RunEvent::CommandRejected { .. }
+            | RunEvent::JointDown { .. }
+            | RunEvent::StandbyTakeover { .. }
+            | RunEvent::StandbyCovered { .. }
+            | RunEvent::StandbyDown { .. }
+    )
 }
 
 /// Whether `e` is a joint served again.
@@ -228,6 +258,15 @@ pub fn compute_from(
         } else {
             None
         };
+        let before_next = |e: &&EventRecord| e.tick.is_some_and(|t| t < next);
+        // The twin's first command applied in place of the active module's: a takeover, or
+        // (realtime) a tick it covered before the roles swapped.
+        let takeover = plant_event(events, f.joint, f.start_tick, |e| {
+            matches!(e, RunEvent::StandbyTakeover { .. } | RunEvent::StandbyCovered { .. })
+        })
+        .filter(before_next);
+        let standby_up =
+            plant_event(events, f.joint, f.start_tick, |e| matches!(e, RunEvent::StandbyUp { .. })).filter(before_next);
         // The window, clipped to the run log and then to the reference.
         let b_ref = next.min(ticks).min(reference_ticks);
         let recovery = w.peak.map(|_| {
@@ -243,12 +282,21 @@ pub fn compute_from(
             kind: f.kind,
             joint: f.joint,
             joint_name: names.get(f.joint).cloned().unwrap_or_default(),
+            target: f.target,
             start_s: f.start_tick as f64 * period,
             end_s: f.end_tick as f64 * period,
             detection_delay_ticks,
             detection_delay_ms,
             restart_ms,
             fallback_ticks: w.fallback_ticks,
+            takeover_ticks: takeover.and_then(|e| e.tick).map(|t| t - f.start_tick),
+            takeover_ms: takeover.map(|e| {
+                // From the signal that ended the module (its death), else the fault's start.
+                let signal = events.iter().find(|s| matches!(s.event, RunEvent::SignalSent { fault, .. } if fault == f.id));
+                let from = signal.map(|s| s.monotonic_ns).or(start_mono).unwrap_or(e.monotonic_ns);
+                e.monotonic_ns.saturating_sub(from) as f64 / 1e6
+            }),
+            standby_restored_ms: standby_up.and_then(since_start_ms),
             collateral: None,
             peak_deviation_rad: w.peak.map(|p| p.0),
             peak_deviation_joint: w.peak.map(|p| p.1),

@@ -112,6 +112,7 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
                 .map(|p| p.declaration.terms.clone())
                 .unwrap_or_default(),
             module_slot: mrm_protocol::ModuleSlot::A,
+            await_restore: j.standby && !bare,
         })
         .collect::<Vec<AgentSpec>>();
     // A twin is the same module in slot b, injecting the corruptions that target the standby.

@@ -146,7 +146,10 @@ impl Coordinator {
             .enumerate()
             .flat_map(|(i, f)| [(f.start_tick, i, Edge::Start), (f.end_tick, i, Edge::End)])
             .collect();
-        edges.sort();
+        // At one tick, the faults on a hot standby's twin act first: "kill the active module
+        // and its twin at 6 s" kills both processes that run at 6 s.
+        let rank = |i: usize| u8::from(plan.faults[i].target != mrm_protocol::faults::FaultTarget::Standby);
+        edges.sort_by_key(|&(tick, i, edge)| (tick, rank(i), i, edge));
         let joints = (0..n)
             .map(|j| JointState {
                 presence: Presence::Down,
@@ -338,12 +341,13 @@ impl Coordinator {
     /// passed in simulated time, if its budget grants a restart.
     fn plan_restart(&mut self, j: usize, k: u64) {
         let period = self.period_s;
-        let s = &mut self.joints[j];
-        s.ready = false;
-        let resume_at = s.restarts.as_mut().and_then(|b| match b.request(k as f64 * period, true) {
+        let slot = self.active_slot(j);
+        let resume_at = self.budget_mut(j, slot).and_then(|b| match b.request(k as f64 * period, true) {
             RestartDecision::Restart { delay_s, .. } => Some(k + ((delay_s / period).round() as u64).max(1)),
             RestartDecision::PolicyForbids | RestartDecision::LimitExceeded => None,
         });
+        let s = &mut self.joints[j];
+        s.ready = false;
         s.presence = Presence::Killed { resume_at };
     }
 
@@ -580,10 +584,12 @@ impl Coordinator {
         let s = &mut self.joints[j];
         let last = s.last_applied_tick;
         let mut newest = s.delay.take_newest(|e| e.due_ns <= now_ns && last.is_none_or(|l| e.cmd.tick > l));
+        let mut by_twin = false;
         if newest.is_none_or(|c| c.tick != prev)
             && let Some(t) = twin.filter(|t| last.is_none_or(|l| t.tick > l))
         {
             newest = Some(t);
+            by_twin = true;
         }
         if let Some(cmd) = newest {
             s.last_applied_tick = Some(cmd.tick);
@@ -602,6 +608,7 @@ impl Coordinator {
         if missed {
             ledger.misses[j] += 1;
         }
+        self.covered_by_twin(j, by_twin);
         newest
     }
 

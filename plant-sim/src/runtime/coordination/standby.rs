@@ -31,7 +31,7 @@
 //! to be killed, and its restarted process becomes the new twin.
 
 use mrm_protocol::events::{AgentSignal, RunEvent, TakeoverCause};
-use mrm_protocol::faults::{FaultSpec, FaultTarget, RestartDecision};
+use mrm_protocol::faults::{FaultSpec, FaultTarget, RestartBudget, RestartDecision};
 use mrm_protocol::{COMMAND_READY, JointCommand, ModuleSlot, RunMode};
 
 use super::{Coordinator, Presence, RestoreDue};
@@ -75,6 +75,10 @@ pub(super) struct Standby {
     /// Per slot: deaths the plant already acted on (a planned kill it asked for, a restart
     /// seen through its READY) whose report from the supervisor is still to come.
     expected_deaths: [u32; 2],
+    /// Per slot: its restart budget (the joint's policy, as the supervisor keeps one per slot).
+    budgets: [Option<RestartBudget>; 2],
+    /// Realtime: the previous tick was served by the twin's answer.
+    covering: bool,
 }
 
 /// What a death the supervisor reports means for a joint with a hot standby.
@@ -89,8 +93,10 @@ pub(super) enum StandbyDeath {
 }
 
 impl Standby {
-    fn new() -> Standby {
+    fn new(budget: Option<RestartBudget>) -> Standby {
         Standby {
+            budgets: [budget.clone(), budget],
+            covering: false,
             active: ModuleSlot::A,
             twin: TwinPresence::Down { resume_at: None },
             ready: false,
@@ -132,7 +138,8 @@ impl Coordinator {
     /// before the run starts, and both start cold, in step.
     pub fn with_standby(mut self, standby: &[bool]) -> Coordinator {
         for (j, s) in self.standby.iter_mut().enumerate() {
-            *s = standby.get(j).copied().unwrap_or(false).then(Standby::new);
+            let budget = self.joints[j].restarts.clone();
+            *s = standby.get(j).copied().unwrap_or(false).then(|| Standby::new(budget));
         }
         self
     }
@@ -291,14 +298,23 @@ impl Coordinator {
         }
     }
 
-    /// Lockstep, planned: the tick at which joint `j`'s module killed at tick `k` is back, if
-    /// its restart budget grants a restart (the restart delay in simulated time).
-    pub(super) fn planned_resume(&mut self, j: usize, k: u64) -> Option<u64> {
+    /// The restart budget of joint `j`'s module in `slot`: the slot's own with a hot standby,
+    /// else the joint's.
+    pub(super) fn budget_mut(&mut self, j: usize, slot: ModuleSlot) -> Option<&mut RestartBudget> {
+        match self.standby[j].as_mut() {
+            Some(s) => s.budgets[slot.index()].as_mut(),
+            None => self.joints[j].restarts.as_mut(),
+        }
+    }
+
+    /// Lockstep, planned: the tick at which joint `j`'s module in `slot` killed at tick `k` is
+    /// back, if its restart budget grants a restart (the restart delay in simulated time).
+    pub(super) fn planned_resume(&mut self, j: usize, slot: ModuleSlot, k: u64) -> Option<u64> {
         if self.mode != RunMode::Lockstep {
             return None;
         }
         let period = self.period_s;
-        self.joints[j].restarts.as_mut().and_then(|b| match b.request(k as f64 * period, true) {
+        self.budget_mut(j, slot).and_then(|b| match b.request(k as f64 * period, true) {
             RestartDecision::Restart { delay_s, .. } => Some(k + ((delay_s / period).round() as u64).max(1)),
             RestartDecision::PolicyForbids | RestartDecision::LimitExceeded => None,
         })
@@ -320,13 +336,13 @@ impl Coordinator {
         }
         self.emit(RunEvent::RequestSignal { joint: j, signal: AgentSignal::Kill, fault: f.id, slot });
         if f.target == FaultTarget::Standby {
-            let resume_at = self.planned_resume(j, k);
+            let resume_at = self.planned_resume(j, slot, k);
             self.expect_death(j, slot);
             self.twin_down(j, TakeoverCause::Kill, resume_at);
             return true;
         }
         if lockstep {
-            let resume_at = self.planned_resume(j, k);
+            let resume_at = self.planned_resume(j, slot, k);
             self.expect_death(j, slot);
             self.take_over(j, TakeoverCause::Kill, resume_at);
         }
@@ -372,7 +388,7 @@ impl Coordinator {
             return true;
         }
         self.emit(RunEvent::RequestSignal { joint: j, signal: AgentSignal::Kill, fault: f.id, slot: stalled });
-        let resume_at = self.planned_resume(j, k);
+        let resume_at = self.planned_resume(j, stalled, k);
         self.expect_death(j, stalled);
         self.twin_down(j, TakeoverCause::Stall, resume_at);
         true
@@ -427,6 +443,11 @@ impl Coordinator {
 
     /// Whether joint `j`'s twin must be restored at tick `k`.
     pub fn twin_restore_due(&self, j: usize, k: u64) -> RestoreDue {
+        // A twin is brought in step with an active module that is served: while the joint is
+        // killed or stalled there is nothing to follow, and it waits.
+        if self.joints[j].presence != Presence::Up {
+            return RestoreDue::No;
+        }
         match self.standby[j].as_ref() {
             Some(Standby { twin: TwinPresence::Down { resume_at: None }, ready: true, .. }) => RestoreDue::Now,
             Some(Standby { twin: TwinPresence::Down { resume_at: Some(at) }, ready, .. }) if *at <= k => {
@@ -467,11 +488,22 @@ impl Coordinator {
         self.deterministic = false;
     }
 
-    /// Realtime: joint `j` has no command of its active module answering `prev`; the twin's
-    /// answer to `prev`, if it has one.
+    /// Realtime: the twin's answer to `prev`, if it has one.
     pub(super) fn twin_answer_to(&self, j: usize, prev: u64) -> Option<JointCommand> {
         let s = self.standby[j].as_ref()?;
         (s.twin == TwinPresence::Up).then_some(s.newest).flatten().filter(|c| c.tick == prev)
+    }
+
+    /// Realtime: whether joint `j`'s tick was served by its twin's answer (a
+    /// [`RunEvent::StandbyCovered`] at the first of a run of such ticks).
+    pub(super) fn covered_by_twin(&mut self, j: usize, by_twin: bool) {
+        let Some(s) = self.standby[j].as_mut() else { return };
+        let start = by_twin && !s.covering;
+        s.covering = by_twin;
+        if start {
+            let slot = s.twin_slot();
+            self.emit(RunEvent::StandbyCovered { joint: j, slot });
+        }
     }
 
     /// Realtime: the watchdog for joint `j`'s twin at `now_ns`: a twin whose newest answer is
