@@ -389,3 +389,43 @@ fn a_python_module_that_hangs_in_step_is_declared_down_by_the_watchdog() {
     assert_eq!(s["deterministic"], false);
     assert_nothing_left(&out);
 }
+
+#[test]
+fn a_hot_standby_needs_a_module_whose_checkpoint_is_complete() {
+    let dir = temp_dir("standby-module");
+    script(&dir, "ok.sh", &declaration(&[]), "exit 0");
+    let cfg = config_with(&dir, r#"{ command = ["./ok.sh"] }"#);
+    let o = run_with(cfg.to_str().unwrap(), &dir.join("run"), &["--set", "runtime.standby=hot"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("does not declare a complete checkpoint") && err.contains("runtime.standby"), "{err}");
+    assert!(!dir.join("run").exists(), "nothing is started");
+}
+
+/// The Rust and the Python PD declare complete checkpoints: with a hot standby a kill of
+/// either costs its joint no tick, and the run is the fault-free one to the bit.
+#[test]
+fn user_modules_run_with_a_hot_standby_and_a_kill_costs_no_tick() {
+    let _serial = serial();
+    let mut modules = vec![rust_pd_command()];
+    if python_has_mrm_agent() {
+        modules.push(format!("joint.controller.command=[\"python3\", \"{}\"]", example("pd.py")));
+    }
+    let cfg = example("paper_2dof_rust_pd.toml");
+    for module in modules {
+        let (free, killed) = (temp_dir("standby-pd-free"), temp_dir("standby-pd-kill"));
+        assert_ok(&run_with(&cfg, &free, &["--duration", "3", "--no-csv", "--set", &module]));
+        let extra = ["--duration", "3", "--no-csv", "--no-reference", "--set", &module, "--set", "runtime.standby=hot"];
+        let mut with_kill = extra.to_vec();
+        with_kill.extend_from_slice(&["--fault", "kill:joint=joint2@1.5s"]);
+        assert_ok(&run_with(&cfg, &killed, &with_kill));
+        let s = summary(&killed);
+        assert_eq!(s["joints"][1]["fallback_ticks"], 0, "{module}: {s}");
+        assert_eq!(s["faults"][0]["takeover_ticks"], 0, "{module}");
+        let q = |d: &Path| -> Vec<u64> {
+            let (_, records, _) = mrm_protocol::record::read_log(&d.join("ticks.bin")).unwrap();
+            records.iter().flat_map(|r| r.joints.iter().map(|j| j.q.to_bits())).collect()
+        };
+        assert_eq!(q(&free), q(&killed), "{module}: the twin continues exactly");
+    }
+}

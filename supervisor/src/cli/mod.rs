@@ -229,6 +229,10 @@ pub enum Command {
         /// the table and runs one at a time unless `--jobs` says otherwise.
         #[arg(long, value_enum)]
         mode: Option<mrm_protocol::RunMode>,
+        /// Override `runtime.standby` of every run: `hot` gives every joint a hot standby twin
+        /// (compare with the same campaign without it).
+        #[arg(long, value_enum)]
+        standby: Option<crate::config::Standby>,
         /// Campaign directory (default `runs/<timestamp>-campaign-<name>/`).
         #[arg(long)]
         out: Option<PathBuf>,

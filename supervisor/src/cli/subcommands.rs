@@ -135,8 +135,9 @@ pub fn dispatch(cli: Cli) -> ExitCode {
         Command::Export { run_dir, format, from_s, to_s, joints, out } => {
             export(crate::commands::export::ExportRequest { run_dir, format, from_s, to_s, joints, out })
         }
-        Command::Campaign { config, runs, seed, duration, mode, out, jobs, quiet } => {
-            campaign(&config, runs, seed, duration, mode, out, jobs, quiet)
+        Command::Campaign { config, runs, seed, duration, mode, standby, out, jobs, quiet } => {
+            let plan = commands::campaign::CampaignPlan { runs, seed, duration, mode, standby };
+            campaign(&config, plan, out, jobs, quiet)
         }
         Command::Sweep { .. } => sweep(cli.command),
         Command::Bench { bench } => super::bench::bench_command(bench),
@@ -298,21 +299,18 @@ fn clean(dry_run: bool) {
 
 fn campaign(
     config: &Path,
-    runs: usize,
-    seed: u64,
-    duration: Option<f64>,
-    mode: Option<mrm_protocol::RunMode>,
+    plan: commands::campaign::CampaignPlan,
     out: Option<PathBuf>,
     jobs: Option<usize>,
     quiet: bool,
 ) -> Result<(), CliError> {
+    let (runs, seed, mode) = (plan.runs, plan.seed, plan.mode);
     mrm_protocol::wait::install_termination_handler();
     let out = default_out(out, &format!("campaign-{}", stem(config)));
     let exe = current_exe()?;
     // Realtime runs side by side on a small machine would measure each other.
     let parallel = if mode == Some(mrm_protocol::RunMode::Realtime) { jobs.unwrap_or(1) } else { jobs_or_cores(jobs) };
-    let report = commands::campaign::campaign(&exe, config, runs, seed, duration, mode, &out, parallel, !quiet)
-        .map_err(CliError::input)?;
+    let report = commands::campaign::campaign(&exe, config, plan, &out, parallel, !quiet).map_err(CliError::input)?;
     let table = commands::campaign::table(&report);
     write_file(&out.join("campaign.md"), &format!("# Campaign of {} ({runs} runs, seed {seed})\n\n{table}", config.display()))?;
     write_file(&out.join("campaign.json"), &serde_json::to_string_pretty(&report).unwrap_or_default())?;

@@ -7,6 +7,10 @@
 //! runs on a small machine would disturb each other), and adds each fault's collateral damage:
 //! the deadline misses of the joints not under the fault beyond the run's own fault-free rate,
 //! and the plant's tick jitter p99 during the fault against the rest of the run.
+//!
+//! `--standby hot` gives every joint a hot standby twin (`runtime.standby = "hot"`): the table
+//! adds the takeover delay, and the fallback ticks per kill compare with the same campaign
+//! without it (docs/faults.md, "Hot standby").
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -37,6 +41,11 @@ pub struct CampaignRun {
     pub detection_ms: Vec<f64>,
     /// Per kill: restart time, ms.
     pub restart_ms: Vec<f64>,
+    /// Per kill: the ticks its joint spent in fallback until it was served again.
+    pub kill_fallback_ticks: Vec<u64>,
+    /// Hot standby, per fault the twin covered: from the signal to the twin's first served
+    /// tick, ms.
+    pub takeover_ms: Vec<f64>,
     /// Per fault: recovery time, s (None: not within its window).
     pub recovery_s: Vec<Option<f64>>,
     /// Ticks in fallback over all joints.
@@ -128,6 +137,12 @@ fn collect(index: usize, dir: PathBuf, faults: Vec<String>, exit_code: Option<i3
         nan_count: nan_count(&dir),
         detection_ms: metrics.iter().filter_map(|f| f.detection_delay_ms).collect(),
         restart_ms: metrics.iter().filter_map(|f| f.restart_ms).collect(),
+        kill_fallback_ticks: metrics
+            .iter()
+            .filter(|f| f.kind == mrm_protocol::faults::FaultKind::Kill)
+            .filter_map(|f| f.outage_fallback_ticks)
+            .collect(),
+        takeover_ms: metrics.iter().filter_map(|f| f.takeover_ms).collect(),
         recovery_s: metrics.iter().map(|f| f.recovery_time_s).collect(),
         fallback_ticks: summary.as_ref().map_or(0, |s| s.joints.iter().map(|j| j.fallback_ticks).sum()),
         collateral_extra_misses: metrics.iter().filter_map(|f| f.collateral.as_ref().map(|c| c.extra_misses)).collect(),
@@ -161,18 +176,31 @@ pub enum CampaignError {
     Start(#[from] super::pool::StartError),
 }
 
+/// What every run of a campaign is: how many, the seed of the draws, and the overrides.
+#[derive(Debug, Clone, Copy)]
+pub struct CampaignPlan {
+    /// Number of runs.
+    pub runs: usize,
+    /// Seed of the fault draws.
+    pub seed: u64,
+    /// `run.duration_s` of every run, s.
+    pub duration: Option<f64>,
+    /// `run.mode` of every run.
+    pub mode: Option<mrm_protocol::RunMode>,
+    /// `runtime.standby` of every run.
+    pub standby: Option<crate::config::Standby>,
+}
+
 /// Runs the campaign.
 pub fn campaign(
     exe: &Path,
     config: &Path,
-    runs: usize,
-    seed: u64,
-    duration: Option<f64>,
-    mode: Option<mrm_protocol::RunMode>,
+    plan: CampaignPlan,
     out: &Path,
     parallel: usize,
     progress: bool,
 ) -> Result<CampaignReport, CampaignError> {
+    let CampaignPlan { runs, seed, duration, mode, standby } = plan;
     let loaded = crate::config::load(config)?;
     let names: Vec<String> = loaded.model().joints.iter().map(|j| j.name.clone()).collect();
     let duration_s = duration.unwrap_or(loaded.config.run.duration_s);
@@ -190,6 +218,9 @@ pub fn campaign(
         cmd.arg("run").arg(config).arg("--out").arg(&dir).arg("-q").arg("--duration").arg(duration_s.to_string());
         if let Some(m) = mode {
             cmd.arg("--mode").arg(mrm_protocol::config_text(&m));
+        }
+        if let Some(s) = standby {
+            cmd.arg("--set").arg(format!("runtime.standby={}", mrm_protocol::config_text(&s)));
         }
         for f in &faults {
             cmd.arg("--fault").arg(f);
@@ -236,6 +267,12 @@ pub fn table(r: &CampaignReport) -> String {
         "| restart time after a kill (ms) | {} |\n",
         stats(r.runs.iter().flat_map(|x| x.restart_ms.clone()).collect())
     ));
+    let kills: Vec<f64> = r.runs.iter().flat_map(|x| x.kill_fallback_ticks.iter().map(|&t| t as f64)).collect();
+    s.push_str(&format!("| fallback ticks per kill (its joint, until served again) | {} |\n", stats(kills)));
+    let takeovers: Vec<f64> = r.runs.iter().flat_map(|x| x.takeover_ms.clone()).collect();
+    if !takeovers.is_empty() {
+        s.push_str(&format!("| hot standby: signal to the twin's first served tick (ms) | {} |\n", stats(takeovers)));
+    }
     s.push_str(&format!(
         "| recovery time (s, deviation < 10 % of its peak) | {} ; not within the fault's window: {} |\n",
         stats(recovered),

@@ -38,8 +38,13 @@ pub struct FaultMetrics {
     pub detection_delay_ms: Option<f64>,
     /// Kill: wall time from the kill to the restarted agent's first tick, ms.
     pub restart_ms: Option<f64>,
-    /// Ticks the joint spent in fallback.
+    /// Ticks the joint spent in fallback (from the start until the next fault starts).
     pub fallback_ticks: u64,
+    /// Kill and stall: the ticks the joint spent in fallback from the start until it was served
+    /// again (by its restarted or recovered module, or by its hot standby twin): what the fault
+    /// itself cost it, without the misses of the rest of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outage_fallback_ticks: Option<u64>,
     /// Hot standby: ticks from the start to the first tick the twin's command served (a
     /// takeover, or in realtime a tick it covered for the silent module; 0: the fault's first
     /// tick).
@@ -176,6 +181,7 @@ pub fn compute(
 #[derive(Default, Clone)]
 struct Window {
     fallback_ticks: u64,
+    outage_fallback_ticks: u64,
     /// Peak deviation and its joint, once a tick of the window had a reference.
     peak: Option<(f64, usize)>,
     /// Last tick after the fault's end whose deviation is above 10 % of the peak.
@@ -208,18 +214,39 @@ pub fn compute_from(
         .iter()
         .map(|f| plan.faults.iter().filter(|o| o.start_tick > f.start_tick).map(|o| o.start_tick).min().unwrap_or(u64::MAX))
         .collect();
+    // Kill and stall: the tick at which the joint is served again (its module back, or its
+    // twin serving), before the next fault.
+    let served_again: Vec<Option<u64>> = plan
+        .faults
+        .iter()
+        .zip(&next_start)
+        .map(|(f, &next)| {
+            if !matches!(f.kind, FaultKind::Kill | FaultKind::Stall) {
+                return None;
+            }
+            plant_event(events, f.joint, f.start_tick, |e| {
+                matches!(e, RunEvent::JointUp { .. } | RunEvent::StandbyTakeover { .. } | RunEvent::StandbyCovered { .. })
+            })
+            .and_then(|e| e.tick)
+            .filter(|t| *t < next)
+            .or(Some(next))
+        })
+        .collect();
     let mut windows = vec![Window::default(); plan.faults.len()];
     let (mut ticks, mut reference_ticks) = (0u64, 0u64);
     for (k, (rec, reference)) in first_pass.enumerate() {
         let k = k as u64;
         ticks = k + 1;
         reference_ticks += u64::from(reference.is_some());
-        for ((f, w), &b) in plan.faults.iter().zip(&mut windows).zip(&next_start) {
+        for (((f, w), &b), served) in plan.faults.iter().zip(&mut windows).zip(&next_start).zip(&served_again) {
             if k < f.start_tick || k >= b {
                 continue;
             }
             if rec.joints.get(f.joint).is_some_and(|j| j.status & (status::FALLBACK_HOLD | status::FALLBACK_SAFE) != 0) {
                 w.fallback_ticks += 1;
+                if served.is_some_and(|s| k < s) {
+                    w.outage_fallback_ticks += 1;
+                }
             }
             if let Some(reference) = &reference {
                 let d = deviation(&rec, reference);
@@ -243,7 +270,7 @@ pub fn compute_from(
         }
     }
     let mut out = Vec::new();
-    for ((f, w), &next) in plan.faults.iter().zip(&windows).zip(&next_start) {
+    for (((f, w), &next), served) in plan.faults.iter().zip(&windows).zip(&next_start).zip(&served_again) {
         let start_mono = events
             .iter()
             .find(|e| e.source == EventSource::Plant && matches!(e.event, RunEvent::FaultStarted { fault, .. } if fault == f.id))
@@ -264,7 +291,8 @@ pub fn compute_from(
         let takeover = plant_event(events, f.joint, f.start_tick, |e| {
             matches!(e, RunEvent::StandbyTakeover { .. } | RunEvent::StandbyCovered { .. })
         })
-        .filter(before_next);
+        .filter(before_next)
+        .filter(|_| matches!(f.kind, FaultKind::Kill | FaultKind::Stall) && f.target == FaultTarget::Active);
         let standby_up =
             plant_event(events, f.joint, f.start_tick, |e| matches!(e, RunEvent::StandbyUp { .. })).filter(before_next);
         // The window, clipped to the run log and then to the reference.
@@ -289,6 +317,7 @@ pub fn compute_from(
             detection_delay_ms,
             restart_ms,
             fallback_ticks: w.fallback_ticks,
+            outage_fallback_ticks: served.map(|_| w.outage_fallback_ticks),
             takeover_ticks: takeover.and_then(|e| e.tick).map(|t| t - f.start_tick),
             takeover_ms: takeover.map(|e| {
                 // From the signal that ended the module (its death), else the fault's start.

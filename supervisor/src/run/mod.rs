@@ -6,6 +6,7 @@
 //! (the per-tick log, simulated quantities only), `events.jsonl`, `plant_summary.json`,
 //! `summary.json`, and `logs/` (each child's output).
 
+mod checks;
 mod csv_beside;
 mod distributed;
 pub mod failure;
@@ -203,7 +204,7 @@ fn create_run_dir(opts: &RunOptions, name: &str) -> Result<PathBuf, RunSetupErro
 /// returned; everything after the run directory exists ends in a [`RunOutcome`] with a summary.
 pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupError> {
     let loaded = apply_overrides(loaded, opts)?;
-    check_runner(&loaded, opts)?;
+    checks::check_runner(&loaded, opts)?;
     let mut prepared = prepare(&loaded, opts)?;
     let started = Instant::now();
     let Prepared { dir, run, specs, log, plant_spec, agent_specs, twin_specs, .. } = &mut prepared;
@@ -261,65 +262,6 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
     drop(lock);
     clean::remove_run_resources(&run);
     Ok(RunOutcome { dir, summary, exit: ran.exit })
-}
-
-/// What a run needs that its options may not give: a wall clock for realtime (an in-process
-/// run has none), processes for module programs, an endpoint for remote joints.
-fn check_runner(loaded: &Loaded, opts: &RunOptions) -> Result<(), RunSetupError> {
-    if opts.in_process && loaded.config.run.mode == RunMode::Realtime {
-        return Err(ConfigError::at_key(
-            &loaded.path,
-            &loaded.text,
-            "run.mode",
-            "an in-process run has no wall clock and runs lockstep only: drop `--in-process` for a realtime run, \
-             or run it with `--mode lockstep`",
-        )
-        .into());
-    }
-    if opts.in_process
-        && let Some(i) = loaded.joints.iter().position(|j| j.program.is_some())
-    {
-        return Err(ConfigError::at_key(
-            &loaded.path,
-            &loaded.text,
-            &format!("joint[{i}].controller.command"),
-            format!(
-                "joint '{}' runs a module program, which is its own process: drop `--in-process` (an in-process run computes the built-in controllers only)",
-                loaded.joints[i].name
-            ),
-        )
-        .into());
-    }
-    if opts.in_process
-        && let Some(i) = loaded.joints.iter().position(|j| j.standby)
-    {
-        let key =
-            if loaded.config.joints[i].standby.is_some() { format!("joint[{i}].standby") } else { "runtime.standby".into() };
-        return Err(ConfigError::at_key(
-            &loaded.path,
-            &loaded.text,
-            &key,
-            format!(
-                "joint '{}' has a hot standby, a second module process: drop `--in-process` (an in-process run has one \
-                 controller per joint), or set `standby = \"none\"`",
-                loaded.joints[i].name
-            ),
-        )
-        .into());
-    }
-    if !opts.in_process
-        && loaded.config.runtime.listen.is_none()
-        && let Some(i) = loaded.config.joints.iter().position(|j| j.host.is_some())
-    {
-        return Err(ConfigError::at_key(
-            &loaded.path,
-            &loaded.text,
-            &format!("joint[{i}].host"),
-            "a remote joint needs an endpoint to listen on: set `runtime.listen` or pass `mrm run --listen tcp/ADDR:PORT`",
-        )
-        .into());
-    }
-    Ok(())
 }
 
 /// A run directory ready for the processes: the resolved config, the spec files, the event log
