@@ -16,6 +16,9 @@ import math
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from marked_tables import fill_or_check  # noqa: E402
+
 BENCH = Path(__file__).resolve().parents[2] / "docs" / "bench"
 
 
@@ -207,22 +210,6 @@ TABLES = {
 }
 
 
-def fill(page):
-    lines, out, i = page.splitlines(), [], 0
-    while i < len(lines):
-        line = lines[i]
-        out.append(line)
-        i += 1
-        if line.startswith("<!-- bench: ") and line.endswith(" -->"):
-            name = line[len("<!-- bench: "):-len(" -->")]
-            if name not in TABLES:
-                raise SystemExit(f"no bench table named {name!r} (known: {', '.join(TABLES)})")
-            while i < len(lines) and (lines[i].startswith("|") or lines[i] == ""):
-                i += 1
-            out.extend([""] + TABLES[name]() + [""])
-    return "\n".join(out) + "\n"
-
-
 def main(argv):
     if len(argv) == 1:
         for name, render in TABLES.items():
@@ -230,16 +217,8 @@ def main(argv):
         return
     if len(argv) != 3 or argv[1] not in ("--fill", "--check"):
         raise SystemExit(__doc__)
-    doc = Path(argv[2])
-    page = doc.read_text()
-    filled = fill(page)
-    if argv[1] == "--fill":
-        doc.write_text(filled)
-        return
-    stale = [f"{doc}:{k + 1}: the page says\n  {a}\nthe JSON gives\n  {b}" for k, (a, b) in enumerate(zip(page.splitlines(), filled.splitlines())) if a != b]
-    if stale or page.count("\n") != filled.count("\n"):
-        raise SystemExit("\n".join(stale or [f"{doc}: a table's length differs from the JSON's"]) + f"\n(fix: {argv[0]} --fill {doc}, then reread the prose)")
-    print(f"{doc}: every marked table matches docs/bench/")
+    tables = {name: "\n".join(render()) for name, render in TABLES.items()}
+    fill_or_check(argv[1], argv[2], "bench", tables, "docs/bench/", f"{argv[0]} --fill {argv[2]}")
 
 
 if __name__ == "__main__":

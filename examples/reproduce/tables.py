@@ -18,6 +18,9 @@ import json
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from marked_tables import fill_or_check  # noqa: E402
+
 
 def read_table(path, first_column, nth=0):
     """The `nth` markdown table of `path` whose header starts with `first_column`."""
@@ -217,42 +220,12 @@ def main():
         ("The 120 s run: critic weight w_c1", verbatim(out, "long_120s", "joint: critic weight w_c1 at")),
         ("Verdict", verdict(out)),
     ]
-    if len(sys.argv) == 4 and sys.argv[2] == "--fill":
-        doc = Path(sys.argv[3])
-        doc.write_text(fill(doc.read_text(), dict(sections), doc))
-        return
-    if len(sys.argv) == 4 and sys.argv[2] == "--check":
-        doc = Path(sys.argv[3])
-        page = doc.read_text()
-        stale = [
-            f"{doc}:{k + 1}: the page says\n  {a}\nthe run gives\n  {b}"
-            for k, (a, b) in enumerate(zip(page.splitlines(), fill(page, dict(sections), doc).splitlines()))
-            if a != b
-        ]
-        if stale or len(page.splitlines()) != len(fill(page, dict(sections), doc).splitlines()):
-            raise SystemExit("\n".join(stale or [f"{doc}: a table's length differs from the run's"]) + f"\n(fix: tables.py {out} --fill {doc}, then reread the prose)")
-        print(f"{doc}: every marked table matches {out}")
+    if len(sys.argv) == 4 and sys.argv[2] in ("--fill", "--check"):
+        fix = f"tables.py {out} --fill {sys.argv[3]}"
+        fill_or_check(sys.argv[2], sys.argv[3], "table", dict(sections), str(out), fix)
         return
     for title, table in sections:
         print(f"### {title}\n\n{table}\n")
-
-
-def fill(page, tables, doc):
-    """`page` (the text of `doc`) with each marked table replaced by the regenerated one."""
-    lines = page.splitlines()
-    out, i = [], 0
-    while i < len(lines):
-        line = lines[i]
-        out.append(line)
-        i += 1
-        if line.startswith("<!-- table: ") and line.endswith(" -->"):
-            title = line[len("<!-- table: "):-len(" -->")]
-            if title not in tables:
-                raise SystemExit(f"{doc}: no table titled {title!r}")
-            while i < len(lines) and (lines[i].startswith("|") or lines[i] == ""):
-                i += 1
-            out.extend(["", tables[title], ""])
-    return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":
