@@ -158,3 +158,14 @@ fn six_dof_ros34pw2_at_tolerance_100_keeps_the_outcome_at_a_few_evaluations_per_
     // evaluations per tick.
     assert_adaptive_matches_rk4(&c, 20.0, 1.05);
 }
+
+/// In contact (examples/integrators/contact.toml: the paper experiment pressing into a table
+/// from 1.5 s) rk4_adaptive takes all substeps while a probe touches or can reach the
+/// obstacle, so its errors are RK4 x10's; a tick of fewer substeps in contact would move the
+/// torque sensor by the penalty's stiffness.
+#[test]
+fn in_contact_rk4_adaptive_takes_rk4_x10_s_substeps() {
+    let _serial = serial();
+    let c = compare("../examples/integrators/contact.toml", "3", "10");
+    assert_adaptive_matches_rk4(&c, 40.0, 1.05);
+}

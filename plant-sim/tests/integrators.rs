@@ -272,3 +272,37 @@ fn rk4_adaptive_is_deterministic_and_does_not_allocate() {
 fn ros34pw2_is_deterministic_and_does_not_allocate() {
     deterministic_and_allocation_free(Integrator::Ros34pw2, 1);
 }
+
+/// rk4_adaptive's a-posteriori guard: a tick that ends with fewer than all substeps taken never
+/// has a joint whose velocity changed sign or ended within 2 regularisation velocities of zero
+/// (such a tick is redone with all substeps, and its first attempt counts as rejected).
+#[test]
+fn rk4_adaptive_never_keeps_a_short_tick_that_came_near_the_friction_layer() {
+    let friction = FrictionParams::default();
+    let s = spec("six_dof_modular.urdf", Integrator::Rk4Adaptive, 10, friction, TorqueSensorParams::default());
+    let mut p = Plant::new(&s).unwrap();
+    let n = p.dof();
+    let (_, link) = p.dynamics_mut().rnea(&s.initial_q_rad, &vec![0.0; n], &vec![0.0; n], true, None);
+    let gravity_motor: Vec<f64> = link.iter().map(|t| t / 100.0).collect();
+    let guard = 2.0 * friction.regularization_velocity_rad_s;
+    let (mut short, mut redone) = (0, 0);
+    for k in 0..3000 {
+        let before: Vec<f64> = p.qd().to_vec();
+        let (steps0, rejected0) = p.integrator_steps();
+        p.step(&command(k, n, &gravity_motor));
+        let (steps1, rejected1) = p.integrator_steps();
+        redone += u64::from(rejected1 > rejected0);
+        if steps1 - steps0 < 10 {
+            short += 1;
+            for (i, (&v0, &v1)) in before.iter().zip(p.qd()).enumerate() {
+                assert!(
+                    v1.abs() >= guard && v1.signum() == v0.signum(),
+                    "tick {k}, joint {i}: {v0} -> {v1} in {} substeps",
+                    steps1 - steps0
+                );
+            }
+        }
+    }
+    assert!(short > 300, "only {short} short ticks: the test checks nothing");
+    assert!(redone > 0, "no tick was redone: the guard never acted on this trajectory");
+}

@@ -5,6 +5,12 @@
 use super::Plant;
 use crate::physics::integrator::StiffPart;
 
+/// rk4_adaptive's a-posteriori guard: a tick taken with fewer than all substeps is redone with
+/// all of them when a joint's velocity, at the end of any substep, changed sign or came within
+/// this many regularisation velocities of zero (the friction layer's steep part is within
+/// about one).
+pub const LAYER_GUARD_REGULARIZATIONS: f64 = 2.0;
+
 impl Plant {
     /// `substeps` equal RK4 steps over the tick from `(t0, x_k)`, whose derivatives are in the
     /// scratch buffers; with `relaxing_filters` the sensor filters by exponential quadrature
@@ -12,8 +18,16 @@ impl Plant {
     ///
     /// [`Rk4::step_with_relaxing_aux`]: crate::physics::integrator::Rk4::step_with_relaxing_aux
     pub(super) fn integrate_rk4(&mut self, t0: f64, substeps: u32, relaxing_filters: bool) {
+        self.integrate_rk4_watching(t0, substeps, relaxing_filters, false);
+    }
+
+    /// [`Plant::integrate_rk4`]; with `watch`, returns whether every joint's velocity stayed
+    /// clear of the friction layer at the end of every substep (same sign as at the tick's
+    /// start, and beyond [`LAYER_GUARD_REGULARIZATIONS`] regularisation velocities of zero).
+    fn integrate_rk4_watching(&mut self, t0: f64, substeps: u32, relaxing_filters: bool, watch: bool) -> bool {
         let h = self.period / substeps as f64;
         self.steps += substeps as u64;
+        let mut clear = true;
         for s in 0..substeps {
             let t = t0 + s as f64 * h;
             let (physics, cmd) = (&mut self.physics, &self.cmd);
@@ -27,7 +41,50 @@ impl Plant {
                 (false, Some((qdd0, zdot0))) => self.rk4.step_with_aux_first_stage(t, q, qd, z, h, qdd0, zdot0, f),
                 (false, None) => self.rk4.step_with_aux(t, q, qd, z, h, f),
             }
+            if watch {
+                for i in 0..self.qd.len() {
+                    // A joint without a friction layer has no layer to come near.
+                    let friction = &self.physics.friction[i];
+                    if friction.max_slope_nm_s_per_rad() <= 0.0 {
+                        continue;
+                    }
+                    let guard = LAYER_GUARD_REGULARIZATIONS * friction.regularization_velocity_rad_s;
+                    let v = self.qd[i];
+                    if v.abs() < guard || v.signum() != self.start_qd[i].signum() {
+                        clear = false;
+                    }
+                }
+            }
         }
+        clear
+    }
+
+    /// `rk4_adaptive` over the tick starting at `t0` (docs/physics.md, "Integrator"): all
+    /// `substeps` while an obstacle is touched or within reach
+    /// ([`Physics::contact_possible`](super::rhs::Physics::contact_possible)), else
+    /// [`Plant::layer_substeps`]; a tick taken with fewer than all is redone from its start
+    /// with all of them when its own result shows a joint near the friction layer
+    /// ([`LAYER_GUARD_REGULARIZATIONS`]). The redone attempt's steps count as rejected. Every
+    /// decision depends on the tick's own computation: deterministic.
+    pub(super) fn integrate_rk4_adaptive(&mut self, t0: f64) {
+        let all = self.substeps;
+        let n = if self.physics.contact_possible(&self.qd, self.period) { all } else { self.layer_substeps(t0) };
+        if n == all {
+            self.integrate_rk4(t0, all, true);
+            return;
+        }
+        self.start_q.copy_from_slice(&self.q);
+        self.start_qd.copy_from_slice(&self.qd);
+        self.start_z.copy_from_slice(&self.filtered);
+        if self.integrate_rk4_watching(t0, n, true, true) {
+            return;
+        }
+        self.q.copy_from_slice(&self.start_q);
+        self.qd.copy_from_slice(&self.start_qd);
+        self.filtered.copy_from_slice(&self.start_z);
+        self.steps -= n as u64;
+        self.rejected_steps += n as u64;
+        self.integrate_rk4(t0, all, true);
     }
 
     /// `rk4_adaptive`'s substeps for the tick starting at `t0`: `ceil(substeps * min(1, 2 s))`

@@ -2,7 +2,7 @@
 //!
 //! Per control period `T` the plant holds the motor torque commands (zero-order hold) and
 //! integrates, with `substeps` steps of `h = T / substeps` of the selected
-//! [`Integrator`] (ROS34PW2 by default, RK4 as the reference),
+//! [`Integrator`] (RK4 by default, the reference; rk4_adaptive and ROS34PW2 as options),
 //!
 //! `M(q) qdd + C(q, qd) qd + G(q) = gamma (sat(tau) - f(q, qd, t)) + (1 - kappa) J^T F + kappa J^T F`
 //!
@@ -164,6 +164,10 @@ pub struct Plant {
     any_unfiltered: bool,
     qdd_scratch: Vec<f64>,
     zdot_scratch: Vec<f64>,
+    /// rk4_adaptive: the state at the start of the tick, for a tick it redoes.
+    start_q: Vec<f64>,
+    start_qd: Vec<f64>,
+    start_z: Vec<f64>,
     period: f64,
     substeps: u32,
     tick: u64,
@@ -422,6 +426,9 @@ impl Plant {
             any_unfiltered: spec.joints.iter().any(|j| j.torque_sensor.filter_rate().is_none()),
             qdd_scratch: vec![0.0; n],
             zdot_scratch: vec![0.0; n],
+            start_q: vec![0.0; n],
+            start_qd: vec![0.0; n],
+            start_z: vec![0.0; n],
             period: spec.control_period_s,
             substeps: spec.substeps,
             tick: 0,
@@ -550,7 +557,7 @@ impl Plant {
         match self.integrator {
             Integrator::Rk4 => self.integrate_rk4(t0, self.substeps, false),
             Integrator::Ros34pw2 => self.integrate_rosenbrock(t0),
-            Integrator::Rk4Adaptive => self.integrate_rk4(t0, self.layer_substeps(t0), true),
+            Integrator::Rk4Adaptive => self.integrate_rk4_adaptive(t0),
         }
         self.tick += 1;
         if self.any_unfiltered {

@@ -116,6 +116,31 @@ impl Physics {
         any
     }
 
+    /// Whether a probe of an obstacle touches it, or could within `horizon_s` (twice its
+    /// distance covered at its current speed bound, plus 0.1 mm): the poses are those of the
+    /// last evaluation, the tick's start. The speed bound is the sum over the joints below
+    /// the probe of `|axis x r| |qd|`.
+    pub(super) fn contact_possible(&self, qd: &[f64], horizon_s: f64) -> bool {
+        if self.obstacles.is_empty() {
+            return false;
+        }
+        let model = self.dynamics.model();
+        let poses = self.dynamics.poses();
+        self.obstacles.iter().any(|ob| {
+            ob.probes.iter().any(|&(k, ref p_link)| {
+                let p_world = poses[k].transform_point(p_link);
+                let (depth, _) = ob.obstacle.penetration(&p_world);
+                let speed: f64 = (0..=k)
+                    .map(|j| {
+                        let axis = poses[j].rotation * model.joints[j].axis;
+                        axis.cross(&(p_world - poses[j].translation)).norm() * qd[j].abs()
+                    })
+                    .sum();
+                depth > -(2.0 * speed * horizon_s + 1e-4)
+            })
+        })
+    }
+
     /// `qdd` and the sensor-filter derivatives at `(t, q, qd, z)` under motor commands `cmd`.
     pub(super) fn derivatives(
         &mut self,
