@@ -429,3 +429,35 @@ fn user_modules_run_with_a_hot_standby_and_a_kill_costs_no_tick() {
         assert_eq!(q(&free), q(&killed), "{module}: the twin continues exactly");
     }
 }
+
+/// A module that says its checkpoint is complete but keeps state outside it: once a twin
+/// restored from that checkpoint answers, its answers differ from the active module's, and the
+/// plant reports it (`standby_diverged`). A corrupt fault on the twin is no divergence.
+#[test]
+fn a_twin_whose_checkpoint_misses_state_is_reported_diverged() {
+    if !python_has_mrm_agent() {
+        return;
+    }
+    let _serial = serial();
+    let dir = temp_dir("standby-diverged");
+    std::fs::write(
+        dir.join("hidden.py"),
+        "import mrm_agent\n\nclass Hidden:\n    terms = ()\n    checkpoint_complete = True  # not true: `steps` is not in it\n\n    def __init__(self, params):\n        self.steps = 0\n\n    def step(self, obs):\n        self.steps += 1\n        return 1e-5 * self.steps\n\n    def checkpoint(self):\n        return ()\n\n    def restore(self, values):\n        pass\n\nmrm_agent.serve(Hidden)\n",
+    )
+    .unwrap();
+    let cfg = config_with(&dir, r#"{ command = ["python3", "hidden.py"] }"#);
+    let run = |name: &str, faults: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec!["--duration", "2", "--no-csv", "--no-reference", "--set", "runtime.standby=hot"];
+        for f in faults {
+            args.extend_from_slice(&["--fault", f]);
+        }
+        assert_ok(&run_with(cfg.to_str().unwrap(), &out, &args));
+        mrm_protocol::events::read_events(&out)
+            .into_iter()
+            .filter(|e| matches!(e.event, mrm_protocol::events::RunEvent::StandbyDiverged { .. }))
+            .count()
+    };
+    assert_eq!(run("corrupt", &["corrupt:joint=0@0.5s..0.6s,value=absurd,target=standby"]), 0, "a corrupt twin is no divergence");
+    assert_eq!(run("kill", &["kill:joint=0@1s"]), 1, "the restored twin starts its hidden count again");
+}

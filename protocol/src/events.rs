@@ -201,8 +201,8 @@ pub enum RunEvent {
         cause: TakeoverCause,
     },
     /// Hot standby: the twin's answer to a tick differs from the active module's (torque or
-    /// checkpoint, bit for bit): their states are no longer equal. Reported once until the
-    /// twin is replaced.
+    /// checkpoint, bit for bit, outside a corrupt fault's window): their states are no longer
+    /// equal. Reported once until the twin is replaced.
     StandbyDiverged {
         /// The joint.
         joint: usize,

@@ -23,8 +23,9 @@
 //!   (so a dead or silent active module costs no tick of fallback even before it is declared
 //!   down); the roles swap when the supervisor reports the death or the watchdog fires.
 //! - Every answer of either module to the same tick is compared (torque and checkpoint, bit
-//!   for bit, through a 64-bit digest): a difference is a [`RunEvent::StandbyDiverged`],
-//!   once until the twin is replaced.
+//!   for bit, through a 64-bit digest; not inside a corrupt fault's window on the joint, where
+//!   a module rewrites its torque on purpose): a difference is a
+//!   [`RunEvent::StandbyDiverged`], once until the twin is replaced.
 //!
 //! A stalled module cannot be resynchronised in place (a controller refuses a restore after
 //! its first step): when the stall of a module that lost its turn ends, the plant asks for it
@@ -117,7 +118,8 @@ impl Standby {
     }
 }
 
-/// The digest of a command's torque and checkpoint, bit for bit (FNV-1a over the bits).
+/// The digest of a command's torque and checkpoint (the controller's state after the step),
+/// bit for bit (FNV-1a over the bits).
 fn digest(cmd: &JointCommand) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     let mut mix = |v: u64| {
@@ -246,13 +248,16 @@ impl Coordinator {
     }
 
     fn compare(&mut self, j: usize) {
+        let corrupting = |tick: u64| {
+            self.faults.iter().any(|f| f.joint == j && f.kind == mrm_protocol::faults::FaultKind::Corrupt && f.active_at(tick))
+        };
+        let Some(s) = self.standby[j].as_ref() else { return };
+        let differ = match (s.active_digest, s.twin_digest) {
+            (Some((ta, da)), Some((tt, dt))) => ta == tt && da != dt && !corrupting(ta),
+            _ => false,
+        };
         let Some(s) = self.standby[j].as_mut() else { return };
-        if let (Some((ta, da)), Some((tt, dt))) = (s.active_digest, s.twin_digest)
-            && ta == tt
-            && da != dt
-            && !s.diverged
-            && s.twin == TwinPresence::Up
-        {
+        if differ && !s.diverged && s.twin == TwinPresence::Up {
             s.diverged = true;
             let slot = s.twin_slot();
             self.emit(RunEvent::StandbyDiverged { joint: j, slot });
