@@ -221,15 +221,27 @@ impl<C: TickCore> Hub<C> {
 
     /// Waits (bounded) for the READY of joint `j`'s restarted twin. Returns whether it came.
     fn await_restarted_twin<P: Peers>(&mut self, peers: &mut P, j: usize, k: u64, wait: Duration) -> Result<bool, P::Stop> {
+        self.await_ready(peers, j, k, wait, Coordinator::twin_is_ready)
+    }
+
+    /// Drains and polls until `ready(coord, j)` or `wait` has passed. Returns whether it was.
+    fn await_ready<P: Peers>(
+        &mut self,
+        peers: &mut P,
+        j: usize,
+        k: u64,
+        wait: Duration,
+        ready: fn(&Coordinator, usize) -> bool,
+    ) -> Result<bool, P::Stop> {
         let deadline = Instant::now() + wait;
         loop {
             self.drain(peers, j, k, true)?;
-            if self.coord.twin_is_ready(j) {
+            if ready(&self.coord, j) {
                 return Ok(true);
             }
             self.poll(peers)?;
             if !peers.nap(deadline) {
-                return Ok(self.coord.twin_is_ready(j));
+                return Ok(ready(&self.coord, j));
             }
         }
     }
@@ -252,17 +264,7 @@ impl<C: TickCore> Hub<C> {
     /// Waits (bounded) for the READY of joint `j`'s restarted agent. Returns whether it came.
     fn await_restarted_agent<P: Peers>(&mut self, peers: &mut P, j: usize, k: u64, wait: Duration) -> Result<bool, P::Stop> {
         self.emit(peers, RunEvent::AwaitingRestart { joint: j })?;
-        let deadline = Instant::now() + wait;
-        loop {
-            self.drain(peers, j, k, true)?;
-            if self.coord.is_ready(j) {
-                return Ok(true);
-            }
-            self.poll(peers)?;
-            if !peers.nap(deadline) {
-                return Ok(self.coord.is_ready(j));
-            }
-        }
+        self.await_ready(peers, j, k, wait, Coordinator::is_ready)
     }
 
     /// Each joint that receives measurements gets its own, stamped now (when `stamp`) and
