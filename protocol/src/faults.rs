@@ -86,6 +86,13 @@ pub enum FaultTarget {
     Standby,
 }
 
+impl FaultTarget {
+    /// Whether it is [`FaultTarget::Active`], the default (serde leaves it out then).
+    pub fn is_active(&self) -> bool {
+        *self == FaultTarget::Active
+    }
+}
+
 impl std::fmt::Display for FaultTarget {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {

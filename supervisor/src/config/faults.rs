@@ -68,16 +68,12 @@ pub struct FaultConfig {
     pub value: Option<CorruptValue>,
     /// Which of the joint's modules: `active` (default) or `standby` (its hot standby twin;
     /// kill, stall and corrupt).
-    #[serde(default, skip_serializing_if = "is_active")]
+    #[serde(default, skip_serializing_if = "FaultTarget::is_active")]
     pub target: FaultTarget,
     /// Where it came from when not from the file (`--fault SPEC`), for error messages.
     #[serde(skip)]
     #[schemars(skip)]
     pub origin: Option<String>,
-}
-
-fn is_active(t: &FaultTarget) -> bool {
-    *t == FaultTarget::Active
 }
 
 fn default_policy() -> RestartPolicy {

@@ -26,7 +26,7 @@ pub struct FaultMetrics {
     /// Joint name.
     pub joint_name: String,
     /// The module it acted on: `active` or `standby` (hot standby).
-    #[serde(default, skip_serializing_if = "is_active")]
+    #[serde(default, skip_serializing_if = "FaultTarget::is_active")]
     pub target: FaultTarget,
     /// Start, s.
     pub start_s: f64,
@@ -69,10 +69,6 @@ pub struct FaultMetrics {
     /// outside every fault window.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub collateral: Option<Collateral>,
-}
-
-fn is_active(t: &FaultTarget) -> bool {
-    *t == FaultTarget::Active
 }
 
 /// Collateral damage of a realtime fault: the other joints' deadline misses and the plant's

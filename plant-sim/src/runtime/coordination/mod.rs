@@ -394,11 +394,6 @@ impl Coordinator {
         self.deterministic = false;
     }
 
-    /// The supervisor reports that joint `j`'s agent died (an unplanned exit).
-    pub fn agent_died(&mut self, j: usize) {
-        self.slot_died(j, ModuleSlot::A);
-    }
-
     /// The supervisor reports that the process in `slot` of joint `j` died (an unplanned
     /// exit): with a hot standby, the twin takes over (or the twin is down); else joint `j`
     /// is down.

@@ -285,7 +285,7 @@ fn an_unplanned_restart_is_served_as_soon_as_the_agent_is_ready() {
     c.restored(0, false, 0);
     assert_eq!(events(&mut c), vec![RunEvent::JointUp { joint: 0, how: Comeback::Cold }]);
     // A death reported by the supervisor.
-    c.agent_died(1);
+    c.slot_died(1, ModuleSlot::A);
     assert_eq!(c.presence(1), Presence::Down);
     assert_eq!(c.restore_due(1, 4), RestoreDue::No, "not before its READY");
     c.arrival(1, &ready(1), 4, 0);
@@ -297,7 +297,7 @@ fn a_death_during_a_planned_kill_is_expected() {
     let p = plan(vec![fault(0, FaultKind::Kill, 0, 0, 1)], RestartPolicy::OnFailure);
     let mut c = started(RunMode::Lockstep, &p);
     c.begin_tick(0, 0);
-    c.agent_died(0);
+    c.slot_died(0, ModuleSlot::A);
     assert!(matches!(c.presence(0), Presence::Killed { .. }));
     assert!(c.deterministic());
 }
@@ -363,7 +363,7 @@ fn a_fault_window_lasts_until_its_joint_is_back_and_its_misses_are_kept_apart() 
     // The kill at tick 2: the window stays open past its end tick while the joint is away.
     tick(&mut c, 2, [true, false]);
     assert_eq!(c.disturbing(), Some(0));
-    c.agent_died(1);
+    c.slot_died(1, ModuleSlot::A);
     for k in 3..6 {
         tick(&mut c, k, [k != 4, false]);
         assert_eq!(c.disturbing(), Some(0), "tick {k}: joint 1 is not back");
