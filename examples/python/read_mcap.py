@@ -43,6 +43,10 @@ def main(argv):
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            # The 3D channels (/tf, /scene, /log: the SDK's protobuf messages) and the robot
+            # description are checked by examples/foxglove/check_mcap.py.
+            if channel.message_encoding != "json" or channel.topic == "/robot_description":
+                continue
             body = json.loads(message.data)
             if channel.topic == "/events":
                 events += 1

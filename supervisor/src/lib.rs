@@ -7,7 +7,9 @@
 //!   policy, the event log, the summary and fault metrics;
 //! - [`commands`]: `validate`, `init`, `dynamics`, `sweep`, `campaign`, `bench`;
 //! - [`report`], [`plot`]: figures and metrics of a run;
-//! - [`clean`]: run locks and leftovers of dead runs.
+//! - [`clean`]: run locks and leftovers of dead runs;
+//! - [`viewer`]: what Foxglove shows of a run (the arm in 3D, the records, the events), to an
+//!   MCAP file or live.
 
 pub mod clean;
 pub mod cli;
@@ -18,3 +20,4 @@ pub mod plot;
 pub mod remote;
 pub mod report;
 pub mod run;
+pub mod viewer;

@@ -286,7 +286,19 @@ impl PlantSpec {
                 direction: Vec3::from(p.direction).normalize(),
             });
         }
-        let mut obstacles = Vec::new();
+        let obstacles = (self.obstacles.iter().zip(self.contact_probes()?))
+            .map(|(ob, probes)| ResolvedObstacle { obstacle: ob.clone(), law: ob.law(), probes })
+            .collect();
+        Ok((pulses, obstacles))
+    }
+
+    /// The probe points of every obstacle, in obstacle order, as (joint whose link carries the
+    /// point, point in that link's frame, m): the configured probes, or by default every joint
+    /// origin and every fixed frame on a moving link. An unknown probe link is an error naming
+    /// its key.
+    pub fn contact_probes(&self) -> Result<Vec<Vec<(usize, Vec3)>>, PlantError> {
+        let model = &self.model;
+        let mut all = Vec::with_capacity(self.obstacles.len());
         for (o, ob) in self.obstacles.iter().enumerate() {
             let probes = if ob.probes().is_empty() {
                 let mut v: Vec<(usize, Vec3)> = (0..model.dof()).map(|k| (k, Vec3::zeros())).collect();
@@ -296,12 +308,20 @@ impl PlantSpec {
                 ob.probes()
                     .iter()
                     .enumerate()
-                    .map(|(pi, p)| Ok((find(&p.link, format!("obstacle[{o}].probes[{pi}].link"))?, Vec3::from(p.point_m))))
+                    .map(|(pi, p)| {
+                        let joint = model.joint_index(&p.link).ok_or_else(|| {
+                            err(
+                                format!("obstacle[{o}].probes[{pi}].link"),
+                                format!("no joint named '{}' (joints: {})", p.link, joint_names(model)),
+                            )
+                        })?;
+                        Ok((joint, Vec3::from(p.point_m)))
+                    })
                     .collect::<Result<_, PlantError>>()?
             };
-            obstacles.push(ResolvedObstacle { obstacle: ob.clone(), law: ob.law(), probes });
+            all.push(probes);
         }
-        Ok((pulses, obstacles))
+        Ok(all)
     }
 
     /// What only the dynamics can tell, at the initial pose: a finite, positive definite mass

@@ -142,6 +142,17 @@ pub enum Command {
         /// `tcp/10.0.0.1:7447` (overrides `runtime.listen`; docs/multi-host.md).
         #[arg(long, value_name = "ENDPOINT")]
         listen: Option<String>,
+        /// Serve the run live to Foxglove (WebSocket) on this address while it goes: the arm in
+        /// 3D, the joints, the events (docs/outputs.md, "Viewers"); default 127.0.0.1:8765.
+        #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::viewer::live::DEFAULT_VIEW_ADDR)]
+        view: Option<std::net::SocketAddr>,
+        /// Rate of the live view's samples, Hz of simulated time.
+        #[arg(long = "view-rate", value_name = "HZ", default_value_t = crate::viewer::DEFAULT_VIEW_RATE_HZ, value_parser = rate_hz, requires = "view")]
+        view_rate_hz: f64,
+        /// Serve `--view` on an address that is not loopback (the protocol has no
+        /// authentication: anyone who reaches the port sees the run).
+        #[arg(long = "view-public", requires = "view")]
+        view_public: bool,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -208,9 +219,14 @@ pub enum Command {
         /// Joints kept, by name (comma-separated; default all).
         #[arg(long, value_delimiter = ',')]
         joints: Vec<String>,
-        /// Output file (default RUN_DIR/ticks.csv, RUN_DIR/export.csv for a cut, RUN_DIR/ticks.mcap).
+        /// Output file (default RUN_DIR/ticks.csv, RUN_DIR/export.csv for a cut, RUN_DIR/ticks.mcap,
+        /// RUN_DIR/robot.urdf).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Rate of the 3D channels of an MCAP export (`/tf`, `/scene`), Hz; every tick at or above
+        /// the control rate.
+        #[arg(long = "tf-rate", value_name = "HZ", default_value_t = crate::viewer::DEFAULT_VIEW_RATE_HZ, value_parser = rate_hz)]
+        tf_rate_hz: f64,
     },
     /// N runs with random faults drawn from a seed, in parallel, and one table.
     Campaign {
@@ -457,4 +473,10 @@ fn joint_count_or_none(s: &str) -> Result<Option<usize>, String> {
         "" | "none" => Ok(None),
         n => n.parse().map(Some).map_err(|e| format!("`{n}`: {e} (a joint count, or `none`)")),
     }
+}
+
+/// A rate in Hz on the command line: finite and above 0.
+fn rate_hz(s: &str) -> Result<f64, String> {
+    let rate: f64 = s.parse().map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    if rate.is_finite() && rate > 0.0 { Ok(rate) } else { Err(format!("{s}: a rate must be above 0 Hz")) }
 }

@@ -132,8 +132,8 @@ pub fn dispatch(cli: Cli) -> ExitCode {
         Command::Run { .. } => run(cli.command),
         Command::Report { run_dir, against } => report(&run_dir, against.as_deref()),
         Command::Compare { runs, out } => compare(&runs, out),
-        Command::Export { run_dir, format, from_s, to_s, joints, out } => {
-            export(crate::commands::export::ExportRequest { run_dir, format, from_s, to_s, joints, out })
+        Command::Export { run_dir, format, from_s, to_s, joints, out, tf_rate_hz } => {
+            export(crate::commands::export::ExportRequest { run_dir, format, from_s, to_s, joints, out, tf_rate_hz })
         }
         Command::Campaign { config, runs, seed, duration, mode, standby, out, jobs, quiet } => {
             let plan = commands::campaign::CampaignPlan { runs, seed, duration, mode, standby };
@@ -273,6 +273,9 @@ fn report(run_dir: &Path, against: Option<&Path>) -> Result<(), CliError> {
 fn export(req: crate::commands::export::ExportRequest) -> Result<(), CliError> {
     let out = crate::commands::export::export(&req).map_err(CliError::input)?;
     println(out.path.display());
+    if req.format == crate::commands::export::ExportFormat::Urdf {
+        return Ok(());
+    }
     let mut end = format!("log: {} ticks, to t = {:.3} s", out.log_ticks, out.log_last_t_s);
     if let Some(note) = out.log_end_note {
         end.push_str(&format!("; {note}, exported to the last complete frame"));
@@ -431,6 +434,9 @@ fn run(command: Command) -> Result<(), CliError> {
         rt,
         no_timestamps,
         listen,
+        view,
+        view_rate_hz,
+        view_public,
         quiet,
     } = command
     else {
@@ -464,10 +470,11 @@ fn run(command: Command) -> Result<(), CliError> {
         rt,
         timestamps: no_timestamps.then_some(false),
         listen,
+        view: view.map(|addr| crate::viewer::live::ViewOptions { addr, rate_hz: view_rate_hz, public: view_public }),
         ..Default::default()
     };
     let outcome = crate::run::run(loaded, &opts).map_err(|e| match e {
-        crate::run::RunSetupError::Config(_) => CliError::input(e),
+        crate::run::RunSetupError::Config(_) | crate::run::RunSetupError::View(_) => CliError::input(e),
         _ => CliError::failed(e),
     })?;
     let s = &outcome.summary;

@@ -4,7 +4,9 @@
 //! `tau` optional, zero if absent) and writes one JSON line per input with the mass matrix,
 //! gravity, nonlinear effects, Coriolis torques, inverse and forward dynamics, the tip pose and
 //! Jacobian (world-aligned, linear rows first, at the origin of the last moving joint's child
-//! link) and the energies. Joint order is the chain order of the moving joints.
+//! link), the world pose of every moving link (`link_poses`, by link name: the forward
+//! kinematics the viewer's `/tf` carries) and the energies. Joint order is the chain order of
+//! the moving joints.
 
 use std::io::{BufRead, Write};
 
@@ -31,6 +33,22 @@ struct TipPose {
     p: [f64; 3],
 }
 
+impl From<&Pose> for TipPose {
+    fn from(pose: &Pose) -> TipPose {
+        TipPose {
+            rotation: std::array::from_fn(|r| std::array::from_fn(|c| pose.rotation[(r, c)])),
+            p: [pose.translation.x, pose.translation.y, pose.translation.z],
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct LinkPose {
+    link: String,
+    #[serde(flatten)]
+    pose: TipPose,
+}
+
 #[derive(Serialize)]
 struct Output {
     mass_matrix: Vec<Vec<f64>>,
@@ -41,6 +59,7 @@ struct Output {
     forward_dynamics: Vec<f64>,
     tip_pose: TipPose,
     jacobian: Vec<Vec<f64>>,
+    link_poses: Vec<LinkPose>,
     kinetic_energy: f64,
     potential_energy: f64,
 }
@@ -114,11 +133,10 @@ pub fn run(model: RobotModel, input: impl BufRead, mut output: impl Write) -> Re
         let forward_dynamics = dynamics.forward_dynamics(&q, &qd, &tau, None).to_vec();
         let j = dynamics.frame_jacobian(&q, n - 1, &Pose::IDENTITY);
         let jacobian = (0..6).map(|r| (0..n).map(|c| j[(r, c)]).collect()).collect();
-        let tip = dynamics.poses()[n - 1];
-        let tip_pose = TipPose {
-            rotation: std::array::from_fn(|r| std::array::from_fn(|c| tip.rotation[(r, c)])),
-            p: [tip.translation.x, tip.translation.y, tip.translation.z],
-        };
+        let tip_pose = TipPose::from(&dynamics.poses()[n - 1]);
+        let link_poses = (dynamics.model().joints.iter().zip(dynamics.poses()))
+            .map(|(joint, pose)| LinkPose { link: joint.link_name.clone(), pose: pose.into() })
+            .collect();
         let out = Output {
             mass_matrix,
             gravity,
@@ -128,6 +146,7 @@ pub fn run(model: RobotModel, input: impl BufRead, mut output: impl Write) -> Re
             forward_dynamics,
             tip_pose,
             jacobian,
+            link_poses,
             kinetic_energy: dynamics.kinetic_energy(&q, &qd),
             potential_energy: dynamics.potential_energy(&q),
         };

@@ -20,17 +20,17 @@ use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
-use mrm_protocol::record::schema::COMMON_COLUMNS;
-use mrm_protocol::record::{JointRecord, LogReader, RecordFileError, TickRecord};
-use serde::Serialize;
+use mrm_protocol::record::{LogReader, RecordFileError, TickRecord};
 
 /// Output formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExportFormat {
     /// `ticks.csv` columns.
     Csv,
-    /// MCAP with JSON messages and JSON Schemas.
+    /// MCAP for Foxglove: the run's records as JSON with JSON Schemas, the arm in 3D.
     Mcap,
+    /// The robot description the MCAP carries (a URDF written from the run's model).
+    Urdf,
 }
 
 /// What to export.
@@ -48,6 +48,8 @@ pub struct ExportRequest {
     pub joints: Vec<String>,
     /// Output file (default: in the run directory, see the module docs).
     pub out: Option<PathBuf>,
+    /// Rate of the 3D channels (`/tf`, `/scene`) of an MCAP export, Hz (`--tf-rate`).
+    pub tf_rate_hz: f64,
 }
 
 /// What an export wrote.
@@ -127,14 +129,30 @@ pub fn export(req: &ExportRequest) -> Result<ExportOutput, ExportError> {
         ExportFormat::Csv if cut => req.run_dir.join("export.csv"),
         ExportFormat::Csv => mrm_protocol::layout::ticks_csv(&req.run_dir),
         ExportFormat::Mcap => req.run_dir.join("ticks.mcap"),
+        ExportFormat::Urdf => req.run_dir.join("robot.urdf"),
     });
+    if req.format == ExportFormat::Urdf {
+        let urdf = crate::viewer::robot_description::urdf_of(&spec.plant.model);
+        plant_sim::runtime::process::write_atomic(&path, urdf.as_bytes())
+            .map_err(|e| ExportError::Write { path: path.clone(), message: e.to_string() })?;
+        return Ok(ExportOutput { path, ticks: 0, log_ticks: 0, log_last_t_s: 0.0, log_end_note: None });
+    }
     let bin = mrm_protocol::layout::ticks_log(&req.run_dir);
     let mut reader = LogReader::open(&bin).map_err(|e| RecordFileError::at(&bin, e))?;
     let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("out")));
     let window = Window { from_s: req.from_s.unwrap_or(f64::NEG_INFINITY), to_s: req.to_s.unwrap_or(f64::INFINITY) };
     let result = match req.format {
         ExportFormat::Csv => write_csv(&mut reader, &tmp, &joints, window),
-        ExportFormat::Mcap => write_mcap(&mut reader, &tmp, &req.run_dir, &names, &joints, window, spec.plant.control_period_s),
+        ExportFormat::Urdf => unreachable!("written above"),
+        ExportFormat::Mcap => write_mcap(
+            &mut reader,
+            &tmp,
+            &spec,
+            &req.run_dir,
+            &joints,
+            window,
+            crate::viewer::channels::decimation(req.tf_rate_hz, spec.plant.control_period_s),
+        ),
     };
     let (ticks, log_ticks, last_t) = match result {
         Ok(counts) => counts,
@@ -208,168 +226,50 @@ fn write_csv(reader: &mut LogReader, tmp: &Path, joints: &[usize], window: Windo
     Ok(counts)
 }
 
-/// A joint channel's message: tick, time, the record's common fields, its terms by name, its
-/// status.
-struct JointMessage<'a> {
-    tick: u64,
-    t: f64,
-    terms: &'a [String],
-    record: &'a JointRecord,
-}
-
-impl Serialize for JointMessage<'_> {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        use serde::ser::SerializeMap;
-        let mut m = s.serialize_map(Some(3 + COMMON_COLUMNS.len() + self.terms.len()))?;
-        m.serialize_entry("tick", &self.tick)?;
-        m.serialize_entry("t", &self.t)?;
-        for (name, v) in COMMON_COLUMNS.iter().zip(self.record.common()) {
-            m.serialize_entry(name, &v)?;
-        }
-        for (name, v) in self.terms.iter().zip(self.record.terms.as_slice()) {
-            m.serialize_entry(name, v)?;
-        }
-        m.serialize_entry("status", &self.record.status)?;
-        m.end()
-    }
-}
-
-/// The plant channel's message: the chain's state, arrays in chain order.
-#[derive(Serialize)]
-struct PlantMessage<'a> {
-    tick: u64,
-    t: f64,
-    joints: &'a [String],
-    q: Vec<f64>,
-    qd: Vec<f64>,
-    tau_applied: Vec<f64>,
-    tau_s: Vec<f64>,
-    contact_torque: Vec<f64>,
-    status: Vec<u32>,
-}
-
-/// JSON Schema of a message whose JSON is `example`: numbers may be null (non-finite values).
-fn schema_of(title: &str, example: &serde_json::Value) -> serde_json::Value {
-    fn of(v: &serde_json::Value) -> serde_json::Value {
-        match v {
-            serde_json::Value::Number(n) if n.is_f64() => serde_json::json!({ "type": ["number", "null"] }),
-            serde_json::Value::Number(_) => serde_json::json!({ "type": "integer" }),
-            serde_json::Value::String(_) => serde_json::json!({ "type": "string" }),
-            serde_json::Value::Bool(_) => serde_json::json!({ "type": "boolean" }),
-            serde_json::Value::Array(a) => {
-                let items = a.first().map(of).unwrap_or(serde_json::json!({}));
-                serde_json::json!({ "type": "array", "items": items })
-            }
-            serde_json::Value::Object(m) => {
-                let props: serde_json::Map<String, serde_json::Value> = m.iter().map(|(k, v)| (k.clone(), of(v))).collect();
-                serde_json::json!({ "type": "object", "properties": props })
-            }
-            serde_json::Value::Null => serde_json::json!({}),
-        }
-    }
-    let mut s = of(example);
-    s["title"] = serde_json::Value::String(title.into());
-    s["$schema"] = serde_json::Value::String("https://json-schema.org/draft/2020-12/schema".into());
-    s
-}
-
-/// The `/events` channel: one line of events.jsonl per message.
-fn add_event_channel<W: std::io::Write + std::io::Seek>(out: &mut mcap::Writer<W>) -> Result<u16, Failure> {
-    let event_schema = serde_json::json!({
-        "title": "mrm.Event",
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "type": "object",
-        "description": "One line of events.jsonl (docs/outputs.md)",
-    });
-    let event_schema_id = out.add_schema("mrm.Event", "jsonschema", event_schema.to_string().as_bytes()).map_err(write_err)?;
-    out.add_channel(event_schema_id, "/events", "json", &BTreeMap::new()).map_err(write_err)
-}
-
+/// The MCAP export: the viewer's channels (crate::viewer) on a context whose one sink is the
+/// file; the joint channels and `/plant` at every tick, `/tf` and `/scene` every `tf_stride`
+/// ticks, the events at the simulated time of their tick.
 fn write_mcap(
     reader: &mut LogReader,
     tmp: &Path,
+    spec: &plant_sim::runtime::PlantRunSpec,
     run_dir: &Path,
-    names: &[String],
     joints: &[usize],
     window: Window,
-    period: f64,
+    tf_stride: u64,
 ) -> Result<(u64, u64, f64), Failure> {
+    use crate::viewer::channels::ViewerChannels;
+    let ctx = foxglove::Context::new();
     let file = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(tmp).map_err(write_err)?);
-    let mut out =
-        mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).profile("").create(file).map_err(write_err)?;
+    let options = foxglove::McapWriteOptions::new().compression(Some(foxglove::McapCompression::Zstd)).profile("");
+    let mcap = foxglove::McapWriter::with_options(options).context(&ctx).create(file).map_err(write_err)?;
     let mut meta = BTreeMap::new();
     meta.insert("run_dir".to_string(), run_dir.display().to_string());
-    out.write_metadata(&mcap::records::Metadata { name: "mrm".into(), metadata: meta }).map_err(write_err)?;
-    let schema = reader.schema().clone();
-    let no_meta = BTreeMap::new();
-    let mut joint_channels = Vec::new();
-    for &j in joints {
-        // Each joint's own schema: its controller's terms.
-        let terms = &schema.terms[j];
-        let example =
-            JointRecord { status: 1, terms: mrm_protocol::record::TermValues::zeros(terms.len()), ..Default::default() };
-        let joint_schema = schema_of(
-            "mrm.JointRecord",
-            &serde_json::to_value(JointMessage { tick: 0, t: 0.5, terms, record: &example }).map_err(write_err)?,
-        );
-        let schema_id =
-            out.add_schema("mrm.JointRecord", "jsonschema", joint_schema.to_string().as_bytes()).map_err(write_err)?;
-        let topic = format!("/joint/{}", names[j]);
-        joint_channels.push((j, out.add_channel(schema_id, &topic, "json", &no_meta).map_err(write_err)?));
-    }
-    let plant_example = PlantMessage {
-        tick: 0,
-        t: 0.5,
-        joints: names,
-        q: vec![0.5],
-        qd: vec![0.5],
-        tau_applied: vec![0.5],
-        tau_s: vec![0.5],
-        contact_torque: vec![0.5],
-        status: vec![1],
-    };
-    let plant_schema = schema_of("mrm.PlantState", &serde_json::to_value(&plant_example).map_err(write_err)?);
-    let plant_schema_id =
-        out.add_schema("mrm.PlantState", "jsonschema", plant_schema.to_string().as_bytes()).map_err(write_err)?;
-    let plant_channel = out.add_channel(plant_schema_id, "/plant", "json", &no_meta).map_err(write_err)?;
-    let event_channel = add_event_channel(&mut out)?;
-
-    let mut buf = Vec::with_capacity(4096);
-    let mut sequence = 0u32;
+    mcap.write_metadata("mrm", meta).map_err(write_err)?;
+    let mut channels = ViewerChannels::new(&ctx, &spec.plant, &spec.joint_names, reader.schema(), joints).map_err(write_err)?;
+    mcap.attach(&foxglove::McapAttachment {
+        log_time: 0,
+        create_time: 0,
+        name: "robot.urdf".into(),
+        media_type: "application/xml".into(),
+        data: std::borrow::Cow::Borrowed(channels.urdf().as_bytes()),
+    })
+    .map_err(write_err)?;
+    let mut described = false;
     let counts = drive(reader, window, |rec| {
         let time = (rec.t * 1e9).round().max(0.0) as u64;
-        let mut write = |channel_id: u16, buf: &[u8], out: &mut mcap::Writer<_>| {
-            sequence = sequence.wrapping_add(1);
-            out.write_to_known_channel(
-                &mcap::records::MessageHeader { channel_id, sequence, log_time: time, publish_time: time },
-                buf,
-            )
-            .map_err(write_err)
-        };
-        for &(j, channel) in &joint_channels {
-            let Some(record) = rec.joints.get(j) else { continue };
-            buf.clear();
-            let terms = &schema.terms[j];
-            serde_json::to_writer(&mut buf, &JointMessage { tick: rec.tick, t: rec.t, terms, record }).map_err(write_err)?;
-            write(channel, &buf, &mut out)?;
+        if !described {
+            channels.publish_description(time);
+            described = true;
         }
-        let pick = |f: fn(&JointRecord) -> f64| rec.joints.iter().map(f).collect::<Vec<f64>>();
-        let plant = PlantMessage {
-            tick: rec.tick,
-            t: rec.t,
-            joints: names,
-            q: pick(|r| r.q),
-            qd: pick(|r| r.qd),
-            tau_applied: pick(|r| r.tau_applied),
-            tau_s: pick(|r| r.tau_s),
-            contact_torque: pick(|r| r.contact_torque),
-            status: rec.joints.iter().map(|r| r.status).collect(),
-        };
-        buf.clear();
-        serde_json::to_writer(&mut buf, &plant).map_err(write_err)?;
-        write(plant_channel, &buf, &mut out)
+        channels.publish_joints(rec, time);
+        if rec.tick.is_multiple_of(tf_stride) {
+            channels.publish_arm(rec, time);
+        }
+        Ok(())
     })?;
     // The events, at the simulated time of their tick.
+    let period = spec.plant.control_period_s;
     if let Ok(file) = std::fs::File::open(mrm_protocol::layout::events(run_dir)) {
         let mut last_time = 0u64;
         for line in std::io::BufReader::new(file).lines() {
@@ -378,25 +278,13 @@ fn write_mcap(
             if let Some(tick) = event.tick {
                 last_time = (tick as f64 * period * 1e9).round() as u64;
             }
-            let t = last_time as f64 / 1e9;
-            if !window.holds(t) {
-                continue;
+            if window.holds(last_time as f64 / 1e9) {
+                channels.publish_event(&event, &line, last_time);
             }
-            sequence = sequence.wrapping_add(1);
-            out.write_to_known_channel(
-                &mcap::records::MessageHeader {
-                    channel_id: event_channel,
-                    sequence,
-                    log_time: last_time,
-                    publish_time: last_time,
-                },
-                line.as_bytes(),
-            )
-            .map_err(write_err)?;
         }
     }
-    out.finish().map_err(write_err)?;
-    let mut file = out.into_inner();
+    drop(channels);
+    let mut file = mcap.close().map_err(write_err)?;
     file.flush().map_err(write_err)?;
     Ok(counts)
 }

@@ -8,6 +8,7 @@
 
 mod checks;
 mod csv_beside;
+pub(crate) use csv_beside::idle_priority;
 mod distributed;
 pub mod failure;
 mod proc;
@@ -79,6 +80,8 @@ pub struct RunOptions {
     pub control_rate_hz: Option<f64>,
     /// Override of `runtime.listen`.
     pub listen: Option<String>,
+    /// Serve the run live to viewers (`--view`).
+    pub view: Option<crate::viewer::live::ViewOptions>,
 }
 
 /// How a run ended.
@@ -117,6 +120,9 @@ pub enum RunSetupError {
         /// Why.
         message: String,
     },
+    /// The live view (`--view`) cannot start.
+    #[error(transparent)]
+    View(#[from] crate::viewer::live::ViewStartError),
 }
 
 fn dir_error(path: &Path, message: impl std::fmt::Display) -> RunSetupError {
@@ -205,11 +211,19 @@ fn create_run_dir(opts: &RunOptions, name: &str) -> Result<PathBuf, RunSetupErro
 pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupError> {
     let loaded = apply_overrides(loaded, opts)?;
     checks::check_runner(&loaded, opts)?;
+    // The viewer's server listens before anything is spawned: a port in use stops the run here.
+    let mut view = opts.view.as_ref().map(crate::viewer::live::LiveView::start).transpose()?;
     let mut prepared = prepare(&loaded, opts)?;
     let started = Instant::now();
     let Prepared { dir, run, specs, log, plant_spec, agent_specs, twin_specs, .. } = &mut prepared;
     let csv_mode = if specs.plant.bare_transport || opts.no_csv { CsvMode::Off } else { specs.plant.record.csv };
     let csv = (csv_mode == CsvMode::Beside).then(|| csv_beside::CsvBeside::start(&specs.plant.record.log_path(dir), dir));
+    if let Some(view) = view.as_mut() {
+        if opts.progress {
+            eprintln!("live view: ws://{} (Foxglove: Open connection, Foxglove WebSocket)", view.addr());
+        }
+        view.follow(&specs.plant, &specs.plant.record.log_path(dir), dir);
+    }
     let ran = if opts.in_process {
         let (exit, plant, restarts) = in_process::run(specs, dir, log, opts.progress);
         Ran { exit, plant, restarts, rt_states: vec![], hosts: vec![] }
@@ -220,6 +234,10 @@ pub fn run(loaded: Loaded, opts: &RunOptions) -> Result<RunOutcome, RunSetupErro
         Ran { exit: d.exit, plant: d.plant, restarts: d.restarts, rt_states: d.rt_states, hosts: d.hosts }
     };
     let wall = started.elapsed().as_secs_f64();
+    // The view publishes what is left of the log and closes before the reference runs.
+    if let Some(view) = view {
+        view.finish();
+    }
     // The reference runs (fault-free, collision-free): whole simulations of their own, after the
     // run. Run beside a lockstep run (measured at idle priority), they halved its loop rate and
     // left the total time unchanged on 2 cores; after it, the run's own rate stays its own.

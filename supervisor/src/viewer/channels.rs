@@ -1,0 +1,253 @@
+//! The viewer's channels on a Foxglove SDK [`Context`]: whatever sink the context has (an MCAP
+//! file, the live WebSocket server) receives the same messages.
+
+use std::sync::Arc;
+
+use foxglove::messages::{FrameTransforms, Log, SceneUpdate};
+use foxglove::{Channel, ChannelBuilder, Context, PartialMetadata, RawChannel, Schema};
+use mrm_protocol::events::EventRecord;
+use mrm_protocol::record::schema::COMMON_COLUMNS;
+use mrm_protocol::record::{JointRecord, RecordSchema, TickRecord};
+use plant_sim::PlantSpec;
+use serde::Serialize;
+
+use super::ViewerError;
+use super::scene::{ArmScene, log_of};
+
+/// Topic of the robot description (a JSON `{"data": URDF}`, the shape of ROS's `std_msgs/String`).
+pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
+/// Schema name of the robot description channel.
+pub const ROBOT_DESCRIPTION_SCHEMA: &str = "std_msgs/msg/String";
+
+/// A joint channel's message: tick, time, the record's common fields, its terms by name, its
+/// status.
+struct JointMessage<'a> {
+    tick: u64,
+    t: f64,
+    terms: &'a [String],
+    record: &'a JointRecord,
+}
+
+impl Serialize for JointMessage<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(3 + COMMON_COLUMNS.len() + self.terms.len()))?;
+        m.serialize_entry("tick", &self.tick)?;
+        m.serialize_entry("t", &self.t)?;
+        for (name, v) in COMMON_COLUMNS.iter().zip(self.record.common()) {
+            m.serialize_entry(name, &v)?;
+        }
+        for (name, v) in self.terms.iter().zip(self.record.terms.as_slice()) {
+            m.serialize_entry(name, v)?;
+        }
+        m.serialize_entry("status", &self.record.status)?;
+        m.end()
+    }
+}
+
+/// The plant channel's message: the chain's state, arrays in chain order.
+#[derive(Serialize)]
+struct PlantMessage<'a> {
+    tick: u64,
+    t: f64,
+    joints: &'a [String],
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau_applied: Vec<f64>,
+    tau_s: Vec<f64>,
+    contact_torque: Vec<f64>,
+    status: Vec<u32>,
+}
+
+/// JSON Schema of a message whose JSON is `example`: numbers may be null (non-finite values).
+/// The SDK's schemas cover its own message types; these channels carry the run's records,
+/// whose fields depend on each joint's controller.
+fn schema_of(title: &str, example: &serde_json::Value) -> Schema {
+    fn of(v: &serde_json::Value) -> serde_json::Value {
+        match v {
+            serde_json::Value::Number(n) if n.is_f64() => serde_json::json!({ "type": ["number", "null"] }),
+            serde_json::Value::Number(_) => serde_json::json!({ "type": "integer" }),
+            serde_json::Value::String(_) => serde_json::json!({ "type": "string" }),
+            serde_json::Value::Bool(_) => serde_json::json!({ "type": "boolean" }),
+            serde_json::Value::Array(a) => {
+                let items = a.first().map(of).unwrap_or(serde_json::json!({}));
+                serde_json::json!({ "type": "array", "items": items })
+            }
+            serde_json::Value::Object(m) => {
+                let props: serde_json::Map<String, serde_json::Value> = m.iter().map(|(k, v)| (k.clone(), of(v))).collect();
+                serde_json::json!({ "type": "object", "properties": props })
+            }
+            serde_json::Value::Null => serde_json::json!({}),
+        }
+    }
+    let mut s = of(example);
+    s["title"] = serde_json::Value::String(title.into());
+    s["$schema"] = serde_json::Value::String("https://json-schema.org/draft/2020-12/schema".into());
+    Schema::new(title, "jsonschema", s.to_string().into_bytes())
+}
+
+/// Every channel of a run (docs/outputs.md, "Viewers"), and the scene they are drawn from.
+pub struct ViewerChannels {
+    joints: Vec<(usize, Arc<RawChannel>)>,
+    plant: Arc<RawChannel>,
+    events: Arc<RawChannel>,
+    description: Arc<RawChannel>,
+    tf: Channel<FrameTransforms>,
+    scene: Channel<SceneUpdate>,
+    log: Channel<Log>,
+    arm: ArmScene,
+    names: Vec<String>,
+    terms: Vec<Vec<String>>,
+    urdf: String,
+    buf: Vec<u8>,
+    q: Vec<f64>,
+}
+
+fn raw(ctx: &Arc<Context>, topic: &str, schema: Schema) -> Result<Arc<RawChannel>, ViewerError> {
+    ChannelBuilder::new(topic)
+        .context(ctx)
+        .message_encoding("json")
+        .schema(schema)
+        .build_raw()
+        .map_err(|e| ViewerError::Channel { topic: topic.to_string(), message: e.to_string() })
+}
+
+impl ViewerChannels {
+    /// The channels of a run with this plant, record schema and joint names, on `ctx`; the
+    /// joint channels of `joints` only (every joint's pose is on `/tf` regardless: a pose needs
+    /// the whole chain).
+    pub fn new(
+        ctx: &Arc<Context>,
+        plant: &PlantSpec,
+        names: &[String],
+        schema: &RecordSchema,
+        joints: &[usize],
+    ) -> Result<ViewerChannels, ViewerError> {
+        let arm = ArmScene::new(plant).map_err(ViewerError::Model)?;
+        let mut joint_channels = Vec::with_capacity(joints.len());
+        for &j in joints {
+            let terms = &schema.terms[j];
+            let example =
+                JointRecord { status: 1, terms: mrm_protocol::record::TermValues::zeros(terms.len()), ..Default::default() };
+            let value = serde_json::to_value(JointMessage { tick: 0, t: 0.5, terms, record: &example }).unwrap_or_default();
+            joint_channels.push((j, raw(ctx, &format!("/joint/{}", names[j]), schema_of("mrm.JointRecord", &value))?));
+        }
+        let plant_example = PlantMessage {
+            tick: 0,
+            t: 0.5,
+            joints: names,
+            q: vec![0.5],
+            qd: vec![0.5],
+            tau_applied: vec![0.5],
+            tau_s: vec![0.5],
+            contact_torque: vec![0.5],
+            status: vec![1],
+        };
+        let plant_schema = schema_of("mrm.PlantState", &serde_json::to_value(&plant_example).unwrap_or_default());
+        let event_schema = serde_json::json!({
+            "title": "mrm.Event",
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "type": "object",
+            "description": "One line of events.jsonl (docs/outputs.md)",
+        });
+        let description_schema = serde_json::json!({
+            "title": ROBOT_DESCRIPTION_SCHEMA,
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "type": "object",
+            "properties": { "data": { "type": "string", "description": "URDF" } },
+        });
+        let tf = ChannelBuilder::new("/tf").context(ctx).build::<FrameTransforms>();
+        let scene = ChannelBuilder::new("/scene").context(ctx).build::<SceneUpdate>();
+        let log = ChannelBuilder::new("/log").context(ctx).build::<Log>();
+        Ok(ViewerChannels {
+            joints: joint_channels,
+            plant: raw(ctx, "/plant", plant_schema)?,
+            events: raw(ctx, "/events", Schema::new("mrm.Event", "jsonschema", event_schema.to_string().into_bytes()))?,
+            description: raw(
+                ctx,
+                ROBOT_DESCRIPTION_TOPIC,
+                Schema::new(ROBOT_DESCRIPTION_SCHEMA, "jsonschema", description_schema.to_string().into_bytes()),
+            )?,
+            tf,
+            scene,
+            log,
+            urdf: super::robot_description::urdf_of(&plant.model),
+            arm,
+            names: names.to_vec(),
+            terms: schema.terms.clone(),
+            buf: Vec::with_capacity(4096),
+            q: vec![0.0; plant.model.dof()],
+        })
+    }
+
+    /// The robot description (URDF) the channels carry.
+    pub fn urdf(&self) -> &str {
+        &self.urdf
+    }
+
+    /// The robot description and the obstacles, stamped `time_ns` (sent once, at the start).
+    pub fn publish_description(&mut self, time_ns: u64) {
+        let meta = || PartialMetadata::with_log_time(time_ns);
+        self.buf.clear();
+        if serde_json::to_writer(&mut self.buf, &serde_json::json!({ "data": self.urdf })).is_ok() {
+            self.description.log_with_meta(&self.buf, meta());
+        }
+        if self.arm.has_obstacles() {
+            self.scene.log_with_meta(&self.arm.obstacles(time_ns), meta());
+        }
+    }
+
+    /// A tick's joint channels and `/plant`.
+    pub fn publish_joints(&mut self, rec: &TickRecord, time_ns: u64) {
+        for (j, channel) in &self.joints {
+            let Some(record) = rec.joints.get(*j) else { continue };
+            self.buf.clear();
+            let message = JointMessage { tick: rec.tick, t: rec.t, terms: &self.terms[*j], record };
+            if serde_json::to_writer(&mut self.buf, &message).is_ok() {
+                channel.log_with_meta(&self.buf, PartialMetadata::with_log_time(time_ns));
+            }
+        }
+        let pick = |f: fn(&JointRecord) -> f64| rec.joints.iter().map(f).collect::<Vec<f64>>();
+        let plant = PlantMessage {
+            tick: rec.tick,
+            t: rec.t,
+            joints: &self.names,
+            q: pick(|r| r.q),
+            qd: pick(|r| r.qd),
+            tau_applied: pick(|r| r.tau_applied),
+            tau_s: pick(|r| r.tau_s),
+            contact_torque: pick(|r| r.contact_torque),
+            status: rec.joints.iter().map(|r| r.status).collect(),
+        };
+        self.buf.clear();
+        if serde_json::to_writer(&mut self.buf, &plant).is_ok() {
+            self.plant.log_with_meta(&self.buf, PartialMetadata::with_log_time(time_ns));
+        }
+    }
+
+    /// A tick's arm: `/tf`, and `/scene`'s contacts when the run has obstacles.
+    pub fn publish_arm(&mut self, rec: &TickRecord, time_ns: u64) {
+        if rec.joints.len() != self.q.len() {
+            return;
+        }
+        for (q, r) in self.q.iter_mut().zip(&rec.joints) {
+            *q = r.q;
+        }
+        self.tf.log_with_meta(&self.arm.transforms(&self.q, time_ns), PartialMetadata::with_log_time(time_ns));
+        if self.arm.has_obstacles() {
+            self.scene.log_with_meta(&self.arm.contacts(&self.q, time_ns), PartialMetadata::with_log_time(time_ns));
+        }
+    }
+
+    /// An event: its line on `/events`, and on `/log` as a log line.
+    pub fn publish_event(&mut self, event: &EventRecord, line: &str, time_ns: u64) {
+        self.events.log_with_meta(line.as_bytes(), PartialMetadata::with_log_time(time_ns));
+        self.log.log_with_meta(&log_of(event, line, time_ns), PartialMetadata::with_log_time(time_ns));
+    }
+}
+
+/// Ticks between two samples of the 3D channels at `rate_hz` with a control period of
+/// `period_s` (at least 1: every tick at a rate at or above the control rate).
+pub fn decimation(rate_hz: f64, period_s: f64) -> u64 {
+    ((1.0 / (rate_hz * period_s)).round() as u64).max(1)
+}

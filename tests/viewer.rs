@@ -1,0 +1,206 @@
+//! What Foxglove shows of a run: the 3D channels of the MCAP export checked against `mrm
+//! dynamics` and the log, the live view checked against the export, the robot description read
+//! back by the project's own URDF loader, and the bad inputs of `--view` and `--tf-rate`.
+//!
+//! The Python checks (examples/foxglove/) need the `mcap`, `protobuf`, `numpy` and `websockets`
+//! packages; without them they are skipped with a note, unless MRM_REQUIRE_PYTHON=1.
+
+mod common;
+
+use common::*;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+fn python_has(modules: &str) -> bool {
+    let ok =
+        Command::new("python3").args(["-c", &format!("import {modules}")]).output().map(|o| o.status.success()).unwrap_or(false);
+    if !ok {
+        assert!(std::env::var("MRM_REQUIRE_PYTHON").is_err(), "MRM_REQUIRE_PYTHON is set but `import {modules}` fails");
+        eprintln!("skipped: python3 with {modules} is not installed (pip install mcap protobuf numpy websockets)");
+    }
+    ok
+}
+
+fn python(script: &str, args: &[&str]) -> String {
+    let o = Command::new("python3").arg(repo().join(script)).args(args).output().expect("python3");
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{script}: {out}\n{}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn export_mcap(dir: &Path, extra: &[&str]) {
+    let mut args = vec!["export", dir.to_str().unwrap(), "--format", "mcap"];
+    args.extend_from_slice(extra);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// `/tf` of the export: every link's pose at every sampled tick equals `mrm dynamics`'s forward
+/// kinematics at the logged q to 1e-12, at the default 100 Hz and at a rate given with
+/// `--tf-rate`; `/log` has every event; the SDK's schema names; the joint channels unchanged.
+#[test]
+fn the_exported_arm_is_where_mrm_dynamics_puts_it() {
+    let _serial = serial();
+    let dir = temp_dir("viewer-export");
+    let o = run_config("six_dof.toml", &dir, &["--duration", "2", "--fault", "stall:joint=joint3@0.5s..0.7s", "--no-reference"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    export_mcap(&dir, &[]);
+    if !python_has("mcap, google.protobuf, numpy") {
+        return;
+    }
+    let out = python("examples/foxglove/check_mcap.py", &[dir.to_str().unwrap(), "--mrm", mrm()]);
+    assert!(out.contains("/tf: 200 messages (every 10 ticks)") && out.contains("ok: 1200 link poses"), "{out}");
+    let out = python("examples/python/read_mcap.py", &[dir.to_str().unwrap()]);
+    assert!(out.contains("/joint/joint3: 2000 messages") && out.contains("ok: "), "{out}");
+    let at_25 = dir.join("tf25.mcap");
+    export_mcap(&dir, &["--tf-rate", "25", "--out", at_25.to_str().unwrap()]);
+    let out = python(
+        "examples/foxglove/check_mcap.py",
+        &[dir.to_str().unwrap(), "--mrm", mrm(), "--mcap", at_25.to_str().unwrap(), "--tf-rate", "25"],
+    );
+    assert!(out.contains("/tf: 50 messages (every 40 ticks)"), "{out}");
+}
+
+/// A run with an obstacle: `/scene` draws it and marks a contact exactly at the samples where
+/// the plant logged a contact torque.
+#[test]
+fn the_exported_scene_shows_contact_where_the_plant_felt_it() {
+    let _serial = serial();
+    let dir = temp_dir("viewer-contact");
+    let cfg = repo().join("examples/integrators/contact.toml");
+    let o = run(&["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--duration", "3", "--no-reference"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    export_mcap(&dir, &[]);
+    if !python_has("mcap, google.protobuf, numpy") {
+        return;
+    }
+    let out = python("examples/foxglove/check_mcap.py", &[dir.to_str().unwrap(), "--mrm", mrm()]);
+    let contacts: u64 = out
+        .split("a contact at ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(out.contains("/scene: 1 obstacles") && contacts > 0, "the arm touches the table in 3 s: {out}");
+}
+
+/// `mrm run --view`: a client that joins a realtime run receives `/tf` and a joint channel, each
+/// message byte-equal to the export's at the same log time; a second client that never reads
+/// does not stop the run or the first client.
+#[test]
+fn a_live_view_sends_what_the_export_holds() {
+    let _serial = serial();
+    if !python_has("mcap, websockets") {
+        return;
+    }
+    let dir = temp_dir("viewer-live");
+    let port = free_port();
+    let url = format!("ws://127.0.0.1:{port}");
+    let addr = format!("127.0.0.1:{port}");
+    let cfg = repo().join("configs/six_dof.toml");
+    let mut run_child = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--mode", "realtime", "--duration", "3"])
+        .args(["--no-reference", "--view", &addr])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let script = repo().join("examples/foxglove/live_client.py");
+    let idle =
+        Command::new("python3").arg(&script).args([&url, "--idle", "--timeout", "30"]).stdout(Stdio::null()).spawn().unwrap();
+    let received = dir.join("received.json");
+    let reader = Command::new("python3")
+        .arg(&script)
+        .args([&url, "--topics", "/tf,/joint/joint2", "--out", received.to_str().unwrap(), "--timeout", "30"])
+        .output()
+        .unwrap();
+    let status = run_child.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(run_child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    let mut idle = idle;
+    let _ = idle.kill();
+    let _ = idle.wait();
+    assert!(status.success(), "{err}");
+    assert!(reader.status.success(), "{}", String::from_utf8_lossy(&reader.stderr));
+    export_mcap(&dir, &[]);
+    let out = python(
+        "examples/foxglove/live_client.py",
+        &["--check", received.to_str().unwrap(), dir.join("ticks.mcap").to_str().unwrap()],
+    );
+    // 3 s at 100 Hz: up to 300 samples per topic; a client that joins a moment late misses the first.
+    let count = |topic: &str| -> u64 {
+        out.split(&format!("{topic} "))
+            .nth(1)
+            .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0)
+    };
+    assert!(count("/tf") >= 250 && count("/joint/joint2") >= 250, "{out}");
+}
+
+/// The robot description read back by the project's URDF loader is the run's model: the same
+/// joints, links, placements, axes and mass properties, for a URDF config and an assembly.
+#[test]
+fn a_written_description_reads_back_as_the_same_model() {
+    for config in ["configs/six_dof.toml", "configs/seven_dof_assembly.toml", "configs/paper_2dof.toml"] {
+        let loaded = supervisor::config::load(&repo().join(config)).unwrap();
+        let model = loaded.model();
+        let text = supervisor::viewer::robot_description::urdf_of(model);
+        let back = plant_sim::model::urdf::parse_urdf(&text, Path::new("robot.urdf"))
+            .unwrap_or_else(|e| panic!("{config}: {e}\n{text}"));
+        assert_eq!(back.base_link, model.base_link, "{config}");
+        assert_eq!(back.joints.len(), model.joints.len(), "{config}");
+        for (a, b) in model.joints.iter().zip(&back.joints) {
+            assert_eq!((&a.name, &a.link_name), (&b.name, &b.link_name), "{config}");
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * (1.0 + x.abs());
+            let placement = (a.placement.rotation - b.placement.rotation).abs().max()
+                + (a.placement.translation - b.placement.translation).abs().max();
+            assert!(placement < 1e-12, "{config} {}: placement differs by {placement}", a.name);
+            assert!((a.axis - b.axis).abs().max() < 1e-12, "{config} {}", a.name);
+            assert!(close(a.body.mass, b.body.mass), "{config} {}", a.name);
+            assert!((a.body.com - b.body.com).abs().max() < 1e-12, "{config} {}", a.name);
+            assert!((a.body.inertia_com - b.body.inertia_com).abs().max() < 1e-12, "{config} {}", a.name);
+        }
+        // The same fixed frames, on the same links at the same poses (the loader's order may differ).
+        let frames = |m: &plant_sim::model::RobotModel| {
+            let mut f: Vec<_> = m.frames.iter().map(|f| (f.name.clone(), f.joint, f.placement)).collect();
+            f.sort_by(|a, b| a.0.cmp(&b.0));
+            f
+        };
+        let (fa, fb) = (frames(model), frames(&back));
+        assert_eq!(fa.len(), fb.len(), "{config}");
+        for (a, b) in fa.iter().zip(&fb) {
+            assert_eq!((&a.0, a.1), (&b.0, b.1), "{config}");
+            let d = (a.2.rotation - b.2.rotation).abs().max() + (a.2.translation - b.2.translation).abs().max();
+            assert!(d < 1e-12, "{config} frame {}: differs by {d}", a.0);
+        }
+    }
+}
+
+/// `--view` on a port in use, on a non-loopback address without `--view-public`, and `--tf-rate
+/// 0`: exit 2 with a message, before any process starts (no run directory is written).
+#[test]
+fn bad_viewer_input_is_refused_before_the_run() {
+    let _serial = serial();
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = busy.local_addr().unwrap().to_string();
+    let dir = temp_dir("viewer-busy");
+    let out = dir.join("run");
+    let o = run(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--view", &addr]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("--view {addr}: cannot listen")), "{err}");
+    assert!(!out.join("events.jsonl").exists(), "nothing ran");
+    let o = run(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--view", "0.0.0.0:0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("not a loopback address") && err.contains("--view-public"), "{err}");
+    let o = run(&["export", dir.to_str().unwrap(), "--format", "mcap", "--tf-rate", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("a rate must be above 0 Hz"));
+}
