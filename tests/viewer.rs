@@ -204,3 +204,39 @@ fn bad_viewer_input_is_refused_before_the_run() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("a rate must be above 0 Hz"));
 }
+
+/// examples/foxglove/layout.json names only channels and fields the export has: the 3D panel's
+/// topics and URDF layer, the plots' `/joint/NAME.FIELD` paths, the log panel's topic.
+#[test]
+fn the_layout_names_channels_the_export_has() {
+    let layout: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(repo().join("examples/foxglove/layout.json")).unwrap()).unwrap();
+    let panels = layout["configById"].as_object().unwrap();
+    let mut checked = 0;
+    for (id, panel) in panels {
+        if id.starts_with("3D!") {
+            for topic in panel["topics"].as_object().unwrap().keys() {
+                assert!(["/tf", "/scene"].contains(&topic.as_str()), "{id}: {topic}");
+                checked += 1;
+            }
+            let urdf =
+                panel["layers"].as_object().unwrap().values().find(|l| l["layerId"] == "foxglove.Urdf").expect("a URDF layer");
+            assert_eq!(urdf["topic"], "/robot_description");
+            checked += 1;
+        } else if id.starts_with("Plot!") {
+            for path in panel["paths"].as_array().unwrap() {
+                let path = path["value"].as_str().unwrap();
+                let (topic, field) = path.split_once('.').unwrap();
+                assert!(
+                    topic.starts_with("/joint/joint") && mrm_protocol::record::schema::COMMON_COLUMNS.contains(&field),
+                    "{id}: {path}"
+                );
+                checked += 1;
+            }
+        } else if id.starts_with("RosOut!") {
+            assert_eq!(panel["topicToRender"], "/log");
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 8, "3D topics 2, URDF layer 1, plot paths 4, log 1");
+}

@@ -9,7 +9,7 @@ use crate::commands;
 pub(super) fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
     mrm_protocol::wait::install_termination_handler();
     match bench {
-        BenchCommand::Soak { config, mode, duration, interval, sample, no_csv, out } => {
+        BenchCommand::Soak { config, mode, duration, interval, sample, no_csv, view, out } => {
             if !(duration.is_finite() && duration > 0.0 && interval >= 0.0 && sample > 0.0) {
                 return Err(CliError::input("--duration and --sample must be > 0, --interval >= 0"));
             }
@@ -21,6 +21,7 @@ pub(super) fn bench_command(bench: BenchCommand) -> Result<(), CliError> {
                 interval_s: interval,
                 sample_s: sample,
                 no_csv,
+                view,
                 out,
             };
             let md = commands::bench::soak::soak(&opts).map_err(CliError::failed)?;

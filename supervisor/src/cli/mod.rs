@@ -355,6 +355,10 @@ pub enum BenchCommand {
         /// Write no ticks.csv.
         #[arg(long)]
         no_csv: bool,
+        /// Serve the run live (`mrm run --view`) on this address and keep a client attached
+        /// that subscribes to every channel for the whole soak.
+        #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::viewer::live::DEFAULT_VIEW_ADDR)]
+        view: Option<std::net::SocketAddr>,
         /// Output directory (default runs/bench-soak-TIMESTAMP).
         #[arg(long)]
         out: Option<PathBuf>,

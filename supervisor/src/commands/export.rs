@@ -1,17 +1,18 @@
-//! `mrm export RUN_DIR --format csv|mcap [--from S] [--to S] [--joints NAMES] [--out FILE]`:
-//! the lossless tick log (`ticks.bin`) in the formats other tools read, streamed (memory does not
-//! grow with the run), optionally cut to a time window and a set of joints.
+//! `mrm export RUN_DIR --format csv|mcap|urdf [--from S] [--to S] [--joints NAMES] [--tf-rate HZ]
+//! [--out FILE]`: the lossless tick log (`ticks.bin`) in the formats other tools read, streamed
+//! (memory does not grow with the run), optionally cut to a time window and a set of joints.
 //!
 //! - `csv`: the columns of `ticks.csv` (docs/outputs.md), one row per tick and joint. Default
 //!   file: `RUN_DIR/ticks.csv` for the whole run, `RUN_DIR/export.csv` for a cut.
-//! - `mcap`: an MCAP file (zstd-compressed chunks) that Foxglove and PlotJuggler open, with one
-//!   channel per joint (`/joint/NAME`: every field of the joint's record, with `tick` and `t`),
-//!   one for the plant (`/plant`: `q`, `qd`, `tau_applied`, `tau_s`, `contact_torque` and
-//!   `status` of every joint as arrays, chain order) and one for the run's events (`/events`:
-//!   the lines of `events.jsonl`). Messages are JSON with a JSON Schema per channel; their log
-//!   time is the simulated time (ns from the start of the run; an event without a tick gets the
-//!   time of the last tick logged before it). Non-finite values (a NaN torque when no command
-//!   came) are `null`. Default file: `RUN_DIR/ticks.mcap`.
+//! - `mcap`: an MCAP file (zstd-compressed chunks, written by the Foxglove SDK) that Foxglove,
+//!   Lichtblick and PlotJuggler open, with the channels of [`crate::viewer`]: one per joint
+//!   (`/joint/NAME`: every field of the joint's record, with `tick` and `t`), `/plant`, `/events`
+//!   (JSON with a JSON Schema each; non-finite values are `null`), and the arm in 3D:
+//!   `/robot_description`, `/tf` and `/scene` every `--tf-rate` (default 100 Hz), `/log`. The
+//!   URDF is attached as `robot.urdf` too. Log times are simulated time (ns from the start of the
+//!   run; an event without a tick gets the time of the last tick logged before it). `--joints`
+//!   selects the joint channels; `/tf` always has the whole arm. Default file: `RUN_DIR/ticks.mcap`.
+//! - `urdf`: the robot description alone (`RUN_DIR/robot.urdf`), for a viewer's URDF layer.
 //!
 //! A log cut short (a killed plant, a full disk) is exported up to its last complete frame, and
 //! the command says where it ends.

@@ -16,6 +16,7 @@
 //! at 1970-01-01 00:00:00 (t = 0 of the run).
 
 pub mod channels;
+pub mod client;
 pub mod live;
 pub mod robot_description;
 pub mod scene;

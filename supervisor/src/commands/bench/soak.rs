@@ -31,6 +31,8 @@ pub struct SoakOptions {
     pub sample_s: f64,
     /// Skip ticks.csv (an hour of six_dof is 20 GB of CSV).
     pub no_csv: bool,
+    /// Serve the run live on this address with a client attached for the whole soak.
+    pub view: Option<std::net::SocketAddr>,
     /// Output directory.
     pub out: PathBuf,
 }
@@ -120,7 +122,11 @@ pub fn soak(opts: &SoakOptions) -> Result<String, BenchError> {
     if opts.no_csv {
         cmd.arg("--no-csv");
     }
+    if let Some(addr) = opts.view {
+        cmd.args(["--view", &addr.to_string()]);
+    }
     let mut child = cmd.spawn().map_err(io(&run_dir))?;
+    let client = opts.view.map(|addr| crate::viewer::client::ViewClient::start(&format!("ws://{addr}"), Duration::from_secs(30)));
     let root = child.id();
     let started = Instant::now();
     let mut samples = Vec::new();
@@ -143,6 +149,7 @@ pub fn soak(opts: &SoakOptions) -> Result<String, BenchError> {
     if let Some(mut e) = child.stderr.take() {
         let _ = std::io::Read::read_to_string(&mut e, &mut stderr);
     }
+    let viewer = client.map(crate::viewer::client::ViewClient::finish);
     // rss.csv and rss.png.
     let csv_path = opts.out.join("rss.csv");
     let mut csv = std::io::BufWriter::new(std::fs::File::create(&csv_path).map_err(io(&csv_path))?);
@@ -171,7 +178,16 @@ pub fn soak(opts: &SoakOptions) -> Result<String, BenchError> {
         }],
         &Marks::default(),
     )?;
-    let md = soak_table(opts, &run_dir, &samples, status.code(), &stderr);
+    let mut md = soak_table(opts, &run_dir, &samples, status.code(), &stderr);
+    if let Some(v) = viewer {
+        md.push_str(&format!(
+            "\nLive view ({}): a client attached to every channel {}, {} messages, {:.1} MB received.\n",
+            opts.view.map(|a| a.to_string()).unwrap_or_default(),
+            if v.connected { "for the whole run" } else { "COULD NOT CONNECT" },
+            v.messages,
+            v.bytes as f64 / 1e6
+        ));
+    }
     let md_path = opts.out.join("soak.md");
     std::fs::write(&md_path, &md).map_err(io(&md_path))?;
     Ok(md)
