@@ -359,3 +359,44 @@ fn dynamics_calls_do_not_allocate() {
     }
     assert_eq!(allocations() - before, 0);
 }
+
+/// The friction layer's rate `lambda_max(D^1/2 M(q)^-1 D^1/2)` times the step, evaluated by the
+/// plant along the run: at the initial pose and every 100 ticks, its largest value and tick equal
+/// an independent evaluation (nalgebra's symmetric eigensolver on the inverse of `mrm`'s mass
+/// matrix) at the poses the arm passed through as its elbow swung.
+#[test]
+fn the_friction_layer_is_checked_at_the_poses_the_run_reaches() {
+    // The rotors' armature (I_m gamma^2 = 0.12 kg m^2 per joint here) dominates M(q), so the rate
+    // moves little with the pose (2e-4 relative over this motion); that is still far above the
+    // 1e-9 to which the evaluations must agree.
+    let s = spec("two_dof_planar.urdf", RotorModel::Exact, FrictionParams::default(), TorqueSensorParams::IDEAL);
+    let mut plant = Plant::new(&s).unwrap();
+    let h = s.control_period_s / s.substeps as f64;
+    let mut dynamics = Dynamics::new(s.model.clone());
+    let mut independent = |q: &[f64]| {
+        let m_inv = dynamics.mass_matrix(q).clone().try_inverse().unwrap();
+        let d: Vec<f64> =
+            (0..q.len()).map(|i| s.joints[i].friction.stiffness_rate(s.model.joints[i].rotor.gear_ratio, 1.0).sqrt()).collect();
+        let scaled = nalgebra::DMatrix::from_fn(q.len(), q.len(), |r, c| d[r] * m_inv[(r, c)] * d[c]);
+        nalgebra::SymmetricEigen::new(scaled).eigenvalues.max() * h
+    };
+    let initial = independent(&s.initial_q_rad);
+    let mut expected = (initial, 0u64);
+    for tick in 1..=2000u64 {
+        // The elbow driven one way, then back: M(q) changes with its angle.
+        plant.step(&[0.0, if tick < 1000 { 0.4 } else { -0.4 }]);
+        if tick % 100 == 0 {
+            let v = independent(plant.q());
+            if v > expected.0 {
+                expected = (v, tick);
+            }
+        }
+    }
+    let report = plant.friction_layer();
+    assert_eq!(report.checks, 21);
+    assert!((report.initial_rate_step - initial).abs() <= 1e-9 * initial, "{report:?} against {initial}");
+    assert!((report.max_rate_step - expected.0).abs() <= 1e-9 * expected.0, "{report:?} against {expected:?}");
+    assert_eq!(report.max_at_tick, expected.1);
+    assert!(report.max_at_tick > 0 && report.max_rate_step > report.initial_rate_step, "a stiffer pose later: {report:?}");
+    assert!(report.stable);
+}

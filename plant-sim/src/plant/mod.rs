@@ -29,6 +29,7 @@ use crate::physics::sensors::{EncoderParams, TorqueSensor, TorqueSensorParams};
 
 mod integrate;
 mod rhs;
+pub mod stability;
 
 use rhs::{Physics, ResolvedObstacle, ResolvedPulse};
 
@@ -175,6 +176,8 @@ pub struct Plant {
     truth: Vec<JointTruth>,
     saturations: Vec<u64>,
     rejected: Vec<u64>,
+    /// The friction layer's stability along the run.
+    layer: stability::LayerStabilityMonitor,
 }
 
 fn stream_rng(seed: u64, joint: usize, purpose: u64) -> ChaCha8Rng {
@@ -192,12 +195,18 @@ fn stream_rng(seed: u64, joint: usize, purpose: u64) -> ChaCha8Rng {
 fn friction_layer_rate(m: &nalgebra::DMatrix<f64>, spec: &PlantSpec) -> Option<(f64, usize)> {
     let n = m.nrows();
     let m_inv = m.clone().cholesky()?.inverse();
-    let d_sqrt: Vec<f64> =
-        (0..n).map(|i| (spec.joints[i].friction.stiffness_rate(spec.model.joints[i].rotor.gear_ratio, 1.0)).sqrt()).collect();
+    let d_sqrt = friction_layer_d_sqrt(spec);
     let scaled = nalgebra::DMatrix::from_fn(n, n, |r, c| d_sqrt[r] * m_inv[(r, c)] * d_sqrt[c]);
     let rate = nalgebra::SymmetricEigen::new(scaled.clone()).eigenvalues.max();
     let worst = (0..n).max_by(|&a, &b| scaled[(a, a)].total_cmp(&scaled[(b, b)])).unwrap_or(0);
     Some((rate, worst))
+}
+
+/// `sqrt(gamma_i f_i'(0))` per joint: the friction layer's damping, square-rooted.
+fn friction_layer_d_sqrt(spec: &PlantSpec) -> Vec<f64> {
+    (0..spec.model.dof())
+        .map(|i| (spec.joints[i].friction.stiffness_rate(spec.model.joints[i].rotor.gear_ratio, 1.0)).sqrt())
+        .collect()
 }
 
 impl PlantSpec {
@@ -456,6 +465,13 @@ impl Plant {
             truth: vec![JointTruth::default(); n],
             saturations: vec![0; n],
             rejected: vec![0; n],
+            layer: stability::LayerStabilityMonitor::new(
+                Dynamics::new(model.clone()),
+                friction_layer_d_sqrt(spec),
+                spec.control_period_s / spec.substeps as f64,
+                matches!(spec.integrator, Integrator::Rk4 | Integrator::Rk4Adaptive),
+                &spec.initial_q_rad,
+            ),
         };
         for i in 0..n {
             plant.truth[i] = JointTruth {
@@ -580,6 +596,7 @@ impl Plant {
             Integrator::Rk4Adaptive => self.integrate_rk4_adaptive(t0),
         }
         self.tick += 1;
+        self.layer.after_tick(self.tick, &self.q);
         if self.any_unfiltered {
             // An unfiltered sensor reads the transmitted torque at t_{k+1} (still under u_k).
             let t1 = self.time_s();
@@ -588,6 +605,11 @@ impl Plant {
             self.sensor_link.copy_from_slice(self.physics.dynamics.transmitted_torques());
         }
         self.sample();
+    }
+
+    /// The friction layer's stability along the run so far ([`stability`]).
+    pub fn friction_layer(&self) -> stability::FrictionLayerStability {
+        self.layer.report()
     }
 
     /// Right-hand-side (forward-dynamics) evaluations since the start.

@@ -38,6 +38,9 @@ pub struct PhysicsCost {
     /// `rk4_adaptive`, steps of `ros34pw2`), the step counts ascending; the last bucket,
     /// [`STEP_BUCKETS`], counts that many or more.
     pub steps_distribution: Vec<StepCount>,
+    /// The friction layer's stability along the run: the largest `rate * step` met, evaluated
+    /// every 100 ticks at the pose reached (crate::plant::stability).
+    pub friction_layer: Option<crate::plant::stability::FrictionLayerStability>,
 }
 
 /// One bucket of [`PhysicsCost::steps_distribution`].
@@ -112,6 +115,7 @@ impl PhysicsMeter {
                 .filter(|(_, t)| **t > 0)
                 .map(|(steps, &ticks)| StepCount { steps: steps as u32, ticks })
                 .collect(),
+            friction_layer: Some(plant.friction_layer()),
         }
     }
 }

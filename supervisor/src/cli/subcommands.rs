@@ -503,6 +503,13 @@ fn run(command: Command) -> Result<(), CliError> {
             j.name, j.rms_error_rad, j.max_abs_error_rad, j.peak_torque_nm, j.deadline_misses, j.fallback_ticks
         );
     }
+    if let Some(layer) = s.physics.as_ref().and_then(|p| p.friction_layer).filter(|l| !l.stable) {
+        eprintln!(
+            "  warning: the friction layer's rate x step reached {:.2} at tick {} (> 2: RK4 is unstable there); \
+             increase plant.substeps or the regularisation velocity, or use plant.integrator = \"ros34pw2\"",
+            layer.max_rate_step, layer.max_at_tick
+        );
+    }
     if let Some(l) = crate::run::read_latency(&outcome.dir) {
         eprintln!("  latency: {}", l.one_line());
     }
