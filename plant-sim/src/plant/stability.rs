@@ -93,7 +93,8 @@ impl LayerStabilityMonitor {
             r.max_rate_step = rate_step;
             r.max_at_tick = tick;
         }
-        if self.explicit && !(rate_step <= RK4_STABLE_RATE_STEP) {
+        // A NaN rate (M(q) not positive definite) counts as unstable.
+        if self.explicit && (rate_step.is_nan() || rate_step > RK4_STABLE_RATE_STEP) {
             r.stable = false;
         }
     }
