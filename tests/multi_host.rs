@@ -352,7 +352,21 @@ fn mutual_tls_from_the_users_zenoh_files_carries_a_remote_joint_and_refuses_a_da
     let o = run_config(
         "paper_2dof.toml",
         &out,
-        &["--duration", "1", "--listen", &endpoint, "--set", "joint[1].host=c", "--set", &zenoh_config],
+        // A generous start-up: under the full suite's load the remote agent's own TLS session
+        // once took longer than the default 10 s to report ready (the claim here is that TLS
+        // carries the joint, not how fast it starts).
+        &[
+            "--duration",
+            "1",
+            "--listen",
+            &endpoint,
+            "--set",
+            "joint[1].host=c",
+            "--set",
+            &zenoh_config,
+            "--set",
+            "runtime.startup_timeout_s=30",
+        ],
     );
     ok(&o);
     let s = summary(&out);
