@@ -88,6 +88,58 @@ fn the_exported_scene_shows_contact_where_the_plant_felt_it() {
     assert!(out.contains("/scene: 1 obstacles") && contacts > 0, "the arm touches the table in 3 s: {out}");
 }
 
+/// Runs six_dof with `--view` in `mode` for `duration` s with a reading client (/tf and
+/// /joint/joint2) and, when `idle`, a second client that subscribes and never reads; checks
+/// that every message received equals the export's at the same log time; returns the counts
+/// per topic.
+fn live_view_run(mode: &str, duration: &str, idle: bool) -> (u64, u64) {
+    let dir = temp_dir("viewer-live");
+    let port = free_port();
+    let url = format!("ws://127.0.0.1:{port}");
+    let addr = format!("127.0.0.1:{port}");
+    let cfg = repo().join("configs/six_dof.toml");
+    let mut run_child = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--mode", mode, "--duration", duration])
+        .args(["--no-reference", "--no-csv", "--view", &addr])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let script = repo().join("examples/foxglove/live_client.py");
+    let idle = idle.then(|| {
+        Command::new("python3").arg(&script).args([&url, "--idle", "--timeout", "60"]).stdout(Stdio::null()).spawn().unwrap()
+    });
+    let received = dir.join("received.json");
+    let reader = Command::new("python3")
+        .arg(&script)
+        .args([&url, "--topics", "/tf,/joint/joint2", "--out", received.to_str().unwrap(), "--timeout", "60"])
+        .output()
+        .unwrap();
+    let status = run_child.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(run_child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    if let Some(mut idle) = idle {
+        let _ = idle.kill();
+        let _ = idle.wait();
+    }
+    assert!(status.success(), "{err}");
+    assert!(reader.status.success(), "{}", String::from_utf8_lossy(&reader.stderr));
+    export_mcap(&dir, &[]);
+    let out = python(
+        "examples/foxglove/live_client.py",
+        &["--check", received.to_str().unwrap(), dir.join("ticks.mcap").to_str().unwrap()],
+    );
+    let count = |topic: &str| -> u64 {
+        out.split(&format!("{topic} "))
+            .nth(1)
+            .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0)
+    };
+    eprintln!("{mode}: {out}");
+    (count("/tf"), count("/joint/joint2"))
+}
+
 /// `mrm run --view`: a client that joins a realtime run receives `/tf` and a joint channel, each
 /// message byte-equal to the export's at the same log time; a second client that never reads
 /// does not stop the run or the first client.
@@ -97,49 +149,21 @@ fn a_live_view_sends_what_the_export_holds() {
     if !python_has("mcap, websockets") {
         return;
     }
-    let dir = temp_dir("viewer-live");
-    let port = free_port();
-    let url = format!("ws://127.0.0.1:{port}");
-    let addr = format!("127.0.0.1:{port}");
-    let cfg = repo().join("configs/six_dof.toml");
-    let mut run_child = Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--mode", "realtime", "--duration", "3"])
-        .args(["--no-reference", "--view", &addr])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let script = repo().join("examples/foxglove/live_client.py");
-    let idle =
-        Command::new("python3").arg(&script).args([&url, "--idle", "--timeout", "30"]).stdout(Stdio::null()).spawn().unwrap();
-    let received = dir.join("received.json");
-    let reader = Command::new("python3")
-        .arg(&script)
-        .args([&url, "--topics", "/tf,/joint/joint2", "--out", received.to_str().unwrap(), "--timeout", "30"])
-        .output()
-        .unwrap();
-    let status = run_child.wait().unwrap();
-    let mut err = String::new();
-    std::io::Read::read_to_string(run_child.stderr.as_mut().unwrap(), &mut err).unwrap();
-    let mut idle = idle;
-    let _ = idle.kill();
-    let _ = idle.wait();
-    assert!(status.success(), "{err}");
-    assert!(reader.status.success(), "{}", String::from_utf8_lossy(&reader.stderr));
-    export_mcap(&dir, &[]);
-    let out = python(
-        "examples/foxglove/live_client.py",
-        &["--check", received.to_str().unwrap(), dir.join("ticks.mcap").to_str().unwrap()],
-    );
     // 3 s at 100 Hz: up to 300 samples per topic; a client that joins a moment late misses the first.
-    let count = |topic: &str| -> u64 {
-        out.split(&format!("{topic} "))
-            .nth(1)
-            .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
-            .and_then(|n| n.parse().ok())
-            .unwrap_or(0)
-    };
-    assert!(count("/tf") >= 250 && count("/joint/joint2") >= 250, "{out}");
+    let (tf, joint) = live_view_run("realtime", "3", true);
+    assert!(tf >= 250 && joint >= 250, "{tf} {joint}");
+}
+
+/// The same in lockstep, where the run goes faster than real time: the view keeps up with the
+/// log (every message equal to the export's) and the client receives samples.
+#[test]
+fn a_live_view_of_a_lockstep_run_sends_what_the_export_holds() {
+    let _serial = serial();
+    if !python_has("mcap, websockets") {
+        return;
+    }
+    let (tf, joint) = live_view_run("lockstep", "30", false);
+    assert!(tf > 0 && joint > 0, "{tf} {joint}");
 }
 
 /// The robot description read back by the project's URDF loader is the run's model: the same
