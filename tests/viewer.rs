@@ -92,7 +92,7 @@ fn the_exported_scene_shows_contact_where_the_plant_felt_it() {
 /// /joint/joint2) and, when `idle`, a second client that subscribes and never reads; checks
 /// that every message received equals the export's at the same log time; returns the counts
 /// per topic.
-fn live_view_run(mode: &str, duration: &str, idle: bool) -> (u64, u64) {
+fn live_view_run(mode: &str, duration: &str, idle: bool, subprotocol: &str) -> (u64, u64) {
     let dir = temp_dir("viewer-live");
     let port = free_port();
     let url = format!("ws://127.0.0.1:{port}");
@@ -113,6 +113,7 @@ fn live_view_run(mode: &str, duration: &str, idle: bool) -> (u64, u64) {
     let reader = Command::new("python3")
         .arg(&script)
         .args([&url, "--topics", "/tf,/joint/joint2", "--out", received.to_str().unwrap(), "--timeout", "60"])
+        .args(["--subprotocol", subprotocol])
         .output()
         .unwrap();
     let status = run_child.wait().unwrap();
@@ -150,19 +151,21 @@ fn a_live_view_sends_what_the_export_holds() {
         return;
     }
     // 3 s at 100 Hz: up to 300 samples per topic; a client that joins a moment late misses the first.
-    let (tf, joint) = live_view_run("realtime", "3", true);
+    let (tf, joint) = live_view_run("realtime", "3", true, "foxglove.sdk.v1");
     assert!(tf >= 250 && joint >= 250, "{tf} {joint}");
 }
 
 /// The same in lockstep, where the run goes faster than real time: the view keeps up with the
-/// log (every message equal to the export's) and the client receives samples.
+/// log (every message equal to the export's) and the client receives samples; this client
+/// offers the protocol's older name, `foxglove.websocket.v1` (Lichtblick's), which the SDK's
+/// server alone refuses.
 #[test]
 fn a_live_view_of_a_lockstep_run_sends_what_the_export_holds() {
     let _serial = serial();
     if !python_has("mcap, websockets") {
         return;
     }
-    let (tf, joint) = live_view_run("lockstep", "30", false);
+    let (tf, joint) = live_view_run("lockstep", "30", false, "foxglove.websocket.v1");
     assert!(tf > 0 && joint > 0, "{tf} {joint}");
 }
 

@@ -8,7 +8,8 @@ topics, and checks what it received against the run's MCAP export.
     python3 examples/foxglove/live_client.py --check received.json RUN_DIR/ticks.mcap
 
 The first form connects (retrying until the server is up, at most --timeout s), speaks the
-SDK's subprotocol `foxglove.sdk.v1`, subscribes to each topic as it is advertised, and records
+SDK's subprotocol `foxglove.sdk.v1` (or `--subprotocol foxglove.websocket.v1`, the name
+Lichtblick offers), subscribes to each topic as it is advertised, and records
 every message (topic, log time, payload) until the server closes; `--idle` subscribes to every
 topic and then never reads (a client that falls behind). The second form checks that every
 recorded message equals, byte for byte, the message of the export on the same topic at the same
@@ -24,13 +25,13 @@ import sys
 import time
 
 
-async def listen(url, topics, idle, timeout):
+async def listen(url, topics, idle, timeout, subprotocol):
     import websockets
 
     deadline = time.monotonic() + timeout
     while True:
         try:
-            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_queue=4, max_size=None)
+            ws = await websockets.connect(url, subprotocols=[subprotocol], max_queue=4, max_size=None)
             break
         except OSError:
             if time.monotonic() > deadline:
@@ -96,12 +97,14 @@ def main():
     ap.add_argument("--out")
     ap.add_argument("--idle", action="store_true")
     ap.add_argument("--timeout", type=float, default=60.0)
+    ap.add_argument("--subprotocol", default="foxglove.sdk.v1",
+                    help="the name to offer: foxglove.sdk.v1 (the SDK's), foxglove.websocket.v1 (Lichtblick's)")
     ap.add_argument("--check", nargs=2, metavar=("RECEIVED", "MCAP"))
     args = ap.parse_args()
     if args.check:
         check(*args.check)
         return 0
-    received = asyncio.run(listen(args.url, set(args.topics.split(",")), args.idle, args.timeout))
+    received = asyncio.run(listen(args.url, set(args.topics.split(",")), args.idle, args.timeout, args.subprotocol))
     if args.out:
         json.dump(received, open(args.out, "w"))
     print(f"received {len(received)} messages")

@@ -1,6 +1,6 @@
 //! `mrm run ... --view [ADDR:PORT]`: the viewer's channels served live over the Foxglove
-//! WebSocket protocol (the SDK's server, subprotocols `foxglove.sdk.v1` and `v1.1`) while the
-//! run goes.
+//! WebSocket protocol (the SDK's server, subprotocols `foxglove.sdk.v1` and `v1.1`, and the
+//! protocol's older name `foxglove.websocket.v1` through [`super::compat`]) while the run goes.
 //!
 //! The control loop never sees the viewer: a thread of the supervisor follows the run log as the
 //! plant writes it (as `[record] csv = "beside"` does) and publishes every `stride`-th tick
@@ -89,15 +89,25 @@ impl LiveView {
             .enable_all()
             .build()
             .map_err(|e| listen_err(e.to_string()))?;
+        // The view's own listener (a port in use fails here), in front of the SDK's server on
+        // a loopback port of its own (super::compat: viewers that use the protocol's older name).
+        let front = std::net::TcpListener::bind(opts.addr).map_err(|e| listen_err(e.to_string()))?;
+        front.set_nonblocking(true).map_err(|e| listen_err(e.to_string()))?;
+        let addr = front.local_addr().map_err(|e| listen_err(e.to_string()))?;
         let ctx = Context::new();
         let server = ctx
             .websocket_server()
             .name("mrm")
-            .bind(opts.addr.ip().to_string(), opts.addr.port())
+            .bind("127.0.0.1", 0)
             .tokio_runtime(runtime.handle())
             .start_blocking()
             .map_err(|e| listen_err(e.to_string()))?;
-        let addr = SocketAddr::new(opts.addr.ip(), server.port());
+        let inner = SocketAddr::from(([127, 0, 0, 1], server.port()));
+        let front = {
+            let _entered = runtime.enter();
+            tokio::net::TcpListener::from_std(front).map_err(|e| listen_err(e.to_string()))?
+        };
+        runtime.spawn(super::compat::serve(front, inner));
         Ok(LiveView {
             ctx,
             server: Some(server),

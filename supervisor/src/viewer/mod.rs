@@ -17,6 +17,7 @@
 
 pub mod channels;
 pub mod client;
+mod compat;
 pub mod live;
 pub mod robot_description;
 pub mod scene;
