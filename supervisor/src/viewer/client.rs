@@ -2,7 +2,7 @@
 //! it receives: the viewer `mrm bench soak --view` keeps attached for the whole soak.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -25,7 +25,6 @@ pub struct ClientStats {
 /// A client running on a thread of its own (see the module docs).
 pub struct ViewClient {
     stop: Arc<AtomicBool>,
-    messages: Arc<AtomicU64>,
     handle: Option<JoinHandle<ClientStats>>,
 }
 
@@ -33,23 +32,18 @@ impl ViewClient {
     /// Connects to `url` (`ws://HOST:PORT`), retrying for up to `connect_timeout`, and reads
     /// until the server closes or [`ViewClient::finish`].
     pub fn start(url: &str, connect_timeout: Duration) -> ViewClient {
-        let (stop, messages) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
-        let (url, stop_flag, count) = (url.to_string(), stop.clone(), messages.clone());
+        let stop = Arc::new(AtomicBool::new(false));
+        let (url, stop_flag) = (url.to_string(), stop.clone());
         let handle = std::thread::Builder::new()
             .name("view-client".into())
             .spawn(move || {
                 let Ok(runtime) = tokio::runtime::Builder::new_current_thread().enable_all().build() else {
                     return ClientStats::default();
                 };
-                runtime.block_on(read_all(&url, connect_timeout, &stop_flag, &count))
+                runtime.block_on(read_all(&url, connect_timeout, &stop_flag))
             })
             .ok();
-        ViewClient { stop, messages, handle }
-    }
-
-    /// Data messages received so far.
-    pub fn messages(&self) -> u64 {
-        self.messages.load(Ordering::Relaxed)
+        ViewClient { stop, handle }
     }
 
     /// Stops reading and returns what was received.
@@ -59,7 +53,7 @@ impl ViewClient {
     }
 }
 
-async fn read_all(url: &str, connect_timeout: Duration, stop: &AtomicBool, count: &AtomicU64) -> ClientStats {
+async fn read_all(url: &str, connect_timeout: Duration, stop: &AtomicBool) -> ClientStats {
     let mut stats = ClientStats::default();
     let deadline = tokio::time::Instant::now() + connect_timeout;
     let mut ws = loop {
@@ -105,7 +99,6 @@ async fn read_all(url: &str, connect_timeout: Duration, stop: &AtomicBool, count
             Message::Binary(data) if data.first() == Some(&1) => {
                 stats.messages += 1;
                 stats.bytes += data.len() as u64;
-                count.store(stats.messages, Ordering::Relaxed);
             }
             Message::Close(_) => break,
             _ => {}

@@ -45,13 +45,12 @@ pub fn urdf_of(model: &RobotModel) -> String {
     for (i, joint) in model.joints.iter().enumerate() {
         let _ = writeln!(out, "  <link name=\"{}\">", xml(&joint.link_name));
         let b = &joint.body;
-        let (rpy, xyz) = ([0.0; 3], [b.com.x, b.com.y, b.com.z]);
         let m = &b.inertia_com;
         let _ = writeln!(
             out,
             "    <inertial>\n      <origin xyz=\"{}\" rpy=\"{}\"/>\n      <mass value=\"{}\"/>\n      <inertia ixx=\"{}\" ixy=\"{}\" ixz=\"{}\" iyy=\"{}\" iyz=\"{}\" izz=\"{}\"/>\n    </inertial>",
-            triple(xyz),
-            triple(rpy),
+            triple([b.com.x, b.com.y, b.com.z]),
+            triple([0.0; 3]),
             b.mass,
             m[(0, 0)],
             m[(0, 1)],

@@ -81,11 +81,6 @@ impl ArmScene {
         })
     }
 
-    /// The frame the scene is drawn in (the robot's base link).
-    pub fn base_frame(&self) -> &str {
-        &self.base_frame
-    }
-
     /// The link transforms at `q` (chain order, then the fixed frames), stamped `time_ns`.
     pub fn transforms(&mut self, q: &[f64], time_ns: u64) -> FrameTransforms {
         let stamp = timestamp(time_ns);
