@@ -20,7 +20,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::*;
-use supervisor::remote::session::{self, Role};
+use supervisor::remote::session::{self, Credentials, Role};
 use supervisor::remote::{Hello, Order, Report, order_key, report_key, up_key};
 use support::*;
 use zenoh::Wait;
@@ -116,9 +116,19 @@ fn fake_host(
     name: &str,
     fingerprint: &str,
 ) -> (zenoh::Session, zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>, Hello) {
+    fake_host_with(endpoint, name, fingerprint, &Credentials::default())
+}
+
+/// [`fake_host`] with `credentials`.
+fn fake_host_with(
+    endpoint: &str,
+    name: &str,
+    fingerprint: &str,
+    credentials: &Credentials,
+) -> (zenoh::Session, zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>, Hello) {
     let deadline = Instant::now() + Duration::from_secs(10);
     let s = loop {
-        match session::open(Role::Connect, endpoint, None) {
+        match session::open(Role::Connect, endpoint, credentials, None) {
             Ok(s) => break s,
             Err(e) if Instant::now() > deadline => panic!("{e}"),
             Err(_) => std::thread::sleep(Duration::from_millis(100)),
@@ -204,6 +214,7 @@ fn across_namespaces_a_lockstep_run_with_every_joint_remote_is_byte_identical() 
     let local = local_reference("paper_2dof.toml", &["--duration", "2"]);
     same_log(&out, &local);
     assert_eq!(summary(&out)["deterministic"], true);
+    assert_eq!(summary(&out)["hosts"][0]["protection"], "mutual_tls", "the namespaces speak mutual TLS");
     // The daemon's /tmp is its own tmpfs: its work directory is not on this side.
     assert!(!Path::new(&work).exists());
 }
@@ -312,7 +323,7 @@ fn the_bare_zenoh_round_trip_to_a_loopback_daemon_is_measured() {
     let endpoint = std::env::var("PING_EP").unwrap_or_else(|_| format!("tcp/127.0.0.1:{}", port()));
     let work = temp_dir("ping");
     let _b = (std::env::var("PING_EP").is_err()).then(|| daemon(&endpoint, "b", work.join("b").to_str().unwrap()));
-    let p = supervisor::remote::ping::bare_round_trip(&endpoint, "b", None, Some(1000.0), 300).unwrap();
+    let p = supervisor::remote::ping::bare_round_trip(&endpoint, "b", &Credentials::default(), Some(1000.0), 300).unwrap();
     assert_eq!(p.count, 300);
     assert!(p.p50_us > 1.0 && p.p50_us < 50_000.0, "{p:?}");
 }
@@ -575,7 +586,7 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
     let endpoint = format!("tcp/127.0.0.1:{}", port());
     let root = temp_dir("crafted");
     let work = root.join("work");
-    let rogue = session::open(Role::Listen, &endpoint, None).unwrap();
+    let rogue = session::open(Role::Listen, &endpoint, &Credentials::default(), None).unwrap();
     let reports = rogue.declare_subscriber(report_key("b")).wait().unwrap();
     let _b = daemon(&endpoint, "b", work.to_str().unwrap());
     let next_report = || -> Report {

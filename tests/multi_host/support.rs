@@ -1,5 +1,6 @@
-//! Helpers of `tests/multi_host.rs`: host daemons, two network namespaces joined by a veth
-//! pair, test certificates.
+//! Helpers of `tests/multi_host.rs` and `tests/secure_hosts.rs`: host daemons, two network
+//! namespaces joined by a veth pair, test certificates.
+#![allow(dead_code)]
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -7,6 +8,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
 use crate::common::*;
+#[allow(unused_imports)]
 pub use mrm_protocol::events::{AgentSignal, RunEvent};
 
 static N: AtomicU32 = AtomicU32::new(0);
@@ -72,12 +74,17 @@ pub fn local_reference(config: &str, extra: &[&str]) -> TempDir {
 }
 
 /// Two network namespaces `a` (supervisor, plant) and `b` (a host daemon), joined by a veth
-/// pair with 10.213.x.1 and .2. Removed when dropped.
+/// pair with 10.213.x.1 and .2, and the certificates of `mrm certs` for them (the supervisor's
+/// names 10.213.x.1; host b's goes into b's own tmpfs). Removed when dropped.
 pub struct Namespaces {
     pub a: String,
     pub b: String,
     pub veth_a: String,
     pub ip_a: String,
+    /// `mrm certs` output: `supervisor/` and `b/`.
+    pub certs: std::path::PathBuf,
+    /// Plain TCP with `--insecure` instead of mutual TLS.
+    pub insecure: bool,
 }
 
 pub fn sh(args: &[&str]) -> bool {
@@ -109,7 +116,15 @@ impl Namespaces {
             b: format!("mrm-b-{id}"),
             veth_a: format!("mrmva{id}"),
             ip_a: format!("10.213.{}.1", id % 250),
+            certs: std::env::temp_dir().join(format!("mrm-ns-certs-{id}")),
+            insecure: false,
         };
+        let _ = std::fs::remove_dir_all(&n.certs);
+        let o = Command::new(mrm())
+            .args(["certs", "--out", n.certs.to_str().unwrap(), "--host", "b", "--address", &n.ip_a, "--days", "1"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "mrm certs: {}", String::from_utf8_lossy(&o.stderr));
         let veth_b = format!("mrmvb{id}");
         let ip_b = format!("10.213.{}.2", id % 250);
         let steps: Vec<Vec<String>> = vec![
@@ -135,8 +150,14 @@ impl Namespaces {
         Some(n)
     }
 
+    /// The supervisor's endpoint: mutual TLS, or plain TCP when `insecure`.
     pub fn endpoint(&self) -> String {
-        format!("tcp/{}:7447", self.ip_a)
+        format!("{}/{}:7447", if self.insecure { "tcp" } else { "tls" }, self.ip_a)
+    }
+
+    /// What `mrm run` and `mrm host` need beside the endpoint: `--certs DIR`, or `--insecure`.
+    fn credentials(&self, dir: &str) -> String {
+        if self.insecure { "--insecure".into() } else { format!("--certs {dir}") }
     }
 
     /// A daemon in namespace `b`, in its own mount namespace with empty tmpfs over /dev/shm
@@ -144,13 +165,16 @@ impl Namespaces {
     /// copied into the new /tmp at the same path, so the daemon can start its agents from it.
     pub fn daemon_b(&self, work_dir: &str) -> Daemon {
         let exe = mrm();
+        // Host b's identity is copied into its own /dev/shm, as onto another machine.
         let script = format!(
-            "set -e; mount -t tmpfs tmpfs /dev/shm; \
+            "set -e; mount -t tmpfs tmpfs /dev/shm; cp -a {certs_b} /dev/shm/certs-b; \
              case {exe} in /tmp/*) cp {exe} /dev/shm/mrm; mount -t tmpfs tmpfs /tmp; \
                mkdir -p \"$(dirname {exe})\"; cp /dev/shm/mrm {exe}; rm /dev/shm/mrm;; \
              *) mount -t tmpfs tmpfs /tmp;; esac; \
-             exec {exe} host --connect {} --name b --work-dir {work_dir}",
-            self.endpoint()
+             exec {exe} host --connect {} {} --name b --work-dir {work_dir}",
+            self.endpoint(),
+            self.credentials("/dev/shm/certs-b"),
+            certs_b = self.certs.join("b").display(),
         );
         let mut c = Command::new("ip");
         c.args(["netns", "exec", &self.b, "unshare", "--mount", "--propagation", "private", "sh", "-c", &script]);
@@ -163,6 +187,7 @@ impl Namespaces {
         let mut c = Command::new("ip");
         c.args(["netns", "exec", &self.a, mrm(), "run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"])
             .args(["--listen", &endpoint])
+            .args(self.credentials(self.certs.to_str().unwrap()).split(' '))
             .args(extra)
             .stdin(Stdio::null());
         c
@@ -191,6 +216,7 @@ impl Drop for Namespaces {
     fn drop(&mut self) {
         sh(&["ip", "netns", "del", &self.a]);
         sh(&["ip", "netns", "del", &self.b]);
+        let _ = std::fs::remove_dir_all(&self.certs);
     }
 }
 

@@ -132,6 +132,8 @@ fn bench_latency(command: BenchCommand) -> Result<(), CliError> {
         listen,
         host,
         zenoh_config,
+        certs,
+        insecure,
         module,
         module_params,
     } = command
@@ -141,7 +143,7 @@ fn bench_latency(command: BenchCommand) -> Result<(), CliError> {
     use commands::bench::latency::{self, LatencyBenchOptions, Rate, RemoteTransport};
     let module = module.map(|m| module_under_test(&m, module_params.as_deref())).transpose()?;
     let remote = match (transport.as_str(), listen, host) {
-        ("zenoh", Some(listen), Some(host)) => Some(RemoteTransport { listen, host, zenoh_config }),
+        ("zenoh", Some(listen), Some(host)) => Some(RemoteTransport { listen, host, zenoh_config, certs, insecure }),
         ("zenoh", _, _) => return Err(CliError::input("--transport zenoh needs --listen ENDPOINT and --host NAME")),
         _ => None,
     };

@@ -139,9 +139,18 @@ pub enum Command {
         #[arg(long)]
         no_timestamps: bool,
         /// Listen for host daemons and remote agents on this zenoh endpoint, e.g.
-        /// `tcp/10.0.0.1:7447` (overrides `runtime.listen`; docs/multi-host.md).
+        /// `tls/10.0.0.1:7447` (overrides `runtime.listen`; docs/multi-host.md).
         #[arg(long, value_name = "ENDPOINT")]
         listen: Option<String>,
+        /// The supervisor's certificates, written by `mrm certs` (overrides
+        /// `runtime.zenoh.certs`): mutual TLS on a `tls/` endpoint, each host admitted under its
+        /// certificate's name and to its own keys only.
+        #[arg(long, value_name = "DIR")]
+        certs: Option<PathBuf>,
+        /// Accept plain TCP on an address other machines reach (`runtime.zenoh.insecure`):
+        /// anyone who reaches the port can pose as a host and steer the joints.
+        #[arg(long)]
+        insecure: bool,
         /// Serve the run live to Foxglove (WebSocket) on this address while it goes: the arm in
         /// 3D, the joints, the events (docs/outputs.md, "Viewers"); default 127.0.0.1:8765.
         #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::viewer::live::DEFAULT_VIEW_ADDR)]
@@ -161,15 +170,23 @@ pub enum Command {
     /// (`[[joint]] host = "NAME"`): connect to it, start, watch and restart them on its orders
     /// (docs/multi-host.md).
     Host {
-        /// The supervisor's endpoint (`mrm run --listen`), e.g. `tcp/10.0.0.1:7447`.
+        /// The supervisor's endpoint (`mrm run --listen`), e.g. `tls/10.0.0.1:7447`.
         #[arg(long, value_name = "ENDPOINT")]
         connect: String,
-        /// This host's name, as `[[joint]] host` gives it (default: the machine's host name).
+        /// This host's identity, written by `mrm certs` (`DIR/NAME`): mutual TLS, and the
+        /// host's name is the certificate's. Passed to the agents too.
+        #[arg(long, value_name = "DIR")]
+        certs: Option<PathBuf>,
+        /// This host's name, as `[[joint]] host` gives it (default: the certificate's name,
+        /// else the machine's host name).
         #[arg(long)]
         name: Option<String>,
         /// A zenoh configuration file (TLS, access control), passed to the agents too.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
+        /// Accept plain TCP to an address that is not loopback: no authentication either way.
+        #[arg(long)]
+        insecure: bool,
         /// Where agent specs and logs go (default `$TMPDIR/mrm-host-NAME`).
         #[arg(long, value_name = "DIR")]
         work_dir: Option<PathBuf>,
@@ -182,6 +199,25 @@ pub enum Command {
         /// command never comes over the network.
         #[arg(long, value_name = "NAME=COMMAND")]
         allow: Vec<String>,
+    },
+    /// Certificates for runs across hosts: an authority, the supervisor's identity and one per
+    /// host, for mutual TLS (`mrm run --certs DIR`, `mrm host --certs DIR/NAME`;
+    /// docs/multi-host.md, "Secure by default"). An existing DIR keeps its authority and gets
+    /// the new hosts; nothing is overwritten.
+    Certs {
+        /// The directory to write (created, mode 0700).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// A host to certify, as `[[joint]] host` names it (repeatable).
+        #[arg(long = "host", value_name = "NAME")]
+        hosts: Vec<String>,
+        /// A name or address the supervisor is reached at, as in `tls/ADDR:PORT` (repeatable;
+        /// default localhost, 127.0.0.1 and ::1). Used when the supervisor's identity is made.
+        #[arg(long = "address", value_name = "ADDR")]
+        addresses: Vec<String>,
+        /// Days the certificates are valid.
+        #[arg(long, default_value_t = 365, value_parser = clap::value_parser!(u32).range(1..=36500))]
+        days: u32,
     },
     /// Figures and metrics of a run (PNG files and metrics.md in the run directory).
     Report {
@@ -325,6 +361,12 @@ pub enum Command {
         /// Remote agent: a zenoh configuration file.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
+        /// Remote agent: its host's identity of `mrm certs` (set by `mrm host`).
+        #[arg(long, value_name = "DIR", requires = "zenoh_connect")]
+        certs: Option<PathBuf>,
+        /// Remote agent: plain TCP accepted to an address that is not loopback (set by `mrm host`).
+        #[arg(long, requires = "zenoh_connect")]
+        insecure: bool,
         /// Remote agent: the argv (JSON) of the allow-list entry to relay to (set by `mrm host`).
         #[arg(long, value_name = "JSON", requires = "zenoh_connect")]
         module_program: Option<String>,
@@ -460,6 +502,13 @@ pub enum BenchCommand {
         /// `--transport zenoh`: a zenoh configuration file.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
+        /// `--transport zenoh`: the supervisor's certificates of `mrm certs` (a `tls/` endpoint;
+        /// docs/multi-host.md, "Secure by default").
+        #[arg(long, value_name = "DIR")]
+        certs: Option<PathBuf>,
+        /// `--transport zenoh`: accept plain TCP on an address other machines reach.
+        #[arg(long)]
+        insecure: bool,
         /// A module program to measure on every joint beside the built-in module, as a TOML
         /// array: `--module '["python3", "examples/controllers/pd.py"]'` (paths relative to
         /// the working directory).

@@ -43,16 +43,23 @@ fn current_exe() -> Result<PathBuf, CliError> {
     std::env::current_exe().map_err(|e| CliError::failed(format!("cannot locate the mrm executable: {e}")))
 }
 
+/// The zenoh credentials of `mrm host` and `mrm agent`.
+#[cfg(feature = "zenoh")]
+fn credentials(zenoh_config: Option<PathBuf>, certs: Option<PathBuf>, insecure: bool) -> crate::remote::session::Credentials {
+    let absolute = |p: PathBuf| std::fs::canonicalize(&p).unwrap_or(p);
+    crate::remote::session::Credentials { zenoh_config: zenoh_config.map(absolute), certs: certs.map(absolute), insecure }
+}
+
 #[cfg(feature = "zenoh")]
 fn remote_agent(
     spec: &Path,
     bare: bool,
     connect: &str,
     token: u64,
-    zenoh_config: Option<&Path>,
+    credentials: &crate::remote::session::Credentials,
     program: Option<&str>,
 ) -> ExitCode {
-    let link = crate::remote::agent::RemoteLink { connect, zenoh_config, token };
+    let link = crate::remote::agent::RemoteLink { connect, credentials, token };
     let argv: Option<Vec<String>> = match program.map(serde_json::from_str) {
         None => None,
         Some(Ok(v)) => Some(v),
@@ -64,28 +71,31 @@ fn remote_agent(
     crate::remote::agent::main_with_spec(spec, &link, bare, argv.as_deref())
 }
 
-#[cfg(not(feature = "zenoh"))]
-fn remote_agent(_: &Path, _: bool, _: &str, _: u64, _: Option<&Path>, _: Option<&str>) -> ExitCode {
-    eprintln!("error: this mrm was built without the `zenoh` feature: no remote agents");
-    ExitCode::from(2)
-}
-
 #[cfg(feature = "zenoh")]
-fn host(
-    connect: String,
-    name: Option<String>,
-    zenoh_config: Option<PathBuf>,
-    work_dir: Option<PathBuf>,
-    once: bool,
-    allow: Vec<String>,
-) -> ExitCode {
-    crate::remote::daemon::main(crate::remote::daemon::HostOptions { connect, name, zenoh_config, work_dir, once, allow })
+fn certs(out: PathBuf, hosts: Vec<String>, addresses: Vec<String>, days: u32) -> Result<(), CliError> {
+    use crate::remote::certs;
+    let written = certs::write(&certs::CertsRequest { out: out.clone(), hosts, addresses, days }).map_err(CliError::input)?;
+    if written.new_authority {
+        eprintln!(
+            "authority: {} (its key, ca-key.pem, signs new hosts: keep it here, never on a host)",
+            out.join("ca.pem").display()
+        );
+    }
+    for dir in &written.identities {
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if name == certs::SUPERVISOR_DIR {
+            eprintln!("supervisor: {}  ->  mrm run ... --listen tls/ADDR:PORT --certs {}", dir.display(), out.display());
+        } else {
+            eprintln!("host {name}: {}  ->  copy to host {name}: mrm host --connect tls/ADDR:PORT --certs DIR/{name}", dir.display());
+        }
+    }
+    println(out.display());
+    Ok(())
 }
 
 #[cfg(not(feature = "zenoh"))]
-fn host(_: String, _: Option<String>, _: Option<PathBuf>, _: Option<PathBuf>, _: bool, _: Vec<String>) -> ExitCode {
-    eprintln!("error: this mrm was built without the `zenoh` feature: `mrm host` is not available");
-    ExitCode::from(2)
+fn certs(_: PathBuf, _: Vec<String>, _: Vec<String>, _: u32) -> Result<(), CliError> {
+    Err(CliError::input("this mrm was built without the `zenoh` feature: no remote hosts, no certificates"))
 }
 
 /// Runs the parsed command line; the process exit code.
@@ -99,18 +109,35 @@ pub fn dispatch(cli: Cli) -> ExitCode {
             child_setup();
             return joint_agent::agent::process::main_with_spec(&spec, bare);
         }
-        Command::Agent { spec, bare, zenoh_connect: Some(connect), token, zenoh_config, module_program } => {
+        #[cfg(feature = "zenoh")]
+        Command::Agent { spec, bare, zenoh_connect: Some(connect), token, zenoh_config, certs, insecure, module_program } => {
             child_setup();
             let token = token.or_else(|| std::env::var("MRM_AGENT_TOKEN").ok().and_then(|t| t.parse().ok()));
             let Some(token) = token else {
                 eprintln!("error: a remote agent needs its token (MRM_AGENT_TOKEN, set by `mrm host`, or --token)");
                 return ExitCode::from(2);
             };
-            return remote_agent(&spec, bare, &connect, token, zenoh_config.as_deref(), module_program.as_deref());
+            let credentials = credentials(zenoh_config, certs, insecure);
+            return remote_agent(&spec, bare, &connect, token, &credentials, module_program.as_deref());
         }
-        Command::Host { connect, name, zenoh_config, work_dir, once, allow } => {
-            return host(connect, name, zenoh_config, work_dir, once, allow);
+        #[cfg(feature = "zenoh")]
+        Command::Host { connect, name, zenoh_config, certs, insecure, work_dir, once, allow } => {
+            let credentials = credentials(zenoh_config, certs, insecure);
+            return crate::remote::daemon::main(crate::remote::daemon::HostOptions {
+                connect,
+                name,
+                credentials,
+                work_dir,
+                once,
+                allow,
+            });
         }
+        #[cfg(not(feature = "zenoh"))]
+        Command::Agent { .. } | Command::Host { .. } => {
+            eprintln!("error: this mrm was built without the `zenoh` feature: no remote agents, no `mrm host`");
+            return ExitCode::from(2);
+        }
+        Command::Certs { out, hosts, addresses, days } => certs(out, hosts, addresses, days),
         Command::Validate { config } => validate(&config),
         Command::Init { urdf, out, catalogue, locks, margin, duration, balance_inertia } => {
             init(urdf, out, catalogue, &locks, margin, duration, balance_inertia)
@@ -434,6 +461,8 @@ fn run(command: Command) -> Result<(), CliError> {
         rt,
         no_timestamps,
         listen,
+        certs,
+        insecure,
         view,
         view_rate_hz,
         view_public,
@@ -470,6 +499,8 @@ fn run(command: Command) -> Result<(), CliError> {
         rt,
         timestamps: no_timestamps.then_some(false),
         listen,
+        certs: certs.map(|d| std::fs::canonicalize(&d).unwrap_or(d)),
+        insecure,
         view: view.map(|addr| crate::viewer::live::ViewOptions { addr, rate_hz: view_rate_hz, public: view_public }),
         ..Default::default()
     };

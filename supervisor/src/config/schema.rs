@@ -205,12 +205,34 @@ pub struct ZenohConfig {
     /// access control. mrm sets `mode`, the endpoints and scouting over it (docs/multi-host.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub config: Option<String>,
+    /// The supervisor's certificates, a directory written by `mrm certs`, relative to the
+    /// configuration file (`mrm run --certs`): mutual TLS on a `tls/` endpoint, and each host's
+    /// certificate reaches only its own keys (docs/multi-host.md, "Secure by default").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certs: Option<String>,
+    /// Accept plain TCP on an address other machines reach (`mrm run --insecure`): anyone who
+    /// reaches the port can pose as a host and steer the joints. Said at every run and recorded
+    /// in `summary.json`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub insecure: bool,
 }
 
 impl ZenohConfig {
     /// Nothing set.
     pub fn is_empty(&self) -> bool {
-        self.config.is_none()
+        self.config.is_none() && self.certs.is_none() && !self.insecure
+    }
+
+    /// The supervisor's zenoh credentials, the paths relative to `base` (the configuration
+    /// file's directory) made absolute.
+    #[cfg(feature = "zenoh")]
+    pub fn credentials(&self, base: &std::path::Path) -> crate::remote::session::Credentials {
+        let full = |f: &String| std::fs::canonicalize(base.join(f)).unwrap_or_else(|_| base.join(f));
+        crate::remote::session::Credentials {
+            zenoh_config: self.config.as_ref().map(full),
+            certs: self.certs.as_ref().map(full),
+            insecure: self.insecure,
+        }
     }
 }
 

@@ -31,8 +31,8 @@ pub const TOKEN_ENV: &str = "MRM_AGENT_TOKEN";
 pub struct RemoteLink<'a> {
     /// The supervisor's endpoint.
     pub connect: &'a str,
-    /// A zenoh configuration file (TLS...), as the daemon's.
-    pub zenoh_config: Option<&'a Path>,
+    /// What its session proves and trusts, as the daemon's.
+    pub credentials: &'a session::Credentials,
     /// This incarnation's token.
     pub token: u64,
 }
@@ -44,7 +44,7 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
         Some((argv, dir)) => Some(super::bridge::ProgramBridge::start(spec, argv, dir)?),
         None => None,
     };
-    let session = session::open(Role::Connect, link.connect, link.zenoh_config)?;
+    let session = session::open(Role::Connect, link.connect, link.credentials, None)?;
     let j = spec.joint;
     let down = session.declare_subscriber(down_key(&spec.run_id, j)).wait().map_err(declare_error("down subscriber"))?;
     let up = session

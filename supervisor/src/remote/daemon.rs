@@ -11,9 +11,11 @@
 //!
 //! | option | default | meaning |
 //! |---|---|---|
-//! | `--connect` | (required) | the supervisor's endpoint, e.g. `tcp/10.0.0.1:7447` |
-//! | `--name` | the machine's host name | the name `[[joint]] host` uses |
+//! | `--connect` | (required) | the supervisor's endpoint, e.g. `tls/10.0.0.1:7447` |
+//! | `--certs` | none | this host's identity of `mrm certs` (`DIR/NAME`): mutual TLS, and the host's name is the certificate's; the agents get it too |
+//! | `--name` | the certificate's name, else the machine's host name | the name `[[joint]] host` uses |
 //! | `--zenoh-config` | none | a zenoh configuration file (TLS, access control); the agents get it too |
+//! | `--insecure` | off | accept plain TCP to an address that is not loopback (no authentication either way) |
 //! | `--work-dir` | `$TMPDIR/mrm-host-<name>` | specs and agent logs, per run |
 //! | `--once` | off | exit after one run |
 //! | `--allow NAME=COMMAND` | none | a module program this host may run for a joint whose config names `program = "NAME"` (repeatable); the daemon checks its declaration against the joint's `terms` before it runs it, and refuses (reports) any other name |
@@ -61,8 +63,9 @@ pub struct HostOptions {
     pub connect: String,
     /// This host's name.
     pub name: Option<String>,
-    /// A zenoh configuration file.
-    pub zenoh_config: Option<PathBuf>,
+    /// What its sessions (and its agents') prove and trust: `--certs DIR/NAME`,
+    /// `--zenoh-config`, `--insecure`.
+    pub credentials: session::Credentials,
     /// Where specs and logs go.
     pub work_dir: Option<PathBuf>,
     /// Exit after one run.
@@ -106,7 +109,32 @@ struct Daemon {
 /// Runs the daemon until it is refused, interrupted, or (`--once`) its run ends.
 pub fn main(opts: HostOptions) -> ExitCode {
     mrm_protocol::wait::install_termination_handler();
-    let name = opts.name.clone().unwrap_or_else(hostname);
+    // With certificates the host is who its certificate names: the supervisor's access
+    // control lets that name's keys only through.
+    let certified = match &opts.credentials.certs {
+        Some(dir) => match super::certs::Identity::open(dir) {
+            Ok(identity) if identity.is_supervisor() => {
+                eprintln!("error: {}: the supervisor's identity; a host needs its own, `mrm certs` DIR/NAME", dir.display());
+                return ExitCode::from(2);
+            }
+            Ok(identity) => Some(identity.name),
+            Err(e) => {
+                eprintln!("error: --certs: {e}");
+                return ExitCode::from(2);
+            }
+        },
+        None => None,
+    };
+    if let (Some(given), Some(certified)) = (&opts.name, &certified)
+        && given != certified
+    {
+        eprintln!(
+            "error: --name {given}: the certificate of --certs names host `{certified}` (the supervisor admits a host \
+             under its certificate's name only)"
+        );
+        return ExitCode::from(2);
+    }
+    let name = certified.or_else(|| opts.name.clone()).unwrap_or_else(hostname);
     if !valid_host_name(&name) {
         eprintln!("error: host name `{name}`: use 1 to 64 of A-Z a-z 0-9 - _ . (give one with --name)");
         return ExitCode::from(2);
@@ -179,7 +207,7 @@ fn allow_list(entries: &[String]) -> Result<BTreeMap<String, Vec<String>>, Strin
 fn connect(opts: &HostOptions) -> Result<Option<Session>, RemoteError> {
     let mut said: Option<Instant> = None;
     loop {
-        match session::open(Role::Connect, &opts.connect, opts.zenoh_config.as_deref()) {
+        match session::open(Role::Connect, &opts.connect, &opts.credentials, None) {
             Ok(s) => return Ok(Some(s)),
             Err(RemoteError::Open { message, .. }) => {
                 // Once, then every 30 s: the last reason zenoh gave (refused, TLS...).
@@ -399,11 +427,19 @@ impl Daemon {
         let exe = std::env::current_exe().map_err(StartError::OwnExecutable)?;
         let spec_arg = spec_path.display().to_string();
         let token_arg = token.to_string();
-        let config_arg = self.opts.zenoh_config.as_ref().map(|p| p.display().to_string());
+        let credentials = &self.opts.credentials;
+        let config_arg = credentials.zenoh_config.as_ref().map(|p| p.display().to_string());
+        let certs_arg = credentials.certs.as_ref().map(|p| p.display().to_string());
         // The token goes through the environment, not the argv (which any user can read).
         let mut args = vec!["agent", "--spec", spec_arg.as_str(), "--zenoh-connect", self.opts.connect.as_str()];
         if let Some(c) = &config_arg {
             args.extend(["--zenoh-config", c.as_str()]);
+        }
+        if let Some(c) = &certs_arg {
+            args.extend(["--certs", c.as_str()]);
+        }
+        if credentials.insecure {
+            args.push("--insecure");
         }
         if bare {
             args.push("--bare");

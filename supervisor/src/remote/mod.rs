@@ -30,6 +30,7 @@
 
 pub mod agent;
 pub mod bridge;
+pub mod certs;
 pub mod daemon;
 pub mod gateway;
 pub mod hosts;
@@ -267,7 +268,7 @@ mod tests {
     #[test]
     fn host_names_that_would_change_a_key_expression_are_refused() {
         assert!(valid_host_name("arm-b_2.lab"));
-        for bad in ["", "a/b", "a*", "**", "a$b", "a b", &"x".repeat(65)] {
+        for bad in ["", "a/b", "a*", "**", "a$b", "a b", "..", ".a", &"x".repeat(65)] {
             assert!(!valid_host_name(bad), "{bad:?}");
         }
     }

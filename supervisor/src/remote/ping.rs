@@ -4,7 +4,6 @@
 //! echoes each from zenoh's receive thread. Same link, same session settings, same express
 //! publishers as a remote joint's messages, nothing else on the path.
 
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use mrm_protocol::clock;
@@ -47,11 +46,12 @@ pub enum PingError {
 pub fn bare_round_trip(
     endpoint: &str,
     host: &str,
-    zenoh_config: Option<&Path>,
+    credentials: &session::Credentials,
     rate_hz: Option<f64>,
     samples: usize,
 ) -> Result<Percentiles, PingError> {
-    let s = session::open(Role::Listen, endpoint, zenoh_config)?;
+    let plan = session::AccessPlan { run_id: None, hosts: vec![(host.to_string(), Some(Vec::new()))] };
+    let s = session::open(Role::Listen, endpoint, credentials, Some(&plan))?;
     let hellos = s.declare_subscriber(report_key(host)).wait().map_err(declare_error("report subscriber"))?;
     let start = Instant::now();
     let timeout = Duration::from_secs(15);

@@ -80,6 +80,10 @@ pub struct RunOptions {
     pub control_rate_hz: Option<f64>,
     /// Override of `runtime.listen`.
     pub listen: Option<String>,
+    /// Override of `runtime.zenoh.certs` (absolute).
+    pub certs: Option<PathBuf>,
+    /// Sets `runtime.zenoh.insecure`.
+    pub insecure: bool,
     /// Serve the run live to viewers (`--view`).
     pub view: Option<crate::viewer::live::ViewOptions>,
 }
@@ -153,6 +157,10 @@ pub fn apply_overrides(loaded: Loaded, opts: &RunOptions) -> Result<Loaded, Conf
     if let Some(l) = &opts.listen {
         cfg.runtime.listen = Some(l.clone());
     }
+    if let Some(d) = &opts.certs {
+        cfg.runtime.zenoh.certs = Some(d.display().to_string());
+    }
+    cfg.runtime.zenoh.insecure |= opts.insecure;
     if let Some(s) = opts.seed {
         cfg.run.seed = s;
     }

@@ -24,6 +24,7 @@ pub(super) struct RemoteSide {
     gates: Vec<JointGate>,
     gateway: Option<Gateway>,
     placement: Vec<(usize, String)>,
+    protection: session::Protection,
 }
 
 impl RemoteSide {
@@ -32,9 +33,23 @@ impl RemoteSide {
     pub fn open(run: &RunIdentity, specs: &Specs, log: &mut EventLog) -> Result<RemoteSide, RunFailure> {
         let p = &specs.placement;
         let endpoint = p.listen.clone().ok_or_else(|| RunFailure::Hosts("no `runtime.listen` endpoint".into()))?;
-        let session =
-            session::open(Role::Listen, &endpoint, p.zenoh_config.as_deref()).map_err(|e| RunFailure::Hosts(e.to_string()))?;
         let placement: Vec<(usize, String)> = p.hosts.iter().enumerate().filter_map(|(j, h)| h.clone().map(|h| (j, h))).collect();
+        let protection = session::protection(&endpoint, &p.credentials).map_err(|e| RunFailure::Hosts(e.to_string()))?;
+        if protection == session::Protection::Insecure {
+            eprintln!(
+                "warning: {endpoint} is plain TCP on an address other machines reach (--insecure): anyone who reaches \
+                 the port can pose as a host and steer the joints; `mrm certs` and a tls/ endpoint close it"
+            );
+        }
+        let mut plan = session::AccessPlan { run_id: Some(run.id().to_string()), hosts: Vec::new() };
+        for (j, h) in &placement {
+            match plan.hosts.iter_mut().find(|(name, _)| name == h) {
+                Some((_, Some(joints))) => joints.push(*j),
+                _ => plan.hosts.push((h.clone(), Some(vec![*j]))),
+            }
+        }
+        let session = session::open(Role::Listen, &endpoint, &p.credentials, Some(&plan))
+            .map_err(|e| RunFailure::Hosts(e.to_string()))?;
         let gates: Vec<JointGate> = placement.iter().map(|(j, _)| JointGate::new(*j)).collect();
         let with_gates: Vec<(usize, String, JointGate)> =
             placement.iter().zip(&gates).map(|((j, h), g)| (*j, h.clone(), g.clone())).collect();
@@ -44,10 +59,11 @@ impl RemoteSide {
         names.dedup();
         log.supervisor(RunEvent::Listening {
             endpoint: endpoint.clone(),
+            protection,
             hosts: names,
             joints: placement.iter().map(|(j, _)| *j).collect(),
         });
-        let side = RemoteSide { _session: session, hosts, gates, gateway: None, placement };
+        let side = RemoteSide { _session: session, hosts, gates, gateway: None, placement, protection };
         let waited = side.hosts.borrow_mut().wait_for_hosts(Duration::from_secs_f64(specs.plant.startup_timeout_s));
         side.log_notes(log);
         waited.map_err(|e| RunFailure::Hosts(e.to_string()))?;
@@ -122,6 +138,7 @@ impl RemoteSide {
                 name,
                 losses,
                 refused_commands: refused,
+                protection: Some(self.protection),
             })
             .collect()
     }

@@ -1,7 +1,7 @@
 //! The specs each process of a run is given (`spec/plant.json`, `spec/joint_<i>.json`) and where
 //! each joint's agent runs, derived from a validated configuration.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use joint_agent::agent::AgentSpec;
 use mrm_protocol::names::RunIdentity;
@@ -31,8 +31,9 @@ pub struct Placement {
     pub programs: Vec<Option<Vec<String>>>,
     /// The endpoint the supervisor listens on.
     pub listen: Option<String>,
-    /// The zenoh configuration file, absolute.
-    pub zenoh_config: Option<PathBuf>,
+    /// What the supervisor's zenoh session proves and trusts (paths absolute).
+    #[cfg(feature = "zenoh")]
+    pub credentials: crate::remote::session::Credentials,
 }
 
 impl Placement {
@@ -146,12 +147,8 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
             .map(|j| j.program.as_ref().filter(|p| p.host_entry.is_none()).map(|p| p.argv.clone()))
             .collect(),
         listen: c.runtime.listen.clone(),
-        zenoh_config: c
-            .runtime
-            .zenoh
-            .config
-            .as_ref()
-            .map(|f| std::fs::canonicalize(base.join(f)).unwrap_or_else(|_| base.join(f))),
+        #[cfg(feature = "zenoh")]
+        credentials: c.runtime.zenoh.credentials(base),
     };
     Specs { plant, agents, twins, placement }
 }

@@ -96,6 +96,11 @@ pub struct RemoteHost {
     pub losses: u32,
     /// Commands its joints' gateways refused (a stale incarnation, a second publisher).
     pub refused_commands: u64,
+    /// How its link to the supervisor was protected: `mutual_tls` (`--certs`), `user_tls` (a
+    /// zenoh configuration of the user's), `loopback`, or `insecure` (plain TCP others reach,
+    /// accepted with `--insecure`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub protection: Option<mrm_protocol::events::LinkProtection>,
 }
 
 /// `summary.json`: what a run did. `mrm schema --summary` prints its JSON Schema.

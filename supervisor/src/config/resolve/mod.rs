@@ -162,7 +162,7 @@ impl Ctx<'_> {
             }
             if !valid_host_name(host) {
                 return Err(
-                    self.at(&format!("joint[{i}].host"), format!("`{host}`: a host name is 1 to 64 of A-Z a-z 0-9 - _ ."))
+                    self.at(&format!("joint[{i}].host"), format!("`{host}`: a host name is 1 to 64 of A-Z a-z 0-9 - _ . (not starting with `.`)"))
                 );
             }
         }
@@ -176,6 +176,26 @@ impl Ctx<'_> {
             if !full.is_file() {
                 return Err(self.at("runtime.zenoh.config", format!("{} does not exist", full.display())));
             }
+        }
+        #[cfg(feature = "zenoh")]
+        if let Some(listen) = &c.runtime.listen {
+            let base = self.path.parent().unwrap_or(Path::new("."));
+            let credentials = c.runtime.zenoh.credentials(base);
+            if let Some(dir) = &credentials.certs {
+                let identity =
+                    crate::remote::certs::Identity::open(dir).map_err(|e| self.at("runtime.zenoh.certs", e.to_string()))?;
+                if !identity.is_supervisor() {
+                    return Err(self.at(
+                        "runtime.zenoh.certs",
+                        format!(
+                            "{}: the identity of host `{}`; the supervisor's is the `mrm certs` directory or its supervisor/",
+                            identity.dir.display(),
+                            identity.name
+                        ),
+                    ));
+                }
+            }
+            crate::remote::session::protection(listen, &credentials).map_err(|e| self.at("runtime.listen", e.to_string()))?;
         }
         Ok(())
     }
@@ -385,10 +405,14 @@ impl Ctx<'_> {
     }
 }
 
-/// Whether `name` can name a host: 1 to 64 of `A-Z a-z 0-9 - _ .` (it becomes a zenoh key
-/// expression chunk, where `*`, `$`, `#`, `?` and `/` mean something).
+/// Whether `name` can name a host: 1 to 64 of `A-Z a-z 0-9 - _ .`, not starting with `.` (it
+/// becomes a zenoh key expression chunk, where `*`, `$`, `#`, `?` and `/` mean something, and
+/// a directory of `mrm certs`, where `.` and `..` do).
 pub fn valid_host_name(name: &str) -> bool {
-    !name.is_empty() && name.len() <= 64 && name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+    !name.is_empty()
+        && name.len() <= 64
+        && !name.starts_with('.')
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
 }
 
 /// Plant errors name `joint[i].friction.x`; in the file that lives in the joint's module type.

@@ -128,6 +128,10 @@ pub struct RemoteTransport {
     pub host: String,
     /// A zenoh configuration file.
     pub zenoh_config: Option<PathBuf>,
+    /// The supervisor's certificates of `mrm certs` (`--certs`).
+    pub certs: Option<PathBuf>,
+    /// Accept plain TCP on an address other machines reach (`--insecure`).
+    pub insecure: bool,
 }
 
 impl Default for LatencyBenchOptions {
@@ -365,6 +369,14 @@ fn run_once(
         for j in &mut c.joints {
             j.host = Some(r.host.clone());
         }
+        let absolute = |p: &PathBuf| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()).display().to_string();
+        if let Some(f) = &r.zenoh_config {
+            c.runtime.zenoh.config = Some(absolute(f));
+        }
+        if let Some(d) = &r.certs {
+            c.runtime.zenoh.certs = Some(absolute(d));
+        }
+        c.runtime.zenoh.insecure |= r.insecure;
         loaded = config::resolve(c, &loaded.text, &loaded.path)?;
     }
     let out = root.join(format!("run-{}-{}", if bare { "bare" } else { "full" }, mrm_protocol::clock::monotonic_ns()));
@@ -549,7 +561,9 @@ fn bare_zenoh(r: &RemoteTransport, rate: Rate, opts: &LatencyBenchOptions) -> Re
         Rate::Hz(h) => (Some(h), (h * opts.duration_s) as usize),
         Rate::BackToBack => (None, opts.back_to_back_ticks as usize),
     };
-    crate::remote::ping::bare_round_trip(&r.listen, &r.host, r.zenoh_config.as_deref(), hz, samples.clamp(100, 20_000))
+    let credentials =
+        crate::remote::session::Credentials { zenoh_config: r.zenoh_config.clone(), certs: r.certs.clone(), insecure: r.insecure };
+    crate::remote::ping::bare_round_trip(&r.listen, &r.host, &credentials, hz, samples.clamp(100, 20_000))
         .map_err(|e| BenchError::Argument(e.to_string()))
 }
 

@@ -1,0 +1,239 @@
+//! Hosts no one can join unauthenticated (docs/multi-host.md, "Secure by default"), end to end:
+//! certificates of `mrm certs`, mutual TLS, the supervisor's access control per run, and plain
+//! TCP refused where other machines reach it.
+//!
+//! Traffic stays on loopback and on the namespaces' own 10.213.x.0/24 addresses.
+
+mod common;
+#[path = "multi_host/support.rs"]
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use common::*;
+use supervisor::remote::session::{self, Credentials, Role};
+use supervisor::remote::{Hello, Report, down_key, report_key, up_key};
+use support::*;
+use zenoh::Wait;
+
+/// `mrm certs --out dir --host h ...`.
+fn certs(dir: &Path, hosts: &[&str]) {
+    let mut c = Command::new(mrm());
+    c.args(["certs", "--out", dir.to_str().unwrap(), "--days", "1"]);
+    for h in hosts {
+        c.args(["--host", h]);
+    }
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "mrm certs: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn run_with(out: &Path, args: &[&str]) -> std::process::Output {
+    let cfg = repo().join("configs/paper_2dof.toml");
+    Command::new(mrm()).args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"]).args(args).output().unwrap()
+}
+
+fn host_with(args: &[&str]) -> std::process::Output {
+    let mut c = Command::new(mrm());
+    c.arg("host").args(args).stdin(Stdio::null());
+    // A daemon that is not refused would wait for its supervisor forever.
+    let mut child = c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while child.try_wait().unwrap().is_none() {
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn plain_tcp_where_other_machines_reach_it_and_unusable_certificates_are_refused_before_anything_is_written() {
+    let root = temp_dir("refusals");
+    let d = root.join("certs");
+    certs(&d, &["b"]);
+    let d = d.to_str().unwrap().to_string();
+    let remote = ["--set", "joint[1].host=b"];
+    for listen in ["tcp/10.213.251.1:7447", "tcp/0.0.0.0:7447", "tcp/[::]:7447"] {
+        let out = root.join("run-plain");
+        let o = run_with(&out, &[&["--listen", listen][..], &remote].concat());
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{listen}: {err}");
+        assert!(err.contains("runtime.listen") && err.contains("mrm certs") && err.contains("--insecure"), "{err}");
+        assert!(!out.exists(), "nothing written for a refused run");
+    }
+    let out = root.join("run-tcp-certs");
+    let o = run_with(&out, &[&["--listen", "tcp/127.0.0.1:7447", "--certs", &d][..], &remote].concat());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("needs a `tls/` endpoint"), "{}", stderr(&o));
+    let o = run_with(&out, &[&["--listen", "tls/127.0.0.1:7447"][..], &remote].concat());
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("TLS needs certificates"), "{}", stderr(&o));
+    let o = run_with(&out, &[&["--listen", "tls/127.0.0.1:7447", "--certs", &format!("{d}/b")][..], &remote].concat());
+    assert_eq!(o.status.code(), Some(2), "a host's identity is not the supervisor's: {}", stderr(&o));
+    assert!(stderr(&o).contains("runtime.zenoh.certs"), "{}", stderr(&o));
+    assert!(!out.exists());
+
+    // The daemon: the same rule, and the certificate's name is the host's.
+    let o = host_with(&["--connect", "tcp/10.213.251.1:7447", "--name", "b"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--insecure"), "{}", stderr(&o));
+    let o = host_with(&["--connect", "tls/localhost:7447", "--certs", &format!("{d}/b"), "--name", "c"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("names host `b`"), "{}", stderr(&o));
+    let o = host_with(&["--connect", "tls/localhost:7447", "--certs", &d]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("the supervisor's identity"), "{}", stderr(&o));
+
+    // `mrm certs` itself: names that would be paths, and nothing overwritten.
+    for bad in ["..", "a/b", "supervisor"] {
+        let o = Command::new(mrm()).args(["certs", "--out", &d, "--host", bad]).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
+    }
+    let key = std::fs::read(format!("{d}/b/key.pem")).unwrap();
+    let o = Command::new(mrm()).args(["certs", "--out", &d, "--host", "b"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("exists already"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(format!("{d}/b/key.pem")).unwrap(), key, "b's key is untouched");
+}
+
+/// A subscriber of the rogue session that counts what it receives (a callback: a full channel
+/// would stall the session).
+fn counting(rogue: &zenoh::Session, key: &str) -> (zenoh::pubsub::Subscriber<()>, std::sync::Arc<AtomicUsize>) {
+    let n = std::sync::Arc::new(AtomicUsize::new(0));
+    let m = n.clone();
+    let s = rogue
+        .declare_subscriber(key.to_string())
+        .callback(move |_| {
+            m.fetch_add(1, Ordering::Relaxed);
+        })
+        .wait()
+        .unwrap();
+    (s, n)
+}
+
+#[test]
+fn with_certificates_each_host_reaches_only_its_own_keys_and_a_stranger_nothing() {
+    let _serial = serial();
+    let root = temp_dir("acl");
+    let d: PathBuf = root.join("certs");
+    certs(&d, &["b", "c"]);
+    // Another installation's authority: its "b" is a stranger here.
+    let other = root.join("other");
+    certs(&other, &["b"]);
+    let endpoint = format!("tls/localhost:{}", port());
+    let p = |dir: &Path, sub: &str| dir.join(sub).display().to_string();
+    let _stranger = daemon_with(&endpoint, "b", &p(&root, "work-stranger"), &["--certs", &p(&other, "b")]);
+    std::thread::sleep(Duration::from_millis(500));
+    let _b = daemon_with(&endpoint, "b", &p(&root, "work-b"), &["--certs", &p(&d, "b")]);
+    let _c = daemon_with(&endpoint, "c", &p(&root, "work-c"), &["--certs", &p(&d, "c")]);
+    let out = temp_dir("acl-run");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let run = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+        .args(["--certs", d.to_str().unwrap(), "--mode", "realtime", "--duration", "3"])
+        .args(["--set", "joint[0].host=c", "--set", "joint[1].host=b", "--set", "runtime.startup_timeout_s=30"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(40)), "the run started");
+    let id = run_id(&out);
+
+    // Host c turned rogue: its own certificate, a session of its own, aiming at host b.
+    let c = Credentials { certs: Some(d.join("c")), ..Credentials::default() };
+    let rogue = session::open(Role::Connect, &endpoint, &c, None).unwrap();
+    let (_everything, everything) = counting(&rogue, "mrm/**");
+    let (_b_orders, b_orders) = counting(&rogue, "mrm/host/b/order/*");
+    let (_b_measurements, b_measurements) = counting(&rogue, &down_key(&id, 1));
+    // Its own joint's measurements: the positive control (the session is connected and allowed).
+    let (_own, own_measurements) = counting(&rogue, &down_key(&id, 0));
+    std::thread::sleep(Duration::from_millis(300));
+    let commands = rogue.declare_publisher(up_key(&id, 1)).wait().unwrap();
+    let mut buf = [0u8; mrm_protocol::wire::MAX_FRAME];
+    let hello = Hello {
+        name: "b".into(),
+        fingerprint: format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT),
+        version: "mrm".into(),
+        pid: 1,
+        hostname: "rogue".into(),
+        boot_id: String::new(),
+        instance: "00000000feedf00d".into(),
+    };
+    for k in 0..200u64 {
+        let c = mrm_protocol::JointCommand { tick: 1500 + k, joint: 1, torque_nm: 1e3, ..Default::default() };
+        commands.put(mrm_protocol::wire::encode(&c, &mut buf)).attachment(&7u64.to_le_bytes()[..]).wait().unwrap();
+        if k % 20 == 0 {
+            let _ = rogue.put(report_key("b"), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
+            let exited = Report::Exited { joint: 1, token: k, status: 9, log_tail: String::new() };
+            let _ = rogue.put(report_key("b"), serde_json::to_string(&exited).unwrap()).wait();
+            let m = mrm_protocol::JointMeasurement { tick: 1500 + k, joint: 1, ..Default::default() };
+            let _ = rogue.put(down_key(&id, 1), mrm_protocol::wire::encode(&m, &mut buf).to_vec()).wait();
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let o = run.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Counted once the run is over (no more measurements come).
+    std::thread::sleep(Duration::from_millis(200));
+    let n = |c: &AtomicUsize| c.load(Ordering::Relaxed);
+    let own = n(&own_measurements);
+    // The session delivers what it receives, and what it publishes itself, to every subscriber
+    // of its own that matches: `mrm/**` sees its own joint's measurements and its 230 forged
+    // publications (200 commands, 10 hellos, 10 exits, 10 measurements), b's measurement key
+    // its 10 forged measurements. Anything beyond came from host b's keys.
+    let (all, orders, theirs) = (n(&everything) - own - 230, n(&b_orders), n(&b_measurements) - 10);
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert!(own > 100, "the rogue session was connected and reached its own joint: {own} measurements");
+    assert_eq!((all, orders, theirs), (0, 0, 0), "nothing of host b's (or anything through `mrm/**`) reached host c");
+    let b = s["hosts"].as_array().unwrap().iter().find(|h| h["name"] == "b").unwrap().clone();
+    assert_eq!(b["protection"], "mutual_tls");
+    assert_eq!(b["refused_commands"], 0, "the forged commands never reached the gateway (plain TCP counts them)");
+    assert_eq!(b["losses"], 0);
+    assert_eq!(s["joints"][1]["restarts"], 0, "forged exit reports restarted nothing");
+    assert!(s["joints"][1]["peak_torque_nm"].as_f64().unwrap() < 10.0);
+    assert!(!has_event(&out, |e| matches!(e, RunEvent::HostRefused { .. })), "neither the stranger nor the forged hello got as far as a refusal");
+    let connected: Vec<String> = events(&out)
+        .into_iter()
+        .filter_map(|e| match e {
+            RunEvent::HostConnected { host, machine, .. } => Some(format!("{host}@{machine}")),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(connected.len(), 2, "b and c, once each: {connected:?}");
+    assert!(!connected.iter().any(|h| h.ends_with("@rogue")), "{connected:?}");
+}
+
+#[test]
+fn across_namespaces_plain_tcp_runs_only_with_insecure_and_says_so() {
+    let _serial = serial();
+    let Some(mut ns) = Namespaces::create() else { return };
+    ns.insecure = true;
+    let work = format!("/tmp/mrm-host-b-{}", unique());
+    let _b = ns.daemon_b(&work);
+    let out = temp_dir("ns-insecure");
+    let o = ns.run_in_a("paper_2dof.toml", &out, &["--duration", "1", "--set", "joint[1].host=b"]).output().unwrap();
+    ok(&o);
+    assert!(stderr(&o).contains("warning: tcp/") && stderr(&o).contains("--insecure"), "{}", stderr(&o));
+    assert_eq!(summary(&out)["hosts"][0]["protection"], "insecure");
+    // Without --insecure the same endpoint is refused before anything is written.
+    let refused = temp_dir("ns-refused");
+    let _ = std::fs::remove_dir_all(&refused);
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let o = Command::new("ip")
+        .args(["netns", "exec", &ns.a, mrm(), "run", cfg.to_str().unwrap(), "--out", refused.to_str().unwrap(), "-q"])
+        .args(["--listen", &ns.endpoint(), "--set", "joint[1].host=b"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(!refused.exists());
+}
