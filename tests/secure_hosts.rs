@@ -201,7 +201,10 @@ fn with_certificates_each_host_reaches_only_its_own_keys_and_a_stranger_nothing(
     assert_eq!(b["losses"], 0);
     assert_eq!(s["joints"][1]["restarts"], 0, "forged exit reports restarted nothing");
     assert!(s["joints"][1]["peak_torque_nm"].as_f64().unwrap() < 10.0);
-    assert!(!has_event(&out, |e| matches!(e, RunEvent::HostRefused { .. })), "neither the stranger nor the forged hello got as far as a refusal");
+    assert!(
+        !has_event(&out, |e| matches!(e, RunEvent::HostRefused { .. })),
+        "neither the stranger nor the forged hello got as far as a refusal"
+    );
     let connected: Vec<String> = events(&out)
         .into_iter()
         .filter_map(|e| match e {
@@ -236,4 +239,96 @@ fn across_namespaces_plain_tcp_runs_only_with_insecure_and_says_so() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(!refused.exists());
+}
+
+#[test]
+fn a_flood_of_hellos_under_a_connected_name_is_refused_with_a_bounded_record_and_the_run_goes_on() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let root = temp_dir("flood");
+    let _b = daemon(&endpoint, "b", &root.join("b").display().to_string());
+    let out = temp_dir("flood-run");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let run = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+        .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "3"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(20)));
+    let rogue = session::open(Role::Connect, &endpoint, &Credentials::default(), None).unwrap();
+    // 1000 daemons "b" of different pids, and hellos that name another host than their key.
+    for pid in 0..1000u32 {
+        let hello = Hello {
+            name: "b".into(),
+            fingerprint: format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT),
+            version: "mrm".into(),
+            pid,
+            hostname: "flood".into(),
+            boot_id: String::new(),
+            instance: format!("{:016x}", 0xf00d_0000_u64 + u64::from(pid)),
+        };
+        let _ = rogue.put(report_key("b"), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
+        let elsewhere = Hello { name: "c".into(), ..hello };
+        let _ = rogue.put(report_key("b"), serde_json::to_string(&Report::Hello(elsewhere)).unwrap()).wait();
+    }
+    let o = run.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["joints"][1]["restarts"], 0);
+    let refused = events(&out).iter().filter(|e| matches!(e, RunEvent::HostRefused { .. })).count();
+    // Each new pid is said once, up to 64 per name; the rest are refused without a record.
+    assert!((1..=64).contains(&refused), "{refused} host_refused events for 1000 hellos");
+    let connected = events(&out).iter().filter(|e| matches!(e, RunEvent::HostConnected { .. })).count();
+    assert_eq!(connected, 1, "the real daemon only");
+}
+
+#[test]
+fn a_killed_supervisor_stops_the_remote_agents_and_the_daemon_waits_for_the_next_run() {
+    let _serial = serial();
+    let root = temp_dir("orphan");
+    let d = root.join("certs");
+    certs(&d, &["b"]);
+    let endpoint = format!("tls/localhost:{}", port());
+    let work = root.join("work-b");
+    let _b = daemon_with(&endpoint, "b", work.to_str().unwrap(), &["--certs", d.join("b").to_str().unwrap()]);
+    let run_remote = |out: &Path, duration: &str| {
+        let cfg = repo().join("configs/paper_2dof.toml");
+        Command::new(mrm())
+            .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+            .args(["--certs", d.to_str().unwrap(), "--set", "joint[1].host=b", "--mode", "realtime", "--duration", duration])
+            .args(["--set", "runtime.startup_timeout_s=20"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let out = temp_dir("orphan-run");
+    let mut run = run_remote(&out, "30");
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(30)));
+    let agent = |w: &Path| {
+        processes_mentioning("joint_1.json").into_iter().find(|p| {
+            std::fs::read(format!("/proc/{p}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(w.to_str().unwrap()))
+        })
+    };
+    let pid = agent(&work).expect("the remote agent runs");
+    // SIGKILL: the supervisor says nothing to anyone. Its router's session ends with it.
+    run.kill().unwrap();
+    run.wait().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(15);
+    while Path::new(&format!("/proc/{pid}")).exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        !Path::new(&format!("/proc/{pid}/cmdline")).exists() || agent(&work).is_none(),
+        "the orphaned agent {pid} was stopped"
+    );
+    // The daemon is still there and serves the next run.
+    let out2 = temp_dir("orphan-next");
+    let next = run_remote(&out2, "1");
+    let o = next.wait_with_output().unwrap();
+    assert!(o.status.success());
+    assert_eq!(summary(&out2)["status"], "completed");
 }

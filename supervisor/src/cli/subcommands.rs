@@ -86,7 +86,10 @@ fn certs(out: PathBuf, hosts: Vec<String>, addresses: Vec<String>, days: u32) ->
         if name == certs::SUPERVISOR_DIR {
             eprintln!("supervisor: {}  ->  mrm run ... --listen tls/ADDR:PORT --certs {}", dir.display(), out.display());
         } else {
-            eprintln!("host {name}: {}  ->  copy to host {name}: mrm host --connect tls/ADDR:PORT --certs DIR/{name}", dir.display());
+            eprintln!(
+                "host {name}: {}  ->  copy to host {name}: mrm host --connect tls/ADDR:PORT --certs DIR/{name}",
+                dir.display()
+            );
         }
     }
     println(out.display());

@@ -247,13 +247,14 @@ impl HostDirectory {
         };
         match report {
             Report::Hello(hello) => self.on_hello(host, hello),
+            // Below: a report counts only from the host its joint was placed on.
             Report::Spawned { joint, token, pid } => {
-                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token) {
+                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token && s.host == host) {
                     s.phase = Phase::Running(pid);
                 }
             }
             Report::SpawnFailed { joint, token, error } => {
-                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token) {
+                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token && s.host == host) {
                     s.gate.token.store(0, Ordering::Release);
                     s.phase = Phase::Exited {
                         status: 1 << 8,
@@ -264,7 +265,7 @@ impl HostDirectory {
                 }
             }
             Report::Exited { joint, token, status, log_tail } => {
-                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token) {
+                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token && s.host == host) {
                     s.gate.token.store(0, Ordering::Release);
                     s.phase = Phase::Exited { status, log_tail, why: None };
                 }
@@ -276,6 +277,11 @@ impl HostDirectory {
         // The instance becomes part of a key expression: 16 hex digits, nothing else (a `*`
         // would reach every daemon of the name).
         if hello.instance.len() != 16 || !hello.instance.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return;
+        }
+        // The key names the host (with certificates, the router lets only that host's
+        // certificate publish on it); a hello that names another is not that host's.
+        if hello.name != host {
             return;
         }
         let Some(state) = self.hosts.get_mut(&host) else { return };

@@ -101,9 +101,7 @@ pub fn protection(endpoint: &str, credentials: &Credentials) -> Result<Protectio
     let tls = matches!(protocol, "tls" | "quic");
     if credentials.certs.is_some() {
         if !tls {
-            return refuse(format!(
-                "--certs gives mutual TLS, which needs a `tls/` endpoint: use tls/{address}"
-            ));
+            return refuse(format!("--certs gives mutual TLS, which needs a `tls/` endpoint: use tls/{address}"));
         }
         return Ok(Protection::MutualTls);
     }
@@ -296,7 +294,11 @@ pub fn config(
                 message: format!(
                     "the identity of `{}`, where {} is needed",
                     identity.name,
-                    if role == Role::Listen { "the supervisor's (`mrm certs` DIR or DIR/supervisor)" } else { "a host's (DIR/NAME)" }
+                    if role == Role::Listen {
+                        "the supervisor's (`mrm certs` DIR or DIR/supervisor)"
+                    } else {
+                        "a host's (DIR/NAME)"
+                    }
                 ),
             }));
         }
@@ -359,7 +361,9 @@ mod tests {
     #[test]
     fn plain_tcp_is_refused_where_other_machines_reach_it_unless_the_risk_is_accepted() {
         let none = Credentials::default();
-        for local in ["tcp/127.0.0.1:7447", "tcp/127.1.2.3:1", "tcp/localhost:7447", "tcp/[::1]:7447", "tcp/127.0.0.1:7447#iface=lo"] {
+        for local in
+            ["tcp/127.0.0.1:7447", "tcp/127.1.2.3:1", "tcp/localhost:7447", "tcp/[::1]:7447", "tcp/127.0.0.1:7447#iface=lo"]
+        {
             assert_eq!(protection(local, &none).unwrap(), Protection::Loopback, "{local}");
         }
         for exposed in ["tcp/10.0.0.1:7447", "tcp/0.0.0.0:7447", "tcp/[::]:7447", "udp/192.168.1.2:7447", "tcp/arm.lab:7447"] {
@@ -381,7 +385,8 @@ mod tests {
 
     #[test]
     fn the_access_control_lets_each_host_reach_only_its_own_keys() {
-        let plan = AccessPlan { run_id: Some("r1".into()), hosts: vec![("b".into(), Some(vec![1, 2])), ("c".into(), Some(vec![0]))] };
+        let plan =
+            AccessPlan { run_id: Some("r1".into()), hosts: vec![("b".into(), Some(vec![1, 2])), ("c".into(), Some(vec![0]))] };
         let acl = plan.access_control();
         assert_eq!(acl["default_permission"], "deny");
         let rule = |id: &str| acl["rules"].as_array().unwrap().iter().find(|r| r["id"] == id).unwrap().clone();
@@ -397,7 +402,10 @@ mod tests {
                 assert!(!keys.contains("/order/") && !keys.contains("/down"), "{r}");
             }
         }
-        assert_eq!(rule("c-subscribe")["key_exprs"], serde_json::json!(["mrm/host/c/order/*", "mrm/host/c/ping", "mrm/run/r1/joint/0/down"]));
+        assert_eq!(
+            rule("c-subscribe")["key_exprs"],
+            serde_json::json!(["mrm/host/c/order/*", "mrm/host/c/ping", "mrm/run/r1/joint/0/down"])
+        );
         assert_eq!(acl["subjects"][1], serde_json::json!({ "id": "host-c", "cert_common_names": ["c"] }));
         // zenoh takes it.
         let dir = std::env::temp_dir().join(format!("mrm-acl-{}", std::process::id()));

@@ -48,8 +48,8 @@ impl RemoteSide {
                 _ => plan.hosts.push((h.clone(), Some(vec![*j]))),
             }
         }
-        let session = session::open(Role::Listen, &endpoint, &p.credentials, Some(&plan))
-            .map_err(|e| RunFailure::Hosts(e.to_string()))?;
+        let session =
+            session::open(Role::Listen, &endpoint, &p.credentials, Some(&plan)).map_err(|e| RunFailure::Hosts(e.to_string()))?;
         let gates: Vec<JointGate> = placement.iter().map(|(j, _)| JointGate::new(*j)).collect();
         let with_gates: Vec<(usize, String, JointGate)> =
             placement.iter().zip(&gates).map(|((j, h), g)| (*j, h.clone(), g.clone())).collect();

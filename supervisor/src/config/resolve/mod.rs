@@ -161,9 +161,10 @@ impl Ctx<'_> {
                 ));
             }
             if !valid_host_name(host) {
-                return Err(
-                    self.at(&format!("joint[{i}].host"), format!("`{host}`: a host name is 1 to 64 of A-Z a-z 0-9 - _ . (not starting with `.`)"))
-                );
+                return Err(self.at(
+                    &format!("joint[{i}].host"),
+                    format!("`{host}`: a host name is 1 to 64 of A-Z a-z 0-9 - _ . (not starting with `.`)"),
+                ));
             }
         }
         if let Some(listen) = &c.runtime.listen

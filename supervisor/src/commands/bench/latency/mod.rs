@@ -561,8 +561,11 @@ fn bare_zenoh(r: &RemoteTransport, rate: Rate, opts: &LatencyBenchOptions) -> Re
         Rate::Hz(h) => (Some(h), (h * opts.duration_s) as usize),
         Rate::BackToBack => (None, opts.back_to_back_ticks as usize),
     };
-    let credentials =
-        crate::remote::session::Credentials { zenoh_config: r.zenoh_config.clone(), certs: r.certs.clone(), insecure: r.insecure };
+    let credentials = crate::remote::session::Credentials {
+        zenoh_config: r.zenoh_config.clone(),
+        certs: r.certs.clone(),
+        insecure: r.insecure,
+    };
     crate::remote::ping::bare_round_trip(&r.listen, &r.host, &credentials, hz, samples.clamp(100, 20_000))
         .map_err(|e| BenchError::Argument(e.to_string()))
 }
