@@ -12,6 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::faults::FaultKind;
+pub use crate::link::LinkProtection;
 
 /// A signal for a joint's agent process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -78,28 +79,6 @@ pub enum Comeback {
     Warm,
     /// A hung agent that answers again (no restart).
     Recovered,
-}
-
-/// How the zenoh endpoint of a run with remote joints is protected (docs/multi-host.md,
-/// "Secure by default").
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum LinkProtection {
-    /// Mutual TLS with `mrm certs` certificates and the router's access control per run.
-    MutualTls,
-    /// TLS as the user's zenoh configuration sets it.
-    UserTls,
-    /// Plain transport on a loopback address: only this machine reaches it.
-    Loopback,
-    /// Plain transport that other machines reach, accepted with `--insecure`.
-    Insecure,
-}
-
-impl LinkProtection {
-    /// Whether a peer must prove who it is before it can send anything.
-    pub fn authenticates(self) -> bool {
-        matches!(self, LinkProtection::MutualTls | LinkProtection::UserTls)
-    }
 }
 
 /// Something that happened in a run. See the module documentation; `docs/faults.md` ("The
@@ -358,8 +337,9 @@ pub enum RunEvent {
         /// The zenoh endpoint.
         endpoint: String,
         /// How the endpoint is protected (`insecure`: plain TCP others reach, accepted with
-        /// `--insecure`).
-        protection: LinkProtection,
+        /// `--insecure`); absent in logs written before it was recorded.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        protection: Option<LinkProtection>,
         /// The hosts it waits for.
         hosts: Vec<String>,
         /// The remote joints.

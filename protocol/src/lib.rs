@@ -13,7 +13,8 @@
 //! - [`faults`]: fault plans, restart policies and the restart budget;
 //! - [`module`]: how a joint-module program declares itself and is started;
 //! - [`rt`]: SCHED_FIFO, locked memory and CPU affinity of a process;
-//! - [`wire`]: the network frames of remote joints (the same bytes).
+//! - [`wire`]: the network frames of remote joints (the same bytes);
+//! - [`link`]: how the link to remote joints' hosts is protected.
 //!
 //! Byte layouts are documented in `docs/protocol.md`.
 
@@ -25,6 +26,7 @@ pub mod invalid;
 pub mod ipc;
 pub mod latency;
 pub mod layout;
+pub mod link;
 pub mod logging;
 pub mod messages;
 pub mod module;

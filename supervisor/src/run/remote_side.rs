@@ -59,7 +59,7 @@ impl RemoteSide {
         names.dedup();
         log.supervisor(RunEvent::Listening {
             endpoint: endpoint.clone(),
-            protection,
+            protection: Some(protection),
             hosts: names,
             joints: placement.iter().map(|(j, _)| *j).collect(),
         });
