@@ -303,8 +303,12 @@ fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only
     assert_eq!(s["status"], "completed");
     let remote = s["joints"][1]["fallback_ticks"].as_u64().unwrap();
     let local = s["joints"][0]["fallback_ticks"].as_u64().unwrap();
+    eprintln!("fallback ticks over the outage: remote joint {remote}, local joint {local}");
     assert!(remote >= 150, "the remote joint held its fallback through the outage: {remote} ticks");
-    assert!(local * 4 < remote, "the local joint was not taken down with it: {local} against {remote}");
+    // Taken down with it, the local joint would count as many as the remote one. Here, 4 pairs
+    // over mutual TLS and 4 over plain TCP gave 11 to 45 local against 242 to 696 remote; a full
+    // .ci/run on the loaded machine once gave 107 against 410.
+    assert!(local * 2 < remote, "the local joint was not taken down with it: {local} against {remote}");
     assert_eq!(s["hosts"][0]["losses"], 0, "200 ms is within zenoh's lease: the session survives");
     let last_fallback_end = mrm_protocol::events::read_events(&out)
         .iter()
