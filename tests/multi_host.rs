@@ -202,6 +202,15 @@ fn commands_from_a_second_publisher_of_a_remote_joint_are_refused_and_counted() 
 
 // ---- two network namespaces ----
 
+/// The realtime namespace tests run over plain TCP (`--insecure`): zenoh 1.10.2's TLS link
+/// reads and writes one rustls stream from two tasks at once (eclipse-zenoh/zenoh#2557), and
+/// under CPU load a realtime run over `tls/` has aborted ("memory allocation of 140585755421792
+/// bytes failed" in `rustls::Error::clone`, from `LinkUnicastTls::write_all`): once in a full
+/// `.ci/run`, twice in about 40 runs of the link-down test beside two busy loops. What they test
+/// (restart, host loss, link outage) does not depend on the transport; the lockstep test below
+/// and `tests/secure_hosts.rs` cover mutual TLS.
+const ZENOH_TLS_IS_UNSOUND_UNDER_LOAD: bool = true;
+
 #[test]
 fn across_namespaces_a_lockstep_run_with_every_joint_remote_is_byte_identical() {
     let _serial = serial();
@@ -229,7 +238,8 @@ fn remote_agent_pid(work: &str, joint: usize) -> Option<u32> {
 #[test]
 fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its_host() {
     let _serial = serial();
-    let Some(ns) = Namespaces::create() else { return };
+    let Some(mut ns) = Namespaces::create() else { return };
+    ns.insecure = ZENOH_TLS_IS_UNSOUND_UNDER_LOAD;
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let _b = ns.daemon_b(&work);
     let out = temp_dir("ns-kill");
@@ -238,7 +248,7 @@ fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its
     // SAFETY: kill on a pid we just found.
     unsafe { libc::kill(pid as i32, libc::SIGKILL) };
     let o = run.wait_with_output().unwrap();
-    assert!(o.status.success());
+    assert!(o.status.success(), "{:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
     let s = summary(&out);
     assert_eq!(s["status"], "completed");
     assert_eq!(s["joints"][1]["restarts"], 1);
@@ -254,7 +264,8 @@ fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its
 #[test]
 fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_it_returns() {
     let _serial = serial();
-    let Some(ns) = Namespaces::create() else { return };
+    let Some(mut ns) = Namespaces::create() else { return };
+    ns.insecure = ZENOH_TLS_IS_UNSOUND_UNDER_LOAD;
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let mut b = ns.daemon_b(&work);
     let out = temp_dir("ns-daemon");
@@ -266,7 +277,7 @@ fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_i
     std::thread::sleep(Duration::from_millis(300));
     let _b2 = ns.daemon_b(&work);
     let o = run.wait_with_output().unwrap();
-    assert!(o.status.success());
+    assert!(o.status.success(), "{:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
     let s = summary(&out);
     assert_eq!(s["status"], "completed");
     assert!(has_event(&out, |e| matches!(e, RunEvent::HostLost { host, joints } if host == "b" && joints == &[1])));
@@ -283,7 +294,8 @@ fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_i
 #[test]
 fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only_and_it_rejoins() {
     let _serial = serial();
-    let Some(ns) = Namespaces::create() else { return };
+    let Some(mut ns) = Namespaces::create() else { return };
+    ns.insecure = ZENOH_TLS_IS_UNSOUND_UNDER_LOAD;
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let _b = ns.daemon_b(&work);
     let out = temp_dir("ns-link");
@@ -298,7 +310,7 @@ fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only
     std::thread::sleep(Duration::from_millis(200));
     ns.link(true);
     let o = run.wait_with_output().unwrap();
-    assert!(o.status.success());
+    assert!(o.status.success(), "{:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
     let s = summary(&out);
     assert_eq!(s["status"], "completed");
     let remote = s["joints"][1]["fallback_ticks"].as_u64().unwrap();

@@ -199,7 +199,7 @@ impl Namespaces {
         let run = self
             .run_in_a("paper_2dof.toml", out, &["--mode", "realtime", "--duration", duration_s, "--set", "joint[1].host=b"])
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(Stdio::piped())
             .spawn()
             .unwrap();
         assert!(wait_for_event(out, "all_ready", Duration::from_secs(15)));
