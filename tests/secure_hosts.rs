@@ -293,7 +293,18 @@ fn a_killed_supervisor_stops_the_remote_agents_and_the_daemon_waits_for_the_next
     certs(&d, &["b"]);
     let endpoint = format!("tls/localhost:{}", port());
     let work = root.join("work-b");
-    let _b = daemon_with(&endpoint, "b", work.to_str().unwrap(), &["--certs", d.join("b").to_str().unwrap()]);
+    // The daemon's own output is kept (in the test's directory, kept when it fails).
+    let daemon_log = std::fs::File::create(root.join("daemon.log")).unwrap();
+    let _b = Daemon(
+        Command::new(mrm())
+            .args(["host", "--connect", &endpoint, "--work-dir", work.to_str().unwrap()])
+            .args(["--certs", d.join("b").to_str().unwrap()])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(daemon_log)
+            .spawn()
+            .unwrap(),
+    );
     let run_remote = |out: &Path, duration: &str| {
         let cfg = repo().join("configs/paper_2dof.toml");
         Command::new(mrm())

@@ -275,10 +275,13 @@ impl Daemon {
             .declare_subscriber(order_key(&self.name, &self.instance))
             .wait()
             .map_err(declare_error("order subscriber"))?;
+        // With history: the supervisor's token is declared before any daemon connects, and a
+        // subscriber that never saw it would not hear of its loss either.
         let supervisors = self
             .session
             .liveliness()
             .declare_subscriber("mrm/run/*/supervisor")
+            .history(true)
             .wait()
             .map_err(declare_error("supervisor liveliness subscriber"))?;
         eprintln!("host {} connected to {} ({}, protocol {})", self.name, self.opts.connect, version(), fingerprint());
