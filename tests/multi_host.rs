@@ -228,13 +228,6 @@ fn across_namespaces_a_lockstep_run_with_every_joint_remote_is_byte_identical() 
     assert!(!Path::new(&work).exists());
 }
 
-/// The pid of the remote agent of `joint` run by the daemon with work directory `work`.
-fn remote_agent_pid(work: &str, joint: usize) -> Option<u32> {
-    processes_mentioning(&format!("joint_{joint}.json"))
-        .into_iter()
-        .find(|p| std::fs::read(format!("/proc/{p}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(work)))
-}
-
 #[test]
 fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its_host() {
     let _serial = serial();

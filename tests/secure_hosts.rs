@@ -319,12 +319,8 @@ fn a_killed_supervisor_stops_the_remote_agents_and_the_daemon_waits_for_the_next
     let out = temp_dir("orphan-run");
     let mut run = run_remote(&out, "30");
     assert!(wait_for_event(&out, "all_ready", Duration::from_secs(30)));
-    let agent = |w: &Path| {
-        processes_mentioning("joint_1.json").into_iter().find(|p| {
-            std::fs::read(format!("/proc/{p}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(w.to_str().unwrap()))
-        })
-    };
-    let pid = agent(&work).expect("the remote agent runs");
+    let work_dir = work.to_str().unwrap();
+    let pid = remote_agent_pid(work_dir, 1).expect("the remote agent runs");
     // SIGKILL: the supervisor says nothing to anyone. Its router's session ends with it.
     run.kill().unwrap();
     run.wait().unwrap();
@@ -333,7 +329,7 @@ fn a_killed_supervisor_stops_the_remote_agents_and_the_daemon_waits_for_the_next
         std::thread::sleep(Duration::from_millis(50));
     }
     assert!(
-        !Path::new(&format!("/proc/{pid}/cmdline")).exists() || agent(&work).is_none(),
+        !Path::new(&format!("/proc/{pid}/cmdline")).exists() || remote_agent_pid(work_dir, 1).is_none(),
         "the orphaned agent {pid} was stopped"
     );
     // The daemon is still there and serves the next run.

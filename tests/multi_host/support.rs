@@ -67,6 +67,13 @@ impl Daemon {
     }
 }
 
+/// The pid of the remote agent of `joint` run by the daemon with work directory `work`.
+pub fn remote_agent_pid(work: &str, joint: usize) -> Option<u32> {
+    processes_mentioning(&format!("joint_{joint}.json"))
+        .into_iter()
+        .find(|p| std::fs::read(format!("/proc/{p}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(work)))
+}
+
 pub fn local_reference(config: &str, extra: &[&str]) -> TempDir {
     let out = temp_dir("local");
     ok(&run_config(config, &out, extra));

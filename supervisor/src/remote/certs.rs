@@ -305,8 +305,8 @@ fn make_private_dir(dir: &Path) -> Result<(), CertsError> {
     Ok(())
 }
 
-/// Writes `bytes` to `path` with `mode`, never over an existing file of another kind, through a
-/// temporary file renamed into place.
+/// Writes `bytes` to `path` with `mode`, through a temporary file renamed into place (a reader
+/// never sees half a file).
 fn write_file(path: &Path, bytes: &[u8], mode: u32) -> Result<(), CertsError> {
     use std::io::Write;
     use std::os::unix::fs::OpenOptionsExt;
