@@ -150,6 +150,24 @@ impl Identity {
     pub fn is_supervisor(&self) -> bool {
         self.name == SUPERVISOR_NAME
     }
+
+    /// [`Identity::open`], refusing the other side's identity: the supervisor's where a host's
+    /// is needed, or a host's where the supervisor's is.
+    pub fn open_as_supervisor(dir: &Path, supervisor: bool) -> Result<Identity, CertsError> {
+        let identity = Identity::open(dir)?;
+        if identity.is_supervisor() == supervisor {
+            return Ok(identity);
+        }
+        let message = if supervisor {
+            format!(
+                "the identity of host `{}`, where the supervisor's is needed (the `mrm certs` directory or its supervisor/)",
+                identity.name
+            )
+        } else {
+            "the supervisor's identity, where a host's is needed (`mrm certs` DIR/NAME)".to_string()
+        };
+        Err(CertsError::Invalid { path: identity.cert, message })
+    }
 }
 
 /// The common name of the certificate in `path`.

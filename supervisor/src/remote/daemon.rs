@@ -112,11 +112,7 @@ pub fn main(opts: HostOptions) -> ExitCode {
     // With certificates the host is who its certificate names: the supervisor's access
     // control lets that name's keys only through.
     let certified = match &opts.credentials.certs {
-        Some(dir) => match super::certs::Identity::open(dir) {
-            Ok(identity) if identity.is_supervisor() => {
-                eprintln!("error: {}: the supervisor's identity; a host needs its own, `mrm certs` DIR/NAME", dir.display());
-                return ExitCode::from(2);
-            }
+        Some(dir) => match super::certs::Identity::open_as_supervisor(dir, false) {
             Ok(identity) => Some(identity.name),
             Err(e) => {
                 eprintln!("error: --certs: {e}");

@@ -287,21 +287,7 @@ pub fn config(
         }
     }
     if let Some(dir) = &credentials.certs {
-        let identity = super::certs::Identity::open(dir)?;
-        if identity.is_supervisor() != (role == Role::Listen) {
-            return Err(RemoteError::Certs(super::certs::CertsError::Invalid {
-                path: identity.cert.clone(),
-                message: format!(
-                    "the identity of `{}`, where {} is needed",
-                    identity.name,
-                    if role == Role::Listen {
-                        "the supervisor's (`mrm certs` DIR or DIR/supervisor)"
-                    } else {
-                        "a host's (DIR/NAME)"
-                    }
-                ),
-            }));
-        }
+        let identity = super::certs::Identity::open_as_supervisor(dir, role == Role::Listen)?;
         set(&mut c, "transport/link/tls", &tls_section(&identity).to_string())?;
         if role == Role::Listen {
             let plan = plan.cloned().unwrap_or(AccessPlan { run_id: None, hosts: Vec::new() });

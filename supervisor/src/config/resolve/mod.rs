@@ -183,18 +183,8 @@ impl Ctx<'_> {
             let base = self.path.parent().unwrap_or(Path::new("."));
             let credentials = c.runtime.zenoh.credentials(base);
             if let Some(dir) = &credentials.certs {
-                let identity =
-                    crate::remote::certs::Identity::open(dir).map_err(|e| self.at("runtime.zenoh.certs", e.to_string()))?;
-                if !identity.is_supervisor() {
-                    return Err(self.at(
-                        "runtime.zenoh.certs",
-                        format!(
-                            "{}: the identity of host `{}`; the supervisor's is the `mrm certs` directory or its supervisor/",
-                            identity.dir.display(),
-                            identity.name
-                        ),
-                    ));
-                }
+                crate::remote::certs::Identity::open_as_supervisor(dir, true)
+                    .map_err(|e| self.at("runtime.zenoh.certs", e.to_string()))?;
             }
             crate::remote::session::protection(listen, &credentials).map_err(|e| self.at("runtime.listen", e.to_string()))?;
         }
