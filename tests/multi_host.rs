@@ -645,7 +645,7 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
     {
         order(&Order::Welcome { run_id: run_id.clone() });
         std::thread::sleep(Duration::from_millis(200));
-        order(&Order::Spawn { joint: 0, token: 5 + k as u64, spec: Box::new(spec(&run_id)), bare: true });
+        order(&Order::Spawn { joint: 0, token: 5 + k as u64, key: "0".repeat(64), spec: Box::new(spec(&run_id)), bare: true });
         let refused = loop {
             if let Report::SpawnFailed { error, .. } = next_report() {
                 break error;
@@ -656,7 +656,7 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
     // Welcomed into a real run, a spawn for another run id is refused too.
     order(&Order::Welcome { run_id: "okrun1".into() });
     std::thread::sleep(Duration::from_millis(300));
-    order(&Order::Spawn { joint: 0, token: 9, spec: Box::new(spec("../x")), bare: true });
+    order(&Order::Spawn { joint: 0, token: 9, key: "0".repeat(64), spec: Box::new(spec("../x")), bare: true });
     let refused = loop {
         if let Report::SpawnFailed { error, .. } = next_report() {
             break error;

@@ -339,3 +339,125 @@ fn a_killed_supervisor_stops_the_remote_agents_and_the_daemon_waits_for_the_next
     assert!(o.status.success());
     assert_eq!(summary(&out2)["status"], "completed");
 }
+
+#[test]
+fn crafted_down_and_up_frames_are_refused_and_counted_and_a_lockstep_run_under_attack_stays_byte_identical() {
+    use mrm_protocol::wire::{MAX_FRAME, encode};
+    use mrm_protocol::{JointCommand, JointMeasurement, JointRestore, MAX_CHECKPOINT, RESTORE_WARM, RunControl, control};
+    let _serial = serial();
+    // Loopback plain TCP: any local peer may publish on the run's keys (no access control), so
+    // only the seal stands between it and the joint.
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let root = temp_dir("forged-frames");
+    let work = root.join("work-b");
+    let _b = daemon(&endpoint, "b", work.to_str().unwrap());
+    let extra = ["--duration", "6", "--seed", "3", "--no-reference"];
+    let out = temp_dir("forged-run");
+    let cfg = repo().join("configs/paper_2dof.toml");
+    let run = Command::new(mrm())
+        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+        .args(extra)
+        .args(["--set", "joint[1].host=b"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(20)), "the run started");
+    let id = run_id(&out);
+    let rogue = session::open(Role::Connect, &endpoint, &Credentials::default(), None).unwrap();
+    // Genuine down frames with their seals, captured to be replayed.
+    let captured = std::sync::Arc::new(std::sync::Mutex::new(Vec::<(Vec<u8>, Vec<u8>)>::new()));
+    let sink = captured.clone();
+    let capture = rogue
+        .declare_subscriber(down_key(&id, 1))
+        .callback(move |s| {
+            let mut c = sink.lock().unwrap();
+            if c.len() < 40 {
+                let seal = s.attachment().map(|a| a.to_bytes().into_owned()).unwrap_or_default();
+                c.push((s.payload().to_bytes().into_owned(), seal));
+            }
+        })
+        .wait()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while captured.lock().unwrap().len() < 40 {
+        assert!(Instant::now() < deadline, "no genuine down frames seen: the run is not going on");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    drop(capture);
+    let replays = captured.lock().unwrap().clone();
+    let down = rogue.declare_publisher(down_key(&id, 1)).congestion_control(zenoh::qos::CongestionControl::Block).wait().unwrap();
+    let up = rogue.declare_publisher(up_key(&id, 1)).congestion_control(zenoh::qos::CongestionControl::Block).wait().unwrap();
+    let mut buf = [0u8; MAX_FRAME];
+    let forged_seal = |k: u64| {
+        let mut s = [0xa5u8; 24];
+        s[..8].copy_from_slice(&(1_000_000 + k).to_le_bytes());
+        s
+    };
+    let (mut unsealed, mut bad_seal) = (0u64, 0u64);
+    for k in 0..25u64 {
+        // A tick near u64::MAX (taken, it would make every later measurement stale).
+        let m = JointMeasurement { tick: u64::MAX - 1 - k, joint: 1, ..Default::default() };
+        down.put(encode(&m, &mut buf)).wait().unwrap();
+        unsealed += 1;
+        down.put(encode(&m, &mut buf)).attachment(&forged_seal(k)[..]).wait().unwrap();
+        bad_seal += 1;
+        // A warm restore of NaNs.
+        let r = JointRestore {
+            tick: 0,
+            joint: 1,
+            flags: RESTORE_WARM,
+            checkpoint_len: MAX_CHECKPOINT as u32,
+            checkpoint: [f64::NAN; MAX_CHECKPOINT],
+            ..Default::default()
+        };
+        down.put(encode(&r, &mut buf)).attachment(&forged_seal(k)[..]).wait().unwrap();
+        bad_seal += 1;
+        // A shutdown for this joint, and for all.
+        for joint in [1, -1] {
+            let c = RunControl { seq: k, command: control::SHUTDOWN, joint };
+            down.put(encode(&c, &mut buf)).wait().unwrap();
+            unsealed += 1;
+            down.put(encode(&c, &mut buf)).attachment(&forged_seal(k)[..]).wait().unwrap();
+            bad_seal += 1;
+        }
+        // An absurd torque for the plant.
+        let c = JointCommand { tick: 2000 + k, joint: 1, torque_nm: 1e3, ..Default::default() };
+        up.put(encode(&c, &mut buf)).attachment(&forged_seal(k)[..]).wait().unwrap();
+        std::thread::sleep(Duration::from_millis(4));
+    }
+    for (frame, seal) in &replays {
+        down.put(frame.clone()).attachment(seal.clone()).wait().unwrap();
+    }
+    // A genuine measurement's seal on a frame that says something else.
+    let (frame, seal) = &replays[replays.len() - 1];
+    let mut altered = frame.clone();
+    altered[9] ^= 1;
+    down.put(altered).attachment(seal.clone()).wait().unwrap();
+    bad_seal += 1;
+    let o = run.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["joints"][1]["restarts"], 0, "no forged shutdown ended the agent");
+    assert_eq!(s["hosts"][0]["refused_commands"], 25, "every forged command refused at the gateway");
+    // The remote joint saw the same measurements and answered with the same commands as an
+    // all-local run: nothing forged was taken.
+    same_log(&out, &local_reference("paper_2dof.toml", &extra));
+    let log = work.join(&id).join("logs/agent-1.log");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let counted = loop {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        if let Some(line) = text.lines().find(|l| l.contains("down frames (unsealed")) {
+            break line.to_string();
+        }
+        assert!(Instant::now() < deadline, "the agent did not count its refusals: {text}");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let total = unsealed + bad_seal + replays.len() as u64;
+    let expected = format!(
+        "refused {total} down frames (unsealed {unsealed}, bad seal {bad_seal}, replayed {}, malformed 0)",
+        replays.len()
+    );
+    assert!(counted.ends_with(&expected), "{counted}\nexpected: {expected}");
+}

@@ -84,6 +84,9 @@ fn default_true() -> bool {
     true
 }
 
+/// The first tick no run reaches: 2^48 ticks are 8900 years at 1 kHz, 89 years at 100 kHz.
+pub const MAX_RUN_TICK: u64 = 1 << 48;
+
 /// Why a measurement was refused.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum MeasurementProblem {
@@ -91,6 +94,9 @@ pub enum MeasurementProblem {
     WrongJoint(u32),
     /// Not newer than the last one handled.
     Stale(u64),
+    /// A tick at or beyond [`MAX_RUN_TICK`]: no run reaches it, and taking it would make every
+    /// later measurement stale.
+    TickOutOfRange(u64),
     /// A non-finite field.
     NotFinite,
 }
@@ -181,6 +187,9 @@ impl<C: Controller> AgentCore<C> {
             && m.tick <= last
         {
             return Err(MeasurementProblem::Stale(m.tick));
+        }
+        if m.tick >= MAX_RUN_TICK {
+            return Err(MeasurementProblem::TickOutOfRange(m.tick));
         }
         let velocity_ok = m.flags & MEASUREMENT_HAS_VELOCITY == 0 || m.velocity_rad_s.is_finite();
         let finite = [
@@ -345,12 +354,15 @@ mod tests {
         wrong_joint.joint = 0;
         let mut nan = measurement(1);
         nan.torque_sensor_nm = f64::NAN;
-        for bad in [wrong_joint, measurement(0), nan] {
+        // A tick no run reaches: taken, it would make every later measurement stale.
+        let far = measurement(MAX_RUN_TICK);
+        assert_eq!(core.validate(&far), Err(MeasurementProblem::TickOutOfRange(MAX_RUN_TICK)));
+        for bad in [wrong_joint, measurement(0), nan, far, measurement(u64::MAX - 1)] {
             let c = core.command(&bad, 0);
             assert!(c.torque_nm.is_nan() && c.flags & COMMAND_BAD_MEASUREMENT != 0);
             assert_eq!(core.checkpoint(), state, "state untouched");
         }
-        assert_eq!(core.rejected(), 3);
+        assert_eq!(core.rejected(), 5);
         assert!(core.command(&measurement(1), 0).torque_nm.is_finite());
     }
 

@@ -354,10 +354,6 @@ pub enum Command {
         /// Remote agent: the supervisor's zenoh endpoint (set by `mrm host`).
         #[arg(long, value_name = "ENDPOINT")]
         zenoh_connect: Option<String>,
-        /// Remote agent: this incarnation's token (default: `MRM_AGENT_TOKEN`, as `mrm host`
-        /// passes it).
-        #[arg(long)]
-        token: Option<u64>,
         /// Remote agent: a zenoh configuration file.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,

@@ -55,11 +55,11 @@ fn remote_agent(
     spec: &Path,
     bare: bool,
     connect: &str,
-    token: u64,
+    key: crate::remote::seal::Key,
     credentials: &crate::remote::session::Credentials,
     program: Option<&str>,
 ) -> ExitCode {
-    let link = crate::remote::agent::RemoteLink { connect, credentials, token };
+    let link = crate::remote::agent::RemoteLink { connect, credentials, key };
     let argv: Option<Vec<String>> = match program.map(serde_json::from_str) {
         None => None,
         Some(Ok(v)) => Some(v),
@@ -113,15 +113,19 @@ pub fn dispatch(cli: Cli) -> ExitCode {
             return joint_agent::agent::process::main_with_spec(&spec, bare);
         }
         #[cfg(feature = "zenoh")]
-        Command::Agent { spec, bare, zenoh_connect: Some(connect), token, zenoh_config, certs, insecure, module_program } => {
+        Command::Agent { spec, bare, zenoh_connect: Some(connect), zenoh_config, certs, insecure, module_program } => {
             child_setup();
-            let token = token.or_else(|| std::env::var("MRM_AGENT_TOKEN").ok().and_then(|t| t.parse().ok()));
-            let Some(token) = token else {
-                eprintln!("error: a remote agent needs its token (MRM_AGENT_TOKEN, set by `mrm host`, or --token)");
+            use crate::remote::seal;
+            // Only through the environment: an argv is readable by every user of the machine.
+            let Some(key) = std::env::var(seal::KEY_ENV).ok().and_then(|k| seal::from_hex(&k)) else {
+                eprintln!(
+                    "error: a remote agent needs its incarnation's key: {} (64 hex digits), set by `mrm host`",
+                    seal::KEY_ENV
+                );
                 return ExitCode::from(2);
             };
             let credentials = credentials(zenoh_config, certs, insecure);
-            return remote_agent(&spec, bare, &connect, token, &credentials, module_program.as_deref());
+            return remote_agent(&spec, bare, &connect, key, &credentials, module_program.as_deref());
         }
         #[cfg(feature = "zenoh")]
         Command::Host { connect, name, zenoh_config, certs, insecure, work_dir, once, allow } => {

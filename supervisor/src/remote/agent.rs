@@ -1,10 +1,14 @@
 //! A joint agent whose plant is on another host: the loop of the local agent
 //! (`joint_agent::agent::process`) with zenoh in place of shared memory. Started by the host
-//! daemon as `mrm agent --spec FILE --zenoh-connect ENDPOINT --token T`.
+//! daemon as `mrm agent --spec FILE --zenoh-connect ENDPOINT`, its incarnation's key in
+//! [`seal::KEY_ENV`](super::seal::KEY_ENV).
 //!
-//! It sends `COMMAND_READY`, then answers each measurement frame with a command frame that
-//! carries its token as the attachment. A restore frame (before the first measurement after a
-//! restart) resumes the controller warm; a shutdown control frame, SIGINT or SIGTERM end it.
+//! It sends `COMMAND_READY`, then answers each measurement frame with a command frame, every
+//! frame sealed under its incarnation's key ([`seal`](super::seal)). Down frames that are not
+//! sealed under that key with a new sequence number, or are malformed, are refused and
+//! counted (the first of each kind is logged, the counts at exit). A restore frame (before the
+//! first measurement after a restart) resumes the controller warm; a shutdown control frame
+//! for this joint or all, SIGINT or SIGTERM end it.
 //! Waiting follows the run's strategy: `block` sleeps in the receive, `yield` and
 //! `spin_then_block` poll first (for `spin_us`, or always).
 
@@ -19,12 +23,9 @@ use mrm_protocol::wire::{self, FrameBuffer, MAX_FRAME, Wire};
 use mrm_protocol::{COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RunControl, clock, control};
 use zenoh::Wait;
 
+use super::seal::{Direction, Key, Opener, Refusal, Sealer};
 use super::session::{self, Role, declare_error};
 use super::{RemoteError, down_key, up_key};
-
-/// The environment variable that carries the incarnation's token to a remote agent (set by the
-/// daemon; the argv is readable by every user of the machine).
-pub const TOKEN_ENV: &str = "MRM_AGENT_TOKEN";
 
 /// How the remote agent reaches its gateway.
 #[derive(Clone, Debug)]
@@ -33,8 +34,55 @@ pub struct RemoteLink<'a> {
     pub connect: &'a str,
     /// What its session proves and trusts, as the daemon's.
     pub credentials: &'a session::Credentials,
-    /// This incarnation's token.
-    pub token: u64,
+    /// This incarnation's key.
+    pub key: Key,
+}
+
+/// Down frames a remote agent refused, by reason.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RefusedFrames {
+    /// Without a seal of the right length.
+    pub unsealed: u64,
+    /// With a seal that does not match (another key, or altered bytes).
+    pub bad_seal: u64,
+    /// A sequence number already seen.
+    pub replayed: u64,
+    /// Sealed, but not a frame of this joint (unknown tag, wrong length, another joint's restore).
+    pub malformed: u64,
+}
+
+impl RefusedFrames {
+    /// All refusals.
+    pub fn total(&self) -> u64 {
+        self.unsealed + self.bad_seal + self.replayed + self.malformed
+    }
+
+    fn count(&mut self, joint: usize, why: Result<(), Refusal>) {
+        let (counter, what) = match why {
+            Ok(()) => (&mut self.malformed, "a malformed frame"),
+            Err(Refusal::Unsealed) => (&mut self.unsealed, "a frame without a seal"),
+            Err(Refusal::BadSeal) => (&mut self.bad_seal, "a frame with a seal that does not match"),
+            Err(Refusal::Replayed) => (&mut self.replayed, "a replayed frame"),
+        };
+        *counter += 1;
+        if *counter == 1 {
+            tracing::warn!(joint, "refused {what} on the down key (further ones are counted)");
+        }
+    }
+}
+
+impl std::fmt::Display for RefusedFrames {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "refused {} down frames (unsealed {}, bad seal {}, replayed {}, malformed {})",
+            self.total(),
+            self.unsealed,
+            self.bad_seal,
+            self.replayed,
+            self.malformed
+        )
+    }
 }
 
 /// Runs the agent of `spec` over zenoh until shutdown; with `program` (an entry of the host's
@@ -53,10 +101,13 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .wait()
         .map_err(declare_error("up publisher"))?;
-    let token = link.token.to_le_bytes();
+    let mut sealer = Sealer::new(&link.key, Direction::Up);
+    let mut opener = Opener::new(&link.key, Direction::Down);
+    let mut refused = RefusedFrames::default();
     let mut buffer: FrameBuffer = [0; MAX_FRAME];
     let mut send = |c: &JointCommand| {
-        let _ = up.put(wire::encode(c, &mut buffer)).attachment(&token[..]).wait();
+        let frame = wire::encode(c, &mut buffer);
+        let _ = up.put(&*frame).attachment(&sealer.seal(frame)[..]).wait();
     };
     let mut responder: Box<dyn Responder> =
         if bare { Box::new(Echo { joint: j as u32 }) } else { Box::new(AgentCore::new(spec)) };
@@ -65,32 +116,46 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
     let stamp = || if spec.timestamps { clock::monotonic_ns() } else { 0 };
     let spin = Duration::from_micros(spec.spin_us);
     let mut warm = false;
-    loop {
+    let outcome = loop {
         let Some(sample) = super::receive(&down, spec.wait, spin) else {
             if wait::termination_requested() {
-                return Ok(());
+                break Ok(());
             }
             if let Some(why) = bridge.as_mut().and_then(|b| b.exited()) {
-                return Err(RemoteError::Module(format!("the module program exited ({why})")));
+                break Err(RemoteError::Module(format!("the module program exited ({why})")));
             }
             continue;
         };
         let receive_ns = stamp();
-        let frame = sample.payload().to_bytes();
+        let attachment = sample.attachment().map(|a| a.to_bytes());
+        let payload = sample.payload();
+        if payload.len() > MAX_FRAME {
+            refused.count(j, Ok(()));
+            continue;
+        }
+        let frame = payload.to_bytes();
+        if let Err(why) = opener.open(&frame, attachment.as_deref()) {
+            refused.count(j, Err(why));
+            continue;
+        }
         match wire::tag(&frame) {
             Some(JointRestore::TAG) => {
-                if let Some(r) = wire::decode::<JointRestore>(&frame) {
-                    match &bridge {
+                match wire::decode::<JointRestore>(&frame).filter(|r| r.joint as usize == j) {
+                    None => refused.count(j, Ok(())),
+                    Some(r) => match &bridge {
                         // The program reports its own warm start in its commands.
                         Some(b) => b.restore(&r),
                         // Warm only if the controller took the checkpoint (a refused one, or one
                         // arriving after the first measurement, leaves it as it was).
                         None => warm |= responder.restore(&r),
-                    }
+                    },
                 }
             }
             Some(JointMeasurement::TAG) => {
-                let Some(m) = wire::decode::<JointMeasurement>(&frame) else { continue };
+                let Some(m) = wire::decode::<JointMeasurement>(&frame) else {
+                    refused.count(j, Ok(()));
+                    continue;
+                };
                 let mut cmd = match bridge.as_mut() {
                     None => responder.respond(&m, receive_ns),
                     Some(b) => match b.respond(&m, Duration::from_millis(100)) {
@@ -100,7 +165,7 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
                         }
                         Err(super::bridge::NoCommand::Late) => continue,
                         Err(super::bridge::NoCommand::Exited(why)) => {
-                            return Err(RemoteError::Module(format!("the module program exited ({why})")));
+                            break Err(RemoteError::Module(format!("the module program exited ({why})")));
                         }
                     },
                 };
@@ -110,15 +175,17 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
                 cmd.agent_send_ns = stamp();
                 send(&cmd);
             }
-            Some(RunControl::TAG)
-                if wire::decode::<RunControl>(&frame)
-                    .is_some_and(|c| c.command == control::SHUTDOWN && (c.joint < 0 || c.joint as usize == j)) =>
-            {
-                return Ok(());
-            }
-            _ => {}
+            Some(RunControl::TAG) => match wire::decode::<RunControl>(&frame) {
+                Some(c) if c.command == control::SHUTDOWN && (c.joint < 0 || c.joint as usize == j) => break Ok(()),
+                Some(_) => {}
+                None => refused.count(j, Ok(())),
+            },
+            _ => refused.count(j, Ok(())),
         }
-    }
+    };
+    // In the agent's log, which the daemon keeps (and reports the tail of when it exits).
+    eprintln!("agent {j}: {refused}");
+    outcome
 }
 
 /// Entry point of `mrm agent --zenoh-connect`: reads the spec and runs until shutdown

@@ -342,7 +342,7 @@ impl Daemon {
                     self.standby = true;
                 }
             }
-            Order::Spawn { joint, token, spec, bare } => self.spawn(joint, token, &spec, bare),
+            Order::Spawn { joint, token, key, spec, bare } => self.spawn(joint, token, &key, &spec, bare),
             Order::Signal { joint, token, signal } => {
                 // Only the signals of process faults and shutdown.
                 let allowed = [libc::SIGKILL, libc::SIGSTOP, libc::SIGCONT, libc::SIGTERM, libc::SIGINT];
@@ -368,7 +368,7 @@ impl Daemon {
         None
     }
 
-    fn spawn(&mut self, joint: usize, token: u64, spec: &AgentSpec, bare: bool) {
+    fn spawn(&mut self, joint: usize, token: u64, key: &str, spec: &AgentSpec, bare: bool) {
         // An order that cannot be carried out is reported, never dropped silently.
         let run_id = match &self.run_id {
             None => {
@@ -381,6 +381,10 @@ impl Daemon {
             }
             Some(r) => r.clone(),
         };
+        if super::seal::from_hex(key).is_none() {
+            let error = "the spawn order's key is not 64 hex digits".to_string();
+            return self.report(&Report::SpawnFailed { joint, token, error });
+        }
         if self.agents.len() >= MAX_AGENTS && !self.agents.contains_key(&joint) {
             let error = format!("this host runs {MAX_AGENTS} agents already");
             return self.report(&Report::SpawnFailed { joint, token, error });
@@ -390,7 +394,7 @@ impl Daemon {
             let s = old.child.stop(Duration::from_secs(1));
             self.report(&Report::Exited { joint, token: old.token, status: raw(s), log_tail: old.child.log_tail(8) });
         }
-        match self.start(&run_id, joint, token, spec, bare) {
+        match self.start(&run_id, joint, key, spec, bare) {
             Ok(child) => {
                 self.report(&Report::Spawned { joint, token, pid: child.pid() });
                 self.agents.insert(joint, Agent { token, child });
@@ -400,7 +404,7 @@ impl Daemon {
     }
 
     /// Writes the spec and starts `mrm agent` on it, its output to `logs/agent-<joint>.log`.
-    fn start(&self, run_id: &str, joint: usize, token: u64, spec: &AgentSpec, bare: bool) -> Result<RunChild, StartError> {
+    fn start(&self, run_id: &str, joint: usize, key: &str, spec: &AgentSpec, bare: bool) -> Result<RunChild, StartError> {
         let dir = self.work_dir.join(run_id);
         let logs = dir.join("logs");
         std::fs::create_dir_all(&logs).map_err(|source| StartError::Write { path: logs.clone(), source })?;
@@ -425,11 +429,10 @@ impl Daemon {
         };
         let exe = std::env::current_exe().map_err(StartError::OwnExecutable)?;
         let spec_arg = spec_path.display().to_string();
-        let token_arg = token.to_string();
         let credentials = &self.opts.credentials;
         let config_arg = credentials.zenoh_config.as_ref().map(|p| p.display().to_string());
         let certs_arg = credentials.certs.as_ref().map(|p| p.display().to_string());
-        // The token goes through the environment, not the argv (which any user can read).
+        // The key goes through the environment, not the argv (which any user can read).
         let mut args = vec!["agent", "--spec", spec_arg.as_str(), "--zenoh-connect", self.opts.connect.as_str()];
         if let Some(c) = &config_arg {
             args.extend(["--zenoh-config", c.as_str()]);
@@ -446,7 +449,7 @@ impl Daemon {
         if let Some(p) = &program {
             args.extend(["--module-program", p.as_str()]);
         }
-        let envs = [(super::agent::TOKEN_ENV, token_arg.as_str())];
+        let envs = [(super::seal::KEY_ENV, key)];
         RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &envs, &logs.join(format!("agent-{joint}.log")), None)
             .map_err(|source| StartError::Spawn { exe, source })
     }

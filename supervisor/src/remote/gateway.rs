@@ -4,10 +4,13 @@
 //! - **down**: waits on the joint's wake event with the run's wait strategy (as a local agent
 //!   does) and forwards each restore, measurement and control message for this joint as a
 //!   [`wire`] frame on `mrm/run/<id>/joint/<i>/down`, in the order the plant sent them.
-//! - **up**: receives command frames on `.../up` (waiting with the run's strategy too), accepts those whose attachment is the
-//!   token of the joint's current incarnation (anything else, from a stale incarnation or a
-//!   second publisher, is refused and counted), publishes them on the joint's command service
-//!   and notifies the plant, exactly as the local agent would.
+//!   Each frame is sealed under the key of the joint's current incarnation ([`seal`]); while
+//!   no incarnation is current (the agent exited, its host is lost) nothing is sent.
+//! - **up**: receives command frames on `.../up` (waiting with the run's strategy too), accepts
+//!   those sealed under the current incarnation's key with a new sequence number (anything
+//!   else, from a stale incarnation, a second publisher or a replay, is refused and counted),
+//!   publishes them on the joint's command service and notifies the plant, exactly as the
+//!   local agent would.
 //!
 //! Timestamps: when the host shares this machine's CLOCK_MONOTONIC (same boot id) the
 //! agent's receive and send stamps are kept as they are. Otherwise they are mapped onto the
@@ -29,6 +32,7 @@ use mrm_protocol::{JointCommand, clock};
 use zenoh::Session;
 use zenoh::Wait;
 
+use super::seal::{self, Direction, Key, Opener, Sealer};
 use super::session::declare_error;
 use super::{RemoteError, down_key, up_key};
 
@@ -39,6 +43,9 @@ pub struct JointGate {
     pub joint: usize,
     /// The current incarnation's token (0: accept nobody).
     pub token: Arc<AtomicU64>,
+    /// The joint's secret for this run: each incarnation's key is derived from it and its
+    /// token ([`seal::incarnation_key`]). Never sent.
+    secret: Key,
     /// Whether the agent's host shares this machine's monotonic clock.
     pub same_clock: Arc<AtomicBool>,
     /// Commands refused (wrong or missing token, bad frame).
@@ -51,9 +58,30 @@ impl JointGate {
         JointGate {
             joint,
             token: Arc::new(AtomicU64::new(0)),
+            secret: seal::random_key(),
             same_clock: Arc::new(AtomicBool::new(true)),
             refused: Arc::new(AtomicU64::new(0)),
         }
+    }
+}
+
+impl JointGate {
+    /// The key of this joint's incarnation `token`.
+    pub fn incarnation_key(&self, token: u64) -> Key {
+        seal::incarnation_key(&self.secret, self.joint, token)
+    }
+
+    /// The sealer or opener of the current incarnation, made anew when the incarnation
+    /// changed; `None` while there is none.
+    fn current<'c, T>(&self, cached: &'c mut Option<(u64, T)>, make: impl FnOnce(&Key) -> T) -> Option<&'c mut T> {
+        let token = self.token.load(Ordering::Acquire);
+        if token == 0 {
+            return None;
+        }
+        if cached.as_ref().is_none_or(|(t, _)| *t != token) {
+            *cached = Some((token, make(&self.incarnation_key(token))));
+        }
+        cached.as_mut().map(|(_, x)| x)
     }
 }
 
@@ -139,12 +167,6 @@ impl Drop for Gateway {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
-enum Direction {
-    Down,
-    Up,
-}
-
 type Ready = std::sync::mpsc::Sender<Result<(), GatewayError>>;
 
 fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool, wait: GatewayWait, ready: &Ready) {
@@ -173,17 +195,23 @@ fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBoo
     };
     let _ = ready.send(Ok(()));
     let mut buffer: FrameBuffer = [0; MAX_FRAME];
+    let mut sealer: Option<(u64, Sealer)> = None;
+    let mut send = |frame: &[u8]| {
+        if let Some(s) = gate.current(&mut sealer, |key| Sealer::new(key, Direction::Down)) {
+            let _ = publisher.put(frame).attachment(&s.seal(frame)[..]).wait();
+        }
+    };
     let spin = Duration::from_micros(wait.spin_us);
     while !stop.load(Ordering::Relaxed) {
         let _ = wait::wait_until(wait.strategy, spin, &inbox.wake, Duration::from_millis(50), || {
             let mut sent = false;
             // Restores first: the plant sends one before the measurement it precedes.
             while let Ok(Some(r)) = inbox.restores.receive() {
-                let _ = publisher.put(wire::encode(r.payload(), &mut buffer)).wait();
+                send(wire::encode(r.payload(), &mut buffer));
                 sent = true;
             }
             while let Ok(Some(m)) = inbox.measurements.receive() {
-                let _ = publisher.put(wire::encode(m.payload(), &mut buffer)).wait();
+                send(wire::encode(m.payload(), &mut buffer));
                 sent = true;
             }
             sent
@@ -191,7 +219,7 @@ fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBoo
         while let Ok(Some(c)) = inbox.controls.receive() {
             let c = *c.payload();
             if c.joint < 0 || c.joint as usize == j {
-                let _ = publisher.put(wire::encode(&c, &mut buffer)).wait();
+                send(wire::encode(&c, &mut buffer));
             }
         }
         if wait::termination_requested() {
@@ -221,17 +249,22 @@ fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool,
     };
     let _ = ready.send(Ok(()));
     let spin = Duration::from_micros(wait.spin_us);
+    let mut opener: Option<(u64, Opener)> = None;
     while !stop.load(Ordering::Relaxed) && !wait::termination_requested() {
         let Some(sample) = super::receive(&subscriber, wait.strategy, spin) else { continue };
         let arrived_ns = clock::monotonic_ns();
-        let token = sample.attachment().and_then(|a| <[u8; 8]>::try_from(a.to_bytes().as_ref()).ok()).map(u64::from_le_bytes);
-        let current = gate.token.load(Ordering::Acquire);
-        // The length first: a frame of another size is refused before anything is copied.
+        // The lengths first: a frame or seal of another size is refused before anything is
+        // copied.
         let payload = sample.payload();
-        let command = (payload.len() == wire::frame_len::<JointCommand>())
-            .then(|| wire::decode::<JointCommand>(&payload.to_bytes()))
-            .flatten();
-        let (Some(mut command), true) = (command, current != 0 && token == Some(current)) else {
+        let attachment = sample.attachment().filter(|a| a.len() == seal::ATTACHMENT_LEN).map(|a| a.to_bytes());
+        let command = (payload.len() == wire::frame_len::<JointCommand>() && attachment.is_some())
+            .then(|| payload.to_bytes())
+            .and_then(|frame| {
+                let opener = gate.current(&mut opener, |key| Opener::new(key, Direction::Up))?;
+                opener.open(&frame, attachment.as_deref()).ok()?;
+                wire::decode::<JointCommand>(&frame)
+            });
+        let Some(mut command) = command else {
             gate.refused.fetch_add(1, Ordering::Relaxed);
             continue;
         };

@@ -331,7 +331,8 @@ impl HostDirectory {
             let s = &self.slots[&j];
             s.gate.same_clock.store(same_clock, Ordering::Relaxed);
             let Some(spec) = s.spec.clone() else { continue };
-            self.send(&host, &Order::Spawn { joint: j, token: s.token, spec, bare: s.bare });
+            let key = super::seal::to_hex(&s.gate.incarnation_key(s.token));
+            self.send(&host, &Order::Spawn { joint: j, token: s.token, key, spec, bare: s.bare });
             self.slots.get_mut(&j).expect("slot").phase = Phase::Ordered;
         }
     }
@@ -378,7 +379,8 @@ impl HostDirectory {
             Some(hello) => {
                 s.gate.same_clock.store(hello.boot_id == boot_id(), Ordering::Relaxed);
                 s.phase = Phase::Ordered;
-                let order = Order::Spawn { joint, token, spec: Box::new(spec.clone()), bare };
+                let key = super::seal::to_hex(&s.gate.incarnation_key(token));
+                let order = Order::Spawn { joint, token, key, spec: Box::new(spec.clone()), bare };
                 self.send(&host, &order);
             }
             None => s.phase = Phase::Pending,

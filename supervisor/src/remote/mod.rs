@@ -25,8 +25,8 @@
 //! | `mrm/host/<name>/alive/<instance>` | liveliness token | daemon (its loss: that daemon is gone) |
 //! | `mrm/host/<name>/ping`, `.../pong` | any bytes, echoed | bench -> daemon -> bench (the bare zenoh round trip) |
 //! | `mrm/run/<run id>/supervisor` | liveliness token | supervisor (its loss: stop the agents) |
-//! | `mrm/run/<run id>/joint/<i>/down` | [`mrm_protocol::wire`] frames: restore, measurement, control | gateway -> agent i |
-//! | `mrm/run/<run id>/joint/<i>/up` | command frames, attachment = the agent's 8-byte token | agent i -> gateway |
+//! | `mrm/run/<run id>/joint/<i>/down` | [`mrm_protocol::wire`] frames: restore, measurement, control; attachment = [`seal`] | gateway -> agent i |
+//! | `mrm/run/<run id>/joint/<i>/up` | command frames; attachment = [`seal`] | agent i -> gateway |
 
 pub mod agent;
 pub mod bridge;
@@ -35,6 +35,7 @@ pub mod daemon;
 pub mod gateway;
 pub mod hosts;
 pub mod ping;
+pub mod seal;
 pub mod session;
 
 use serde::{Deserialize, Serialize};
@@ -101,8 +102,11 @@ pub enum Order {
     Spawn {
         /// The joint.
         joint: usize,
-        /// The incarnation's token: the gateway accepts commands carrying it only.
+        /// The incarnation's id (in reports and signal orders).
         token: u64,
+        /// The incarnation's key, 64 hex digits ([`seal`]): the agent opens its down frames
+        /// and seals its commands with it.
+        key: String,
         /// The agent spec.
         spec: Box<joint_agent::agent::AgentSpec>,
         /// Bare transport (echo, no controller).
