@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use supervisor::remote::session::{self, Credentials, Role};
-use supervisor::remote::{Hello, Order, Report, order_key, report_key, up_key};
+use supervisor::remote::{Hello, Order, Report, order_key, report_key, supervisor_key, up_key};
 use support::*;
 use zenoh::Wait;
 
@@ -653,7 +653,18 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
         };
         assert!(refused.contains("not in a run"), "{run_id}: {refused}");
     }
-    // Welcomed into a real run, a spawn for another run id is refused too.
+    // A welcome into a run whose supervisor's liveliness token is not there is refused.
+    order(&Order::Welcome { run_id: "okrun2".into() });
+    std::thread::sleep(Duration::from_millis(200));
+    order(&Order::Spawn { joint: 0, token: 8, key: "0".repeat(64), spec: Box::new(spec("okrun2")), bare: true });
+    let refused = loop {
+        if let Report::SpawnFailed { error, .. } = next_report() {
+            break error;
+        }
+    };
+    assert!(refused.contains("not in a run"), "a welcome without its supervisor's token: {refused}");
+    // Welcomed into a run with a supervisor token, a spawn for another run id is refused too.
+    let _supervisor = rogue.liveliness().declare_token(supervisor_key("okrun1")).wait().unwrap();
     order(&Order::Welcome { run_id: "okrun1".into() });
     std::thread::sleep(Duration::from_millis(300));
     order(&Order::Spawn { joint: 0, token: 9, key: "0".repeat(64), spec: Box::new(spec("../x")), bare: true });

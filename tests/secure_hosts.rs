@@ -242,24 +242,33 @@ fn across_namespaces_plain_tcp_runs_only_with_insecure_and_says_so() {
 }
 
 #[test]
-fn a_flood_of_hellos_under_a_connected_name_is_refused_with_a_bounded_record_and_the_run_goes_on() {
+fn a_flood_of_10000_hellos_is_refused_with_a_bounded_record_and_memory_and_the_run_goes_on() {
     let _serial = serial();
     let endpoint = format!("tcp/127.0.0.1:{}", port());
     let root = temp_dir("flood");
     let _b = daemon(&endpoint, "b", &root.join("b").display().to_string());
-    let out = temp_dir("flood-run");
     let cfg = repo().join("configs/paper_2dof.toml");
-    let run = Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
-        .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "3"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let start = |out: &Path| {
+        Command::new(mrm())
+            .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
+            .args(["--set", "joint[1].host=b", "--mode", "realtime", "--duration", "3"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let peak_rss_kb = |out: &Path| summary(out)["resources"]["supervisor_peak_rss_kb"].as_u64().unwrap();
+    // The same run without a flood: the supervisor's memory to compare with.
+    let quiet = temp_dir("flood-quiet");
+    let o = start(&quiet).wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = temp_dir("flood-run");
+    let run = start(&out);
     assert!(wait_for_event(&out, "all_ready", Duration::from_secs(20)));
     let rogue = session::open(Role::Connect, &endpoint, &Credentials::default(), None).unwrap();
-    // 1000 daemons "b" of different pids, and hellos that name another host than their key.
-    for pid in 0..1000u32 {
+    // 5000 daemons "b" of different pids, and as many hellos that name another host than
+    // their key: 10 000 hellos in a burst.
+    for pid in 0..5000u32 {
         let hello = Hello {
             name: "b".into(),
             fingerprint: format!("{:016x}", mrm_protocol::PROTOCOL_FINGERPRINT),
@@ -280,9 +289,12 @@ fn a_flood_of_hellos_under_a_connected_name_is_refused_with_a_bounded_record_and
     assert_eq!(s["joints"][1]["restarts"], 0);
     let refused = events(&out).iter().filter(|e| matches!(e, RunEvent::HostRefused { .. })).count();
     // Each new pid is said once, up to 64 per name; the rest are refused without a record.
-    assert!((1..=64).contains(&refused), "{refused} host_refused events for 1000 hellos");
+    assert!((1..=64).contains(&refused), "{refused} host_refused events for 10 000 hellos");
     let connected = events(&out).iter().filter(|e| matches!(e, RunEvent::HostConnected { .. })).count();
     assert_eq!(connected, 1, "the real daemon only");
+    let (flooded, calm) = (peak_rss_kb(&out), peak_rss_kb(&quiet));
+    println!("supervisor peak RSS: {calm} kB without the flood, {flooded} kB with 10 000 hellos");
+    assert!(flooded < calm + 16 * 1024, "the flood grew the supervisor by {} kB", flooded.saturating_sub(calm));
 }
 
 #[test]
@@ -322,16 +334,20 @@ fn a_killed_supervisor_stops_the_remote_agents_and_the_daemon_waits_for_the_next
     let work_dir = work.to_str().unwrap();
     let pid = remote_agent_pid(work_dir, 1).expect("the remote agent runs");
     // SIGKILL: the supervisor says nothing to anyone. Its router's session ends with it.
+    let killed = Instant::now();
     run.kill().unwrap();
     run.wait().unwrap();
     let deadline = Instant::now() + Duration::from_secs(15);
-    while Path::new(&format!("/proc/{pid}")).exists() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(50));
+    let gone = || !Path::new(&format!("/proc/{pid}/cmdline")).exists() || remote_agent_pid(work_dir, 1).is_none();
+    while !gone() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(5));
     }
-    assert!(
-        !Path::new(&format!("/proc/{pid}/cmdline")).exists() || remote_agent_pid(work_dir, 1).is_none(),
-        "the orphaned agent {pid} was stopped"
-    );
+    let stopped_after = killed.elapsed();
+    assert!(gone(), "the orphaned agent {pid} was stopped");
+    println!("the orphaned agent was gone {:.0} ms after the supervisor's SIGKILL", stopped_after.as_secs_f64() * 1e3);
+    // Within the plant's watchdog time (runtime.watchdog_ms, 2000 ms by default): an orphan is
+    // gone before a live supervisor would have declared its joint down.
+    assert!(stopped_after < Duration::from_millis(2000), "{stopped_after:?}");
     // The daemon is still there and serves the next run.
     let out2 = temp_dir("orphan-next");
     let next = run_remote(&out2, "1");

@@ -1,7 +1,8 @@
 //! `mrm host`: the daemon of one machine that runs remote joint agents.
 //!
 //! It connects to a supervisor's endpoint (retrying until one listens), says hello with its
-//! build's protocol fingerprint, and waits to be welcomed into a run. Then it carries out the
+//! build's protocol fingerprint, and waits to be welcomed into a run (a welcome counts only
+//! into a run whose supervisor's liveliness token it sees). Then it carries out the
 //! supervisor's orders: it writes each agent's spec (sent whole over zenoh) under its work
 //! directory, starts `mrm agent` from its own executable, reports each start and exit, and
 //! sends the signals of process faults (kill, stall). It also answers the pings of `mrm bench
@@ -104,7 +105,19 @@ struct Daemon {
     instance: String,
     /// `--allow`: entry name -> argv.
     allow: BTreeMap<String, Vec<String>>,
+    /// The runs whose supervisor's liveliness token is there (at most
+    /// [`MAX_SUPERVISORS_SEEN`]): a welcome needs its run's.
+    supervisors: std::collections::BTreeSet<String>,
 }
+
+/// How many live supervisor tokens the daemon keeps track of (peers on an unauthenticated
+/// endpoint could declare any number).
+const MAX_SUPERVISORS_SEEN: usize = 256;
+
+/// How long a welcome waits for its supervisor's liveliness token to be seen (the supervisor
+/// declares it before it welcomes anyone; the daemon's subscriber hears of it shortly after
+/// connecting).
+const SUPERVISOR_TOKEN_WAIT: Duration = Duration::from_secs(3);
 
 /// Runs the daemon until it is refused, interrupted, or (`--once`) its run ends.
 pub fn main(opts: HostOptions) -> ExitCode {
@@ -159,7 +172,18 @@ pub fn main(opts: HostOptions) -> ExitCode {
         }
     };
     let instance = format!("{:016x}", super::new_token(std::process::id() as usize));
-    let mut d = Daemon { opts, name, work_dir, session, run_id: None, agents: BTreeMap::new(), standby: false, instance, allow };
+    let mut d = Daemon {
+        opts,
+        name,
+        work_dir,
+        session,
+        run_id: None,
+        agents: BTreeMap::new(),
+        standby: false,
+        instance,
+        allow,
+        supervisors: Default::default(),
+    };
     match d.serve() {
         Ok(code) => code,
         Err(e) => {
@@ -294,6 +318,17 @@ impl Daemon {
             if let Ok(Some(sample)) = orders.recv_timeout(Duration::from_millis(5)) {
                 match serde_json::from_slice::<Order>(&sample.payload().to_bytes()) {
                     Ok(order) => {
+                        if let Order::Welcome { run_id } = &order {
+                            // Its supervisor's token may not have reached this daemon yet.
+                            let deadline = Instant::now() + SUPERVISOR_TOKEN_WAIT;
+                            while !self.supervisors.contains(run_id) && Instant::now() < deadline {
+                                if let Ok(Some(s)) = supervisors.recv_timeout(Duration::from_millis(20))
+                                    && let Some(code) = self.on_supervisor(&s)
+                                {
+                                    return Ok(code);
+                                }
+                            }
+                        }
                         if let Some(code) = self.on_order(order) {
                             return Ok(code);
                         }
@@ -302,18 +337,34 @@ impl Daemon {
                 }
             }
             while let Ok(Some(s)) = supervisors.try_recv() {
-                let run = s.key_expr().as_str().strip_prefix("mrm/run/").and_then(|k| k.strip_suffix("/supervisor"));
-                if s.kind() == SampleKind::Delete && run.is_some() && run == self.run_id.as_deref() {
-                    eprintln!("host {}: the supervisor of run {} is gone; stopping its agents", self.name, run.unwrap_or(""));
-                    self.stop_agents(false);
-                    self.run_id = None;
-                    if self.opts.once {
-                        return Ok(ExitCode::from(1));
-                    }
+                if let Some(code) = self.on_supervisor(&s) {
+                    return Ok(code);
                 }
             }
             self.reap();
         }
+    }
+
+    /// Keeps track of the supervisors' liveliness tokens; the loss of this run's stops its
+    /// agents. `Some(code)` ends the daemon (`--once`).
+    fn on_supervisor(&mut self, s: &zenoh::sample::Sample) -> Option<ExitCode> {
+        let run = s.key_expr().as_str().strip_prefix("mrm/run/").and_then(|k| k.strip_suffix("/supervisor"))?;
+        if s.kind() == SampleKind::Put {
+            if self.supervisors.len() < MAX_SUPERVISORS_SEEN {
+                self.supervisors.insert(run.to_string());
+            }
+            return None;
+        }
+        self.supervisors.remove(run);
+        if Some(run) == self.run_id.as_deref() {
+            eprintln!("host {}: the supervisor of run {run} is gone; stopping its agents", self.name);
+            self.stop_agents(false);
+            self.run_id = None;
+            if self.opts.once {
+                return Some(ExitCode::from(1));
+            }
+        }
+        None
     }
 
     /// Carries out one order; `Some(code)` ends the daemon.
@@ -324,6 +375,16 @@ impl Daemon {
                 // else (no `/`, `..`, absolute paths, over-long names).
                 if let Err(e) = mrm_protocol::names::RunIdentity::parse(&run_id) {
                     eprintln!("host {}: welcome refused: {e}", self.name);
+                    return None;
+                }
+                // A welcome into a run whose supervisor is not there (its liveliness token,
+                // declared before any welcome) came from someone else.
+                if !self.supervisors.contains(&run_id) {
+                    eprintln!(
+                        "host {}: welcome into run {run_id} refused: no supervisor of that run is there (its liveliness token {} was not seen)",
+                        self.name,
+                        super::supervisor_key(&run_id)
+                    );
                     return None;
                 }
                 if self.run_id.as_deref() != Some(run_id.as_str()) && self.agents.is_empty() {
