@@ -477,3 +477,46 @@ fn crafted_down_and_up_frames_are_refused_and_counted_and_a_lockstep_run_under_a
     );
     assert!(counted.ends_with(&expected), "{counted}\nexpected: {expected}");
 }
+
+#[test]
+fn across_namespaces_a_killed_supervisor_leaves_nothing_running_on_the_host_and_its_daemon_serves_the_next_run() {
+    let _serial = serial();
+    let Some(ns) = Namespaces::create() else { return };
+    // Mutual TLS between the namespaces, in lockstep (see tests/multi_host.rs on realtime over
+    // zenoh's TLS link).
+    let work = format!("/tmp/mrm-host-b-{}", unique());
+    let mut b = ns.daemon_b(&work);
+    let out = temp_dir("ns-orphan");
+    let mut run = ns
+        .run_in_a("paper_2dof.toml", &out, &["--duration", "600", "--set", "joint[1].host=b"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(30)), "the run started");
+    std::thread::sleep(Duration::from_millis(500));
+    let pid = remote_agent_pid(&work, 1).expect("the remote agent of joint 1 runs in namespace b");
+    let killed = Instant::now();
+    run.kill().unwrap();
+    run.wait().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let gone = || remote_agent_pid(&work, 1).is_none();
+    while !gone() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let stopped_after = killed.elapsed();
+    assert!(gone(), "the orphaned agent {pid} in namespace b was stopped");
+    println!(
+        "across namespaces, the orphaned agent was gone {:.0} ms after the supervisor's SIGKILL",
+        stopped_after.as_secs_f64() * 1e3
+    );
+    assert!(stopped_after < Duration::from_millis(2000), "within the watchdog time: {stopped_after:?}");
+    // The daemon (its pid is the one started: `ip netns exec`, `unshare` and `sh -c 'exec'`
+    // exec in place) is the only process left that names its work directory.
+    assert_eq!(processes_mentioning(&work), vec![b.0.id()], "nothing of the run is left on host b");
+    assert!(b.0.try_wait().unwrap().is_none(), "the daemon itself goes on");
+    let next = temp_dir("ns-orphan-next");
+    let o = ns.run_in_a("paper_2dof.toml", &next, &["--duration", "1", "--set", "joint[1].host=b"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(summary(&next)["status"], "completed");
+}
