@@ -202,14 +202,14 @@ fn commands_from_a_second_publisher_of_a_remote_joint_are_refused_and_counted() 
 
 // ---- two network namespaces ----
 
-/// The realtime namespace tests run over plain TCP (`--insecure`): zenoh 1.10.2's TLS link
-/// reads and writes one rustls stream from two tasks at once (eclipse-zenoh/zenoh#2557), and
-/// under CPU load a realtime run over `tls/` has aborted ("memory allocation of 140585755421792
-/// bytes failed" in `rustls::Error::clone`, from `LinkUnicastTls::write_all`): once in a full
-/// `.ci/run`, twice in about 40 runs of the link-down test beside two busy loops. What they test
-/// (restart, host loss, link outage) does not depend on the transport; the lockstep test below
-/// and `tests/secure_hosts.rs` cover mutual TLS.
-const ZENOH_TLS_IS_UNSOUND_UNDER_LOAD: bool = true;
+/// Realtime namespace tests run over zenoh's QUIC link (`quic/`, mutual TLS with the same
+/// certificates) or plain TCP, not over `tls/`: zenoh 1.10.2's TLS link reads and writes one rustls stream from two tasks at
+/// once (eclipse-zenoh/zenoh#2557), and under CPU load a realtime run over `tls/` has aborted
+/// ("memory allocation of 140585755421792 bytes failed" in `rustls::Error::clone`, from
+/// `LinkUnicastTls::write_all`): once in a full `.ci/run`, twice in about 40 runs of the
+/// link-down test beside two busy loops. The lockstep test below and `tests/secure_hosts.rs`
+/// cover `tls/`.
+const REALTIME_OVER_QUIC: bool = true;
 
 #[test]
 fn across_namespaces_a_lockstep_run_with_every_joint_remote_is_byte_identical() {
@@ -232,7 +232,7 @@ fn across_namespaces_a_lockstep_run_with_every_joint_remote_is_byte_identical() 
 fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its_host() {
     let _serial = serial();
     let Some(mut ns) = Namespaces::create() else { return };
-    ns.insecure = ZENOH_TLS_IS_UNSOUND_UNDER_LOAD;
+    ns.quic = REALTIME_OVER_QUIC;
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let _b = ns.daemon_b(&work);
     let out = temp_dir("ns-kill");
@@ -258,7 +258,10 @@ fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its
 fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_it_returns() {
     let _serial = serial();
     let Some(mut ns) = Namespaces::create() else { return };
-    ns.insecure = ZENOH_TLS_IS_UNSOUND_UNDER_LOAD;
+    // Plain TCP: a killed process's TCP connection is closed by its kernel at once, while over
+    // QUIC (UDP) nothing tells the supervisor, which notices at zenoh's lease (10 s by default,
+    // longer than this run). Over `tls/`, see REALTIME_OVER_QUIC.
+    ns.insecure = true;
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let mut b = ns.daemon_b(&work);
     let out = temp_dir("ns-daemon");
@@ -288,7 +291,11 @@ fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_i
 fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only_and_it_rejoins() {
     let _serial = serial();
     let Some(mut ns) = Namespaces::create() else { return };
-    ns.insecure = ZENOH_TLS_IS_UNSOUND_UNDER_LOAD;
+    // Plain TCP: over QUIC, beside two busy loops, both joints (the local one too) fell back
+    // for most of the run, 2042-2265 local and 2480-2743 remote fallback ticks of 4000 in 8 of
+    // 8 runs (zenoh's QUIC link costs far more CPU than TCP: docs/multi-host.md, "QUIC"). Over
+    // `tls/`, see REALTIME_OVER_QUIC.
+    ns.insecure = true;
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let _b = ns.daemon_b(&work);
     let out = temp_dir("ns-link");
@@ -674,6 +681,27 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
         }
     };
     assert!(refused.contains("is for run ../x"), "{refused}");
+    // A signal names its run: one for another run's agent is refused, the run's own is sent.
+    order(&Order::Spawn { joint: 0, token: 10, key: "0".repeat(64), spec: Box::new(spec("okrun1")), bare: true });
+    let pid = loop {
+        match next_report() {
+            Report::Spawned { pid, .. } => break pid,
+            Report::SpawnFailed { error, .. } => panic!("{error}"),
+            _ => {}
+        }
+    };
+    let alive = || std::path::Path::new(&format!("/proc/{pid}")).exists();
+    order(&Order::Signal { run_id: "okrun9".into(), joint: 0, token: 10, signal: libc::SIGKILL });
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(alive(), "a signal for another run reached the agent");
+    order(&Order::Signal { run_id: "okrun1".into(), joint: 0, token: 10, signal: libc::SIGKILL });
+    let status = loop {
+        if let Report::Exited { status, .. } = next_report() {
+            break status;
+        }
+    };
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(std::process::ExitStatus::from_raw(status).signal(), Some(libc::SIGKILL), "the run's own signal");
     assert!(!outside.exists() && !absolute.exists(), "a path run id created a directory");
     let inside: Vec<String> =
         std::fs::read_dir(&work).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();

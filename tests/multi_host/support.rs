@@ -92,6 +92,8 @@ pub struct Namespaces {
     pub certs: std::path::PathBuf,
     /// Plain TCP with `--insecure` instead of mutual TLS.
     pub insecure: bool,
+    /// Mutual TLS over zenoh's QUIC link (`quic/`) instead of its TLS link (`tls/`).
+    pub quic: bool,
 }
 
 pub fn sh(args: &[&str]) -> bool {
@@ -125,6 +127,7 @@ impl Namespaces {
             ip_a: format!("10.213.{}.1", id % 250),
             certs: std::env::temp_dir().join(format!("mrm-ns-certs-{id}")),
             insecure: false,
+            quic: false,
         };
         let _ = std::fs::remove_dir_all(&n.certs);
         let o = Command::new(mrm())
@@ -157,9 +160,15 @@ impl Namespaces {
         Some(n)
     }
 
-    /// The supervisor's endpoint: mutual TLS, or plain TCP when `insecure`.
+    /// The supervisor's endpoint: mutual TLS over `tls/` or `quic/`, or plain TCP when
+    /// `insecure`.
     pub fn endpoint(&self) -> String {
-        format!("{}/{}:7447", if self.insecure { "tcp" } else { "tls" }, self.ip_a)
+        let link = match (self.insecure, self.quic) {
+            (true, _) => "tcp",
+            (false, true) => "quic",
+            (false, false) => "tls",
+        };
+        format!("{link}/{}:7447", self.ip_a)
     }
 
     /// What `mrm run` and `mrm host` need beside the endpoint: `--certs DIR`, or `--insecure`.

@@ -111,6 +111,13 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
     };
     let mut responder: Box<dyn Responder> =
         if bare { Box::new(Echo { joint: j as u32 }) } else { Box::new(AgentCore::new(spec)) };
+    // The ready command is sent once (the plant takes a second one as a restart), so only
+    // once the gateway's subscriber is known on this side: a first frame that overtakes the
+    // routing of a new publisher can be lost.
+    let deadline = std::time::Instant::now() + Duration::from_secs_f64(spec.startup_timeout_s);
+    while !up.matching_status().wait().is_ok_and(|m| m.matching()) && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(1));
+    }
     send(&JointCommand { tick: u64::MAX, joint: j as u32, flags: COMMAND_READY, ..Default::default() });
     tracing::info!(joint = j, endpoint = link.connect, "remote agent ready");
     let stamp = || if spec.timestamps { clock::monotonic_ns() } else { 0 };

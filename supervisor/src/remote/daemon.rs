@@ -404,7 +404,11 @@ impl Daemon {
                 }
             }
             Order::Spawn { joint, token, key, spec, bare } => self.spawn(joint, token, &key, &spec, bare),
-            Order::Signal { joint, token, signal } => {
+            Order::Signal { run_id, joint, token, signal } => {
+                if self.run_id.as_deref() != Some(run_id.as_str()) {
+                    eprintln!("host {}: signal for run {run_id} refused: this host is not in it", self.name);
+                    return None;
+                }
                 // Only the signals of process faults and shutdown.
                 let allowed = [libc::SIGKILL, libc::SIGSTOP, libc::SIGCONT, libc::SIGTERM, libc::SIGINT];
                 if !allowed.contains(&signal) {

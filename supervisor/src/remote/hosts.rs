@@ -390,7 +390,7 @@ impl HostDirectory {
     /// Sends `signal` to the current incarnation of `joint`'s agent.
     pub fn signal(&self, joint: usize, signal: i32) {
         if let Some(s) = self.slots.get(&joint).filter(|s| matches!(s.phase, Phase::Ordered | Phase::Running(_))) {
-            self.send(&s.host, &Order::Signal { joint, token: s.token, signal });
+            self.send(&s.host, &Order::Signal { run_id: self.run_id.clone(), joint, token: s.token, signal });
         }
     }
 

@@ -112,8 +112,10 @@ pub enum Order {
         /// Bare transport (echo, no controller).
         bare: bool,
     },
-    /// Send a signal to the agent of `joint` (its incarnation `token`).
+    /// Send a signal to the agent of `joint` (its incarnation `token`) of run `run_id`.
     Signal {
+        /// The run.
+        run_id: String,
         /// The joint.
         joint: usize,
         /// The incarnation.
@@ -261,9 +263,9 @@ mod tests {
 
     #[test]
     fn orders_and_reports_are_tagged_json_that_reads_back() {
-        let o = Order::Signal { joint: 2, token: 7, signal: 9 };
+        let o = Order::Signal { run_id: "r1".into(), joint: 2, token: 7, signal: 9 };
         let text = serde_json::to_string(&o).unwrap();
-        assert_eq!(text, r#"{"order":"signal","joint":2,"token":7,"signal":9}"#);
+        assert_eq!(text, r#"{"order":"signal","run_id":"r1","joint":2,"token":7,"signal":9}"#);
         assert_eq!(serde_json::from_str::<Order>(&text).unwrap(), o);
         let r = Report::Exited { joint: 1, token: 3, status: 9, log_tail: "x".into() };
         assert_eq!(serde_json::from_str::<Report>(&serde_json::to_string(&r).unwrap()).unwrap(), r);

@@ -101,7 +101,7 @@ pub fn protection(endpoint: &str, credentials: &Credentials) -> Result<Protectio
     let tls = matches!(protocol, "tls" | "quic");
     if credentials.certs.is_some() {
         if !tls {
-            return refuse(format!("--certs gives mutual TLS, which needs a `tls/` endpoint: use tls/{address}"));
+            return refuse(format!("--certs gives mutual TLS, which needs a `tls/` (or `quic/`) endpoint: use tls/{address}"));
         }
         return Ok(Protection::MutualTls);
     }
@@ -307,10 +307,31 @@ pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
 
 /// Opens a session of `role` on `endpoint` (`plan`: the router's access control with
 /// certificates).
+///
+/// A listening session retries for up to [`LISTEN_RETRY`] while its port is still in use: a
+/// closed session's QUIC endpoint keeps its UDP socket until its connections have drained, so a
+/// second run in the same process (`mrm bench latency` runs several) would otherwise find the
+/// port taken.
 pub fn open(role: Role, endpoint: &str, credentials: &Credentials, plan: Option<&AccessPlan>) -> Result<Session, RemoteError> {
-    let c = config(role, endpoint, credentials, plan)?;
-    zenoh::open(c).wait().map_err(|e| RemoteError::Open { endpoint: endpoint.into(), message: e.to_string() })
+    let start = std::time::Instant::now();
+    loop {
+        let c = config(role, endpoint, credentials, plan)?;
+        match zenoh::open(c).wait() {
+            Ok(s) => return Ok(s),
+            Err(e) => {
+                let message = e.to_string();
+                if role == Role::Listen && message.contains("Address already in use") && start.elapsed() < LISTEN_RETRY {
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                    continue;
+                }
+                return Err(RemoteError::Open { endpoint: endpoint.into(), message });
+            }
+        }
+    }
 }
+
+/// How long a listening session waits for its port to be free (see [`open`]).
+pub const LISTEN_RETRY: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// A `RemoteError::Declare` for `what`.
 pub fn declare_error(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> RemoteError {
@@ -362,6 +383,8 @@ mod tests {
         }
         let certs = Credentials { certs: Some("c".into()), ..Credentials::default() };
         assert_eq!(protection("tls/10.0.0.1:7447", &certs).unwrap(), Protection::MutualTls);
+        assert_eq!(protection("quic/10.0.0.1:7447", &certs).unwrap(), Protection::MutualTls);
+        assert!(protection("quic/10.0.0.1:7447", &none).unwrap_err().to_string().contains("mrm certs"));
         assert!(protection("tcp/10.0.0.1:7447", &certs).unwrap_err().to_string().contains("use tls/10.0.0.1:7447"));
         assert!(protection("tls/10.0.0.1:7447", &none).unwrap_err().to_string().contains("mrm certs"));
         let user = Credentials { zenoh_config: Some("z.json5".into()), ..Credentials::default() };
