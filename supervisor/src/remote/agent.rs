@@ -107,7 +107,7 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
     let mut buffer: FrameBuffer = [0; MAX_FRAME];
     let mut send = |c: &JointCommand| {
         let frame = wire::encode(c, &mut buffer);
-        let _ = up.put(&*frame).attachment(&sealer.seal(frame)[..]).wait();
+        let _ = up.put(frame).attachment(&sealer.seal(frame)[..]).wait();
     };
     let mut responder: Box<dyn Responder> =
         if bare { Box::new(Echo { joint: j as u32 }) } else { Box::new(AgentCore::new(spec)) };

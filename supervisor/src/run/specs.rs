@@ -138,6 +138,7 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
             })
         })
         .collect();
+    #[cfg(feature = "zenoh")]
     let base = loaded.path.parent().unwrap_or(Path::new("."));
     let placement = Placement {
         hosts: c.joints.iter().map(|j| j.host.clone()).collect(),
