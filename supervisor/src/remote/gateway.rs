@@ -44,8 +44,8 @@ pub struct JointGate {
     /// The current incarnation's token (0: accept nobody).
     pub token: Arc<AtomicU64>,
     /// The joint's secret for this run: each incarnation's key is derived from it and its
-    /// token ([`seal::incarnation_key`]). Never sent.
-    secret: Key,
+    /// token ([`seal::incarnation_key`]). Never sent, never printed.
+    secret: Secret,
     /// Whether the agent's host shares this machine's monotonic clock.
     pub same_clock: Arc<AtomicBool>,
     /// Commands refused (wrong or missing token, bad frame).
@@ -58,17 +58,27 @@ impl JointGate {
         JointGate {
             joint,
             token: Arc::new(AtomicU64::new(0)),
-            secret: seal::random_key(),
+            secret: Secret(seal::random_key()),
             same_clock: Arc::new(AtomicBool::new(true)),
             refused: Arc::new(AtomicU64::new(0)),
         }
     }
 }
 
+/// A joint's secret, whose `Debug` does not show it.
+#[derive(Clone)]
+struct Secret(Key);
+
+impl std::fmt::Debug for Secret {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Secret(..)")
+    }
+}
+
 impl JointGate {
     /// The key of this joint's incarnation `token`.
     pub fn incarnation_key(&self, token: u64) -> Key {
-        seal::incarnation_key(&self.secret, self.joint, token)
+        seal::incarnation_key(&self.secret.0, self.joint, token)
     }
 
     /// The sealer or opener of the current incarnation, made anew when the incarnation
