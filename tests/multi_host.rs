@@ -616,6 +616,11 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
             assert!(Instant::now() < deadline, "no report from the daemon");
         }
     };
+    let next_spawn_failure = || loop {
+        if let Report::SpawnFailed { error, .. } = next_report() {
+            break error;
+        }
+    };
     let instance = loop {
         if let Report::Hello(h) = next_report() {
             break h.instance;
@@ -653,33 +658,21 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
         order(&Order::Welcome { run_id: run_id.clone() });
         std::thread::sleep(Duration::from_millis(200));
         order(&Order::Spawn { joint: 0, token: 5 + k as u64, key: "0".repeat(64), spec: Box::new(spec(&run_id)), bare: true });
-        let refused = loop {
-            if let Report::SpawnFailed { error, .. } = next_report() {
-                break error;
-            }
-        };
+        let refused = next_spawn_failure();
         assert!(refused.contains("not in a run"), "{run_id}: {refused}");
     }
     // A welcome into a run whose supervisor's liveliness token is not there is refused.
     order(&Order::Welcome { run_id: "okrun2".into() });
     std::thread::sleep(Duration::from_millis(200));
     order(&Order::Spawn { joint: 0, token: 8, key: "0".repeat(64), spec: Box::new(spec("okrun2")), bare: true });
-    let refused = loop {
-        if let Report::SpawnFailed { error, .. } = next_report() {
-            break error;
-        }
-    };
+    let refused = next_spawn_failure();
     assert!(refused.contains("not in a run"), "a welcome without its supervisor's token: {refused}");
     // Welcomed into a run with a supervisor token, a spawn for another run id is refused too.
     let _supervisor = rogue.liveliness().declare_token(supervisor_key("okrun1")).wait().unwrap();
     order(&Order::Welcome { run_id: "okrun1".into() });
     std::thread::sleep(Duration::from_millis(300));
     order(&Order::Spawn { joint: 0, token: 9, key: "0".repeat(64), spec: Box::new(spec("../x")), bare: true });
-    let refused = loop {
-        if let Report::SpawnFailed { error, .. } = next_report() {
-            break error;
-        }
-    };
+    let refused = next_spawn_failure();
     assert!(refused.contains("is for run ../x"), "{refused}");
     // A signal names its run: one for another run's agent is refused, the run's own is sent.
     order(&Order::Spawn { joint: 0, token: 10, key: "0".repeat(64), spec: Box::new(spec("okrun1")), bare: true });
