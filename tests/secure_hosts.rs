@@ -73,7 +73,7 @@ fn plain_tcp_where_other_machines_reach_it_and_unusable_certificates_are_refused
     let out = root.join("run-tcp-certs");
     let o = run_with(&out, &[&["--listen", "tcp/127.0.0.1:7447", "--certs", &d][..], &remote].concat());
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("needs a `tls/` endpoint"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("needs a `tls/` (or `quic/`) endpoint"), "{}", stderr(&o));
     let o = run_with(&out, &[&["--listen", "tls/127.0.0.1:7447"][..], &remote].concat());
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("TLS needs certificates"), "{}", stderr(&o));
