@@ -261,7 +261,11 @@ fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_i
     // Plain TCP: a killed process's TCP connection is closed by its kernel at once, while over
     // QUIC (UDP) nothing tells the supervisor, which notices at zenoh's lease (10 s by default,
     // longer than this run). Over `tls/`, see REALTIME_OVER_QUIC.
-    ns.insecure = true;
+    // Over QUIC (UDP) nothing tells the supervisor that a killed process's connection is gone
+    // (a TCP one is closed by its kernel at once): it notices at zenoh's lease, 10 s by
+    // default, longer than this run. A 2 s lease (keep-alives every 500 ms) on both sides.
+    ns.quic = REALTIME_OVER_QUIC;
+    ns.zenoh_config = Some("{ transport: { link: { tx: { lease: 2000, keep_alive: 4 } } } }");
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let mut b = ns.daemon_b(&work);
     let out = temp_dir("ns-daemon");

@@ -94,6 +94,9 @@ pub struct Namespaces {
     pub insecure: bool,
     /// Mutual TLS over zenoh's QUIC link (`quic/`) instead of its TLS link (`tls/`).
     pub quic: bool,
+    /// A zenoh configuration file given to both sides beside the certificates (written into
+    /// the certificates' directory, and into host b's, which b's daemon copies).
+    pub zenoh_config: Option<&'static str>,
 }
 
 pub fn sh(args: &[&str]) -> bool {
@@ -128,6 +131,7 @@ impl Namespaces {
             certs: std::env::temp_dir().join(format!("mrm-ns-certs-{id}")),
             insecure: false,
             quic: false,
+            zenoh_config: None,
         };
         let _ = std::fs::remove_dir_all(&n.certs);
         let o = Command::new(mrm())
@@ -172,8 +176,27 @@ impl Namespaces {
     }
 
     /// What `mrm run` and `mrm host` need beside the endpoint: `--certs DIR`, or `--insecure`.
-    fn credentials(&self, dir: &str) -> String {
-        if self.insecure { "--insecure".into() } else { format!("--certs {dir}") }
+    /// What `mrm run` and `mrm host` need beside the endpoint: `--certs DIR` (and, with
+    /// `zenoh_config`, DIR/zenoh-extra.json5 as `mrm host --zenoh-config` or `mrm run`'s
+    /// `runtime.zenoh.config`), or `--insecure`.
+    fn credentials(&self, dir: &str, host: bool) -> String {
+        if self.insecure {
+            return "--insecure".into();
+        }
+        match self.zenoh_config {
+            None => format!("--certs {dir}"),
+            Some(text) => {
+                for d in [self.certs.clone(), self.certs.join("b")] {
+                    std::fs::write(d.join("zenoh-extra.json5"), text).unwrap();
+                }
+                let file = format!("{dir}/zenoh-extra.json5");
+                if host {
+                    format!("--certs {dir} --zenoh-config {file}")
+                } else {
+                    format!("--certs {dir} --set runtime.zenoh.config={file}")
+                }
+            }
+        }
     }
 
     /// A daemon in namespace `b`, in its own mount namespace with empty tmpfs over /dev/shm
@@ -189,7 +212,7 @@ impl Namespaces {
              *) mount -t tmpfs tmpfs /tmp;; esac; \
              exec {exe} host --connect {} {} --name b --work-dir {work_dir}",
             self.endpoint(),
-            self.credentials("/dev/shm/certs-b"),
+            self.credentials("/dev/shm/certs-b", true),
             certs_b = self.certs.join("b").display(),
         );
         let mut c = Command::new("ip");
@@ -203,7 +226,7 @@ impl Namespaces {
         let mut c = Command::new("ip");
         c.args(["netns", "exec", &self.a, mrm(), "run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q"])
             .args(["--listen", &endpoint])
-            .args(self.credentials(self.certs.to_str().unwrap()).split(' '))
+            .args(self.credentials(self.certs.to_str().unwrap(), false).split(' '))
             .args(extra)
             .stdin(Stdio::null());
         c
