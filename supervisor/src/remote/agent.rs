@@ -47,7 +47,8 @@ pub struct RefusedFrames {
     pub bad_seal: u64,
     /// A sequence number already seen.
     pub replayed: u64,
-    /// Sealed, but not a frame of this joint (unknown tag, wrong length, another joint's restore).
+    /// Longer than any frame, or sealed but not a frame of this joint (unknown tag, wrong
+    /// length, another joint's restore).
     pub malformed: u64,
 }
 
@@ -57,13 +58,22 @@ impl RefusedFrames {
         self.unsealed + self.bad_seal + self.replayed + self.malformed
     }
 
-    fn count(&mut self, joint: usize, why: Result<(), Refusal>) {
+    /// Counts a frame whose seal was refused.
+    fn seal(&mut self, joint: usize, why: Refusal) {
         let (counter, what) = match why {
-            Ok(()) => (&mut self.malformed, "a malformed frame"),
-            Err(Refusal::Unsealed) => (&mut self.unsealed, "a frame without a seal"),
-            Err(Refusal::BadSeal) => (&mut self.bad_seal, "a frame with a seal that does not match"),
-            Err(Refusal::Replayed) => (&mut self.replayed, "a replayed frame"),
+            Refusal::Unsealed => (&mut self.unsealed, "a frame without a seal"),
+            Refusal::BadSeal => (&mut self.bad_seal, "a frame with a seal that does not match"),
+            Refusal::Replayed => (&mut self.replayed, "a replayed frame"),
         };
+        Self::bump(counter, joint, what);
+    }
+
+    /// Counts a frame that is not one of this joint's.
+    fn malformed(&mut self, joint: usize) {
+        Self::bump(&mut self.malformed, joint, "a malformed frame");
+    }
+
+    fn bump(counter: &mut u64, joint: usize, what: &str) {
         *counter += 1;
         if *counter == 1 {
             tracing::warn!(joint, "refused {what} on the down key (further ones are counted)");
@@ -137,18 +147,18 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
         let attachment = sample.attachment().map(|a| a.to_bytes());
         let payload = sample.payload();
         if payload.len() > MAX_FRAME {
-            refused.count(j, Ok(()));
+            refused.malformed(j);
             continue;
         }
         let frame = payload.to_bytes();
         if let Err(why) = opener.open(&frame, attachment.as_deref()) {
-            refused.count(j, Err(why));
+            refused.seal(j, why);
             continue;
         }
         match wire::tag(&frame) {
             Some(JointRestore::TAG) => {
                 match wire::decode::<JointRestore>(&frame).filter(|r| r.joint as usize == j) {
-                    None => refused.count(j, Ok(())),
+                    None => refused.malformed(j),
                     Some(r) => match &bridge {
                         // The program reports its own warm start in its commands.
                         Some(b) => b.restore(&r),
@@ -160,7 +170,7 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
             }
             Some(JointMeasurement::TAG) => {
                 let Some(m) = wire::decode::<JointMeasurement>(&frame) else {
-                    refused.count(j, Ok(()));
+                    refused.malformed(j);
                     continue;
                 };
                 let mut cmd = match bridge.as_mut() {
@@ -185,9 +195,9 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
             Some(RunControl::TAG) => match wire::decode::<RunControl>(&frame) {
                 Some(c) if c.command == control::SHUTDOWN && (c.joint < 0 || c.joint as usize == j) => break Ok(()),
                 Some(_) => {}
-                None => refused.count(j, Ok(())),
+                None => refused.malformed(j),
             },
-            _ => refused.count(j, Ok(())),
+            _ => refused.malformed(j),
         }
     };
     // In the agent's log, which the daemon keeps (and reports the tail of when it exits).
