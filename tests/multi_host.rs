@@ -258,9 +258,6 @@ fn across_namespaces_a_sigkilled_remote_agent_falls_back_and_is_restarted_by_its
 fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_it_returns() {
     let _serial = serial();
     let Some(mut ns) = Namespaces::create() else { return };
-    // Plain TCP: a killed process's TCP connection is closed by its kernel at once, while over
-    // QUIC (UDP) nothing tells the supervisor, which notices at zenoh's lease (10 s by default,
-    // longer than this run). Over `tls/`, see REALTIME_OVER_QUIC.
     // Over QUIC (UDP) nothing tells the supervisor that a killed process's connection is gone
     // (a TCP one is closed by its kernel at once): it notices at zenoh's lease, 10 s by
     // default, longer than this run. A 2 s lease (keep-alives every 500 ms) on both sides.
@@ -291,15 +288,13 @@ fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_i
     assert!(s["joints"][1]["fallback_ticks"].as_u64().unwrap() > 100);
 }
 
-#[test]
-fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only_and_it_rejoins() {
-    let _serial = serial();
-    let Some(mut ns) = Namespaces::create() else { return };
-    // Plain TCP: over QUIC, beside two busy loops, both joints (the local one too) fell back
-    // for most of the run, 2042-2265 local and 2480-2743 remote fallback ticks of 4000 in 8 of
-    // 8 runs (zenoh's QUIC link costs far more CPU than TCP: docs/multi-host.md, "QUIC"). Over
-    // `tls/`, see REALTIME_OVER_QUIC.
-    ns.insecure = true;
+/// A 4 s realtime run with joint 1 on host b whose link is taken down for 200 ms at 1 s:
+/// the remote and the local joint's fallback ticks, and the summary. Over `quic/` (mutual TLS)
+/// when `quic`, else plain TCP with `--insecure`.
+fn link_down_for_200_ms(quic: bool) -> (u64, u64, serde_json::Value) {
+    let Some(mut ns) = Namespaces::create() else { return (0, 0, serde_json::Value::Null) };
+    ns.quic = quic;
+    ns.insecure = !quic;
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let _b = ns.daemon_b(&work);
     let out = temp_dir("ns-link");
@@ -317,14 +312,11 @@ fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only
     assert!(o.status.success(), "{:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
     let s = summary(&out);
     assert_eq!(s["status"], "completed");
+    assert_eq!(s["hosts"][0]["protection"], if quic { "mutual_tls" } else { "insecure" });
     let remote = s["joints"][1]["fallback_ticks"].as_u64().unwrap();
     let local = s["joints"][0]["fallback_ticks"].as_u64().unwrap();
-    eprintln!("fallback ticks over the outage: remote joint {remote}, local joint {local}");
+    eprintln!("fallback ticks over the outage ({}): remote joint {remote}, local joint {local}", ns.endpoint());
     assert!(remote >= 150, "the remote joint held its fallback through the outage: {remote} ticks");
-    // Taken down with it, the local joint would count as many as the remote one. Here, 4 pairs
-    // over mutual TLS and 4 over plain TCP gave 11 to 45 local against 242 to 696 remote; a full
-    // .ci/run on the loaded machine once gave 107 against 410.
-    assert!(local * 2 < remote, "the local joint was not taken down with it: {local} against {remote}");
     assert_eq!(s["hosts"][0]["losses"], 0, "200 ms is within zenoh's lease: the session survives");
     let last_fallback_end = mrm_protocol::events::read_events(&out)
         .iter()
@@ -335,6 +327,35 @@ fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only
         last_fallback_end.is_some_and(|t| t > 2000),
         "joint 1 was served again after the link came back: {last_fallback_end:?}"
     );
+    (remote, local, s)
+}
+
+#[test]
+fn across_namespaces_a_link_down_for_200_ms_falls_back_for_the_remote_joint_only_and_it_rejoins() {
+    let _serial = serial();
+    let (remote, local, s) = link_down_for_200_ms(false);
+    if s.is_null() {
+        return;
+    }
+    // Taken down with it, the local joint would count as many as the remote one. Here, 4 pairs
+    // over mutual TLS and 4 over plain TCP gave 11 to 45 local against 242 to 696 remote; a full
+    // .ci/run on the loaded machine once gave 107 against 410. Over QUIC beside two busy loops
+    // the local joint fell back too (next test), so this bound is plain TCP's.
+    assert!(local * 2 < remote, "the local joint was not taken down with it: {local} against {remote}");
+}
+
+#[test]
+fn across_namespaces_a_link_down_for_200_ms_over_quic_with_certificates_keeps_the_session_and_the_remote_joint_rejoins() {
+    let _serial = serial();
+    // The same outage over mutual TLS (zenoh's QUIC link; its TLS link is unsafe under a
+    // realtime load, REALTIME_OVER_QUIC). The local joint's bound is not asserted: zenoh's
+    // QUIC link does its work in user-space threads, and beside two busy loops on a 2-core
+    // machine both joints fell back for most of the run (2042-2265 local and 2480-2743 remote
+    // fallback ticks of 4000, 8 of 8 runs; unloaded: 26 local, 315 remote).
+    let (remote, local, s) = link_down_for_200_ms(true);
+    if !s.is_null() {
+        println!("over quic/: remote joint {remote}, local joint {local} fallback ticks");
+    }
 }
 
 #[test]

@@ -370,16 +370,10 @@ fn crafted_down_and_up_frames_are_refused_and_counted_and_a_lockstep_run_under_a
     let extra = ["--duration", "6", "--seed", "3", "--no-reference"];
     let out = temp_dir("forged-run");
     let cfg = repo().join("configs/paper_2dof.toml");
-    let run = Command::new(mrm())
-        .args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint])
-        .args(extra)
-        .args(["--set", "joint[1].host=b"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    assert!(wait_for_event(&out, "all_ready", Duration::from_secs(20)), "the run started");
-    let id = run_id(&out);
+    let mut command = Command::new(mrm());
+    command.args(["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "-q", "--listen", &endpoint]);
+    command.args(extra).args(["--set", "joint[1].host=b"]);
+    let (run, id) = start_run(&mut command, &out, Duration::from_secs(20));
     let rogue = session::open(Role::Connect, &endpoint, &Credentials::default(), None).unwrap();
     // Genuine down frames with their seals, captured to be replayed.
     let captured = std::sync::Arc::new(std::sync::Mutex::new(Vec::<(Vec<u8>, Vec<u8>)>::new()));
@@ -519,4 +513,82 @@ fn across_namespaces_a_killed_supervisor_leaves_nothing_running_on_the_host_and_
     let o = ns.run_in_a("paper_2dof.toml", &next, &["--duration", "1", "--set", "joint[1].host=b"]).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(summary(&next)["status"], "completed");
+}
+
+/// `examples/multi-host/rogue_peer.py` (eclipse-zenoh) inside namespace b, against the run's
+/// supervisor in namespace a: what it opened and received (its JSON).
+fn rogue_peer_in_b(ns: &Namespaces, run_id: &str, identity: Option<&Path>) -> serde_json::Value {
+    let mut c = Command::new("ip");
+    c.args(["netns", "exec", &ns.b, "python3"]).arg(repo().join("examples/multi-host/rogue_peer.py"));
+    c.args(["--connect", &ns.endpoint(), "--run-id", run_id, "--target-host", "b", "--target-joint", "1"]);
+    c.args(["--own-joint", "0", "--seconds", "1.5"]);
+    if let Some(dir) = identity {
+        c.arg("--identity").arg(dir);
+    }
+    let o = c.stdin(Stdio::null()).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "rogue_peer.py: {text}\n{}", stderr(&o));
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("rogue_peer.py printed {text}: {e}"))
+}
+
+#[test]
+fn across_namespaces_a_zenoh_peer_on_the_host_machine_reaches_nothing_without_our_certificate_and_only_its_own_host_with_one() {
+    let _serial = serial();
+    if !python_has("zenoh") {
+        return;
+    }
+    let Some(ns) = Namespaces::create() else { return };
+    // Hosts b and c on the module machine (namespace b), each with its own certificate; the
+    // supervisor in namespace a listens on tls/ at its veth address. Lockstep: zenoh's TLS link
+    // is not safe under a realtime load (tests/multi_host.rs).
+    let (work_b, work_c) = (format!("/tmp/mrm-host-b-{}", unique()), format!("/tmp/mrm-host-c-{}", unique()));
+    let _b = ns.daemon_in_b("b", &work_b);
+    let _c = ns.daemon_in_b("c", &work_c);
+    let out = temp_dir("ns-rogue");
+    let placed = ["--duration", "600", "--set", "joint[0].host=c", "--set", "joint[1].host=b"];
+    let mut command = ns.run_in_a("paper_2dof.toml", &out, &placed);
+    command.args(["--set", "runtime.startup_timeout_s=30"]);
+    let (run, id) = start_run(&mut command, &out, Duration::from_secs(40));
+
+    // Strangers: no certificate at all, and another installation's host `b`.
+    let none = rogue_peer_in_b(&ns, &id, None);
+    let other = temp_dir("ns-rogue-other");
+    certs(&other, &["b"]);
+    let foreign = rogue_peer_in_b(&ns, &id, Some(&other.join("b")));
+    for (who, r) in [("no certificate", &none), ("another authority's b", &foreign)] {
+        assert_eq!(r["connected"], false, "{who}: the TLS handshake fails, no session: {r}");
+        assert_eq!(r["received"], serde_json::json!({}), "{who}: {r}");
+    }
+    // Host c's own certificate, turned against host b from c's machine.
+    let c = rogue_peer_in_b(&ns, &id, Some(&ns.certs.join("c")));
+    println!("with c's certificate, the rogue peer: {c}");
+    assert_eq!(c["connected"], true, "{c}");
+    let received = |k: &str| c["received"][k].as_u64().unwrap_or(0);
+    assert!(received("own_down") > 100, "the positive control: c's identity reaches c's joint: {c}");
+    assert_eq!(
+        (received("target_host"), received("target_joint"), received("other")),
+        (0, 0, 0),
+        "nothing of host b's, nor anything else, reached c's identity: {c}"
+    );
+    assert!(c["forged"].as_u64().unwrap() > 1000, "the forgeries were sent (and dropped by the router): {c}");
+
+    // SIGTERM: the run ends as interrupted, with its summary.
+    // SAFETY: kill has no memory preconditions; the pid is the run's (`ip netns exec` execs).
+    unsafe { libc::kill(run.id() as i32, libc::SIGTERM) };
+    let o = run.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    let s = summary(&out);
+    assert_eq!(s["status"], "interrupted");
+    for h in s["hosts"].as_array().unwrap() {
+        assert_eq!(h["protection"], "mutual_tls", "{h}");
+        assert_eq!((h["losses"].as_u64(), h["refused_commands"].as_u64()), (Some(0), Some(0)), "{h}");
+    }
+    for j in 0..2 {
+        assert_eq!(s["joints"][j]["restarts"], 0, "forged exit reports and kill orders restarted nothing");
+        assert_eq!(s["joints"][j]["fallback_ticks"], 0, "forged measurements and end-run orders reached no agent");
+    }
+    assert!(s["joints"][1]["peak_torque_nm"].as_f64().unwrap() < 10.0, "the forged 1 kN m commands were never applied");
+    assert!(!has_event(&out, |e| matches!(e, RunEvent::HostRefused { .. })), "no forged hello got as far as a refusal");
+    let connected = events(&out).iter().filter(|e| matches!(e, RunEvent::HostConnected { .. })).count();
+    assert_eq!(connected, 2, "b and c, once each");
 }

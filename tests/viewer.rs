@@ -1,25 +1,17 @@
 //! What Foxglove shows of a run: the 3D channels of the MCAP export checked against `mrm
-//! dynamics` and the log, the live view checked against the export, the robot description read
+//! dynamics` and the log, the live view (local and remote joints) checked against the export, the robot description read
 //! back by the project's own URDF loader, and the bad inputs of `--view` and `--tf-rate`.
 //!
 //! The Python checks (examples/foxglove/) need the `mcap`, `protobuf`, `numpy` and `websockets`
 //! packages; without them they are skipped with a note, unless MRM_REQUIRE_PYTHON=1.
 
 mod common;
+#[path = "multi_host/support.rs"]
+mod support;
 
 use common::*;
 use std::path::Path;
 use std::process::{Command, Stdio};
-
-fn python_has(modules: &str) -> bool {
-    let ok =
-        Command::new("python3").args(["-c", &format!("import {modules}")]).output().map(|o| o.status.success()).unwrap_or(false);
-    if !ok {
-        assert!(std::env::var("MRM_REQUIRE_PYTHON").is_err(), "MRM_REQUIRE_PYTHON is set but `import {modules}` fails");
-        eprintln!("skipped: python3 with {modules} is not installed (pip install mcap protobuf numpy websockets)");
-    }
-    ok
-}
 
 fn python(script: &str, args: &[&str]) -> String {
     let o = Command::new("python3").arg(repo().join(script)).args(args).output().expect("python3");
@@ -91,8 +83,8 @@ fn the_exported_scene_shows_contact_where_the_plant_felt_it() {
 /// Runs six_dof with `--view` in `mode` for `duration` s with a reading client (/tf and
 /// /joint/joint2) and, when `idle`, a second client that subscribes and never reads; checks
 /// that every message received equals the export's at the same log time; returns the counts
-/// per topic.
-fn live_view_run(mode: &str, duration: &str, idle: bool, subprotocol: &str) -> (u64, u64) {
+/// per topic. `extra`: more `mrm run` arguments.
+fn live_view_run(mode: &str, duration: &str, idle: bool, subprotocol: &str, extra: &[&str]) -> (u64, u64, TempDir) {
     let dir = temp_dir("viewer-live");
     let port = free_port();
     let url = format!("ws://127.0.0.1:{port}");
@@ -101,6 +93,7 @@ fn live_view_run(mode: &str, duration: &str, idle: bool, subprotocol: &str) -> (
     let mut run_child = Command::new(mrm())
         .args(["run", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap(), "-q", "--mode", mode, "--duration", duration])
         .args(["--no-reference", "--no-csv", "--view", &addr])
+        .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -138,7 +131,7 @@ fn live_view_run(mode: &str, duration: &str, idle: bool, subprotocol: &str) -> (
             .unwrap_or(0)
     };
     eprintln!("{mode}: {out}");
-    (count("/tf"), count("/joint/joint2"))
+    (count("/tf"), count("/joint/joint2"), dir)
 }
 
 /// `mrm run --view`: a client that joins a realtime run receives `/tf` and a joint channel, each
@@ -151,7 +144,7 @@ fn a_live_view_sends_what_the_export_holds() {
         return;
     }
     // 3 s at 100 Hz: up to 300 samples per topic; a client that joins a moment late misses the first.
-    let (tf, joint) = live_view_run("realtime", "3", true, "foxglove.sdk.v1");
+    let (tf, joint, _) = live_view_run("realtime", "3", true, "foxglove.sdk.v1", &[]);
     assert!(tf >= 250 && joint >= 250, "{tf} {joint}");
 }
 
@@ -165,8 +158,29 @@ fn a_live_view_of_a_lockstep_run_sends_what_the_export_holds() {
     if !python_has("mcap, websockets") {
         return;
     }
-    let (tf, joint) = live_view_run("lockstep", "30", false, "foxglove.websocket.v1");
+    let (tf, joint, _) = live_view_run("lockstep", "30", false, "foxglove.websocket.v1", &[]);
     assert!(tf > 0 && joint > 0, "{tf} {joint}");
+}
+
+/// With joints on another host (a daemon on loopback runs joints 2 and 5 over zenoh), the live
+/// view is the same: it follows the plant's log, which cannot tell a remote joint from a local
+/// one.
+#[cfg(feature = "zenoh")]
+#[test]
+fn a_live_view_of_a_run_with_remote_joints_sends_what_the_export_holds() {
+    let _serial = serial();
+    if !python_has("mcap, websockets") {
+        return;
+    }
+    let endpoint = format!("tcp/127.0.0.1:{}", support::port());
+    let work = temp_dir("viewer-host");
+    let _b = support::daemon(&endpoint, "b", work.to_str().unwrap());
+    let remote = ["--listen", &endpoint, "--set", "joint[1].host=b", "--set", "joint[4].host=b"];
+    let (tf, joint, dir) = live_view_run("realtime", "3", false, "foxglove.sdk.v1", &remote);
+    assert!(tf >= 250 && joint >= 250, "{tf} {joint}");
+    let s = summary(&dir);
+    assert_eq!(s["hosts"][0]["name"], "b");
+    assert_eq!(s["hosts"][0]["joints"], serde_json::json!([1, 4]), "joints 2 and 5 ran on the host");
 }
 
 /// The robot description read back by the project's URDF loader is the run's model: the same

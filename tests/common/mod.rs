@@ -172,3 +172,16 @@ pub fn serial() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// Whether python3 can import `modules` (comma-separated); when it cannot, the test says it is
+/// skipped, unless MRM_REQUIRE_PYTHON is set (`.ci/run` installs the packages and sets it):
+/// then it fails.
+pub fn python_has(modules: &str) -> bool {
+    let ok =
+        Command::new("python3").args(["-c", &format!("import {modules}")]).output().map(|o| o.status.success()).unwrap_or(false);
+    if !ok {
+        assert!(std::env::var("MRM_REQUIRE_PYTHON").is_err(), "MRM_REQUIRE_PYTHON is set but `import {modules}` fails");
+        eprintln!("skipped: python3 cannot import {modules} (.ci/run installs the packages the tests need)");
+    }
+    ok
+}

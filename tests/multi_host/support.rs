@@ -74,6 +74,14 @@ pub fn remote_agent_pid(work: &str, joint: usize) -> Option<u32> {
         .find(|p| std::fs::read(format!("/proc/{p}/cmdline")).is_ok_and(|c| String::from_utf8_lossy(&c).contains(work)))
 }
 
+/// Starts `run` (an `mrm run` command) with its stderr kept and waits up to `timeout` for
+/// every process of it to be ready: the child and the run id.
+pub fn start_run(run: &mut Command, out: &Path, timeout: Duration) -> (Child, String) {
+    let child = run.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    assert!(wait_for_event(out, "all_ready", timeout), "the run started");
+    (child, run_id(out))
+}
+
 pub fn local_reference(config: &str, extra: &[&str]) -> TempDir {
     let out = temp_dir("local");
     ok(&run_config(config, &out, extra));
@@ -82,13 +90,14 @@ pub fn local_reference(config: &str, extra: &[&str]) -> TempDir {
 
 /// Two network namespaces `a` (supervisor, plant) and `b` (a host daemon), joined by a veth
 /// pair with 10.213.x.1 and .2, and the certificates of `mrm certs` for them (the supervisor's
-/// names 10.213.x.1; host b's goes into b's own tmpfs). Removed when dropped.
+/// names 10.213.x.1; hosts b and c, whose daemons run in namespace b, each get theirs in their
+/// own tmpfs). Removed when dropped.
 pub struct Namespaces {
     pub a: String,
     pub b: String,
     pub veth_a: String,
     pub ip_a: String,
-    /// `mrm certs` output: `supervisor/` and `b/`.
+    /// `mrm certs` output: `supervisor/`, `b/` and `c/`.
     pub certs: std::path::PathBuf,
     /// Plain TCP with `--insecure` instead of mutual TLS.
     pub insecure: bool,
@@ -135,7 +144,19 @@ impl Namespaces {
         };
         let _ = std::fs::remove_dir_all(&n.certs);
         let o = Command::new(mrm())
-            .args(["certs", "--out", n.certs.to_str().unwrap(), "--host", "b", "--address", &n.ip_a, "--days", "1"])
+            .args([
+                "certs",
+                "--out",
+                n.certs.to_str().unwrap(),
+                "--host",
+                "b",
+                "--host",
+                "c",
+                "--address",
+                &n.ip_a,
+                "--days",
+                "1",
+            ])
             .output()
             .unwrap();
         assert!(o.status.success(), "mrm certs: {}", String::from_utf8_lossy(&o.stderr));
@@ -186,7 +207,7 @@ impl Namespaces {
         match self.zenoh_config {
             None => format!("--certs {dir}"),
             Some(text) => {
-                for d in [self.certs.clone(), self.certs.join("b")] {
+                for d in [self.certs.clone(), self.certs.join("b"), self.certs.join("c")] {
                     std::fs::write(d.join("zenoh-extra.json5"), text).unwrap();
                 }
                 let file = format!("{dir}/zenoh-extra.json5");
@@ -199,21 +220,27 @@ impl Namespaces {
         }
     }
 
-    /// A daemon in namespace `b`, in its own mount namespace with empty tmpfs over /dev/shm
-    /// and /tmp. The `mrm` under test may itself live under /tmp (a clone there): then it is
-    /// copied into the new /tmp at the same path, so the daemon can start its agents from it.
+    /// Host b's daemon: [`Namespaces::daemon_in_b`] named `b`.
     pub fn daemon_b(&self, work_dir: &str) -> Daemon {
+        self.daemon_in_b("b", work_dir)
+    }
+
+    /// A daemon named `name` (`b` or `c`) in namespace `b`, in its own mount namespace with
+    /// empty tmpfs over /dev/shm and /tmp. The `mrm` under test may itself live under /tmp (a
+    /// clone there): then it is copied into the new /tmp at the same path, so the daemon can
+    /// start its agents from it.
+    pub fn daemon_in_b(&self, name: &str, work_dir: &str) -> Daemon {
         let exe = mrm();
-        // Host b's identity is copied into its own /dev/shm, as onto another machine.
+        // The host's identity is copied into its own /dev/shm, as onto another machine.
         let script = format!(
-            "set -e; mount -t tmpfs tmpfs /dev/shm; cp -a {certs_b} /dev/shm/certs-b; \
+            "set -e; mount -t tmpfs tmpfs /dev/shm; cp -a {certs} /dev/shm/certs-{name}; \
              case {exe} in /tmp/*) cp {exe} /dev/shm/mrm; mount -t tmpfs tmpfs /tmp; \
                mkdir -p \"$(dirname {exe})\"; cp /dev/shm/mrm {exe}; rm /dev/shm/mrm;; \
              *) mount -t tmpfs tmpfs /tmp;; esac; \
-             exec {exe} host --connect {} {} --name b --work-dir {work_dir}",
+             exec {exe} host --connect {} {} --name {name} --work-dir {work_dir}",
             self.endpoint(),
-            self.credentials("/dev/shm/certs-b", true),
-            certs_b = self.certs.join("b").display(),
+            self.credentials(&format!("/dev/shm/certs-{name}"), true),
+            certs = self.certs.join(name).display(),
         );
         let mut c = Command::new("ip");
         c.args(["netns", "exec", &self.b, "unshare", "--mount", "--propagation", "private", "sh", "-c", &script]);
@@ -235,13 +262,8 @@ impl Namespaces {
     /// A realtime paper_2dof run of `duration_s` in namespace a with joint 1 on host b, 1 s
     /// after every process reported ready.
     pub fn realtime_run_with_remote_joint_1(&self, out: &Path, duration_s: &str) -> Child {
-        let run = self
-            .run_in_a("paper_2dof.toml", out, &["--mode", "realtime", "--duration", duration_s, "--set", "joint[1].host=b"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        assert!(wait_for_event(out, "all_ready", Duration::from_secs(15)));
+        let extra = ["--mode", "realtime", "--duration", duration_s, "--set", "joint[1].host=b"];
+        let (run, _) = start_run(&mut self.run_in_a("paper_2dof.toml", out, &extra), out, Duration::from_secs(15));
         std::thread::sleep(Duration::from_millis(1000));
         run
     }

@@ -72,6 +72,25 @@ pub enum RemoteError {
     /// The certificates of `--certs` cannot be used.
     #[error(transparent)]
     Certs(#[from] super::certs::CertsError),
+    /// A remote joint's spawn order (its whole agent spec) is larger than a zenoh message may
+    /// be ([`MAX_MESSAGE_BYTES`]): its host would never receive it.
+    #[error(
+        "joint {joint}: its spawn order is {bytes} bytes, over the {limit} bytes a zenoh message to a host may carry \
+         (the module's `params` are {params_bytes} bytes of it, its {faults} fault(s) the rest beside the controller's \
+         settings): keep large data (trained weights, tables) in a file on the host and name the file in `params`"
+    )]
+    SpawnOrderTooLarge {
+        /// The joint.
+        joint: usize,
+        /// The order's size, bytes.
+        bytes: usize,
+        /// [`MAX_MESSAGE_BYTES`].
+        limit: usize,
+        /// The size of its module's `params` as JSON, bytes.
+        params_bytes: usize,
+        /// The faults its spec carries.
+        faults: usize,
+    },
 }
 
 /// What a session proves and trusts.
@@ -296,14 +315,38 @@ pub fn config(
     }
     set(&mut c, "scouting/multicast/enabled", "false")?;
     set(&mut c, "scouting/gossip/enabled", "false")?;
-    // zenoh accepts messages of up to 1 GiB by default, which every side would then parse:
-    // nothing mrm sends is near this bound (a spawn order with its spec is a few kB).
+    // zenoh accepts messages of up to 1 GiB by default, which every side would then parse.
     set(&mut c, "transport/link/rx/max_message_size", &MAX_MESSAGE_BYTES.to_string())?;
     Ok(c)
 }
 
-/// The largest zenoh message a session accepts, bytes.
-pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
+/// The largest zenoh message a session accepts, bytes. The largest message mrm sends is a
+/// spawn order (the agent's whole spec): about 1.6 kB for the shipped configurations (the
+/// test `every_shipped_configuration_spawns_within_a_quarter_of_the_message_bound` measures
+/// them); a larger one is refused before the run starts ([`RemoteError::SpawnOrderTooLarge`],
+/// [`check_spawn_order`]). Frames are at most 953 bytes.
+pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
+
+/// The size of joint `joint`'s spawn order for `spec`, bytes (with the longest token and key).
+pub fn spawn_order_bytes(joint: usize, spec: &joint_agent::agent::AgentSpec, bare: bool) -> usize {
+    let order = super::Order::Spawn { joint, token: u64::MAX, key: "f".repeat(64), spec: Box::new(spec.clone()), bare };
+    serde_json::to_vec(&order).map_or(usize::MAX, |v| v.len())
+}
+
+/// Refuses a spawn order that a host could not receive ([`MAX_MESSAGE_BYTES`]).
+pub fn check_spawn_order(joint: usize, spec: &joint_agent::agent::AgentSpec, bare: bool) -> Result<usize, RemoteError> {
+    let bytes = spawn_order_bytes(joint, spec, bare);
+    if bytes <= MAX_MESSAGE_BYTES {
+        return Ok(bytes);
+    }
+    Err(RemoteError::SpawnOrderTooLarge {
+        joint,
+        bytes,
+        limit: MAX_MESSAGE_BYTES,
+        params_bytes: serde_json::to_vec(&spec.controller_params).map_or(0, |v| v.len()),
+        faults: spec.faults.len(),
+    })
+}
 
 /// Opens a session of `role` on `endpoint` (`plan`: the router's access control with
 /// certificates).
@@ -342,6 +385,44 @@ pub fn declare_error(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> Re
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every joint's spawn order of every shipped configuration (faults included), bytes.
+    fn shipped_spawn_orders() -> Vec<(String, usize)> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut sizes = Vec::new();
+        for e in std::fs::read_dir(&dir).unwrap().flatten().filter(|e| e.path().extension().is_some_and(|x| x == "toml")) {
+            let loaded = crate::config::load(&e.path()).unwrap();
+            let run = mrm_protocol::names::RunIdentity::unique();
+            let specs = crate::run::specs(&loaded, &run, &std::env::temp_dir(), false);
+            for (j, spec) in specs.agents.iter().enumerate() {
+                sizes.push((format!("{} joint {j}", e.file_name().to_string_lossy()), spawn_order_bytes(j, spec, false)));
+            }
+        }
+        sizes
+    }
+
+    #[test]
+    fn every_shipped_configuration_spawns_within_a_quarter_of_the_message_bound() {
+        let sizes = shipped_spawn_orders();
+        assert!(sizes.len() >= 18, "{sizes:?}");
+        let (min, max) = (sizes.iter().map(|s| s.1).min().unwrap(), sizes.iter().map(|s| s.1).max().unwrap());
+        println!("spawn orders of the shipped configurations: {min} to {max} bytes (bound {MAX_MESSAGE_BYTES})");
+        assert!(max < MAX_MESSAGE_BYTES / 4, "{sizes:?}");
+    }
+
+    #[test]
+    fn a_spawn_order_over_the_message_bound_is_refused_with_what_makes_it_large() {
+        let loaded = crate::config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/paper_2dof.toml")).unwrap();
+        let run = mrm_protocol::names::RunIdentity::unique();
+        let mut spec = crate::run::specs(&loaded, &run, &std::env::temp_dir(), false).agents[1].clone();
+        assert!(check_spawn_order(1, &spec, false).is_ok());
+        // Trained weights inlined in a module's `params`: 10 000 numbers.
+        spec.controller_params = serde_json::json!({ "weights": vec![0.123_456_789_f64; 10_000] });
+        let e = check_spawn_order(1, &spec, false).unwrap_err().to_string();
+        assert!(e.starts_with("joint 1: its spawn order is 1"), "{e}");
+        assert!(e.contains(&format!("over the {MAX_MESSAGE_BYTES} bytes")) && e.contains("`params` are 120013 bytes"), "{e}");
+        assert!(e.contains("in a file on the host"), "{e}");
+    }
 
     #[test]
     fn a_user_file_keeps_its_settings_and_mrm_owns_mode_endpoints_and_scouting() {

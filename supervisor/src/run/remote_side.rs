@@ -34,6 +34,10 @@ impl RemoteSide {
         let p = &specs.placement;
         let endpoint = p.listen.clone().ok_or_else(|| RunFailure::Hosts("no `runtime.listen` endpoint".into()))?;
         let placement: Vec<(usize, String)> = p.hosts.iter().enumerate().filter_map(|(j, h)| h.clone().map(|h| (j, h))).collect();
+        for (j, _) in &placement {
+            session::check_spawn_order(*j, &specs.agents[*j], specs.plant.bare_transport)
+                .map_err(|e| RunFailure::Hosts(e.to_string()))?;
+        }
         let protection = session::protection(&endpoint, &p.credentials).map_err(|e| RunFailure::Hosts(e.to_string()))?;
         if protection == session::Protection::Insecure {
             eprintln!(
