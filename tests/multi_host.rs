@@ -318,15 +318,20 @@ fn link_down_for_200_ms(quic: bool) -> (u64, u64, serde_json::Value) {
     eprintln!("fallback ticks over the outage ({}): remote joint {remote}, local joint {local}", ns.endpoint());
     assert!(remote >= 150, "the remote joint held its fallback through the outage: {remote} ticks");
     assert_eq!(s["hosts"][0]["losses"], 0, "200 ms is within zenoh's lease: the session survives");
-    let last_fallback_end = mrm_protocol::events::read_events(&out)
+    // The outage's fallback ended (joint 1 was served again after the link came back), and the
+    // joint was served at the end of the run: its last fallback event is an end. (Which tick
+    // the outage falls on depends on when the run's ticks began before `all_ready` was read.)
+    let fallback: Vec<(u64, bool, u64)> = mrm_protocol::events::read_events(&out)
         .iter()
-        .filter(|e| matches!(e.event, RunEvent::FallbackEnd { joint: 1, .. }))
-        .filter_map(|e| e.tick)
-        .max();
-    assert!(
-        last_fallback_end.is_some_and(|t| t > 2000),
-        "joint 1 was served again after the link came back: {last_fallback_end:?}"
-    );
+        .filter_map(|e| match e.event {
+            RunEvent::FallbackStart { joint: 1 } => Some((e.tick?, true, 0)),
+            RunEvent::FallbackEnd { joint: 1, ticks } => Some((e.tick?, false, ticks)),
+            _ => None,
+        })
+        .collect();
+    let outage = fallback.iter().filter(|f| !f.1).max_by_key(|f| f.2);
+    assert!(outage.is_some_and(|f| f.2 >= 150), "the outage's fallback ended: {fallback:?}");
+    assert!(fallback.last().is_some_and(|f| !f.1), "joint 1 was served at the end of the run: {fallback:?}");
     (remote, local, s)
 }
 
