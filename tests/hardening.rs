@@ -155,6 +155,11 @@ fn corpus() -> Vec<Case> {
             vec!["config.toml:19:13", "plant.tolerance", "> 0"],
         ),
         config_case(
+            "contact_substeps_below_substeps",
+            edit(&p, "substeps = 10", "substeps = 10\nintegrator = \"rk4_adaptive\"\ncontact_substeps = 4"),
+            vec!["config.toml:19:20", "plant.contact_substeps", "[plant.substeps = 10, 10000], got 4"],
+        ),
+        config_case(
             "nan_gravity",
             edit(&p, "gravity_m_s2 = [0.0, 0.0, -9.81]", "gravity_m_s2 = [0.0, 0.0, nan]"),
             vec!["config.toml:", "plant.gravity_m_s2"],

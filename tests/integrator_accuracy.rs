@@ -169,3 +169,52 @@ fn in_contact_rk4_adaptive_takes_rk4_x10_s_substeps() {
     let c = compare("../examples/integrators/contact.toml", "3", "10");
     assert_adaptive_matches_rk4(&c, 40.0, 1.05);
 }
+
+/// The first tick with a contact torque on any joint.
+fn first_contact_tick(dir: &Path) -> Option<u64> {
+    log(dir).iter().find(|r| r.joints.iter().any(|j| j.contact_torque != 0.0)).map(|r| r.tick)
+}
+
+/// The accuracy criterion of docs/physics.md ("Integrator"): q within a tenth of an encoder
+/// count of 2^19 per turn (1.2e-6 rad max, 1.2e-7 RMS), the torque sensor within a tenth of
+/// its noise (2e-3 N m max, 2e-4 RMS), qd within a tenth of the friction layer's
+/// regularisation velocity (1e-3 rad/s max), the outcome within 1e-4 relative.
+fn assert_meets_the_criterion(e: &Errors, o: &Outcome, o_reference: &Outcome) {
+    let (max, rms) = ([1.2e-6, 1e-3, 2e-3], [Some(1.2e-7), None, Some(2e-4)]);
+    for k in 0..3 {
+        assert!(e.max[k] <= max[k], "max[{k}] {:.3e} beyond {:.1e}", e.max[k], max[k]);
+        if let Some(bound) = rms[k] {
+            assert!(e.rms[k] <= bound, "rms[{k}] {:.3e} beyond {bound:.1e}", e.rms[k]);
+        }
+    }
+    for ((e1, p1), (e2, p2)) in o_reference.iter().zip(o) {
+        assert!((e1 - e2).abs() <= 1e-4 * e1 && (p1 - p2).abs() <= 1e-4 * p1, "{o_reference:?} vs {o:?}");
+    }
+}
+
+/// In contact, rk4_adaptive at 5 substeps with `contact_substeps = 80` meets the accuracy
+/// criterion against RK4 x1000 (the first contact at the same tick), where RK4 x10 and
+/// rk4_adaptive at its default (all 10 substeps in contact) move the torque sensor by 6e-3
+/// N m (docs/benchmarks.md); without the contact substeps (5 in contact) it misses the
+/// criterion by 30x on the torque sensor.
+#[test]
+fn in_contact_rk4_adaptive_with_80_contact_substeps_meets_the_accuracy_criterion() {
+    let _serial = serial();
+    let config = "../examples/integrators/contact.toml";
+    let root = temp_dir("integrators-contact");
+    let (reference, candidate, plain) = (root.join("reference"), root.join("candidate"), root.join("plain"));
+    let s_ref = in_process(config, &reference, "3", &["plant.integrator=rk4", "plant.substeps=1000"]);
+    let adaptive = ["plant.integrator=rk4_adaptive", "plant.substeps=5"];
+    let s = in_process(config, &candidate, "3", &[adaptive[0], adaptive[1], "plant.contact_substeps=80"]);
+    in_process(config, &plain, "3", &adaptive);
+    let e = errors(&candidate, &reference);
+    let evaluations = s["physics"]["evaluations_per_tick"].as_f64().unwrap();
+    eprintln!("rk4_adaptive 5 / contact 80: max {:?} rms {:?}, {evaluations} evaluations/tick", e.max, e.rms);
+    assert_meets_the_criterion(&e, &outcome(&s), &outcome(&s_ref));
+    let contact = first_contact_tick(&reference);
+    assert!(contact.is_some(), "the arm touches the table within 3 s");
+    assert_eq!(first_contact_tick(&candidate), contact);
+    // The contact substeps are what meets it: with 5 in contact the sensor is far off.
+    let without = errors(&plain, &reference);
+    assert!(without.max[2] > 10.0 * 2e-3, "tau_s max {:.3e} with 5 substeps in contact", without.max[2]);
+}

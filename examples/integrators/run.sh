@@ -29,6 +29,10 @@ for c in paper_2dof six_dof seven_dof contact; do
   for n in 10 6 5 4; do
     run "$c-ad$n" "$c" --set plant.integrator=rk4_adaptive --set plant.substeps=$n
   done
+  # With obstacles only: elsewhere no tick is in contact and the run is rk4_adaptive at 5's.
+  if [ "$c" = contact ]; then
+    run "$c-ad5c80" "$c" --set plant.integrator=rk4_adaptive --set plant.substeps=5 --set plant.contact_substeps=80
+  fi
   for t in 10 20 30; do
     run "$c-ros$t" "$c" --set plant.integrator=ros34pw2 --set plant.substeps=1 --set plant.tolerance=$t
   done

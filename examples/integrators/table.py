@@ -25,6 +25,7 @@ CANDIDATES = [
     ("ad6", "rk4_adaptive, 6"),
     ("ad5", "rk4_adaptive, 5"),
     ("ad4", "rk4_adaptive, 4"),
+    ("ad5c80", "rk4_adaptive, 5, contact 80"),
     ("ros10", "ros34pw2, tolerance 10"),
     ("ros20", "ros34pw2, tolerance 20"),
     ("ros30", "ros34pw2, tolerance 30"),

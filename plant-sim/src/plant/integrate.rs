@@ -59,16 +59,21 @@ impl Plant {
         clear
     }
 
-    /// `rk4_adaptive` over the tick starting at `t0` (docs/physics.md, "Integrator"): all
-    /// `substeps` while an obstacle is touched or within reach
+    /// `rk4_adaptive` over the tick starting at `t0` (docs/physics.md, "Integrator"):
+    /// `contact_substeps` (`[plant] contact_substeps`, default `substeps`) while an obstacle
+    /// is touched or within reach
     /// ([`Physics::contact_possible`](super::rhs::Physics::contact_possible)), else
-    /// [`Plant::layer_substeps`]; a tick taken with fewer than all is redone from its start
-    /// with all of them when its own result shows a joint near the friction layer
+    /// [`Plant::layer_substeps`]; a tick taken with fewer than all `substeps` is redone from
+    /// its start with all of them when its own result shows a joint near the friction layer
     /// ([`LAYER_GUARD_REGULARIZATIONS`]). The redone attempt's steps count as rejected. Every
     /// decision depends on the tick's own computation: deterministic.
     pub(super) fn integrate_rk4_adaptive(&mut self, t0: f64) {
+        if self.physics.contact_possible(&self.qd, self.period) {
+            self.integrate_rk4(t0, self.contact_substeps, true);
+            return;
+        }
         let all = self.substeps;
-        let n = if self.physics.contact_possible(&self.qd, self.period) { all } else { self.layer_substeps(t0) };
+        let n = self.layer_substeps(t0);
         if n == all {
             self.integrate_rk4(t0, all, true);
             return;

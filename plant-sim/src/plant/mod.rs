@@ -65,6 +65,10 @@ pub struct PlantSpec {
     pub integrator: Integrator,
     /// Integrator steps per control period (ROS34PW2: the longest step is the period over this).
     pub substeps: u32,
+    /// `rk4_adaptive` only: the RK4 steps of a tick in which an obstacle is touched or within
+    /// reach (`None`: `substeps`). At least `substeps`.
+    #[serde(default)]
+    pub contact_substeps: Option<u32>,
     /// ROS34PW2: the factor on its local error tolerances per step, [`BASE_TOLERANCE`].
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
@@ -171,6 +175,8 @@ pub struct Plant {
     start_z: Vec<f64>,
     period: f64,
     substeps: u32,
+    /// rk4_adaptive: the substeps of a tick in contact.
+    contact_substeps: u32,
     tick: u64,
     readings: Vec<SensorReading>,
     truth: Vec<JointTruth>,
@@ -240,6 +246,17 @@ impl PlantSpec {
         }
         if self.substeps == 0 {
             return Err(err("plant.substeps", "must be at least 1"));
+        }
+        if let Some(n) = self.contact_substeps
+            && n < self.substeps
+        {
+            return Err(err(
+                "plant.contact_substeps",
+                format!(
+                    "{n} is below plant.substeps ({}): a tick in contact takes at least the substeps of any other",
+                    self.substeps
+                ),
+            ));
         }
         if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
             return Err(err("plant.tolerance", format!("must be a finite number > 0, got {}", self.tolerance)));
@@ -460,6 +477,7 @@ impl Plant {
             start_z: vec![0.0; n],
             period: spec.control_period_s,
             substeps: spec.substeps,
+            contact_substeps: spec.contact_substeps.unwrap_or(spec.substeps),
             tick: 0,
             readings: vec![SensorReading::default(); n],
             truth: vec![JointTruth::default(); n],

@@ -73,6 +73,10 @@ pub struct PlantConfig {
     /// step is the period over this, default 1).
     #[serde(default)]
     pub substeps: Option<u32>,
+    /// `rk4_adaptive` only: the RK4 steps of a tick in which an obstacle is touched or within
+    /// reach (default: `substeps`; 80 meets the accuracy criterion in contact, docs/benchmarks.md).
+    #[serde(default)]
+    pub contact_substeps: Option<u32>,
     /// `ros34pw2` only: the factor on its local error tolerances per step (1e-9 rad, 1e-6
     /// rad/s, 1e-5 N m at 1).
     #[serde(default = "default_tolerance")]
@@ -103,6 +107,7 @@ impl Default for PlantConfig {
         PlantConfig {
             integrator: Integrator::default(),
             substeps: None,
+            contact_substeps: None,
             tolerance: default_tolerance(),
             rotor_model: default_rotor_model(),
             gravity_m_s2: default_gravity(),

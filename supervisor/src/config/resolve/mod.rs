@@ -88,6 +88,14 @@ impl Ctx<'_> {
         {
             return Err(self.at("plant.substeps", format!("must be in [1, 10000], got {substeps}")));
         }
+        if let Some(n) = c.plant.contact_substeps {
+            let substeps = c.plant.steps_per_period();
+            if n < substeps || n > 10_000 {
+                return Err(
+                    self.at("plant.contact_substeps", format!("must be in [plant.substeps = {substeps}, 10000], got {n}"))
+                );
+            }
+        }
         if !finite_positive(c.plant.tolerance) {
             return Err(self.at("plant.tolerance", format!("must be a finite number > 0, got {}", c.plant.tolerance)));
         }
@@ -382,6 +390,7 @@ impl Ctx<'_> {
             control_period_s: 1.0 / c.run.control_rate_hz,
             integrator: c.plant.integrator,
             substeps: c.plant.steps_per_period(),
+            contact_substeps: c.plant.contact_substeps,
             tolerance: c.plant.tolerance,
             initial_q_rad,
             initial_qd_rad_s,
