@@ -292,7 +292,7 @@ fn closed_loop(
         control_period_s: 1e-3,
         integrator: plant_sim::physics::integrator::Integrator::Rk4,
         substeps: 10,
-        contact_substeps: None,
+        contact_substeps: 10,
         tolerance: 1.0,
         initial_q_rad: q0.to_vec(),
         initial_qd_rad_s: qd0.to_vec(),

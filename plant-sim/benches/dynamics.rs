@@ -97,7 +97,7 @@ fn bench_model(c: &mut Criterion, label: &str, model: RobotModel) {
             control_period_s: 1e-3,
             integrator: plant_sim::physics::integrator::Integrator::Rk4,
             substeps,
-            contact_substeps: None,
+            contact_substeps: substeps,
             tolerance: 1.0,
             initial_q_rad: q.clone(),
             initial_qd_rad_s: vec![0.0; n],

@@ -49,7 +49,7 @@ fn spec(urdf: &str, integrator: Integrator, substeps: u32, friction: FrictionPar
         control_period_s: 1e-3,
         integrator,
         substeps,
-        contact_substeps: None,
+        contact_substeps: substeps,
         tolerance: 1.0,
         initial_q_rad: (0..n).map(|i| 0.3 - 0.2 * i as f64).collect(),
         initial_qd_rad_s: vec![0.0; n],

@@ -56,7 +56,7 @@ fn spec(urdf: &str, rotor_model: RotorModel, friction: FrictionParams, sensor: T
         control_period_s: 1e-3,
         integrator: plant_sim::physics::integrator::Integrator::Rk4,
         substeps: 10,
-        contact_substeps: None,
+        contact_substeps: 10,
         tolerance: 1.0,
         initial_q_rad: (0..n).map(|i| 0.3 - 0.2 * i as f64).collect(),
         initial_qd_rad_s: vec![0.0; n],

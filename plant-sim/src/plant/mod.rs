@@ -66,9 +66,8 @@ pub struct PlantSpec {
     /// Integrator steps per control period (ROS34PW2: the longest step is the period over this).
     pub substeps: u32,
     /// `rk4_adaptive` only: the RK4 steps of a tick in which an obstacle is touched or within
-    /// reach (`None`: `substeps`). At least `substeps`.
-    #[serde(default)]
-    pub contact_substeps: Option<u32>,
+    /// reach. At least `substeps` (checked for `rk4_adaptive` only).
+    pub contact_substeps: u32,
     /// ROS34PW2: the factor on its local error tolerances per step, [`BASE_TOLERANCE`].
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
@@ -247,14 +246,12 @@ impl PlantSpec {
         if self.substeps == 0 {
             return Err(err("plant.substeps", "must be at least 1"));
         }
-        if let Some(n) = self.contact_substeps
-            && n < self.substeps
-        {
+        if self.integrator == Integrator::Rk4Adaptive && self.contact_substeps < self.substeps {
             return Err(err(
                 "plant.contact_substeps",
                 format!(
-                    "{n} is below plant.substeps ({}): a tick in contact takes at least the substeps of any other",
-                    self.substeps
+                    "{} is below plant.substeps ({}): a tick in contact takes at least the substeps of any other",
+                    self.contact_substeps, self.substeps
                 ),
             ));
         }
@@ -477,7 +474,7 @@ impl Plant {
             start_z: vec![0.0; n],
             period: spec.control_period_s,
             substeps: spec.substeps,
-            contact_substeps: spec.contact_substeps.unwrap_or(spec.substeps),
+            contact_substeps: spec.contact_substeps,
             tick: 0,
             readings: vec![SensorReading::default(); n],
             truth: vec![JointTruth::default(); n],

@@ -89,11 +89,17 @@ impl Ctx<'_> {
             return Err(self.at("plant.substeps", format!("must be in [1, 10000], got {substeps}")));
         }
         if let Some(n) = c.plant.contact_substeps {
-            let substeps = c.plant.steps_per_period();
-            if n < substeps || n > 10_000 {
-                return Err(
-                    self.at("plant.contact_substeps", format!("must be in [plant.substeps = {substeps}, 10000], got {n}"))
-                );
+            // At least the substeps of any other tick where it applies (rk4_adaptive); the
+            // other integrators ignore it.
+            let (least, range) = match c.plant.integrator {
+                plant_sim::physics::integrator::Integrator::Rk4Adaptive => {
+                    let substeps = c.plant.steps_per_period();
+                    (substeps, format!("[plant.substeps = {substeps}, 10000]"))
+                }
+                _ => (1, "[1, 10000]".to_string()),
+            };
+            if n < least || n > 10_000 {
+                return Err(self.at("plant.contact_substeps", format!("must be in {range}, got {n}")));
             }
         }
         if !finite_positive(c.plant.tolerance) {
@@ -390,7 +396,7 @@ impl Ctx<'_> {
             control_period_s: 1.0 / c.run.control_rate_hz,
             integrator: c.plant.integrator,
             substeps: c.plant.steps_per_period(),
-            contact_substeps: c.plant.contact_substeps,
+            contact_substeps: c.plant.contact_substeps.unwrap_or(c.plant.steps_per_period()),
             tolerance: c.plant.tolerance,
             initial_q_rad,
             initial_qd_rad_s,
