@@ -20,6 +20,9 @@ use rand_chacha::ChaCha8Rng;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+pub use error::PlantError;
+use error::err;
+
 use crate::dynamics::{Dynamics, Force};
 use crate::model::{RobotModel, Vec3};
 use crate::physics::contact::{CollisionPulse, Obstacle};
@@ -27,6 +30,7 @@ use crate::physics::friction::FrictionParams;
 use crate::physics::integrator::{Integrator, Rk4, RosenbrockW, Tolerance};
 use crate::physics::sensors::{EncoderParams, TorqueSensor, TorqueSensorParams};
 
+mod error;
 mod integrate;
 mod rhs;
 pub mod stability;
@@ -87,20 +91,6 @@ pub const BASE_TOLERANCE: Tolerance = Tolerance { q_rad: 1e-9, qd_rad_s: 1e-6, a
 
 fn default_tolerance() -> f64 {
     1.0
-}
-
-/// Why a [`PlantSpec`] cannot be simulated. `key` is the path of the offending setting.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("{key}: {message}")]
-pub struct PlantError {
-    /// Key path, e.g. `joint[1].friction.coulomb_nm` or `collision[0].link`.
-    pub key: String,
-    /// What is wrong.
-    pub message: String,
-}
-
-fn err(key: impl Into<String>, message: impl Into<String>) -> PlantError {
-    PlantError { key: key.into(), message: message.into() }
 }
 
 /// What joint i's module reports at a tick: all its agent may know.
