@@ -1,6 +1,7 @@
-//! The plant's integrators in closed loop: the paper experiment and six_dof (controllers in
-//! process, lockstep) under `rk4` x10, `rk4_adaptive` and `ros34pw2`, each log compared tick
-//! by tick with the same run under RK4 at 1000 substeps per tick. The measured tables are in docs/benchmarks.md
+//! The plant's integrators in closed loop: the paper experiment, six_dof and a contact case
+//! (controllers in process, lockstep) under `rk4` x10, `rk4_adaptive` (the default) and
+//! `ros34pw2`, each log compared tick by tick with the same run under RK4 at 1000 substeps per
+//! tick; the default held to the accuracy criterion of docs/physics.md. The measured tables are in docs/benchmarks.md
 //! ("Integrators: cost against accuracy"); this test holds the shortened runs to them.
 
 mod common;
@@ -62,15 +63,15 @@ type Outcome = Vec<(f64, f64)>;
 
 /// Runs `config` for `duration` under the reference, RK4 x10 and ROS34PW2 at `tolerance`:
 /// the errors of RK4 x10 and of ROS34PW2, ROS34PW2's evaluations per tick, both outcomes; and
-/// the same for `rk4_adaptive` against the same reference.
-fn compare(config: &str, duration: &str, tolerance: &str) -> Compared {
+/// the same for `rk4_adaptive` with `adaptive` set (none: the default) against the same reference.
+fn compare(config: &str, duration: &str, tolerance: &str, adaptive_sets: &[&str]) -> Compared {
     let root = temp_dir("integrators");
     let (reference, rk4, ros, adaptive) = (root.join("reference"), root.join("rk4"), root.join("ros"), root.join("adaptive"));
-    in_process(config, &reference, duration, &["plant.integrator=rk4", "plant.substeps=1000"]);
+    let s_reference = in_process(config, &reference, duration, &["plant.integrator=rk4", "plant.substeps=1000"]);
     let s_rk4 = in_process(config, &rk4, duration, &["plant.integrator=rk4", "plant.substeps=10"]);
     let tol = format!("plant.tolerance={tolerance}");
     let s_ros = in_process(config, &ros, duration, &["plant.integrator=ros34pw2", "plant.substeps=1", &tol]);
-    let s_adaptive = in_process(config, &adaptive, duration, &["plant.integrator=rk4_adaptive", "plant.substeps=10"]);
+    let s_adaptive = in_process(config, &adaptive, duration, adaptive_sets);
     let evaluations = |s: &serde_json::Value| s["physics"]["evaluations_per_tick"].as_f64().unwrap();
     assert_eq!(evaluations(&s_rk4), 40.0);
     assert_eq!(s_ros["physics"]["integrator"], "ros34pw2");
@@ -84,6 +85,8 @@ fn compare(config: &str, duration: &str, tolerance: &str) -> Compared {
         adaptive: errors(&adaptive, &reference),
         adaptive_evaluations: evaluations(&s_adaptive),
         o_adaptive: outcome(&s_adaptive),
+        o_reference: outcome(&s_reference),
+        s_adaptive,
     }
 }
 
@@ -96,6 +99,8 @@ struct Compared {
     adaptive: Errors,
     adaptive_evaluations: f64,
     o_adaptive: Outcome,
+    o_reference: Outcome,
+    s_adaptive: serde_json::Value,
 }
 
 /// `rk4_adaptive` against RK4 x10, both against the same reference: every maximum and RMS
@@ -117,7 +122,7 @@ fn assert_adaptive_matches_rk4(c: &Compared, most: f64, margin: f64) {
 fn paper_experiment_ros34pw2_at_tolerance_1_matches_rk4_x10_against_the_reference() {
     let _serial = serial();
     // 11 s: the collision at 10 s is inside.
-    let c = compare("paper_2dof.toml", "11", "1");
+    let c = compare("paper_2dof.toml", "11", "1", &[]);
     let (rk4, ros, evaluations, o_rk4, o_ros) = (&c.rk4, &c.ros, c.ros_evaluations, &c.o_rk4, &c.o_ros);
     eprintln!(
         "rk4 x10 max {:?} rms {:?}; ros34pw2 max {:?} rms {:?}, {evaluations} evaluations/tick",
@@ -135,15 +140,19 @@ fn paper_experiment_ros34pw2_at_tolerance_1_matches_rk4_x10_against_the_referenc
     for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(o_ros) {
         assert!((e1 - e2).abs() <= 1e-4 * e1 && (p1 - p2).abs() <= 1e-4 * p1, "{o_rk4:?} vs {o_ros:?}");
     }
-    // rk4_adaptive: measured over 20 s, every error within 0.2 % of RK4 x10's or below it, at
-    // 7.9 evaluations per tick.
-    assert_adaptive_matches_rk4(&c, 10.0, 1.05);
+    // The default (rk4_adaptive, 5 substeps) meets the criterion: measured over 20 s, q
+    // 2.8e-7 / 8.8e-8 rad, tau_s 6.3e-4 / 1.4e-5 N m at 6.3 evaluations per tick
+    // (docs/benchmarks.md).
+    let most_steps = c.s_adaptive["physics"]["steps_distribution"].as_array().unwrap().last().unwrap()["steps"].clone();
+    assert_eq!((&c.s_adaptive["physics"]["integrator"], most_steps), (&"rk4_adaptive".into(), 5.into()), "the default");
+    assert_meets_the_criterion(&c.adaptive, &c.o_adaptive, &c.o_reference);
+    assert!(c.adaptive_evaluations < 8.0, "{} evaluations per tick", c.adaptive_evaluations);
 }
 
 #[test]
 fn six_dof_ros34pw2_at_tolerance_100_keeps_the_outcome_at_a_few_evaluations_per_tick() {
     let _serial = serial();
-    let c = compare("six_dof.toml", "3.5", "100");
+    let c = compare("six_dof.toml", "3.5", "100", &[]);
     let (rk4, ros, evaluations, o_rk4, o_ros) = (&c.rk4, &c.ros, c.ros_evaluations, &c.o_rk4, &c.o_ros);
     eprintln!("rk4 x10 max {:?}; ros34pw2 tolerance 100 max {:?}, {evaluations} evaluations/tick", rk4.max, ros.max);
     // About one step per tick (measured 5.2 evaluations over 10 s).
@@ -154,19 +163,21 @@ fn six_dof_ros34pw2_at_tolerance_100_keeps_the_outcome_at_a_few_evaluations_per_
     for ((e1, p1), (e2, p2)) in o_rk4.iter().zip(o_ros) {
         assert!((e1 - e2).abs() <= 0.01 * e1 && (p1 - p2).abs() <= 0.01 * p1, "{o_rk4:?} vs {o_ros:?}");
     }
-    // rk4_adaptive: measured over 10 s, every error at or below RK4 x10's, at 16.2
-    // evaluations per tick.
-    assert_adaptive_matches_rk4(&c, 20.0, 1.05);
+    // The default meets the criterion: measured over 20 s, q 3.3e-7 / 1.1e-7 rad, tau_s
+    // 1.9e-3 / 1.7e-5 N m at 11.2 evaluations per tick (docs/benchmarks.md).
+    assert_meets_the_criterion(&c.adaptive, &c.o_adaptive, &c.o_reference);
+    assert!(c.adaptive_evaluations < 16.0, "{} evaluations per tick", c.adaptive_evaluations);
 }
 
 /// In contact (examples/integrators/contact.toml: the paper experiment pressing into a table
-/// from 1.5 s) rk4_adaptive takes all substeps while a probe touches or can reach the
-/// obstacle, so its errors are RK4 x10's; a tick of fewer substeps in contact would move the
-/// torque sensor by the penalty's stiffness.
+/// from 1.5 s) rk4_adaptive at 10 substeps, 10 in contact, takes all of them while a probe
+/// touches or can reach the obstacle, so its errors are RK4 x10's; a tick of fewer substeps
+/// in contact would move the torque sensor by the penalty's stiffness.
 #[test]
 fn in_contact_rk4_adaptive_takes_rk4_x10_s_substeps() {
     let _serial = serial();
-    let c = compare("../examples/integrators/contact.toml", "3", "10");
+    let sets = ["plant.integrator=rk4_adaptive", "plant.substeps=10", "plant.contact_substeps=10"];
+    let c = compare("../examples/integrators/contact.toml", "3", "10", &sets);
     assert_adaptive_matches_rk4(&c, 40.0, 1.05);
 }
 
@@ -192,21 +203,21 @@ fn assert_meets_the_criterion(e: &Errors, o: &Outcome, o_reference: &Outcome) {
     }
 }
 
-/// In contact, rk4_adaptive at 5 substeps with `contact_substeps = 80` meets the accuracy
-/// criterion against RK4 x1000 (the first contact at the same tick), where RK4 x10 and
-/// rk4_adaptive at its default (all 10 substeps in contact) move the torque sensor by 6e-3
-/// N m (docs/benchmarks.md); without the contact substeps (5 in contact) it misses the
-/// criterion by 30x on the torque sensor.
+/// In contact, the default (rk4_adaptive at 5 substeps with `contact_substeps = 80`) meets the
+/// accuracy criterion against RK4 x1000 (the first contact at the same tick), where RK4 x10
+/// and rk4_adaptive with 10 substeps in contact move the torque sensor by 6e-3 N m
+/// (docs/benchmarks.md); without the contact substeps (5 in contact) it misses the criterion
+/// by 30x on the torque sensor.
 #[test]
-fn in_contact_rk4_adaptive_with_80_contact_substeps_meets_the_accuracy_criterion() {
+fn in_contact_the_default_rk4_adaptive_with_80_contact_substeps_meets_the_accuracy_criterion() {
     let _serial = serial();
     let config = "../examples/integrators/contact.toml";
     let root = temp_dir("integrators-contact");
     let (reference, candidate, plain) = (root.join("reference"), root.join("candidate"), root.join("plain"));
     let s_ref = in_process(config, &reference, "3", &["plant.integrator=rk4", "plant.substeps=1000"]);
-    let adaptive = ["plant.integrator=rk4_adaptive", "plant.substeps=5"];
-    let s = in_process(config, &candidate, "3", &[adaptive[0], adaptive[1], "plant.contact_substeps=80"]);
-    in_process(config, &plain, "3", &adaptive);
+    let s = in_process(config, &candidate, "3", &[]);
+    assert_eq!(s["physics"]["integrator"], "rk4_adaptive", "the default");
+    in_process(config, &plain, "3", &["plant.contact_substeps=5"]);
     let e = errors(&candidate, &reference);
     let evaluations = s["physics"]["evaluations_per_tick"].as_f64().unwrap();
     eprintln!("rk4_adaptive 5 / contact 80: max {:?} rms {:?}, {evaluations} evaluations/tick", e.max, e.rms);

@@ -400,20 +400,13 @@ fn the_summary_counts_the_ticks_of_each_number_of_integrator_steps() {
             .collect();
         (p, d)
     };
+    // configs/six_dof.toml leaves `plant.substeps` at each integrator's documented default.
     let (p, d) = dist("rk4");
-    let substeps = summary_substeps();
-    assert_eq!(d, vec![(substeps, p["ticks"].as_u64().unwrap())]);
+    assert_eq!(d, vec![(10, p["ticks"].as_u64().unwrap())]);
     let (p, d) = dist("rk4_adaptive");
     let ticks: u64 = d.iter().map(|b| b.1).sum();
     assert_eq!(ticks, p["ticks"].as_u64().unwrap());
-    assert!(d.len() > 2 && d[0].0 == 1 && d.last().unwrap().0 == substeps, "{d:?}");
+    assert!(d.len() > 2 && d[0].0 == 1 && d.last().unwrap().0 == 5, "{d:?}");
     let mean = d.iter().map(|(s, t)| (s * t) as f64).sum::<f64>() / ticks as f64;
     assert!((mean - p["steps_per_tick"].as_f64().unwrap()).abs() < 1e-9, "{mean} vs {}", p["steps_per_tick"]);
-}
-
-/// configs/six_dof.toml's `plant.substeps`.
-fn summary_substeps() -> u64 {
-    let text = std::fs::read_to_string(repo().join("configs/six_dof.toml")).unwrap();
-    let t: toml::Table = toml::from_str(&text).unwrap();
-    t["plant"]["substeps"].as_integer().unwrap() as u64
 }

@@ -27,9 +27,9 @@ for c in paper_2dof six_dof seven_dof contact; do
   [ -d "$O/$c-ref" ] || run "$c-ref" "$c" --set plant.integrator=rk4 --set plant.substeps=1000
   run "$c-rk4x10" "$c" --set plant.integrator=rk4
   for n in 10 6 5 4; do
-    run "$c-ad$n" "$c" --set plant.integrator=rk4_adaptive --set plant.substeps=$n
+    run "$c-ad$n" "$c" --set plant.integrator=rk4_adaptive --set plant.substeps=$n --set plant.contact_substeps=$n
   done
-  # With obstacles only: elsewhere no tick is in contact and the run is rk4_adaptive at 5's.
+  # The default; with obstacles only: elsewhere no tick is in contact and the run is rk4_adaptive at 5's.
   if [ "$c" = contact ]; then
     run "$c-ad5c80" "$c" --set plant.integrator=rk4_adaptive --set plant.substeps=5 --set plant.contact_substeps=80
   fi

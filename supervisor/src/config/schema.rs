@@ -62,19 +62,20 @@ fn default_rotor_model() -> RotorModel {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlantConfig {
-    /// Integration method: `rk4` (explicit, fixed substeps, the default and the reference),
-    /// `rk4_adaptive` (RK4 with substeps only in ticks that can reach the friction layer,
-    /// filters by exponential quadrature) or `ros34pw2` (linearly implicit Rosenbrock-W with
-    /// error control); docs/physics.md, "Integrator".
+    /// Integration method: `rk4_adaptive` (the default: RK4 with substeps only in ticks that
+    /// can reach the friction layer or an obstacle, filters by exponential quadrature), `rk4`
+    /// (explicit, fixed substeps, the reference) or `ros34pw2` (linearly implicit
+    /// Rosenbrock-W with error control); docs/physics.md, "Integrator".
     #[serde(default)]
     pub integrator: Integrator,
-    /// Integrator steps per control period (default: 10 for `rk4`; for `rk4_adaptive` the
-    /// substeps of a tick inside the friction layer, default 10; for `ros34pw2` the longest
-    /// step is the period over this, default 1).
+    /// Integrator steps per control period (for `rk4_adaptive` the substeps of a tick inside
+    /// the friction layer, default 5; default 10 for `rk4`; for `ros34pw2` the longest step is
+    /// the period over this, default 1).
     #[serde(default)]
     pub substeps: Option<u32>,
     /// `rk4_adaptive` only: the RK4 steps of a tick in which an obstacle is touched or within
-    /// reach (default: `substeps`; 80 meets the accuracy criterion in contact, docs/benchmarks.md).
+    /// reach (default: 80, or `substeps` if that is more; 80 meets the accuracy criterion in
+    /// contact, docs/benchmarks.md).
     #[serde(default)]
     pub contact_substeps: Option<u32>,
     /// `ros34pw2` only: the factor on its local error tolerances per step (1e-9 rad, 1e-6
@@ -99,6 +100,12 @@ impl PlantConfig {
     /// Integrator steps per control period: `substeps`, or the integrator's default.
     pub fn steps_per_period(&self) -> u32 {
         self.substeps.unwrap_or(self.integrator.default_substeps())
+    }
+
+    /// `rk4_adaptive`'s steps in a tick in contact: `contact_substeps`, or its default for
+    /// [`Self::steps_per_period`].
+    pub fn contact_steps_per_period(&self) -> u32 {
+        self.contact_substeps.unwrap_or(self.integrator.default_contact_substeps(self.steps_per_period()))
     }
 }
 

@@ -396,7 +396,7 @@ impl Ctx<'_> {
             control_period_s: 1.0 / c.run.control_rate_hz,
             integrator: c.plant.integrator,
             substeps: c.plant.steps_per_period(),
-            contact_substeps: c.plant.contact_substeps.unwrap_or(c.plant.steps_per_period()),
+            contact_substeps: c.plant.contact_steps_per_period(),
             tolerance: c.plant.tolerance,
             initial_q_rad,
             initial_qd_rad_s,
