@@ -294,7 +294,7 @@ fn corpus() -> Vec<Case> {
                 ("robot.urdf", urdf()),
             ],
             extra: vec![],
-            expect: vec!["config.toml:16:", "robot.locked_joints.joint_9", "no joint `joint_9`"],
+            expect: vec!["config.toml:15:", "robot.locked_joints.joint_9", "no joint `joint_9`"],
         },
         urdf_case(
             "urdf_negative_inertia",

@@ -1,15 +1,15 @@
 //! The simulated manipulator: the truth that joint agents only see through their sensors.
 //!
 //! Per control period `T` the plant holds the motor torque commands (zero-order hold) and
-//! integrates, with `substeps` steps of `h = T / substeps` of the selected
-//! [`Integrator`] (RK4 by default, the reference; rk4_adaptive and ROS34PW2 as options),
+//! integrates, with up to `substeps` steps of `h = T / substeps` of the selected
+//! [`Integrator`] (rk4_adaptive by default; RK4, the reference, and ROS34PW2 as options),
 //!
 //! `M(q) qdd + C(q, qd) qd + G(q) = gamma (sat(tau) - f(q, qd, t)) + (1 - kappa) J^T F + kappa J^T F`
 //!
 //! where `tau` is the motor-side command (N m, the paper's eq. 1), `f` the true motor-side
 //! friction ([`crate::physics::friction`]), and `F` contact forces ([`crate::physics::contact`]);
 //! the measured part `kappa F` acts on the links, the rest on the motor side. The torque-sensor
-//! filters are integrated as extra states by the same method. At each tick the plant samples
+//! filters are extra states (rk4_adaptive: by exponential quadrature; the others: as the rest). At each tick the plant samples
 //! every joint's encoder and torque sensor ([`crate::physics::sensors`]).
 //!
 //! [`Plant::step`] does not allocate.

@@ -84,7 +84,8 @@ impl BenchError {
     }
 }
 
-/// A synthetic n-joint configuration for benchmarks (TOML text), one RK4 step per 1 ms tick.
+/// A synthetic n-joint configuration for benchmarks (TOML text), one RK4 step per 1 ms tick
+/// (`integrator = "rk4"`, the fixed-cost reference, whatever the default integrator).
 pub fn synthetic_config(n: usize, ticks: u64) -> String {
     synthetic_config_substeps(n, ticks, 1)
 }
@@ -100,6 +101,7 @@ duration_s = {duration}
 control_rate_hz = 1000.0
 seed = 1
 [plant]
+integrator = "rk4"
 substeps = {substeps}
 rotor_model = "armature"
 [robot.assembly]
