@@ -143,20 +143,20 @@ fn corpus() -> Vec<Case> {
             edit(&p, "control_rate_hz = 1000.0", "control_rate_hz = 0.0"),
             vec!["config.toml:12:19", "run.control_rate_hz"],
         ),
-        config_case("zero_substeps", edit(&p, "substeps = 5", "substeps = 0"), vec!["config.toml:17:12", "plant.substeps"]),
+        config_case("zero_substeps", edit(&p, "integrator = \"rk4_adaptive\"", "substeps = 0"), vec!["config.toml:17:12", "plant.substeps"]),
         config_case(
             "unknown_integrator",
-            edit(&p, "substeps = 5", "substeps = 5\nintegrator = \"rk5\""),
+            edit(&p, "integrator = \"rk4_adaptive\"", "substeps = 5\nintegrator = \"rk5\""),
             vec!["config.toml:18:14", "plant.integrator", "rk4", "ros34pw2"],
         ),
         config_case(
             "negative_tolerance",
-            edit(&p, "substeps = 5", "substeps = 5\nintegrator = \"ros34pw2\"\ntolerance = -1.0"),
+            edit(&p, "integrator = \"rk4_adaptive\"", "substeps = 5\nintegrator = \"ros34pw2\"\ntolerance = -1.0"),
             vec!["config.toml:19:13", "plant.tolerance", "> 0"],
         ),
         config_case(
             "contact_substeps_below_substeps",
-            edit(&p, "substeps = 5", "substeps = 5\nintegrator = \"rk4_adaptive\"\ncontact_substeps = 4"),
+            edit(&p, "integrator = \"rk4_adaptive\"", "substeps = 5\nintegrator = \"rk4_adaptive\"\ncontact_substeps = 4"),
             vec!["config.toml:19:20", "plant.contact_substeps", "[plant.substeps = 5, 10000], got 4"],
         ),
         config_case(
@@ -181,7 +181,7 @@ fn corpus() -> Vec<Case> {
         // Joint counts and names that do not match.
         config_case(
             "initial_positions_for_the_wrong_joint_count",
-            edit(&p, "substeps = 5", "substeps = 5\ninitial_q_rad = [0.0]"),
+            edit(&p, "integrator = \"rk4_adaptive\"", "substeps = 5\ninitial_q_rad = [0.0]"),
             vec!["config.toml:", "plant.initial_q_rad", "2"],
         ),
         config_case(

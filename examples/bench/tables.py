@@ -117,12 +117,12 @@ def size_exponents():
 
 
 def integrator_name(robot):
-    return "**rk4_adaptive**" if robot.endswith("plant.integrator=rk4_adaptive") else "rk4 x10"
+    return "rk4 x10" if robot.endswith("plant.integrator=rk4") else "**rk4_adaptive** (default)"
 
 
 def integrators():
     """`mrm bench throughput --joints 6 --config configs/six_dof.toml --config configs/paper_2dof.toml
-    --variant plant.integrator=rk4_adaptive --wait yield --ticks 10000 --repeats 3
+    --variant plant.integrator=rk4 --wait yield --ticks 10000 --repeats 3
     --json docs/bench/throughput_integrators.json`."""
     r = load("throughput_integrators.json")
     t = header("config", "integrator", "distributed ticks/s", "bare ticks/s", "full/bare", "in-process ticks/s", "physics us/tick mean / p99", "evaluations/tick")
@@ -134,18 +134,37 @@ def integrators():
     return t
 
 
+def integrator_split():
+    """Where a distributed tick goes beyond the bare transport's: the plant's physics (its mean
+    wall time per tick in the distributed run), the controllers and the run loop (the in-process
+    tick minus its physics), and the coordination left over (processes, shared memory, waits)."""
+    r = load("throughput_integrators.json")
+    t = header("config", "integrator", "distributed us/tick", "bare us/tick", "gap us", "physics us", "controllers + loop us", "coordination us")
+    for c in r["cells"]:
+        if c["robot"] == "synthetic":
+            continue
+        m = in_process(r, c)
+        full, bare = 1e6 / c["full"]["ticks_per_s"], 1e6 / c["bare"]["ticks_per_s"]
+        phys = c["full"]["physics_us_mean"]
+        ctrl = 1e6 / m["ticks_per_s"] - m["physics_us_mean"]
+        t.append(row(c["robot"].split()[0], integrator_name(c["robot"]), us(full), us(bare), us(full - bare), us(phys), us(ctrl), us(full - bare - phys - ctrl)))
+    return t
+
+
 def integrator_targets():
     r = load("throughput_integrators.json")
     cell = lambda robot: next(c for c in r["cells"] if c["robot"] == robot)
-    six, six_a = cell("six_dof"), cell("six_dof plant.integrator=rk4_adaptive")
-    two_a = cell("paper_2dof plant.integrator=rk4_adaptive")
+    six, six_ref = cell("six_dof"), cell("six_dof plant.integrator=rk4")
+    two = cell("paper_2dof")
     ip = lambda c: in_process(r, c)["ticks_per_s"]
+    dist = lambda c: c["full"]["ticks_per_s"]
     yes = lambda ok: "yes" if ok else "**no**"
-    t = header("target", "measured (rk4_adaptive)", "met")
-    t.append(row("six_dof in process >= 5x rk4 x10's rate", f"{ip(six_a) / 1e3:.1f}k against {ip(six) / 1e3:.1f}k: {ip(six_a) / ip(six):.1f}x", yes(ip(six_a) >= 5 * ip(six))))
-    t.append(row("six_dof distributed >= 35k ticks/s", f"{six_a['full']['ticks_per_s'] / 1e3:.1f}k", yes(six_a["full"]["ticks_per_s"] >= 35000)))
-    t.append(row("six_dof distributed <= 1.3x the bare transport's time per tick", f"{six_a['full_over_bare']:.2f}x", yes(six_a["full_over_bare"] <= 1.3)))
-    t.append(row("paper_2dof distributed >= 90k ticks/s", f"{two_a['full']['ticks_per_s'] / 1e3:.1f}k", yes(two_a["full"]["ticks_per_s"] >= 90000)))
+    t = header("target", "measured (the default, rk4_adaptive)", "met")
+    t.append(row("six_dof distributed >= 2.5x rk4 x10's rate", f"{dist(six) / 1e3:.1f}k against {dist(six_ref) / 1e3:.1f}k: {dist(six) / dist(six_ref):.2f}x", yes(dist(six) >= 2.5 * dist(six_ref))))
+    t.append(row("six_dof in process >= 4x rk4 x10's rate", f"{ip(six) / 1e3:.1f}k against {ip(six_ref) / 1e3:.1f}k: {ip(six) / ip(six_ref):.2f}x", yes(ip(six) >= 4 * ip(six_ref))))
+    t.append(row("six_dof distributed >= 35k ticks/s", f"{dist(six) / 1e3:.1f}k", yes(dist(six) >= 35000)))
+    t.append(row("six_dof in process >= 90k ticks/s", f"{ip(six) / 1e3:.1f}k", yes(ip(six) >= 90000)))
+    t.append(row("paper_2dof distributed >= 100k ticks/s", f"{dist(two) / 1e3:.1f}k", yes(dist(two) >= 100000)))
     return t
 
 
@@ -203,6 +222,7 @@ TABLES = {
     "size": size,
     "size exponents": size_exponents,
     "integrators": integrators,
+    "integrator split": integrator_split,
     "integrator targets": integrator_targets,
     "latency grid": latency_grid,
     "latency hops": latency_hops,
