@@ -143,7 +143,11 @@ fn corpus() -> Vec<Case> {
             edit(&p, "control_rate_hz = 1000.0", "control_rate_hz = 0.0"),
             vec!["config.toml:12:19", "run.control_rate_hz"],
         ),
-        config_case("zero_substeps", edit(&p, "integrator = \"rk4_adaptive\"", "substeps = 0"), vec!["config.toml:17:12", "plant.substeps"]),
+        config_case(
+            "zero_substeps",
+            edit(&p, "integrator = \"rk4_adaptive\"", "substeps = 0"),
+            vec!["config.toml:17:12", "plant.substeps"],
+        ),
         config_case(
             "unknown_integrator",
             edit(&p, "integrator = \"rk4_adaptive\"", "substeps = 5\nintegrator = \"rk5\""),
