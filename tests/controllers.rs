@@ -461,3 +461,54 @@ fn a_twin_whose_checkpoint_misses_state_is_reported_diverged() {
     assert_eq!(run("corrupt", &["corrupt:joint=0@0.5s..0.6s,value=absurd,target=standby"]), 0, "a corrupt twin is no divergence");
     assert_eq!(run("kill", &["kill:joint=0@1s"]), 1, "the restored twin starts its hidden count again");
 }
+
+/// A Python module whose twin (slot b) nudges its own state once at tick 500, as a module
+/// that stepped over a measurement its partner took parts from it; `hide = True` leaves the
+/// nudged sum out of the checkpoint, which then misses state.
+fn nudged_module(hide: bool) -> String {
+    format!(
+        "import json, os\nimport mrm_agent\n\nHIDE = {}\n\nclass Nudged:\n    terms = ()\n    checkpoint_complete = True\n\n    def __init__(self, params):\n        spec = os.environ.get('MRM_AGENT_SPEC')\n        self.twin = bool(spec) and json.load(open(spec)).get('module_slot') == 'b'\n        self.total = 0.0\n        self.nudged = False\n\n    def step(self, obs):\n        if self.twin and not self.nudged and obs.tick >= 500:\n            self.nudged = True\n            self.total += 1.0\n        self.total += obs.q\n        return 1e-9 * self.total\n\n    def checkpoint(self):\n        return () if HIDE else (self.total,)\n\n    def restore(self, values):\n        if not HIDE:\n            (self.total,) = values\n\nmrm_agent.serve(Nudged)\n",
+        if hide { "True" } else { "False" }
+    )
+}
+
+/// Realtime: a twin that parts from the active module is resynchronised with the active
+/// module's newest checkpoint (`standby_resynced`, `standby_resyncs` in the summary) and then
+/// answers as it does: it is never reported diverged. A twin whose module's checkpoint misses
+/// the part that differs is resynced three times (`RESYNC_ATTEMPTS`), then reported diverged
+/// once and left so.
+#[test]
+fn a_realtime_twin_that_parts_is_resynced_from_the_active_modules_checkpoint() {
+    if !python_has_mrm_agent() {
+        return;
+    }
+    let _serial = serial();
+    let dir = temp_dir("standby-resync");
+    let events = |name: &str, hide: bool| {
+        std::fs::write(dir.join(format!("{name}.py")), nudged_module(hide)).unwrap();
+        let cfg = config_with(&dir, &format!(r#"{{ command = ["python3", "{name}.py"] }}"#));
+        let out = dir.join(name);
+        let args = ["--mode", "realtime", "--duration", "1.5", "--no-csv", "--no-reference", "--set", "runtime.standby=hot"];
+        assert_ok(&run_with(cfg.to_str().unwrap(), &out, &args));
+        let of = |want: fn(&mrm_protocol::events::RunEvent) -> bool| -> Vec<u64> {
+            mrm_protocol::events::read_events(&out)
+                .into_iter()
+                .filter(|e| e.event.joint() == Some(0) && want(&e.event))
+                .map(|e| e.tick.unwrap_or(0))
+                .collect()
+        };
+        let resynced = of(|e| matches!(e, mrm_protocol::events::RunEvent::StandbyResynced { .. }));
+        let diverged = of(|e| matches!(e, mrm_protocol::events::RunEvent::StandbyDiverged { .. }));
+        (resynced, diverged, summary(&out))
+    };
+    let (resynced, diverged, s) = events("nudged", false);
+    assert!(resynced.iter().any(|&k| k > 500), "the nudge at tick 500 is resynced: {resynced:?}");
+    assert!(diverged.is_empty(), "each resync brought the twin in step: {diverged:?} (resyncs at {resynced:?})");
+    assert_eq!(s["joints"][0]["standby_resyncs"].as_u64(), Some(resynced.len() as u64), "{s}");
+    // (A measurement one module steps over before tick 500 parts them too: the attempts and
+    // the report then come earlier.)
+    let (resynced, diverged, _) = events("hidden", true);
+    assert_eq!(diverged.len(), 1, "diverged, once: {diverged:?} (resyncs at {resynced:?})");
+    assert!(resynced.len() >= 3, "three attempts first: {resynced:?}");
+    assert!(resynced.iter().all(|&k| k <= diverged[0]), "none after it: {resynced:?}, diverged at {diverged:?}");
+}

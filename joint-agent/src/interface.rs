@@ -47,6 +47,10 @@ pub enum RestoreError {
     /// (re)started module's first measurement.
     #[error("a checkpoint arrived after the module's first step")]
     AfterStart,
+    /// A resynchronisation ([`mrm_protocol::RESTORE_RESYNC`]) for a module whose joint has no
+    /// hot standby: only a twin (or its active partner) is brought in step after it stepped.
+    #[error("a resynchronisation for a module without a hot standby")]
+    NoStandby,
     /// A value that no checkpoint of this controller holds (NaN, infinite, out of range).
     #[error("checkpoint value {index} is {value}, which no checkpoint of this controller holds")]
     BadValue {

@@ -210,6 +210,15 @@ pub enum RunEvent {
         /// The twin's slot.
         slot: crate::ModuleSlot,
     },
+    /// Hot standby, realtime: the twin's answer differed from the active module's, and the
+    /// plant sent the twin the active module's newest checkpoint to continue from (one
+    /// module stepped over a measurement the other took, so their states parted).
+    StandbyResynced {
+        /// The joint.
+        joint: usize,
+        /// The twin's slot.
+        slot: crate::ModuleSlot,
+    },
     /// Lockstep: the plant waits for the restarted agent of a planned kill.
     AwaitingRestart {
         /// The joint.
@@ -397,6 +406,7 @@ impl RunEvent {
             | StandbyCovered { joint, .. }
             | StandbyDown { joint, .. }
             | StandbyDiverged { joint, .. }
+            | StandbyResynced { joint, .. }
             | AwaitingRestart { joint }
             | SignalSent { joint, .. }
             | ProcessKilled { joint, .. }
@@ -464,6 +474,7 @@ const STANDBY_UP: u32 = 13;
 const STANDBY_DOWN: u32 = 14;
 const STANDBY_DIVERGED: u32 = 15;
 const STANDBY_COVERED: u32 = 16;
+const STANDBY_RESYNCED: u32 = 17;
 
 /// Both directions of a unit enum's wire code, from one table.
 macro_rules! wire_codes {
@@ -531,6 +542,7 @@ impl RunEvent {
             StandbyDown { joint, slot, cause } => (STANDBY_DOWN, joint as i32, cause_code(cause), 0, slot_value(slot)),
             StandbyDiverged { joint, slot } => (STANDBY_DIVERGED, joint as i32, 0, 0, slot_value(slot)),
             StandbyCovered { joint, slot } => (STANDBY_COVERED, joint as i32, 0, 0, slot_value(slot)),
+            StandbyResynced { joint, slot } => (STANDBY_RESYNCED, joint as i32, 0, 0, slot_value(slot)),
             AwaitingRestart { joint } => (AWAITING_RESTART, joint as i32, 0, 0, 0.0),
             _ => return None,
         };
@@ -564,6 +576,7 @@ impl RunEvent {
             STANDBY_DOWN => RunEvent::StandbyDown { joint: joint?, slot: slot_of(s.value)?, cause: cause_of(s.detail)? },
             STANDBY_DIVERGED => RunEvent::StandbyDiverged { joint: joint?, slot: slot_of(s.value)? },
             STANDBY_COVERED => RunEvent::StandbyCovered { joint: joint?, slot: slot_of(s.value)? },
+            STANDBY_RESYNCED => RunEvent::StandbyResynced { joint: joint?, slot: slot_of(s.value)? },
             AWAITING_RESTART => RunEvent::AwaitingRestart { joint: joint? },
             _ => return None,
         })
@@ -594,6 +607,7 @@ mod tests {
             RunEvent::StandbyDown { joint: 0, slot: crate::ModuleSlot::B, cause: TakeoverCause::Died },
             RunEvent::StandbyDiverged { joint: 1, slot: crate::ModuleSlot::B },
             RunEvent::StandbyCovered { joint: 3, slot: crate::ModuleSlot::A },
+            RunEvent::StandbyResynced { joint: 2, slot: crate::ModuleSlot::B },
             RunEvent::AwaitingRestart { joint: 0 },
         ]
     }

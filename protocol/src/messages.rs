@@ -111,6 +111,12 @@ impl JointCommand {
 /// `JointRestore::flags`: restore the checkpoint (warm restart); without it, start cold.
 pub const RESTORE_WARM: u32 = 1;
 
+/// `JointRestore::flags`, with [`RESTORE_WARM`]: a realtime run brings a hot standby twin
+/// back in step with the active module's checkpoint; the module replaces its state even
+/// after it has stepped, and continues after `checkpoint_tick` (docs/faults.md, "Hot
+/// standby"). A module of an older build refuses it and stays as it was.
+pub const RESTORE_RESYNC: u32 = 2;
+
 /// Sent by the plant to a (re)started agent before its first measurement.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, FromBytes, IntoBytes, Immutable, KnownLayout)]

@@ -290,8 +290,10 @@ class _Agent:
     def _restore(self, r):
         if not r.flags & msg.RESTORE_WARM:
             return False
-        if self.last_tick is not None:
-            # A checkpoint comes before a (re)started module's first measurement, never later.
+        resync = bool(r.flags & msg.RESTORE_RESYNC) and self.spec.get("await_restore", False)
+        if self.last_tick is not None and not resync:
+            # A checkpoint comes before a (re)started module's first measurement, never later,
+            # but for a hot standby's resynchronisation (a module of a joint with a standby).
             print(f"warning: agent {self.joint}: a restore after the first step refused", file=sys.stderr, flush=True)
             return False
         values = list(r.checkpoint[: min(r.checkpoint_len, msg.MAX_CHECKPOINT)])

@@ -27,6 +27,9 @@ COMMAND_WARM_START = 2
 COMMAND_BAD_MEASUREMENT = 4
 #: `JointRestore.flags`: restore the checkpoint.
 RESTORE_WARM = 1
+#: `JointRestore.flags`, with RESTORE_WARM: a realtime run brings a hot standby twin back in
+#: step with its partner's checkpoint, even after the module has stepped.
+RESTORE_RESYNC = 2
 #: `RunControl.command`: stop.
 CONTROL_SHUTDOWN = 1
 

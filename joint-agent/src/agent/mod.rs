@@ -112,6 +112,8 @@ pub struct AgentCore<C = JointController> {
     last_tick: Option<u64>,
     rejected: u64,
     faults: Vec<FaultSpec>,
+    /// A module of a joint with a hot standby (`await_restore`): it accepts a resync.
+    standby: bool,
 }
 
 impl AgentCore<JointController> {
@@ -132,6 +134,7 @@ impl<C: Controller> AgentCore<C> {
             period: spec.control_period_s,
             last_tick: None,
             rejected: 0,
+            standby: spec.await_restore,
             faults: spec.faults.iter().filter(|f| f.kind == FaultKind::Corrupt && f.joint == spec.joint).copied().collect(),
         }
     }
@@ -161,6 +164,21 @@ impl<C: Controller> AgentCore<C> {
     pub fn restore(&mut self, checkpoint: &[f64], checkpoint_tick: u64) -> Result<(), RestoreError> {
         if self.started() {
             return Err(RestoreError::AfterStart);
+        }
+        self.controller.restore_from(checkpoint)?;
+        self.last_tick = Some(checkpoint_tick);
+        Ok(())
+    }
+
+    /// Brings a hot standby twin back in step (a realtime run, after its answers parted from
+    /// the active module's): the controller's state is replaced by the active module's
+    /// checkpoint taken at `checkpoint_tick`, whether or not this core has stepped, and the
+    /// next measurement after `checkpoint_tick` continues from it. Refused by a module whose
+    /// joint has no hot standby (as every restore after the first step is); a checkpoint the
+    /// controller refuses leaves the core as it was.
+    pub fn resync(&mut self, checkpoint: &[f64], checkpoint_tick: u64) -> Result<(), RestoreError> {
+        if !self.standby {
+            return Err(RestoreError::NoStandby);
         }
         self.controller.restore_from(checkpoint)?;
         self.last_tick = Some(checkpoint_tick);
@@ -342,6 +360,30 @@ mod tests {
         restarted.restore(&state, 9).unwrap();
         assert_eq!(restarted.restore(&fresh, 3), Err(RestoreError::AfterStart), "only one restore");
         assert_eq!(restarted.checkpoint(), state);
+    }
+
+    /// Realtime: a twin that stepped over a measurement its active partner took (tick 10)
+    /// parts from it; resynced with the partner's checkpoint it answers the next tick bit for
+    /// bit as the partner does. A module without a hot standby refuses a resync.
+    #[test]
+    fn a_twin_resynced_from_its_partners_checkpoint_answers_as_the_partner_does() {
+        let standby = AgentSpec { await_restore: true, ..spec() };
+        let (mut active, mut twin) = (AgentCore::new(&standby), AgentCore::new(&standby));
+        for k in 0..20 {
+            active.command(&measurement(k), 0);
+            if k != 10 {
+                twin.command(&measurement(k), 0);
+            }
+        }
+        assert_ne!(twin.checkpoint(), active.checkpoint(), "the skipped tick parts them");
+        twin.resync(&active.checkpoint(), 19).unwrap();
+        assert_eq!(twin.checkpoint(), active.checkpoint());
+        assert_eq!(twin.command(&measurement(20), 0), active.command(&measurement(20), 0));
+        let mut alone = AgentCore::new(&spec());
+        alone.command(&measurement(0), 0);
+        let state = alone.checkpoint();
+        assert_eq!(alone.resync(&active.checkpoint(), 19), Err(RestoreError::NoStandby));
+        assert_eq!(alone.checkpoint(), state);
     }
 
     #[test]

@@ -11,7 +11,9 @@ use mrm_protocol::ipc::{self, IpcError};
 use mrm_protocol::names::RunIdentity;
 use mrm_protocol::ports::JointPorts;
 use mrm_protocol::wait::{self, WaitOutcome};
-use mrm_protocol::{COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_WARM, clock};
+use mrm_protocol::{
+    COMMAND_READY, COMMAND_WARM_START, JointCommand, JointMeasurement, JointRestore, RESTORE_RESYNC, RESTORE_WARM, clock,
+};
 
 use crate::interface::Controller;
 
@@ -33,6 +35,15 @@ impl<C: Controller> Responder for AgentCore<C> {
     fn restore(&mut self, restore: &JointRestore) -> bool {
         if restore.flags & RESTORE_WARM == 0 {
             return false;
+        }
+        if restore.flags & RESTORE_RESYNC != 0 {
+            return match AgentCore::resync(self, restore.checkpoint(), restore.checkpoint_tick) {
+                Ok(()) => true,
+                Err(e) => {
+                    tracing::warn!(joint = self.joint(), "resynchronisation refused, the twin stays as it was: {e}");
+                    false
+                }
+            };
         }
         match AgentCore::restore(self, restore.checkpoint(), restore.checkpoint_tick) {
             Ok(()) => true,

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use mrm_protocol::events::RunEvent;
 use mrm_protocol::wait::WaitOutcome;
-use mrm_protocol::{JointCommand, JointRestore, ModuleSlot, RESTORE_WARM};
+use mrm_protocol::{JointCommand, JointRestore, ModuleSlot, RESTORE_RESYNC, RESTORE_WARM};
 
 use super::coordination::{Arrival, Coordinator, RestoreDue};
 use super::tick_core::TickCore;
@@ -161,6 +161,9 @@ impl<C: TickCore> Hub<C> {
     /// exactly at their resume tick, waiting for the agent if it is not up yet.
     fn serve_restores<P: Peers>(&mut self, peers: &mut P, k: u64, restart_wait: Duration) -> Result<(), P::Stop> {
         for j in 0..self.coord.joints() {
+            if self.coord.twin_resync_due(j) {
+                self.send_twin_resync(peers, j, k)?;
+            }
             match self.coord.twin_restore_due(j, k) {
                 RestoreDue::No => {}
                 RestoreDue::Now => self.send_twin_restore(peers, j, k)?,
@@ -216,6 +219,24 @@ impl<C: TickCore> Hub<C> {
         }
         peers.restore(slot, &r);
         self.coord.twin_restored(j, k);
+        self.flush(peers)
+    }
+
+    /// Realtime: joint `j`'s twin, whose answers parted from the active module's, continues
+    /// from the active module's newest checkpoint (the last valid command), from tick `k`.
+    fn send_twin_resync<P: Peers>(&mut self, peers: &mut P, j: usize, k: u64) -> Result<(), P::Stop> {
+        let (Some(slot), Some(c)) = (self.coord.twin_slot(j), self.core.last_good(j)) else { return Ok(()) };
+        let r = JointRestore {
+            tick: k,
+            joint: j as u32,
+            flags: RESTORE_WARM | RESTORE_RESYNC,
+            checkpoint: c.checkpoint,
+            checkpoint_len: c.checkpoint_len,
+            checkpoint_tick: c.tick,
+            ..Default::default()
+        };
+        peers.restore(slot, &r);
+        self.coord.twin_resynced(j, k);
         self.flush(peers)
     }
 

@@ -389,6 +389,15 @@ fn complete_summary(summary: &mut Summary, specs: &Specs, dir: &Path, ran: &Ran,
             js.restarts = *r;
         }
     }
+    if specs.twins.iter().any(Option::is_some) {
+        for e in events::read_events(dir) {
+            if let RunEvent::StandbyResynced { joint, .. } = e.event
+                && let Some(js) = summary.joints.get_mut(joint)
+            {
+                js.standby_resyncs += 1;
+            }
+        }
+    }
     if !specs.plant.faults.faults.is_empty() && !specs.plant.bare_transport {
         let events = events::read_events(dir);
         let metrics = fault_metrics::compute(

@@ -30,6 +30,10 @@ pub struct JointSummary {
     pub applied_ticks: u64,
     /// Times the joint's agent was restarted.
     pub restarts: u32,
+    /// Realtime, hot standby: times the twin was resynchronised with the active module's
+    /// checkpoint (`standby_resynced` events; docs/faults.md, "Hot standby").
+    #[serde(default)]
+    pub standby_resyncs: u64,
     /// Ticks with `q` outside the joint's position limits (URDF `<limit lower upper>`).
     #[serde(default)]
     pub ticks_beyond_position_limit: u64,

@@ -24,18 +24,28 @@
 //!   down); the roles swap when the supervisor reports the death or the watchdog fires.
 //! - Every answer of either module to the same tick is compared (torque and checkpoint, bit
 //!   for bit, through a 64-bit digest; not inside a corrupt fault's window on the joint, where
-//!   a module rewrites its torque on purpose): a difference is a
-//!   [`RunEvent::StandbyDiverged`], once until the twin is replaced.
+//!   a module rewrites its torque on purpose). In lockstep a difference is a
+//!   [`RunEvent::StandbyDiverged`], once until the twin is replaced. In realtime, where a
+//!   module that steps over a measurement its partner took parts from it, the twin is
+//!   resynchronised instead: at the next tick it gets the active module's newest checkpoint
+//!   ([`mrm_protocol::RESTORE_RESYNC`], a [`RunEvent::StandbyResynced`]), and its answers are
+//!   compared again from that tick; after [`RESYNC_ATTEMPTS`] resyncs with no equal answer
+//!   between them (a checkpoint that misses state) it is reported diverged and left so.
 //!
-//! A stalled module cannot be resynchronised in place (a controller refuses a restore after
-//! its first step): when the stall of a module that lost its turn ends, the plant asks for it
-//! to be killed, and its restarted process becomes the new twin.
+//! A stalled module is not resynchronised in place (a module accepts a restore after its
+//! first step only as a realtime resync, the answer to a skipped measurement): when the stall
+//! of a module that lost its turn ends, the plant asks for it to be killed, and its restarted
+//! process becomes the new twin.
 
 use mrm_protocol::events::{AgentSignal, RunEvent, TakeoverCause};
 use mrm_protocol::faults::{FaultSpec, FaultTarget, RestartBudget, RestartDecision};
 use mrm_protocol::{COMMAND_READY, JointCommand, ModuleSlot, RunMode};
 
 use super::{Coordinator, Presence, RestoreDue};
+
+/// Realtime: resyncs of a twin in a row, with no equal answer between them, before it is
+/// reported diverged and no longer resynced (its module's checkpoint misses state).
+pub const RESYNC_ATTEMPTS: u32 = 3;
 
 /// Where a joint's twin stands.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -80,6 +90,13 @@ pub(super) struct Standby {
     budgets: [Option<RestartBudget>; 2],
     /// Realtime: the previous tick was served by the twin's answer.
     covering: bool,
+    /// Realtime: the twin's answers parted from the active module's; a resync is to be sent.
+    resync_due: bool,
+    /// Realtime: resyncs since the last equal answer of the two.
+    resyncs_in_a_row: u32,
+    /// The first tick whose twin answer is compared (the tick of its last restore or resync:
+    /// older answers may predate it).
+    compare_from: u64,
 }
 
 /// What a death the supervisor reports means for a joint with a hot standby.
@@ -110,6 +127,9 @@ impl Standby {
             up_since: 0,
             handed: None,
             expected_deaths: [0; 2],
+            resync_due: false,
+            resyncs_in_a_row: 0,
+            compare_from: 0,
         }
     }
 
@@ -235,8 +255,10 @@ impl Coordinator {
         if s.newest.is_none_or(|n| cmd.tick >= n.tick) {
             s.newest = Some(*cmd);
         }
-        s.twin_digest = Some((cmd.tick, digest(cmd)));
-        self.compare(j);
+        if cmd.tick >= s.compare_from {
+            s.twin_digest = Some((cmd.tick, digest(cmd)));
+            self.compare(j);
+        }
     }
 
     /// The active module of joint `j` answered: its digest, for the comparison.
@@ -252,16 +274,45 @@ impl Coordinator {
             self.faults.iter().any(|f| f.joint == j && f.kind == mrm_protocol::faults::FaultKind::Corrupt && f.active_at(tick))
         };
         let Some(s) = self.standby[j].as_ref() else { return };
-        let differ = match (s.active_digest, s.twin_digest) {
-            (Some((ta, da)), Some((tt, dt))) => ta == tt && da != dt && !corrupting(ta),
-            _ => false,
+        let (equal, differ) = match (s.active_digest, s.twin_digest) {
+            (Some((ta, da)), Some((tt, dt))) if ta == tt && !corrupting(ta) => (da == dt, da != dt),
+            _ => (false, false),
         };
+        let realtime = self.mode == RunMode::Realtime;
         let Some(s) = self.standby[j].as_mut() else { return };
-        if differ && !s.diverged && s.twin == TwinPresence::Up {
-            s.diverged = true;
-            let slot = s.twin_slot();
-            self.emit(RunEvent::StandbyDiverged { joint: j, slot });
+        if equal {
+            s.resyncs_in_a_row = 0;
         }
+        if !differ || s.diverged || s.twin != TwinPresence::Up {
+            return;
+        }
+        if realtime && s.resyncs_in_a_row < RESYNC_ATTEMPTS {
+            s.resync_due = true;
+            return;
+        }
+        s.diverged = true;
+        let slot = s.twin_slot();
+        self.emit(RunEvent::StandbyDiverged { joint: j, slot });
+    }
+
+    /// Realtime: whether joint `j`'s twin is to be resynchronised with the active module's
+    /// newest checkpoint now (its answers parted, and the active module served the last tick,
+    /// so the newest valid command is the active module's).
+    pub fn twin_resync_due(&self, j: usize) -> bool {
+        self.standby[j].as_ref().is_some_and(|s| s.resync_due && s.twin == TwinPresence::Up && !s.covering)
+            && self.joints[j].presence == Presence::Up
+    }
+
+    /// The shell sent joint `j`'s twin the active module's checkpoint at tick `k`: its answers
+    /// are compared again from `k`.
+    pub fn twin_resynced(&mut self, j: usize, k: u64) {
+        let Some(s) = self.standby[j].as_mut() else { return };
+        s.resync_due = false;
+        s.resyncs_in_a_row += 1;
+        s.compare_from = k;
+        s.twin_digest = None;
+        let slot = s.twin_slot();
+        self.emit(RunEvent::StandbyResynced { joint: j, slot });
     }
 
     /// Joint `j`'s active module lost its turn (`cause`): if its twin is up, the roles swap
@@ -479,6 +530,9 @@ impl Coordinator {
         s.up_since = k;
         s.ready = false;
         s.diverged = false;
+        s.resync_due = false;
+        s.resyncs_in_a_row = 0;
+        s.compare_from = k;
         s.newest = None;
         s.twin_digest = None;
         let slot = s.twin_slot();

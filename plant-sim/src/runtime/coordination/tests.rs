@@ -418,3 +418,69 @@ fn faults_of_the_same_tick_are_scheduled_in_plan_order() {
     .concat();
     assert_eq!(events(&mut c), expected);
 }
+
+/// Realtime, hot standby: a twin answer that differs from the active module's to the same
+/// tick makes a resync due; once it is sent, twin answers older than it are not compared, an
+/// equal answer ends the attempts, and three resyncs in a row without one end in a single
+/// divergence report, after which the twin is no longer resynced.
+#[test]
+fn a_realtime_twin_that_parts_is_resynced_and_reported_diverged_only_after_three_tries() {
+    let p = plan(vec![], RestartPolicy::Never);
+    let mut c = Coordinator::new(2, RunMode::Realtime, PERIOD, 42, &p).with_standby(&[true, false]);
+    c.ready_at_startup(0);
+    c.ready_at_startup(1);
+    assert!(!c.all_ready(), "the twin too");
+    c.twin_ready_at_startup(0);
+    assert!(c.all_ready());
+    c.start(0);
+    events(&mut c);
+    let parted = |k| JointCommand { torque_nm: -1.0, ..cmd(0, k) };
+    let resynced = RunEvent::StandbyResynced { joint: 0, slot: mrm_protocol::ModuleSlot::B };
+    c.active_answered(0, &cmd(0, 1));
+    c.twin_arrival(0, &cmd(0, 1), 1);
+    assert!(!c.twin_resync_due(0), "equal answers");
+    c.active_answered(0, &cmd(0, 2));
+    c.twin_arrival(0, &parted(2), 2);
+    assert!(c.twin_resync_due(0));
+    assert!(!c.twin_resync_due(1), "no standby there");
+    c.twin_resynced(0, 3);
+    assert_eq!(events(&mut c), vec![resynced.clone()]);
+    c.twin_arrival(0, &parted(2), 3);
+    assert!(!c.twin_resync_due(0), "an answer from before the resync is not compared");
+    c.active_answered(0, &cmd(0, 3));
+    c.twin_arrival(0, &cmd(0, 3), 3);
+    assert!(!c.twin_resync_due(0), "in step again");
+    // Three rounds of parting and resyncing with no equal answer between them, then a fourth.
+    for k in 4..7 {
+        c.active_answered(0, &cmd(0, k));
+        c.twin_arrival(0, &parted(k), k);
+        assert!(c.twin_resync_due(0), "attempt at tick {k}");
+        c.twin_resynced(0, k + 1);
+        assert_eq!(events(&mut c), vec![resynced.clone()]);
+    }
+    c.active_answered(0, &cmd(0, 7));
+    c.twin_arrival(0, &parted(7), 7);
+    assert!(!c.twin_resync_due(0), "no fourth attempt");
+    assert_eq!(events(&mut c), vec![RunEvent::StandbyDiverged { joint: 0, slot: mrm_protocol::ModuleSlot::B }]);
+    c.active_answered(0, &cmd(0, 8));
+    c.twin_arrival(0, &parted(8), 8);
+    assert!(!c.twin_resync_due(0) && events(&mut c).is_empty(), "reported once, left so");
+}
+
+/// Lockstep, hot standby: a difference is reported at once and never resynced (lockstep
+/// modules see the same measurements: a difference is a checkpoint that misses state).
+#[test]
+fn a_lockstep_twin_that_parts_is_reported_diverged_and_not_resynced() {
+    let p = plan(vec![], RestartPolicy::Never);
+    let mut c = Coordinator::new(2, RunMode::Lockstep, PERIOD, 42, &p).with_standby(&[true, false]);
+    c.ready_at_startup(0);
+    c.ready_at_startup(1);
+    c.twin_ready_at_startup(0);
+    c.start(0);
+    events(&mut c);
+    c.begin_twin_tick();
+    c.active_answered(0, &cmd(0, 0));
+    c.twin_arrival(0, &JointCommand { torque_nm: -1.0, ..cmd(0, 0) }, 0);
+    assert!(!c.twin_resync_due(0));
+    assert_eq!(events(&mut c), vec![RunEvent::StandbyDiverged { joint: 0, slot: mrm_protocol::ModuleSlot::B }]);
+}
