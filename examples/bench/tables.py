@@ -120,16 +120,18 @@ def integrator_name(robot):
     return "rk4 x10" if robot.endswith("plant.integrator=rk4") else "**rk4_adaptive** (default)"
 
 
+def config_cells(report):
+    """The cells of the real configurations (not the synthetic chain), each with its
+    in-process measurement."""
+    return [(c, in_process(report, c)) for c in report["cells"] if c["robot"] != "synthetic"]
+
+
 def integrators():
     """`mrm bench throughput --joints 6 --config configs/six_dof.toml --config configs/paper_2dof.toml
     --variant plant.integrator=rk4 --wait yield --ticks 10000 --repeats 3
     --json docs/bench/throughput_integrators.json`."""
-    r = load("throughput_integrators.json")
     t = header("config", "integrator", "distributed ticks/s", "bare ticks/s", "full/bare", "in-process ticks/s", "physics us/tick mean / p99", "evaluations/tick")
-    for c in r["cells"]:
-        if c["robot"] == "synthetic":
-            continue
-        m = in_process(r, c)
+    for c, m in config_cells(load("throughput_integrators.json")):
         t.append(row(c["robot"].split()[0], integrator_name(c["robot"]), ticks(c["full"]["ticks_per_s"]), ticks(c["bare"]["ticks_per_s"]), f"{c['full_over_bare']:.2f}", ticks(m["ticks_per_s"]), physics(m), f"{c['full']['evaluations_per_tick']:.1f}"))
     return t
 
@@ -138,12 +140,8 @@ def integrator_split():
     """Where a distributed tick goes beyond the bare transport's: the plant's physics (its mean
     wall time per tick in the distributed run), the controllers and the run loop (the in-process
     tick minus its physics), and the coordination left over (processes, shared memory, waits)."""
-    r = load("throughput_integrators.json")
     t = header("config", "integrator", "distributed us/tick", "bare us/tick", "gap us", "physics us", "controllers + loop us", "coordination us")
-    for c in r["cells"]:
-        if c["robot"] == "synthetic":
-            continue
-        m = in_process(r, c)
+    for c, m in config_cells(load("throughput_integrators.json")):
         full, bare = 1e6 / c["full"]["ticks_per_s"], 1e6 / c["bare"]["ticks_per_s"]
         phys = c["full"]["physics_us_mean"]
         ctrl = 1e6 / m["ticks_per_s"] - m["physics_us_mean"]
