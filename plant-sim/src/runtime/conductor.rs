@@ -191,16 +191,22 @@ impl<C: TickCore> Hub<C> {
         Ok(())
     }
 
-    fn send_restore<P: Peers>(&mut self, peers: &mut P, j: usize) -> Result<(), P::Stop> {
+    /// A restore of joint `j` for the current tick: warm from its newest checkpoint (the last
+    /// valid command, flagged `RESTORE_WARM | extra_flags`) when `warm` and there is one, else
+    /// cold.
+    fn restore_of(&self, j: usize, warm: bool, extra_flags: u32) -> JointRestore {
         let mut r = JointRestore { tick: self.core.tick(), joint: j as u32, ..Default::default() };
-        if self.warm_restart
-            && let Some(c) = self.core.last_good(j)
-        {
-            r.flags = RESTORE_WARM;
+        if warm && let Some(c) = self.core.last_good(j) {
+            r.flags = RESTORE_WARM | extra_flags;
             r.checkpoint = c.checkpoint;
             r.checkpoint_len = c.checkpoint_len;
             r.checkpoint_tick = c.tick;
         }
+        r
+    }
+
+    fn send_restore<P: Peers>(&mut self, peers: &mut P, j: usize) -> Result<(), P::Stop> {
+        let r = self.restore_of(j, self.warm_restart, 0);
         peers.restore(self.coord.active_slot(j), &r);
         self.coord.restored(j, r.flags & RESTORE_WARM != 0, peers.now_ns());
         self.flush(peers)
@@ -210,14 +216,7 @@ impl<C: TickCore> Hub<C> {
     /// last valid command), always warm: it is in step from the measurement of tick `k`.
     fn send_twin_restore<P: Peers>(&mut self, peers: &mut P, j: usize, k: u64) -> Result<(), P::Stop> {
         let Some(slot) = self.coord.twin_slot(j) else { return Ok(()) };
-        let mut r = JointRestore { tick: self.core.tick(), joint: j as u32, ..Default::default() };
-        if let Some(c) = self.core.last_good(j) {
-            r.flags = RESTORE_WARM;
-            r.checkpoint = c.checkpoint;
-            r.checkpoint_len = c.checkpoint_len;
-            r.checkpoint_tick = c.tick;
-        }
-        peers.restore(slot, &r);
+        peers.restore(slot, &self.restore_of(j, true, 0));
         self.coord.twin_restored(j, k);
         self.flush(peers)
     }
@@ -225,16 +224,8 @@ impl<C: TickCore> Hub<C> {
     /// Realtime: joint `j`'s twin, whose answers parted from the active module's, continues
     /// from the active module's newest checkpoint (the last valid command), from tick `k`.
     fn send_twin_resync<P: Peers>(&mut self, peers: &mut P, j: usize, k: u64) -> Result<(), P::Stop> {
-        let (Some(slot), Some(c)) = (self.coord.twin_slot(j), self.core.last_good(j)) else { return Ok(()) };
-        let r = JointRestore {
-            tick: k,
-            joint: j as u32,
-            flags: RESTORE_WARM | RESTORE_RESYNC,
-            checkpoint: c.checkpoint,
-            checkpoint_len: c.checkpoint_len,
-            checkpoint_tick: c.tick,
-            ..Default::default()
-        };
+        let r = self.restore_of(j, true, RESTORE_RESYNC);
+        let Some(slot) = self.coord.twin_slot(j).filter(|_| r.flags & RESTORE_WARM != 0) else { return Ok(()) };
         peers.restore(slot, &r);
         self.coord.twin_resynced(j, k);
         self.flush(peers)
