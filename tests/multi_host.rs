@@ -266,7 +266,10 @@ fn across_namespaces_a_killed_daemon_is_a_lost_host_and_its_joints_rejoin_when_i
     let work = format!("/tmp/mrm-host-b-{}", unique());
     let mut b = ns.daemon_b(&work);
     let out = temp_dir("ns-daemon");
-    let run = ns.realtime_run_with_remote_joint_1(&out, "5");
+    // 8 s: the kill falls at about 1 s and the loss is seen at about 3 s; the new daemon's QUIC
+    // session, the agent's start and its READY then took more than the 1.7 s a 5 s run left in
+    // one `.ci/run` (and in 1 of 23 loaded runs before).
+    let run = ns.realtime_run_with_remote_joint_1(&out, "8");
     // SIGKILL the daemon itself (the `mrm host` that `sh` exec'd into); its agent dies with it.
     let _ = b.0.kill();
     let _ = b.0.wait();
