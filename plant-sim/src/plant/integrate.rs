@@ -60,7 +60,7 @@ impl Plant {
     }
 
     /// `rk4_adaptive` over the tick starting at `t0` (docs/physics.md, "Integrator"):
-    /// `contact_substeps` (`[plant] contact_substeps`, default `substeps`) while an obstacle
+    /// `contact_substeps` (`[plant] contact_substeps`, default 80) while an obstacle
     /// is touched or within reach
     /// ([`Physics::contact_possible`](super::rhs::Physics::contact_possible)), else
     /// [`Plant::layer_substeps`]; a tick taken with fewer than all `substeps` is redone from

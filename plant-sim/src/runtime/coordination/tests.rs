@@ -419,14 +419,10 @@ fn faults_of_the_same_tick_are_scheduled_in_plan_order() {
     assert_eq!(events(&mut c), expected);
 }
 
-/// Realtime, hot standby: a twin answer that differs from the active module's to the same
-/// tick makes a resync due; once it is sent, twin answers older than it are not compared, an
-/// equal answer ends the attempts, and three resyncs in a row without one end in a single
-/// divergence report, after which the twin is no longer resynced.
-#[test]
-fn a_realtime_twin_that_parts_is_resynced_and_reported_diverged_only_after_three_tries() {
+/// Two joints, joint 0 with a hot standby, started (the twin's READY is awaited too), no faults.
+fn started_with_a_twin_on_joint_0(mode: RunMode) -> Coordinator {
     let p = plan(vec![], RestartPolicy::Never);
-    let mut c = Coordinator::new(2, RunMode::Realtime, PERIOD, 42, &p).with_standby(&[true, false]);
+    let mut c = Coordinator::new(2, mode, PERIOD, 42, &p).with_standby(&[true, false]);
     c.ready_at_startup(0);
     c.ready_at_startup(1);
     assert!(!c.all_ready(), "the twin too");
@@ -434,6 +430,16 @@ fn a_realtime_twin_that_parts_is_resynced_and_reported_diverged_only_after_three
     assert!(c.all_ready());
     c.start(0);
     events(&mut c);
+    c
+}
+
+/// Realtime, hot standby: a twin answer that differs from the active module's to the same
+/// tick makes a resync due; once it is sent, twin answers older than it are not compared, an
+/// equal answer ends the attempts, and three resyncs in a row without one end in a single
+/// divergence report, after which the twin is no longer resynced.
+#[test]
+fn a_realtime_twin_that_parts_is_resynced_and_reported_diverged_only_after_three_tries() {
+    let mut c = started_with_a_twin_on_joint_0(RunMode::Realtime);
     let parted = |k| JointCommand { torque_nm: -1.0, ..cmd(0, k) };
     let resynced = RunEvent::StandbyResynced { joint: 0, slot: mrm_protocol::ModuleSlot::B };
     c.active_answered(0, &cmd(0, 1));
@@ -471,13 +477,7 @@ fn a_realtime_twin_that_parts_is_resynced_and_reported_diverged_only_after_three
 /// modules see the same measurements: a difference is a checkpoint that misses state).
 #[test]
 fn a_lockstep_twin_that_parts_is_reported_diverged_and_not_resynced() {
-    let p = plan(vec![], RestartPolicy::Never);
-    let mut c = Coordinator::new(2, RunMode::Lockstep, PERIOD, 42, &p).with_standby(&[true, false]);
-    c.ready_at_startup(0);
-    c.ready_at_startup(1);
-    c.twin_ready_at_startup(0);
-    c.start(0);
-    events(&mut c);
+    let mut c = started_with_a_twin_on_joint_0(RunMode::Lockstep);
     c.begin_twin_tick();
     c.active_answered(0, &cmd(0, 0));
     c.twin_arrival(0, &JointCommand { torque_nm: -1.0, ..cmd(0, 0) }, 0);
