@@ -20,6 +20,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::*;
+use mrm_protocol::ModuleSlot;
+use mrm_protocol::events::TakeoverCause;
 use supervisor::remote::session::{self, Credentials, Role};
 use supervisor::remote::{Hello, Order, Report, order_key, report_key, supervisor_key, up_key};
 use support::*;
@@ -68,6 +70,58 @@ fn loopback_lockstep_with_joints_on_two_hosts_and_planned_faults_is_byte_identic
     assert_eq!(s["joints"][1]["restarts"], 1);
     // The remote agents ran from the daemons' work directories, with the spec sent over zenoh.
     assert!(std::fs::read_dir(&wb).unwrap().flatten().any(|run| run.path().join("joint_1.json").is_file()));
+}
+
+#[test]
+fn loopback_a_twin_on_another_host_than_its_joints_module_takes_over_at_the_kills_tick_as_a_local_twin_does() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port());
+    let work = temp_dir("twin-hosts");
+    let (wb, wc) = (work.join("b"), work.join("c"));
+    let _b = daemon(&endpoint, "b", wb.to_str().unwrap());
+    let _c = daemon(&endpoint, "c", wc.to_str().unwrap());
+    let out = temp_dir("twin-remote");
+    let args = [
+        "--duration",
+        "2",
+        "--no-csv",
+        "--no-reference",
+        "--listen",
+        &endpoint,
+        "--set",
+        "runtime.standby=hot",
+        "--set",
+        "joint[1].host=b",
+        "--set",
+        "joint[1].standby_host=c",
+        "--fault",
+        "kill:joint=joint2@1s",
+    ];
+    ok(&run_config("paper_2dof.toml", &out, &args));
+    assert_eq!(
+        trajectory(&out),
+        fault_free("twin-ref", "2").1,
+        "q, qd and the applied torque of every tick are the fault-free run's"
+    );
+    let s = summary(&out);
+    let fault = &s["faults"][0];
+    assert_eq!((fault["takeover_ticks"].as_u64(), fault["fallback_ticks"].as_u64()), (Some(0), Some(0)), "{fault}");
+    assert!(fault["standby_restored_ms"].as_f64().is_some(), "the restarted module on b is in step: {fault}");
+    let hosts = s["hosts"].as_array().unwrap();
+    assert_eq!((hosts[0]["name"].as_str(), hosts[0]["joints"].clone()), (Some("b"), serde_json::json!([1])));
+    assert_eq!((hosts[1]["name"].as_str(), hosts[1]["standby_joints"].clone()), (Some("c"), serde_json::json!([1])));
+    assert!(has_event(&out, |e| matches!(e,
+        RunEvent::ProcessStarted { process, command, .. } if process == "agent-1b" && command.contains("on host c"))));
+    // The twin took over at the kill's tick; the killed module's restart on b became the twin,
+    // warm from the twin's state, and stayed equal to it (no standby_diverged).
+    assert_eq!(
+        standby_events(&out),
+        vec![
+            (1000, RunEvent::StandbyTakeover { joint: 1, slot: ModuleSlot::B, cause: TakeoverCause::Kill }),
+            (1100, RunEvent::StandbyUp { joint: 1, slot: ModuleSlot::A }),
+        ]
+    );
+    assert!(wc.read_dir().unwrap().flatten().any(|run| run.path().join("joint_1b.json").is_file()), "the twin ran on c");
 }
 
 #[test]
@@ -226,6 +280,52 @@ fn across_namespaces_a_lockstep_run_with_every_joint_remote_is_byte_identical() 
     assert_eq!(summary(&out)["hosts"][0]["protection"], "mutual_tls", "the namespaces speak mutual TLS");
     // The daemon's /tmp is its own tmpfs: its work directory is not on this side.
     assert!(!Path::new(&work).exists());
+}
+
+#[test]
+fn across_namespaces_a_twin_on_the_other_host_is_restarted_there_and_takes_over_a_killed_local_module_at_the_same_tick() {
+    let _serial = serial();
+    let Some(ns) = Namespaces::create() else { return };
+    let work = format!("/tmp/mrm-host-b-{}", unique());
+    let _b = ns.daemon_b(&work);
+    let out = temp_dir("ns-twin");
+    // Joint 1's module runs beside the plant in namespace a, its twin on host b: first the
+    // twin is killed (its daemon restarts it, warm from the module's state), then the module.
+    let extra = [
+        "--duration",
+        "2",
+        "--no-csv",
+        "--no-reference",
+        "--set",
+        "runtime.standby=hot",
+        "--set",
+        "joint[1].standby_host=b",
+        "--fault",
+        "kill:joint=joint2@0.5s,target=standby",
+        "--fault",
+        "kill:joint=joint2@1s",
+    ];
+    ok(&ns.run_in_a("paper_2dof.toml", &out, &extra).output().unwrap());
+    assert_eq!(
+        trajectory(&out),
+        fault_free("twin-ref", "2").1,
+        "q, qd and the applied torque of every tick are the fault-free run's"
+    );
+    let s = summary(&out);
+    assert_eq!(s["hosts"][0]["standby_joints"], serde_json::json!([1]), "{}", s["hosts"]);
+    assert_eq!(s["hosts"][0]["protection"], "mutual_tls");
+    assert_eq!(s["joints"][1]["fallback_ticks"], 0);
+    assert_eq!(
+        standby_events(&out),
+        vec![
+            (500, RunEvent::StandbyDown { joint: 1, slot: ModuleSlot::B, cause: TakeoverCause::Kill }),
+            (600, RunEvent::StandbyUp { joint: 1, slot: ModuleSlot::B }),
+            (1000, RunEvent::StandbyTakeover { joint: 1, slot: ModuleSlot::B, cause: TakeoverCause::Kill }),
+            (1100, RunEvent::StandbyUp { joint: 1, slot: ModuleSlot::A }),
+        ]
+    );
+    assert!(has_event(&out, |e| matches!(e,
+        RunEvent::ProcessKilled { joint: 1, process, place: Some(p), .. } if process == "agent-1b" && p.contains("on host b"))));
 }
 
 #[test]
@@ -690,25 +790,53 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
     {
         order(&Order::Welcome { run_id: run_id.clone() });
         std::thread::sleep(Duration::from_millis(200));
-        order(&Order::Spawn { joint: 0, token: 5 + k as u64, key: "0".repeat(64), spec: Box::new(spec(&run_id)), bare: true });
+        order(&Order::Spawn {
+            joint: 0,
+            slot: mrm_protocol::ModuleSlot::A,
+            token: 5 + k as u64,
+            key: "0".repeat(64),
+            spec: Box::new(spec(&run_id)),
+            bare: true,
+        });
         let refused = next_spawn_failure();
         assert!(refused.contains("not in a run"), "{run_id}: {refused}");
     }
     // A welcome into a run whose supervisor's liveliness token is not there is refused.
     order(&Order::Welcome { run_id: "okrun2".into() });
     std::thread::sleep(Duration::from_millis(200));
-    order(&Order::Spawn { joint: 0, token: 8, key: "0".repeat(64), spec: Box::new(spec("okrun2")), bare: true });
+    order(&Order::Spawn {
+        joint: 0,
+        slot: mrm_protocol::ModuleSlot::A,
+        token: 8,
+        key: "0".repeat(64),
+        spec: Box::new(spec("okrun2")),
+        bare: true,
+    });
     let refused = next_spawn_failure();
     assert!(refused.contains("not in a run"), "a welcome without its supervisor's token: {refused}");
     // Welcomed into a run with a supervisor token, a spawn for another run id is refused too.
     let _supervisor = rogue.liveliness().declare_token(supervisor_key("okrun1")).wait().unwrap();
     order(&Order::Welcome { run_id: "okrun1".into() });
     std::thread::sleep(Duration::from_millis(300));
-    order(&Order::Spawn { joint: 0, token: 9, key: "0".repeat(64), spec: Box::new(spec("../x")), bare: true });
+    order(&Order::Spawn {
+        joint: 0,
+        slot: mrm_protocol::ModuleSlot::A,
+        token: 9,
+        key: "0".repeat(64),
+        spec: Box::new(spec("../x")),
+        bare: true,
+    });
     let refused = next_spawn_failure();
     assert!(refused.contains("is for run ../x"), "{refused}");
     // A signal names its run: one for another run's agent is refused, the run's own is sent.
-    order(&Order::Spawn { joint: 0, token: 10, key: "0".repeat(64), spec: Box::new(spec("okrun1")), bare: true });
+    order(&Order::Spawn {
+        joint: 0,
+        slot: mrm_protocol::ModuleSlot::A,
+        token: 10,
+        key: "0".repeat(64),
+        spec: Box::new(spec("okrun1")),
+        bare: true,
+    });
     let pid = loop {
         match next_report() {
             Report::Spawned { pid, .. } => break pid,
@@ -717,10 +845,22 @@ fn crafted_welcome_and_spawn_orders_with_path_run_ids_create_nothing_outside_the
         }
     };
     let alive = || std::path::Path::new(&format!("/proc/{pid}")).exists();
-    order(&Order::Signal { run_id: "okrun9".into(), joint: 0, token: 10, signal: libc::SIGKILL });
+    order(&Order::Signal {
+        run_id: "okrun9".into(),
+        joint: 0,
+        slot: mrm_protocol::ModuleSlot::A,
+        token: 10,
+        signal: libc::SIGKILL,
+    });
     std::thread::sleep(Duration::from_millis(300));
     assert!(alive(), "a signal for another run reached the agent");
-    order(&Order::Signal { run_id: "okrun1".into(), joint: 0, token: 10, signal: libc::SIGKILL });
+    order(&Order::Signal {
+        run_id: "okrun1".into(),
+        joint: 0,
+        slot: mrm_protocol::ModuleSlot::A,
+        token: 10,
+        signal: libc::SIGKILL,
+    });
     let status = loop {
         if let Report::Exited { status, .. } = next_report() {
             break status;

@@ -173,7 +173,8 @@ fn with_certificates_each_host_reaches_only_its_own_keys_and_a_stranger_nothing(
         commands.put(mrm_protocol::wire::encode(&c, &mut buf)).attachment(&7u64.to_le_bytes()[..]).wait().unwrap();
         if k % 20 == 0 {
             let _ = rogue.put(report_key("b"), serde_json::to_string(&Report::Hello(hello.clone())).unwrap()).wait();
-            let exited = Report::Exited { joint: 1, token: k, status: 9, log_tail: String::new() };
+            let exited =
+                Report::Exited { joint: 1, slot: mrm_protocol::ModuleSlot::A, token: k, status: 9, log_tail: String::new() };
             let _ = rogue.put(report_key("b"), serde_json::to_string(&exited).unwrap()).wait();
             let m = mrm_protocol::JointMeasurement { tick: 1500 + k, joint: 1, ..Default::default() };
             let _ = rogue.put(down_key(&id, 1), mrm_protocol::wire::encode(&m, &mut buf).to_vec()).wait();

@@ -10,41 +10,8 @@ mod common;
 use std::path::Path;
 
 use common::*;
-use mrm_protocol::events::{EventRecord, RunEvent, TakeoverCause, read_events};
+use mrm_protocol::events::{RunEvent, TakeoverCause, read_events};
 use mrm_protocol::{ModuleSlot, record};
-
-/// The (q, qd, applied torque) bits of every tick and joint of a run.
-fn trajectory(dir: &Path) -> Vec<[u64; 3]> {
-    let (_, records, truncated) = record::read_log(&dir.join("ticks.bin")).unwrap();
-    assert!(!truncated);
-    records.iter().flat_map(|r| r.joints.iter().map(|j| [j.q.to_bits(), j.qd.to_bits(), j.tau_applied.to_bits()])).collect()
-}
-
-fn standby_events(dir: &Path) -> Vec<(u64, RunEvent)> {
-    read_events(dir)
-        .into_iter()
-        .filter(|e: &EventRecord| {
-            matches!(
-                e.event,
-                RunEvent::StandbyTakeover { .. }
-                    | RunEvent::StandbyUp { .. }
-                    | RunEvent::StandbyDown { .. }
-                    | RunEvent::StandbyDiverged { .. }
-                    | RunEvent::FallbackStart { .. }
-                    | RunEvent::JointDown { .. }
-            )
-        })
-        .map(|e| (e.tick.unwrap_or(0), e.event))
-        .collect()
-}
-
-fn fault_free(label: &str, duration: &str) -> (TempDir, Vec<[u64; 3]>) {
-    let dir = temp_dir(label);
-    let o = run_config("paper_2dof.toml", &dir, &["--duration", duration, "--no-csv"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let t = trajectory(&dir);
-    (dir, t)
-}
 
 fn with_standby(label: &str, duration: &str, faults: &[&str]) -> TempDir {
     let dir = temp_dir(label);
@@ -136,6 +103,35 @@ fn a_stalled_module_loses_its_turn_and_is_replaced_once_it_moves_again() {
 }
 
 #[test]
+fn delay_and_drop_on_the_twins_link_leave_a_lockstep_takeover_at_a_planned_fault_as_it_is() {
+    let _serial = serial();
+    let (_ref_dir, reference) = fault_free("standby-ref-link", "4");
+    // The twins' answers arrive 5 ms late (joint2) or not at all (joint1) from 1 s to 3 s; the
+    // active modules are killed (joint2) and stalled (joint1) at 2 s. A planned fault swaps the
+    // roles before the tick's answers: the former twin answers as the active module, on the
+    // joint's own link, and the restarted module becomes the twin behind the faulty link.
+    let dir = with_standby(
+        "standby-link",
+        "4",
+        &[
+            "delay:joint=joint2@1s..3s,d=5ms,target=standby",
+            "drop:joint=joint1@1s..3s,p=1,target=standby",
+            "kill:joint=joint2@2s",
+            "stall:joint=joint1@2s..2.5s",
+        ],
+    );
+    assert_eq!(trajectory(&dir), reference, "q, qd and the applied torque of every tick are the fault-free run's");
+    let events = standby_events(&dir);
+    assert!(events.contains(&(2000, RunEvent::StandbyTakeover { joint: 1, slot: ModuleSlot::B, cause: TakeoverCause::Kill })));
+    assert!(events.contains(&(2000, RunEvent::StandbyTakeover { joint: 0, slot: ModuleSlot::B, cause: TakeoverCause::Stall })));
+    // Held-back answers are never compared with the active module's answers to later ticks.
+    assert!(!events.iter().any(|(_, e)| matches!(e, RunEvent::StandbyDiverged { .. })), "{events:?}");
+    let s = summary(&dir);
+    assert_eq!((s["faults"][0]["target"].as_str(), s["faults"][1]["target"].as_str()), (Some("standby"), Some("standby")));
+    assert_eq!((s["joints"][0]["fallback_ticks"].as_u64(), s["joints"][1]["fallback_ticks"].as_u64()), (Some(0), Some(0)));
+}
+
+#[test]
 fn killing_both_modules_of_a_joint_falls_back_as_without_a_standby() {
     let _serial = serial();
     let dir = with_standby("standby-both", "4", &["kill:joint=joint2@2s", "kill:joint=joint2@2s,target=standby"]);
@@ -209,8 +205,10 @@ fn standby_where_it_cannot_work_is_refused_before_the_run() {
     for (args, needle) in [
         (vec!["--set", "runtime.standby=hot", "--in-process"], "in-process"),
         (vec!["--fault", "kill:joint=joint2@1s,target=standby"], "has no hot standby"),
-        (vec!["--set", "runtime.standby=hot", "--fault", "drop:joint=joint2@1s..2s,p=0.5,target=standby"], "not on one module"),
         (vec!["--set", "runtime.standby=warm"], "standby"),
+        (vec!["--set", "joint[1].standby_host=b"], "no twin runs on host 'b'"),
+        (vec!["--set", "runtime.standby=hot", "--set", "joint[1].standby_host=b/c"], "a host name is"),
+        (vec!["--set", "runtime.standby=hot", "--set", "joint[1].standby_host=b"], "needs an endpoint to listen on"),
     ] {
         let mut full = vec!["run", cfg, "--out", out, "-q", "--duration", "2"];
         full.extend_from_slice(&args);

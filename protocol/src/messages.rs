@@ -206,7 +206,9 @@ pub mod control {
 /// standby"). Slot a is the joint's only module without a standby; the plant applies the
 /// commands of one slot (the active module) while the other's process (the twin) runs the
 /// same controller on the same measurements. A takeover swaps the roles, not the slots.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum ModuleSlot {
     /// Slot a: `mrm/joint/<i>/command`, process `agent-<i>`.
@@ -235,9 +237,15 @@ impl ModuleSlot {
 
     /// The name of joint `j`'s process in this slot: `agent-<j>` or `agent-<j>b`.
     pub fn process_name(self, j: usize) -> String {
+        format!("agent-{j}{}", self.suffix())
+    }
+
+    /// What names of slot b's things add to slot a's: `""` or `"b"` (`agent-1b`,
+    /// `joint_1b.json`, zenoh's `mrm/run/<id>/joint/1b/down`).
+    pub fn suffix(self) -> &'static str {
         match self {
-            ModuleSlot::A => format!("agent-{j}"),
-            ModuleSlot::B => format!("agent-{j}b"),
+            ModuleSlot::A => "",
+            ModuleSlot::B => "b",
         }
     }
 }

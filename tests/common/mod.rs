@@ -71,6 +71,45 @@ pub fn run_config(config: &str, out: &Path, extra: &[&str]) -> Output {
     run(&args)
 }
 
+/// The (q, qd, applied torque) bits of every tick and joint of a run's `ticks.bin`: what a
+/// hot standby takeover must leave as the fault-free run has it.
+pub fn trajectory(dir: &Path) -> Vec<[u64; 3]> {
+    let (_, records, truncated) = mrm_protocol::record::read_log(&dir.join("ticks.bin")).unwrap();
+    assert!(!truncated);
+    records.iter().flat_map(|r| r.joints.iter().map(|j| [j.q.to_bits(), j.qd.to_bits(), j.tau_applied.to_bits()])).collect()
+}
+
+/// paper_2dof for `duration` s without faults, all local: its directory and the trajectory a
+/// hot standby takeover must leave as it is.
+pub fn fault_free(label: &str, duration: &str) -> (TempDir, Vec<[u64; 3]>) {
+    let dir = temp_dir(label);
+    let o = run_config("paper_2dof.toml", &dir, &["--duration", duration, "--no-csv"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = trajectory(&dir);
+    (dir, t)
+}
+
+/// A run's hot standby events and what a joint's service loses, as (tick, event): takeovers,
+/// twins up, down and diverged, fallback starts, joints declared down.
+pub fn standby_events(dir: &Path) -> Vec<(u64, mrm_protocol::events::RunEvent)> {
+    use mrm_protocol::events::RunEvent;
+    mrm_protocol::events::read_events(dir)
+        .into_iter()
+        .filter(|e| {
+            matches!(
+                e.event,
+                RunEvent::StandbyTakeover { .. }
+                    | RunEvent::StandbyUp { .. }
+                    | RunEvent::StandbyDown { .. }
+                    | RunEvent::StandbyDiverged { .. }
+                    | RunEvent::FallbackStart { .. }
+                    | RunEvent::JointDown { .. }
+            )
+        })
+        .map(|e| (e.tick.unwrap_or(0), e.event))
+        .collect()
+}
+
 /// The summary of a run directory.
 pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json")).unwrap()

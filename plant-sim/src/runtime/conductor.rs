@@ -16,7 +16,7 @@
 //! ```
 //!
 //! The realtime loop of the plant process uses the same [`Hub`] for everything but the
-//! collection, which follows the wall clock there. Events go to [`Peers::event`] in the order
+//! collection, which follows the wall clock there, and polls every tick. Events go to [`Peers::event`] in the order
 //! they happen, each with the tick it belongs to.
 
 use std::time::{Duration, Instant};
@@ -41,8 +41,8 @@ pub trait Peers {
     /// announces itself to `coord`).
     fn event(&mut self, tick: u64, event: &RunEvent, coord: &mut Coordinator) -> Result<(), Self::Stop>;
 
-    /// Every [`POLL_EVERY_TICKS`] ticks and while waiting: control messages, status,
-    /// progress, termination. May report deaths to `coord`.
+    /// Every [`POLL_EVERY_TICKS`] ticks in lockstep, every tick in realtime, and while
+    /// waiting: control messages, status, progress, termination. May report deaths to `coord`.
     fn poll(&mut self, progress: Progress, coord: &mut Coordinator) -> Result<(), Self::Stop>;
 
     /// Hands the agent in `slot` of joint `restore.joint` its restore (warm or cold) before
@@ -298,7 +298,7 @@ impl<C: TickCore> Hub<C> {
     pub fn drain<P: Peers>(&mut self, peers: &mut P, j: usize, tick: u64, lockstep: bool) -> Result<(), P::Stop> {
         if let Some(twin) = self.coord.twin_slot(j) {
             while let Some(cmd) = peers.receive(j, twin) {
-                self.coord.twin_arrival(j, &cmd, tick);
+                self.coord.twin_arrival(j, &cmd, tick, peers.now_ns());
             }
         }
         let active = self.coord.active_slot(j);

@@ -264,9 +264,11 @@ fn realtime<C: TickCore>(hub: &mut Hub<C>, peers: &mut PlantPeers<'_>) -> Result
         if k == ticks {
             break;
         }
-        if k.is_multiple_of(conductor::POLL_EVERY_TICKS) {
-            hub.poll(peers)?;
-        }
+        // Every tick: the supervisor's report of a module's death is what swaps a hot
+        // standby's roles in realtime, and read every 64 ticks it came up to 64 ms late (a
+        // takeover 33.6 ms after the kill, measured, where the twin could not cover). A poll
+        // is one subscriber read and a clock read.
+        hub.poll(peers)?;
         hub.begin_tick(peers, k, restart_wait)?;
         peers.latency.set_window(hub.coord.disturbing().map(|i| (i, hub.coord.fault_joint(i))));
         hub.publish_measurements(peers, scheduled, spec.timestamps);

@@ -552,8 +552,9 @@ fn run(command: Command) -> Result<(), CliError> {
         eprintln!("  latency: {}", l.one_line());
     }
     for h in &s.hosts {
+        let twins = if h.standby_joints.is_empty() { String::new() } else { format!(", twins of {:?}", h.standby_joints) };
         eprintln!(
-            "  host {:<12} joints {:?}, lost {} time(s), {} command(s) refused, {}",
+            "  host {:<12} joints {:?}{twins}, lost {} time(s), {} command(s) refused, {}",
             h.name,
             h.joints,
             h.losses,

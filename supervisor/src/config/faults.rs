@@ -66,8 +66,8 @@ pub struct FaultConfig {
     /// `corrupt`: `nan`, `inf`, `absurd`, `stale_tick` or `wrong_joint`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value: Option<CorruptValue>,
-    /// Which of the joint's modules: `active` (default) or `standby` (its hot standby twin;
-    /// kill, stall and corrupt).
+    /// Which of the joint's modules: `active` (default) or `standby` (its hot standby twin:
+    /// kill and stall its process, corrupt its answers, delay and drop them on its link).
     #[serde(default, skip_serializing_if = "FaultTarget::is_active")]
     pub target: FaultTarget,
     /// Where it came from when not from the file (`--fault SPEC`), for error messages.

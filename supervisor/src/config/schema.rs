@@ -340,6 +340,11 @@ pub struct JointConfig {
     /// This joint's hot standby: `none` or `hot` (default: `[runtime] standby`, else `none`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub standby: Option<Standby>,
+    /// The host whose daemon (`mrm host --name NAME`) runs this joint's hot standby twin; none:
+    /// this machine. Needs `standby = "hot"`; a twin on another machine than the joint's module
+    /// is the point of the redundancy (docs/faults.md, "Hot standby").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub standby_host: Option<String>,
 }
 
 /// A whole configuration file.

@@ -25,7 +25,7 @@ use zenoh::Wait;
 
 use super::seal::{Direction, Key, Opener, Refusal, Sealer};
 use super::session::{self, Role, declare_error};
-use super::{RemoteError, down_key, up_key};
+use super::{ModuleId, RemoteError, module_down_key, module_up_key};
 
 /// How the remote agent reaches its gateway.
 #[derive(Clone, Debug)]
@@ -104,9 +104,11 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
     };
     let session = session::open(Role::Connect, link.connect, link.credentials, None)?;
     let j = spec.joint;
-    let down = session.declare_subscriber(down_key(&spec.run_id, j)).wait().map_err(declare_error("down subscriber"))?;
+    let module = ModuleId { joint: j, slot: spec.module_slot };
+    let down =
+        session.declare_subscriber(module_down_key(&spec.run_id, module)).wait().map_err(declare_error("down subscriber"))?;
     let up = session
-        .declare_publisher(up_key(&spec.run_id, j))
+        .declare_publisher(module_up_key(&spec.run_id, module))
         .express(true)
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .wait()
@@ -133,6 +135,9 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
     let stamp = || if spec.timestamps { clock::monotonic_ns() } else { 0 };
     let spin = Duration::from_micros(spec.spin_us);
     let mut warm = false;
+    // A hot standby joint's module waits for the plant's restore before its first step (as
+    // the local agent does): a measurement that overtook it is not answered.
+    let mut restored = !spec.await_restore;
     let outcome = loop {
         let Some(sample) = super::receive(&down, spec.wait, spin) else {
             if wait::termination_requested() {
@@ -159,13 +164,16 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
             Some(JointRestore::TAG) => {
                 match wire::decode::<JointRestore>(&frame).filter(|r| r.joint as usize == j) {
                     None => refused.malformed(j),
-                    Some(r) => match &bridge {
-                        // The program reports its own warm start in its commands.
-                        Some(b) => b.restore(&r),
-                        // Warm only if the controller took the checkpoint (a refused one, or one
-                        // arriving after the first measurement, leaves it as it was).
-                        None => warm |= responder.restore(&r),
-                    },
+                    Some(r) => {
+                        restored = true;
+                        match &bridge {
+                            // The program reports its own warm start in its commands.
+                            Some(b) => b.restore(&r),
+                            // Warm only if the controller took the checkpoint (a refused one, or
+                            // one arriving after the first measurement, leaves it as it was).
+                            None => warm |= responder.restore(&r),
+                        }
+                    }
                 }
             }
             Some(JointMeasurement::TAG) => {
@@ -173,6 +181,9 @@ pub fn run(spec: &AgentSpec, link: &RemoteLink<'_>, bare: bool, program: Option<
                     refused.malformed(j);
                     continue;
                 };
+                if !restored {
+                    continue;
+                }
                 let mut cmd = match bridge.as_mut() {
                     None => responder.respond(&m, receive_ns),
                     Some(b) => match b.respond(&m, Duration::from_millis(100)) {

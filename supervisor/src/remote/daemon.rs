@@ -31,7 +31,7 @@ use zenoh::{Session, Wait};
 
 use super::session::{self, Role, declare_error};
 use super::{
-    Hello, Order, RemoteError, Report, alive_key, boot_id, fingerprint, order_key, report_key, valid_host_name, version,
+    Hello, ModuleId, Order, RemoteError, Report, alive_key, boot_id, fingerprint, order_key, report_key, valid_host_name, version,
 };
 use crate::run::spawn::RunChild;
 use joint_agent::agent::AgentSpec;
@@ -98,7 +98,7 @@ struct Daemon {
     work_dir: PathBuf,
     session: Session,
     run_id: Option<String>,
-    agents: BTreeMap<usize, Agent>,
+    agents: BTreeMap<ModuleId, Agent>,
     /// Refused because a connected daemon holds this name: keep saying hello.
     standby: bool,
     /// This process's random id (orders come on its own key).
@@ -194,8 +194,8 @@ pub fn main(opts: HostOptions) -> ExitCode {
     }
 }
 
-/// Agents one daemon runs at most (one per joint of a run).
-const MAX_AGENTS: usize = crate::config::MAX_JOINTS;
+/// Agents one daemon runs at most (one per joint of a run and one per twin).
+const MAX_AGENTS: usize = 2 * crate::config::MAX_JOINTS;
 
 /// Makes `dir` readable by this user only (specs and logs of the daemon's agents).
 fn private(dir: &std::path::Path) -> std::io::Result<()> {
@@ -403,8 +403,10 @@ impl Daemon {
                     self.standby = true;
                 }
             }
-            Order::Spawn { joint, token, key, spec, bare } => self.spawn(joint, token, &key, &spec, bare),
-            Order::Signal { run_id, joint, token, signal } => {
+            Order::Spawn { joint, slot, token, key, spec, bare } => {
+                self.spawn(ModuleId { joint, slot }, token, &key, &spec, bare)
+            }
+            Order::Signal { run_id, joint, slot, token, signal } => {
                 if self.run_id.as_deref() != Some(run_id.as_str()) {
                     eprintln!("host {}: signal for run {run_id} refused: this host is not in it", self.name);
                     return None;
@@ -415,7 +417,7 @@ impl Daemon {
                     eprintln!("host {}: signal {signal} for joint {joint} refused", self.name);
                     return None;
                 }
-                if let Some(a) = self.agents.get(&joint).filter(|a| a.token == token) {
+                if let Some(a) = self.agents.get(&ModuleId { joint, slot }).filter(|a| a.token == token) {
                     a.child.signal(signal);
                 }
             }
@@ -433,48 +435,50 @@ impl Daemon {
         None
     }
 
-    fn spawn(&mut self, joint: usize, token: u64, key: &str, spec: &AgentSpec, bare: bool) {
+    fn spawn(&mut self, module: ModuleId, token: u64, key: &str, spec: &AgentSpec, bare: bool) {
+        let (joint, slot) = (module.joint, module.slot);
+        let failed = |error: String| Report::SpawnFailed { joint, slot, token, error };
         // An order that cannot be carried out is reported, never dropped silently.
         let run_id = match &self.run_id {
-            None => {
-                let error = "this host is not in a run (no welcome yet)".to_string();
-                return self.report(&Report::SpawnFailed { joint, token, error });
-            }
-            Some(r) if *r != spec.run_id || spec.joint != joint => {
-                let error = format!("the spawn order is for run {} joint {}, this host is in run {r}", spec.run_id, spec.joint);
-                return self.report(&Report::SpawnFailed { joint, token, error });
+            None => return self.report(&failed("this host is not in a run (no welcome yet)".to_string())),
+            Some(r) if *r != spec.run_id || spec.joint != joint || spec.module_slot != slot => {
+                let error = format!(
+                    "the spawn order is for run {} {}, this host is in run {r}",
+                    spec.run_id,
+                    ModuleId { joint: spec.joint, slot: spec.module_slot }
+                );
+                return self.report(&failed(error));
             }
             Some(r) => r.clone(),
         };
         if super::seal::from_hex(key).is_none() {
-            let error = "the spawn order's key is not 64 hex digits".to_string();
-            return self.report(&Report::SpawnFailed { joint, token, error });
+            return self.report(&failed("the spawn order's key is not 64 hex digits".to_string()));
         }
-        if self.agents.len() >= MAX_AGENTS && !self.agents.contains_key(&joint) {
-            let error = format!("this host runs {MAX_AGENTS} agents already");
-            return self.report(&Report::SpawnFailed { joint, token, error });
+        if self.agents.len() >= MAX_AGENTS && !self.agents.contains_key(&module) {
+            return self.report(&failed(format!("this host runs {MAX_AGENTS} agents already")));
         }
-        if let Some(mut old) = self.agents.remove(&joint) {
+        if let Some(mut old) = self.agents.remove(&module) {
             old.child.signal(libc::SIGKILL);
             let s = old.child.stop(Duration::from_secs(1));
-            self.report(&Report::Exited { joint, token: old.token, status: raw(s), log_tail: old.child.log_tail(8) });
+            self.report(&Report::Exited { joint, slot, token: old.token, status: raw(s), log_tail: old.child.log_tail(8) });
         }
-        match self.start(&run_id, joint, key, spec, bare) {
+        match self.start(&run_id, module, key, spec, bare) {
             Ok(child) => {
-                self.report(&Report::Spawned { joint, token, pid: child.pid() });
-                self.agents.insert(joint, Agent { token, child });
+                self.report(&Report::Spawned { joint, slot, token, pid: child.pid() });
+                self.agents.insert(module, Agent { token, child });
             }
-            Err(error) => self.report(&Report::SpawnFailed { joint, token, error: error.to_string() }),
+            Err(error) => self.report(&failed(error.to_string())),
         }
     }
 
-    /// Writes the spec and starts `mrm agent` on it, its output to `logs/agent-<joint>.log`.
-    fn start(&self, run_id: &str, joint: usize, key: &str, spec: &AgentSpec, bare: bool) -> Result<RunChild, StartError> {
+    /// Writes the spec and starts `mrm agent` on it, its output to `logs/agent-<joint>.log`
+    /// (a twin's: `logs/agent-<joint>b.log`).
+    fn start(&self, run_id: &str, module: ModuleId, key: &str, spec: &AgentSpec, bare: bool) -> Result<RunChild, StartError> {
         let dir = self.work_dir.join(run_id);
         let logs = dir.join("logs");
         std::fs::create_dir_all(&logs).map_err(|source| StartError::Write { path: logs.clone(), source })?;
         private(&dir).map_err(|source| StartError::Write { path: dir.clone(), source })?;
-        let spec_path = dir.join(format!("joint_{joint}.json"));
+        let spec_path = dir.join(format!("joint_{}.json", module.chunk()));
         let text = serde_json::to_string_pretty(spec).expect("an agent spec serialises");
         std::fs::write(&spec_path, text).map_err(|source| StartError::Write { path: spec_path.clone(), source })?;
         let program = match &spec.module_program {
@@ -515,17 +519,19 @@ impl Daemon {
             args.extend(["--module-program", p.as_str()]);
         }
         let envs = [(super::seal::KEY_ENV, key)];
-        RunChild::spawn(&format!("agent-{joint}"), &exe, &args, &envs, &logs.join(format!("agent-{joint}.log")), None)
+        let name = module.process_name();
+        RunChild::spawn(&name, &exe, &args, &envs, &logs.join(format!("{name}.log")), None)
             .map_err(|source| StartError::Spawn { exe, source })
     }
 
     /// Reports the agents that exited.
     fn reap(&mut self) {
-        let exited: Vec<usize> = self.agents.iter_mut().filter_map(|(j, a)| a.child.poll().map(|_| *j)).collect();
-        for j in exited {
-            let a = self.agents.remove(&j).expect("agent");
+        let exited: Vec<ModuleId> = self.agents.iter_mut().filter_map(|(m, a)| a.child.poll().map(|_| *m)).collect();
+        for m in exited {
+            let a = self.agents.remove(&m).expect("agent");
             let status = a.child.exited.map(raw).unwrap_or(0);
-            self.report(&Report::Exited { joint: j, token: a.token, status, log_tail: a.child.log_tail(8) });
+            let log_tail = a.child.log_tail(8);
+            self.report(&Report::Exited { joint: m.joint, slot: m.slot, token: a.token, status, log_tail });
         }
     }
 
@@ -537,10 +543,11 @@ impl Daemon {
             a.child.signal(libc::SIGTERM);
         }
         let agents = std::mem::take(&mut self.agents);
-        for (j, mut a) in agents {
+        for (m, mut a) in agents {
             let s = a.child.stop(Duration::from_secs(5));
             if report {
-                self.report(&Report::Exited { joint: j, token: a.token, status: raw(s), log_tail: a.child.log_tail(8) });
+                let (joint, slot, log_tail) = (m.joint, m.slot, a.child.log_tail(8));
+                self.report(&Report::Exited { joint, slot, token: a.token, status: raw(s), log_tail });
             }
         }
     }

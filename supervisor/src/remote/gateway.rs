@@ -3,7 +3,9 @@
 //!
 //! - **down**: waits on the joint's wake event with the run's wait strategy (as a local agent
 //!   does) and forwards each restore, measurement and control message for this joint as a
-//!   [`wire`] frame on `mrm/run/<id>/joint/<i>/down`, in the order the plant sent them.
+//!   [`wire`] frame on `mrm/run/<id>/joint/<i>/down`, in the order the plant sent them. A
+//!   joint's hot standby twin on another host has a gateway of its own: its slot's restores
+//!   and command service, on `mrm/run/<id>/joint/<i>b/...`.
 //!   Each frame is sealed under the key of the joint's current incarnation ([`seal`]); while
 //!   no incarnation is current (the agent exited, its host is lost) nothing is sent.
 //! - **up**: receives command frames on `.../up` (waiting with the run's strategy too), accepts
@@ -34,13 +36,13 @@ use zenoh::Wait;
 
 use super::seal::{self, Direction, Key, Opener, Sealer};
 use super::session::declare_error;
-use super::{RemoteError, down_key, up_key};
+use super::{ModuleId, RemoteError, module_down_key, module_up_key};
 
 /// What the supervisor shares with the gateway of one joint.
 #[derive(Clone, Debug)]
 pub struct JointGate {
-    /// The joint.
-    pub joint: usize,
+    /// The joint module (a joint's, or its twin's).
+    pub module: ModuleId,
     /// The current incarnation's token (0: accept nobody).
     pub token: Arc<AtomicU64>,
     /// The joint's secret for this run: each incarnation's key is derived from it and its
@@ -54,9 +56,9 @@ pub struct JointGate {
 
 impl JointGate {
     /// A gate that accepts nobody yet.
-    pub fn new(joint: usize) -> JointGate {
+    pub fn new(module: ModuleId) -> JointGate {
         JointGate {
-            joint,
+            module,
             token: Arc::new(AtomicU64::new(0)),
             secret: Secret(seal::random_key()),
             same_clock: Arc::new(AtomicBool::new(true)),
@@ -78,7 +80,7 @@ impl std::fmt::Debug for Secret {
 impl JointGate {
     /// The key of this joint's incarnation `token`.
     pub fn incarnation_key(&self, token: u64) -> Key {
-        seal::incarnation_key(&self.secret.0, self.joint, token)
+        seal::incarnation_key(&self.secret.0, self.module.joint, token)
     }
 
     /// The sealer or opener of the current incarnation, made anew when the incarnation
@@ -144,7 +146,7 @@ impl Gateway {
             for direction in [Direction::Down, Direction::Up] {
                 let (run, session, gate, stop, ready) =
                     (run.clone(), session.clone(), gate.clone(), stop.clone(), ready_tx.clone());
-                let name = format!("gateway-{}-{direction:?}", gate.joint).to_lowercase();
+                let name = format!("gateway-{}-{direction:?}", gate.module.chunk()).to_lowercase();
                 let t = std::thread::Builder::new()
                     .name(name)
                     .spawn(move || match direction {
@@ -180,20 +182,17 @@ impl Drop for Gateway {
 type Ready = std::sync::mpsc::Sender<Result<(), GatewayError>>;
 
 fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool, wait: GatewayWait, ready: &Ready) {
-    let j = gate.joint;
+    let (j, key) = (gate.module.joint, module_down_key(run.id(), gate.module));
     let ipc_err = |source| GatewayError::Ipc { joint: j, source };
     let open = || -> Result<_, GatewayError> {
-        let node = mipc::node(run, &format!("gateway-{j}-down")).map_err(ipc_err)?;
-        let inbox = JointInbox::open(&node, run, j, mrm_protocol::ModuleSlot::A, wait.startup).map_err(ipc_err)?;
+        let node = mipc::node(run, &format!("gateway-{}-down", gate.module.chunk())).map_err(ipc_err)?;
+        let inbox = JointInbox::open(&node, run, j, gate.module.slot, wait.startup).map_err(ipc_err)?;
         let publisher = session
-            .declare_publisher(down_key(run.id(), j))
+            .declare_publisher(key.clone())
             .express(true)
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
-            .map_err(|e| GatewayError::Zenoh {
-                joint: j,
-                source: declare_error(format!("{} publisher", down_key(run.id(), j)))(e),
-            })?;
+            .map_err(|e| GatewayError::Zenoh { joint: j, source: declare_error(format!("{key} publisher"))(e) })?;
         Ok((node, inbox, publisher))
     };
     let (_node, inbox, publisher) = match open() {
@@ -239,15 +238,15 @@ fn down(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBoo
 }
 
 fn up(run: &RunIdentity, session: &Session, gate: &JointGate, stop: &AtomicBool, wait: GatewayWait, ready: &Ready) {
-    let j = gate.joint;
+    let (j, key) = (gate.module.joint, module_up_key(run.id(), gate.module));
     let ipc_err = |source| GatewayError::Ipc { joint: j, source };
     let open = || -> Result<_, GatewayError> {
-        let node = mipc::node(run, &format!("gateway-{j}-up")).map_err(ipc_err)?;
-        let outbox = JointOutbox::open(&node, run, j, mrm_protocol::ModuleSlot::A, wait.startup).map_err(ipc_err)?;
-        let subscriber = session.declare_subscriber(up_key(run.id(), j)).wait().map_err(|e| GatewayError::Zenoh {
-            joint: j,
-            source: declare_error(format!("{} subscriber", up_key(run.id(), j)))(e),
-        })?;
+        let node = mipc::node(run, &format!("gateway-{}-up", gate.module.chunk())).map_err(ipc_err)?;
+        let outbox = JointOutbox::open(&node, run, j, gate.module.slot, wait.startup).map_err(ipc_err)?;
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .wait()
+            .map_err(|e| GatewayError::Zenoh { joint: j, source: declare_error(format!("{key} subscriber"))(e) })?;
         Ok((node, outbox, subscriber))
     };
     let (_node, outbox, subscriber) = match open() {

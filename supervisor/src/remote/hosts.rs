@@ -23,7 +23,7 @@ use zenoh::{Session, Wait};
 
 use super::gateway::JointGate;
 use super::session::declare_error;
-use super::{Hello, Order, RemoteError, Report, boot_id, fingerprint, new_token, order_key, version};
+use super::{Hello, ModuleId, Order, RemoteError, Report, boot_id, fingerprint, new_token, order_key, version};
 
 /// Refused duplicate daemons remembered (and noted in the event log) per host name.
 const MAX_REFUSED_RECORDED: usize = 64;
@@ -49,15 +49,15 @@ pub enum HostNote {
     Lost {
         /// The host.
         host: String,
-        /// The joints whose agents were on it.
+        /// The joints whose modules (either slot) were on it.
         joints: Vec<usize>,
     },
     /// An agent could not be started on its host.
     SpawnFailed {
         /// The host.
         host: String,
-        /// The joint.
-        joint: usize,
+        /// The module.
+        module: ModuleId,
         /// Why.
         error: String,
     },
@@ -99,7 +99,7 @@ pub struct HostDirectory {
     run_id: String,
     endpoint: String,
     hosts: BTreeMap<String, HostState>,
-    slots: BTreeMap<usize, Slot>,
+    slots: BTreeMap<ModuleId, Slot>,
     notes: Vec<HostNote>,
     reports: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
     alive: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
@@ -140,12 +140,12 @@ pub enum HostsError {
 }
 
 impl HostDirectory {
-    /// Starts listening for the daemons of `hosts` and the agents of `gates` (joint -> host).
+    /// Starts listening for the daemons of `hosts` and the agents of `gates` (module -> host).
     pub fn new(
         session: Session,
         run_id: &str,
         endpoint: &str,
-        placement: &[(usize, String, JointGate)],
+        placement: &[(String, JointGate)],
     ) -> Result<Directory, RemoteError> {
         let reports = session.declare_subscriber("mrm/host/*/report").wait().map_err(declare_error("host report subscriber"))?;
         let alive = session
@@ -161,10 +161,10 @@ impl HostDirectory {
             .map_err(declare_error("supervisor token"))?;
         let mut hosts = BTreeMap::new();
         let mut slots = BTreeMap::new();
-        for (j, host, gate) in placement {
+        for (host, gate) in placement {
             hosts.entry(host.clone()).or_insert_with(HostState::default);
             slots.insert(
-                *j,
+                gate.module,
                 Slot {
                     host: host.clone(),
                     gate: gate.clone(),
@@ -248,24 +248,25 @@ impl HostDirectory {
         match report {
             Report::Hello(hello) => self.on_hello(host, hello),
             // Below: a report counts only from the host its joint was placed on.
-            Report::Spawned { joint, token, pid } => {
-                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token && s.host == host) {
+            Report::Spawned { joint, slot, token, pid } => {
+                if let Some(s) = self.slots.get_mut(&ModuleId { joint, slot }).filter(|s| s.token == token && s.host == host) {
                     s.phase = Phase::Running(pid);
                 }
             }
-            Report::SpawnFailed { joint, token, error } => {
-                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token && s.host == host) {
+            Report::SpawnFailed { joint, slot, token, error } => {
+                let module = ModuleId { joint, slot };
+                if let Some(s) = self.slots.get_mut(&module).filter(|s| s.token == token && s.host == host) {
                     s.gate.token.store(0, Ordering::Release);
                     s.phase = Phase::Exited {
                         status: 1 << 8,
                         log_tail: error.clone(),
                         why: Some(format!("cannot start on {host}: {error}")),
                     };
-                    self.notes.push(HostNote::SpawnFailed { host, joint, error });
+                    self.notes.push(HostNote::SpawnFailed { host, module, error });
                 }
             }
-            Report::Exited { joint, token, status, log_tail } => {
-                if let Some(s) = self.slots.get_mut(&joint).filter(|s| s.token == token && s.host == host) {
+            Report::Exited { joint, slot, token, status, log_tail } => {
+                if let Some(s) = self.slots.get_mut(&ModuleId { joint, slot }).filter(|s| s.token == token && s.host == host) {
                     s.gate.token.store(0, Ordering::Release);
                     s.phase = Phase::Exited { status, log_tail, why: None };
                 }
@@ -325,15 +326,15 @@ impl HostDirectory {
         state.refused = None;
         self.send(&host, &Order::Welcome { run_id: self.run_id.clone() });
         self.notes.push(HostNote::Connected { host: host.clone(), hello });
-        let pending: Vec<usize> =
-            self.slots.iter().filter(|(_, s)| s.host == host && matches!(s.phase, Phase::Pending)).map(|(j, _)| *j).collect();
-        for j in pending {
-            let s = &self.slots[&j];
+        let pending: Vec<ModuleId> =
+            self.slots.iter().filter(|(_, s)| s.host == host && matches!(s.phase, Phase::Pending)).map(|(m, _)| *m).collect();
+        for m in pending {
+            let s = &self.slots[&m];
             s.gate.same_clock.store(same_clock, Ordering::Relaxed);
             let Some(spec) = s.spec.clone() else { continue };
             let key = super::seal::to_hex(&s.gate.incarnation_key(s.token));
-            self.send(&host, &Order::Spawn { joint: j, token: s.token, key, spec, bare: s.bare });
-            self.slots.get_mut(&j).expect("slot").phase = Phase::Ordered;
+            self.send(&host, &Order::Spawn { joint: m.joint, slot: m.slot, token: s.token, key, spec, bare: s.bare });
+            self.slots.get_mut(&m).expect("slot").phase = Phase::Ordered;
         }
     }
 
@@ -347,7 +348,7 @@ impl HostDirectory {
         state.duplicates_refused.clear();
         *self.losses.entry(host.clone()).or_default() += 1;
         let mut joints = Vec::new();
-        for (j, s) in self.slots.iter_mut().filter(|(_, s)| s.host == host) {
+        for (m, s) in self.slots.iter_mut().filter(|(_, s)| s.host == host) {
             if matches!(s.phase, Phase::Ordered | Phase::Running(_)) {
                 s.gate.token.store(0, Ordering::Release);
                 s.phase = Phase::Exited {
@@ -355,9 +356,10 @@ impl HostDirectory {
                     log_tail: String::new(),
                     why: Some(format!("host `{host}` lost (daemon gone or link down beyond zenoh's lease)")),
                 };
-                joints.push(*j);
+                joints.push(m.joint);
             }
         }
+        joints.dedup();
         self.notes.push(HostNote::Lost { host, joints });
     }
 
@@ -366,10 +368,10 @@ impl HostDirectory {
         std::mem::take(&mut self.notes)
     }
 
-    /// Starts a new incarnation of joint `joint`'s agent (now, or when its host connects).
-    pub fn spawn(&mut self, joint: usize, spec: &joint_agent::agent::AgentSpec, bare: bool) {
-        let token = new_token(joint);
-        let Some(s) = self.slots.get_mut(&joint) else { return };
+    /// Starts a new incarnation of `module`'s agent (now, or when its host connects).
+    pub fn spawn(&mut self, module: ModuleId, spec: &joint_agent::agent::AgentSpec, bare: bool) {
+        let token = new_token(module.joint);
+        let Some(s) = self.slots.get_mut(&module) else { return };
         s.token = token;
         s.spec = Some(Box::new(spec.clone()));
         s.bare = bare;
@@ -380,50 +382,52 @@ impl HostDirectory {
                 s.gate.same_clock.store(hello.boot_id == boot_id(), Ordering::Relaxed);
                 s.phase = Phase::Ordered;
                 let key = super::seal::to_hex(&s.gate.incarnation_key(token));
-                let order = Order::Spawn { joint, token, key, spec: Box::new(spec.clone()), bare };
+                let order =
+                    Order::Spawn { joint: module.joint, slot: module.slot, token, key, spec: Box::new(spec.clone()), bare };
                 self.send(&host, &order);
             }
             None => s.phase = Phase::Pending,
         }
     }
 
-    /// Sends `signal` to the current incarnation of `joint`'s agent.
-    pub fn signal(&self, joint: usize, signal: i32) {
-        if let Some(s) = self.slots.get(&joint).filter(|s| matches!(s.phase, Phase::Ordered | Phase::Running(_))) {
-            self.send(&s.host, &Order::Signal { run_id: self.run_id.clone(), joint, token: s.token, signal });
+    /// Sends `signal` to the current incarnation of `module`'s agent.
+    pub fn signal(&self, module: ModuleId, signal: i32) {
+        if let Some(s) = self.slots.get(&module).filter(|s| matches!(s.phase, Phase::Ordered | Phase::Running(_))) {
+            let (joint, slot, run_id) = (module.joint, module.slot, self.run_id.clone());
+            self.send(&s.host, &Order::Signal { run_id, joint, slot, token: s.token, signal });
         }
     }
 
-    /// The exit status of `joint`'s current incarnation, once it is gone.
-    pub fn exit_status(&self, joint: usize) -> Option<ExitStatus> {
-        match &self.slots.get(&joint)?.phase {
+    /// The exit status of `module`'s current incarnation, once it is gone.
+    pub fn exit_status(&self, module: ModuleId) -> Option<ExitStatus> {
+        match &self.slots.get(&module)?.phase {
             Phase::Exited { status, .. } => Some(ExitStatus::from_raw(*status)),
             _ => None,
         }
     }
 
-    /// Whether `joint`'s spawn order still waits for its host to connect.
-    pub fn is_pending(&self, joint: usize) -> bool {
-        self.slots.get(&joint).is_some_and(|s| matches!(s.phase, Phase::Pending))
+    /// Whether `module`'s spawn order still waits for its host to connect.
+    pub fn is_pending(&self, module: ModuleId) -> bool {
+        self.slots.get(&module).is_some_and(|s| matches!(s.phase, Phase::Pending))
     }
 
-    /// What to say about `joint`'s exit: the host's log tail, or why it is gone.
-    pub fn exit_detail(&self, joint: usize) -> String {
-        match self.slots.get(&joint).map(|s| &s.phase) {
+    /// What to say about `module`'s exit: the host's log tail, or why it is gone.
+    pub fn exit_detail(&self, module: ModuleId) -> String {
+        match self.slots.get(&module).map(|s| &s.phase) {
             Some(Phase::Exited { why: Some(w), .. }) => w.clone(),
             Some(Phase::Exited { log_tail, .. }) => log_tail.clone(),
             _ => String::new(),
         }
     }
 
-    /// The host of `joint`.
-    pub fn host_of(&self, joint: usize) -> &str {
-        self.slots.get(&joint).map(|s| s.host.as_str()).unwrap_or("")
+    /// The host of `module`.
+    pub fn host_of(&self, module: ModuleId) -> &str {
+        self.slots.get(&module).map(|s| s.host.as_str()).unwrap_or("")
     }
 
-    /// The pid of `joint`'s agent on its host, while it runs.
-    pub fn pid(&self, joint: usize) -> Option<u32> {
-        match self.slots.get(&joint)?.phase {
+    /// The pid of `module`'s agent on its host, while it runs.
+    pub fn pid(&self, module: ModuleId) -> Option<u32> {
+        match self.slots.get(&module)?.phase {
             Phase::Running(p) => Some(p),
             _ => None,
         }

@@ -27,6 +27,7 @@
 //! | `mrm/run/<run id>/supervisor` | liveliness token | supervisor (its loss: stop the agents) |
 //! | `mrm/run/<run id>/joint/<i>/down` | [`mrm_protocol::wire`] frames: restore, measurement, control; attachment = [`seal`] | gateway -> agent i |
 //! | `mrm/run/<run id>/joint/<i>/up` | command frames; attachment = [`seal`] | agent i -> gateway |
+//! | `mrm/run/<run id>/joint/<i>b/down`, `.../<i>b/up` | the same for joint i's hot standby twin (module slot b, `[[joint]] standby_host`) | gateway <-> twin |
 
 pub mod agent;
 pub mod bridge;
@@ -38,9 +39,46 @@ pub mod ping;
 pub mod seal;
 pub mod session;
 
+use mrm_protocol::ModuleSlot;
 use serde::{Deserialize, Serialize};
 
 pub use session::RemoteError;
+
+/// One module process a host runs: joint `joint`'s module in `slot` (slot b: the joint's hot
+/// standby twin, docs/faults.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct ModuleId {
+    /// The joint.
+    pub joint: usize,
+    /// Its module slot.
+    pub slot: ModuleSlot,
+}
+
+impl ModuleId {
+    /// Joint `joint`'s module in slot a (its only one without a standby).
+    pub fn a(joint: usize) -> ModuleId {
+        ModuleId { joint, slot: ModuleSlot::A }
+    }
+
+    /// The key chunk and file-name part: `1` for joint 1's slot a, `1b` for its slot b.
+    pub fn chunk(&self) -> String {
+        format!("{}{}", self.joint, self.slot.suffix())
+    }
+
+    /// Its process name: `agent-1` or `agent-1b`.
+    pub fn process_name(&self) -> String {
+        self.slot.process_name(self.joint)
+    }
+}
+
+impl std::fmt::Display for ModuleId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.slot {
+            ModuleSlot::A => write!(f, "joint {}", self.joint),
+            ModuleSlot::B => write!(f, "joint {}'s twin", self.joint),
+        }
+    }
+}
 
 /// The protocol fingerprint as hosts print and compare it.
 pub fn fingerprint() -> String {
@@ -102,6 +140,9 @@ pub enum Order {
     Spawn {
         /// The joint.
         joint: usize,
+        /// The joint's module slot (b: its hot standby twin; absent: a).
+        #[serde(default)]
+        slot: ModuleSlot,
         /// The incarnation's id (in reports and signal orders).
         token: u64,
         /// The incarnation's key, 64 hex digits ([`seal`]): the agent opens its down frames
@@ -118,6 +159,9 @@ pub enum Order {
         run_id: String,
         /// The joint.
         joint: usize,
+        /// The joint's module slot (b: its hot standby twin; absent: a).
+        #[serde(default)]
+        slot: ModuleSlot,
         /// The incarnation.
         token: u64,
         /// The signal number.
@@ -140,6 +184,9 @@ pub enum Report {
     Spawned {
         /// The joint.
         joint: usize,
+        /// The joint's module slot (b: its hot standby twin; absent: a).
+        #[serde(default)]
+        slot: ModuleSlot,
         /// Its incarnation.
         token: u64,
         /// Its process id on the host.
@@ -149,6 +196,9 @@ pub enum Report {
     SpawnFailed {
         /// The joint.
         joint: usize,
+        /// The joint's module slot (b: its hot standby twin; absent: a).
+        #[serde(default)]
+        slot: ModuleSlot,
         /// Its incarnation.
         token: u64,
         /// Why.
@@ -158,6 +208,9 @@ pub enum Report {
     Exited {
         /// The joint.
         joint: usize,
+        /// The joint's module slot (b: its hot standby twin; absent: a).
+        #[serde(default)]
+        slot: ModuleSlot,
         /// Its incarnation.
         token: u64,
         /// The raw wait status (`ExitStatusExt::from_raw`).
@@ -200,12 +253,22 @@ pub fn supervisor_key(run_id: &str) -> String {
 
 /// `mrm/run/<run id>/joint/<i>/down`.
 pub fn down_key(run_id: &str, joint: usize) -> String {
-    format!("mrm/run/{run_id}/joint/{joint}/down")
+    module_down_key(run_id, ModuleId::a(joint))
 }
 
 /// `mrm/run/<run id>/joint/<i>/up`.
 pub fn up_key(run_id: &str, joint: usize) -> String {
-    format!("mrm/run/{run_id}/joint/{joint}/up")
+    module_up_key(run_id, ModuleId::a(joint))
+}
+
+/// `mrm/run/<run id>/joint/<i>/down`, or `.../joint/<i>b/down` for slot b.
+pub fn module_down_key(run_id: &str, module: ModuleId) -> String {
+    format!("mrm/run/{run_id}/joint/{}/down", module.chunk())
+}
+
+/// `mrm/run/<run id>/joint/<i>/up`, or `.../joint/<i>b/up` for slot b.
+pub fn module_up_key(run_id: &str, module: ModuleId) -> String {
+    format!("mrm/run/{run_id}/joint/{}/up", module.chunk())
 }
 
 pub use crate::config::valid_host_name;
@@ -263,11 +326,14 @@ mod tests {
 
     #[test]
     fn orders_and_reports_are_tagged_json_that_reads_back() {
-        let o = Order::Signal { run_id: "r1".into(), joint: 2, token: 7, signal: 9 };
+        let o = Order::Signal { run_id: "r1".into(), joint: 2, slot: ModuleSlot::B, token: 7, signal: 9 };
         let text = serde_json::to_string(&o).unwrap();
-        assert_eq!(text, r#"{"order":"signal","run_id":"r1","joint":2,"token":7,"signal":9}"#);
+        assert_eq!(text, r#"{"order":"signal","run_id":"r1","joint":2,"slot":"b","token":7,"signal":9}"#);
         assert_eq!(serde_json::from_str::<Order>(&text).unwrap(), o);
-        let r = Report::Exited { joint: 1, token: 3, status: 9, log_tail: "x".into() };
+        // Without a slot: slot a.
+        let old = r#"{"order":"signal","run_id":"r1","joint":2,"token":7,"signal":9}"#;
+        assert!(matches!(serde_json::from_str::<Order>(old).unwrap(), Order::Signal { slot: ModuleSlot::A, .. }));
+        let r = Report::Exited { joint: 1, slot: ModuleSlot::A, token: 3, status: 9, log_tail: "x".into() };
         assert_eq!(serde_json::from_str::<Report>(&serde_json::to_string(&r).unwrap()).unwrap(), r);
     }
 
@@ -284,5 +350,14 @@ mod tests {
         let a = new_token(0);
         let b = new_token(0);
         assert!(a != 0 && b != 0 && a != b);
+    }
+
+    #[test]
+    fn a_twins_keys_differ_from_its_joints_and_match_the_any_joint_wildcard() {
+        let twin = ModuleId { joint: 1, slot: ModuleSlot::B };
+        assert_eq!(module_down_key("r1", twin), "mrm/run/r1/joint/1b/down");
+        assert_eq!(module_up_key("r1", twin), "mrm/run/r1/joint/1b/up");
+        assert_eq!(down_key("r1", 1), "mrm/run/r1/joint/1/down");
+        assert_eq!((twin.process_name(), twin.to_string()), ("agent-1b".to_string(), "joint 1's twin".to_string()));
     }
 }

@@ -165,8 +165,8 @@ fn is_loopback(address: &str) -> bool {
 pub struct AccessPlan {
     /// The run (`None`: any run, as the `zenoh.json5` of `mrm certs` says).
     pub run_id: Option<String>,
-    /// Each host and its joints (`None`: any joint).
-    pub hosts: Vec<(String, Option<Vec<usize>>)>,
+    /// Each host and its joint modules (`None`: any joint's, in either slot).
+    pub hosts: Vec<(String, Option<Vec<super::ModuleId>>)>,
 }
 
 impl AccessPlan {
@@ -185,7 +185,7 @@ impl AccessPlan {
         for (host, joints) in &self.hosts {
             let joint_keys = |leg: &str| -> Vec<String> {
                 match joints {
-                    Some(js) => js.iter().map(|j| format!("mrm/run/{run}/joint/{j}/{leg}")).collect(),
+                    Some(ms) => ms.iter().map(|m| format!("mrm/run/{run}/joint/{}/{leg}", m.chunk())).collect(),
                     None => vec![format!("mrm/run/{run}/joint/*/{leg}")],
                 }
             };
@@ -329,7 +329,14 @@ pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
 
 /// The size of joint `joint`'s spawn order for `spec`, bytes (with the longest token and key).
 pub fn spawn_order_bytes(joint: usize, spec: &joint_agent::agent::AgentSpec, bare: bool) -> usize {
-    let order = super::Order::Spawn { joint, token: u64::MAX, key: "f".repeat(64), spec: Box::new(spec.clone()), bare };
+    let order = super::Order::Spawn {
+        joint,
+        slot: spec.module_slot,
+        token: u64::MAX,
+        key: "f".repeat(64),
+        spec: Box::new(spec.clone()),
+        bare,
+    };
     serde_json::to_vec(&order).map_or(usize::MAX, |v| v.len())
 }
 
@@ -475,8 +482,15 @@ mod tests {
 
     #[test]
     fn the_access_control_lets_each_host_reach_only_its_own_keys() {
-        let plan =
-            AccessPlan { run_id: Some("r1".into()), hosts: vec![("b".into(), Some(vec![1, 2])), ("c".into(), Some(vec![0]))] };
+        use super::super::ModuleId;
+        let twin_of_0 = ModuleId { joint: 0, slot: mrm_protocol::ModuleSlot::B };
+        let plan = AccessPlan {
+            run_id: Some("r1".into()),
+            hosts: vec![
+                ("b".into(), Some(vec![ModuleId::a(1), ModuleId::a(2)])),
+                ("c".into(), Some(vec![ModuleId::a(0), twin_of_0])),
+            ],
+        };
         let acl = plan.access_control();
         assert_eq!(acl["default_permission"], "deny");
         let rule = |id: &str| acl["rules"].as_array().unwrap().iter().find(|r| r["id"] == id).unwrap().clone();
@@ -494,7 +508,7 @@ mod tests {
         }
         assert_eq!(
             rule("c-subscribe")["key_exprs"],
-            serde_json::json!(["mrm/host/c/order/*", "mrm/host/c/ping", "mrm/run/r1/joint/0/down"])
+            serde_json::json!(["mrm/host/c/order/*", "mrm/host/c/ping", "mrm/run/r1/joint/0/down", "mrm/run/r1/joint/0b/down"])
         );
         assert_eq!(acl["subjects"][1], serde_json::json!({ "id": "host-c", "cert_common_names": ["c"] }));
         // zenoh takes it.

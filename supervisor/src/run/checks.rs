@@ -51,15 +51,24 @@ pub(super) fn check_runner(loaded: &Loaded, opts: &RunOptions) -> Result<(), Run
         )
         .into());
     }
+    let remote = loaded.config.joints.iter().zip(&loaded.joints).enumerate().find_map(|(i, (j, setup))| {
+        if j.host.is_some() {
+            Some(format!("joint[{i}].host"))
+        } else if setup.standby && j.standby_host.is_some() {
+            Some(format!("joint[{i}].standby_host"))
+        } else {
+            None
+        }
+    });
     if !opts.in_process
         && loaded.config.runtime.listen.is_none()
-        && let Some(i) = loaded.config.joints.iter().position(|j| j.host.is_some())
+        && let Some(key) = remote
     {
         return Err(ConfigError::at_key(
             &loaded.path,
             &loaded.text,
-            &format!("joint[{i}].host"),
-            "a remote joint needs an endpoint to listen on: set `runtime.listen` or pass `mrm run --listen tcp/ADDR:PORT`",
+            &key,
+            "a joint module on another host needs an endpoint to listen on: set `runtime.listen` or pass `mrm run --listen tcp/ADDR:PORT`",
         )
         .into());
     }

@@ -189,17 +189,12 @@ impl Supervisor<'_> {
         };
         let name = slot.process_name(j);
         #[cfg(feature = "zenoh")]
-        if slot == ModuleSlot::A
-            && let Some(remote) = &self.remote
-            && let Some(p) = remote.spawn(j, &self.specs.agents[j], self.specs.plant.bare_transport)
-        {
-            self.log.supervisor(RunEvent::ProcessStarted {
-                process: format!("agent-{j}"),
-                joint: Some(j),
-                pid: None,
-                command: p.place(),
-            });
-            return Ok(p);
+        if let Some(remote) = &self.remote {
+            let module = crate::remote::ModuleId { joint: j, slot };
+            if let Some(p) = remote.spawn(module, self.specs.module_spec(module), self.specs.plant.bare_transport) {
+                self.log.supervisor(RunEvent::ProcessStarted { process: name, joint: Some(j), pid: None, command: p.place() });
+                return Ok(p);
+            }
         }
         let spec = spec_path.to_string_lossy().to_string();
         // The bare transport measures the transport alone: the built-in echo, whatever the module.

@@ -13,13 +13,13 @@ use super::spawn::RunChild;
 pub(super) enum Proc {
     /// A child of this supervisor.
     Local(RunChild),
-    /// Joint `joint`'s agent on its host.
+    /// A joint module's agent on its host (a joint's, or its hot standby twin's).
     #[cfg(feature = "zenoh")]
     Remote {
-        /// `agent-J`.
+        /// `agent-J` (a twin: `agent-Jb`).
         name: String,
-        /// The joint.
-        joint: usize,
+        /// The module.
+        module: crate::remote::ModuleId,
         /// The run's hosts.
         hosts: crate::remote::hosts::Directory,
     },
@@ -49,11 +49,11 @@ impl Proc {
         match self {
             Proc::Local(c) => format!("pid {}", c.pid()),
             #[cfg(feature = "zenoh")]
-            Proc::Remote { joint, hosts, .. } => {
+            Proc::Remote { module, hosts, .. } => {
                 let h = hosts.borrow();
-                match h.pid(*joint) {
-                    Some(p) => format!("pid {p} on host {}", h.host_of(*joint)),
-                    None => format!("on host {}", h.host_of(*joint)),
+                match h.pid(*module) {
+                    Some(p) => format!("pid {p} on host {}", h.host_of(*module)),
+                    None => format!("on host {}", h.host_of(*module)),
                 }
             }
         }
@@ -64,10 +64,10 @@ impl Proc {
         match self {
             Proc::Local(c) => c.poll(),
             #[cfg(feature = "zenoh")]
-            Proc::Remote { joint, hosts, .. } => {
+            Proc::Remote { module, hosts, .. } => {
                 let mut h = hosts.borrow_mut();
                 h.poll();
-                h.exit_status(*joint)
+                h.exit_status(*module)
             }
         }
     }
@@ -77,7 +77,7 @@ impl Proc {
         match self {
             Proc::Local(c) => c.signal(signal),
             #[cfg(feature = "zenoh")]
-            Proc::Remote { joint, hosts, .. } => hosts.borrow().signal(*joint, signal),
+            Proc::Remote { module, hosts, .. } => hosts.borrow().signal(*module, signal),
         }
     }
 
@@ -86,9 +86,9 @@ impl Proc {
         match self {
             Proc::Local(c) => c.stop(timeout),
             #[cfg(feature = "zenoh")]
-            Proc::Remote { joint, hosts, .. } => {
+            Proc::Remote { module, hosts, .. } => {
                 use std::os::unix::process::ExitStatusExt;
-                if hosts.borrow().is_pending(*joint) {
+                if hosts.borrow().is_pending(*module) {
                     // Never started: its host did not come back.
                     return ExitStatus::from_raw(libc::SIGKILL);
                 }
@@ -118,7 +118,7 @@ impl Proc {
         match self {
             Proc::Local(c) => c.log_tail(lines),
             #[cfg(feature = "zenoh")]
-            Proc::Remote { joint, hosts, .. } => hosts.borrow().exit_detail(*joint),
+            Proc::Remote { module, hosts, .. } => hosts.borrow().exit_detail(*module),
         }
     }
 }

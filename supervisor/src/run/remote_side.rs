@@ -12,9 +12,11 @@ use super::Specs;
 use super::events::EventLog;
 use super::proc::Proc;
 use super::summary::RemoteHost;
+use crate::remote::ModuleId;
 use crate::remote::gateway::{Gateway, GatewayWait, JointGate};
 use crate::remote::hosts::{Directory, HostDirectory, HostNote};
 use crate::remote::session::{self, Role};
+use mrm_protocol::ModuleSlot;
 use mrm_protocol::events::RunEvent;
 
 /// The zenoh side of one run.
@@ -23,7 +25,7 @@ pub(super) struct RemoteSide {
     hosts: Directory,
     gates: Vec<JointGate>,
     gateway: Option<Gateway>,
-    placement: Vec<(usize, String)>,
+    placement: Vec<(ModuleId, String)>,
     protection: session::Protection,
 }
 
@@ -33,9 +35,9 @@ impl RemoteSide {
     pub fn open(run: &RunIdentity, specs: &Specs, log: &mut EventLog) -> Result<RemoteSide, RunFailure> {
         let p = &specs.placement;
         let endpoint = p.listen.clone().ok_or_else(|| RunFailure::Hosts("no `runtime.listen` endpoint".into()))?;
-        let placement: Vec<(usize, String)> = p.hosts.iter().enumerate().filter_map(|(j, h)| h.clone().map(|h| (j, h))).collect();
-        for (j, _) in &placement {
-            session::check_spawn_order(*j, &specs.agents[*j], specs.plant.bare_transport)
+        let placement = p.remote_modules();
+        for (m, _) in &placement {
+            session::check_spawn_order(m.joint, specs.module_spec(*m), specs.plant.bare_transport)
                 .map_err(|e| RunFailure::Hosts(e.to_string()))?;
         }
         let protection = session::protection(&endpoint, &p.credentials).map_err(|e| RunFailure::Hosts(e.to_string()))?;
@@ -46,26 +48,27 @@ impl RemoteSide {
             );
         }
         let mut plan = session::AccessPlan { run_id: Some(run.id().to_string()), hosts: Vec::new() };
-        for (j, h) in &placement {
+        for (m, h) in &placement {
             match plan.hosts.iter_mut().find(|(name, _)| name == h) {
-                Some((_, Some(joints))) => joints.push(*j),
-                _ => plan.hosts.push((h.clone(), Some(vec![*j]))),
+                Some((_, Some(modules))) => modules.push(*m),
+                _ => plan.hosts.push((h.clone(), Some(vec![*m]))),
             }
         }
         let session =
             session::open(Role::Listen, &endpoint, &p.credentials, Some(&plan)).map_err(|e| RunFailure::Hosts(e.to_string()))?;
-        let gates: Vec<JointGate> = placement.iter().map(|(j, _)| JointGate::new(*j)).collect();
-        let with_gates: Vec<(usize, String, JointGate)> =
-            placement.iter().zip(&gates).map(|((j, h), g)| (*j, h.clone(), g.clone())).collect();
+        let gates: Vec<JointGate> = placement.iter().map(|(m, _)| JointGate::new(*m)).collect();
+        let with_gates: Vec<(String, JointGate)> =
+            placement.iter().zip(&gates).map(|((_, h), g)| (h.clone(), g.clone())).collect();
         let hosts = HostDirectory::new(session.clone(), run.id(), &endpoint, &with_gates)
             .map_err(|e| RunFailure::Hosts(e.to_string()))?;
         let mut names: Vec<String> = placement.iter().map(|(_, h)| h.clone()).collect();
+        names.sort();
         names.dedup();
         log.supervisor(RunEvent::Listening {
             endpoint: endpoint.clone(),
             protection: Some(protection),
             hosts: names,
-            joints: placement.iter().map(|(j, _)| *j).collect(),
+            joints: (placement.iter().filter(|(m, _)| m.slot == ModuleSlot::A)).map(|(m, _)| m.joint).collect(),
         });
         let side = RemoteSide { _session: session, hosts, gates, gateway: None, placement, protection };
         let waited = side.hosts.borrow_mut().wait_for_hosts(Duration::from_secs_f64(specs.plant.startup_timeout_s));
@@ -86,11 +89,11 @@ impl RemoteSide {
         Ok(())
     }
 
-    /// Orders joint `j`'s agent from its host, if `j` is remote.
-    pub fn spawn(&self, j: usize, spec: &AgentSpec, bare: bool) -> Option<Proc> {
-        self.placement.iter().find(|(k, _)| *k == j)?;
-        self.hosts.borrow_mut().spawn(j, spec, bare);
-        Some(Proc::Remote { name: format!("agent-{j}"), joint: j, hosts: self.hosts.clone() })
+    /// Orders `module`'s agent from its host, if it is remote.
+    pub fn spawn(&self, module: ModuleId, spec: &AgentSpec, bare: bool) -> Option<Proc> {
+        self.placement.iter().find(|(m, _)| *m == module)?;
+        self.hosts.borrow_mut().spawn(module, spec, bare);
+        Some(Proc::Remote { name: module.process_name(), module, hosts: self.hosts.clone() })
     }
 
     /// Writes what happened to the hosts since the last call.
@@ -117,9 +120,9 @@ impl RemoteSide {
                     tracing::warn!(host = %host, ?joints, "host lost: session ended (daemon gone or link down)");
                     RunEvent::HostLost { host, joints }
                 }
-                HostNote::SpawnFailed { host, joint, error } => RunEvent::ProcessDied {
-                    process: format!("agent-{joint}"),
-                    joint: Some(joint),
+                HostNote::SpawnFailed { host, module, error } => RunEvent::ProcessDied {
+                    process: module.process_name(),
+                    joint: Some(module.joint),
                     status: error,
                     place: Some(format!("host {host}")),
                 },
@@ -137,7 +140,8 @@ impl RemoteSide {
         h.host_counters()
             .into_iter()
             .map(|(name, losses, refused)| RemoteHost {
-                joints: self.placement.iter().filter(|(_, host)| *host == name).map(|(j, _)| *j).collect(),
+                joints: self.joints_on(&name, ModuleSlot::A),
+                standby_joints: self.joints_on(&name, ModuleSlot::B),
                 connected_at_end: h.connected(&name),
                 name,
                 losses,
@@ -145,5 +149,10 @@ impl RemoteSide {
                 protection: Some(self.protection),
             })
             .collect()
+    }
+
+    /// The joints whose module in `slot` runs on `host`.
+    fn joints_on(&self, host: &str, slot: ModuleSlot) -> Vec<usize> {
+        self.placement.iter().filter(|(m, h)| h == host && m.slot == slot).map(|(m, _)| m.joint).collect()
     }
 }

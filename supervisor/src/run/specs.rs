@@ -22,11 +22,28 @@ pub struct Specs {
     pub placement: Placement,
 }
 
+impl Specs {
+    /// The spec of `module`: a joint's (slot a) or its twin's (slot b).
+    ///
+    /// # Panics
+    /// For slot b of a joint without a hot standby.
+    #[cfg(feature = "zenoh")]
+    pub fn module_spec(&self, module: crate::remote::ModuleId) -> &AgentSpec {
+        match module.slot {
+            mrm_protocol::ModuleSlot::A => &self.agents[module.joint],
+            mrm_protocol::ModuleSlot::B => self.twins[module.joint].as_ref().expect("a twin spec for a standby joint"),
+        }
+    }
+}
+
 /// Where each joint's agent runs.
 #[derive(Clone, Debug, Default)]
 pub struct Placement {
     /// Per joint: the host daemon's name, or `None` for this machine.
     pub hosts: Vec<Option<String>>,
+    /// Per joint: the host daemon that runs its hot standby twin, or `None` (this machine, or
+    /// no twin).
+    pub twin_hosts: Vec<Option<String>>,
     /// Per joint: the module program that runs instead of the built-in agent.
     pub programs: Vec<Option<Vec<String>>>,
     /// The endpoint the supervisor listens on.
@@ -37,9 +54,23 @@ pub struct Placement {
 }
 
 impl Placement {
-    /// Whether any joint is remote.
+    /// Whether any joint module (a joint's or a twin's) is remote.
     pub fn any_remote(&self) -> bool {
-        self.hosts.iter().any(Option::is_some)
+        self.hosts.iter().chain(&self.twin_hosts).any(Option::is_some)
+    }
+
+    /// The host of each remote module, in joint order (a joint's module before its twin).
+    #[cfg(feature = "zenoh")]
+    pub fn remote_modules(&self) -> Vec<(crate::remote::ModuleId, String)> {
+        use mrm_protocol::ModuleSlot;
+        let slot = |hosts: &[Option<String>], slot: ModuleSlot| -> Vec<(crate::remote::ModuleId, String)> {
+            let on = |(joint, h): (usize, &Option<String>)| h.clone().map(|h| (crate::remote::ModuleId { joint, slot }, h));
+            hosts.iter().enumerate().filter_map(on).collect()
+        };
+        let mut modules = slot(&self.hosts, ModuleSlot::A);
+        modules.extend(slot(&self.twin_hosts, ModuleSlot::B));
+        modules.sort();
+        modules
     }
 }
 
@@ -142,6 +173,9 @@ pub fn specs(loaded: &Loaded, run: &RunIdentity, dir: &Path, bare: bool) -> Spec
     let base = loaded.path.parent().unwrap_or(Path::new("."));
     let placement = Placement {
         hosts: c.joints.iter().map(|j| j.host.clone()).collect(),
+        twin_hosts: (c.joints.iter().enumerate())
+            .map(|(i, j)| j.standby_host.clone().filter(|_| plant.standby.get(i) == Some(&true)))
+            .collect(),
         programs: loaded
             .joints
             .iter()

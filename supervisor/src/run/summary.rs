@@ -94,6 +94,9 @@ pub struct RemoteHost {
     pub name: String,
     /// The joints whose agents ran there.
     pub joints: Vec<usize>,
+    /// The joints whose hot standby twins ran there (`[[joint]] standby_host`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub standby_joints: Vec<usize>,
     /// Whether its daemon was connected when the run ended.
     pub connected_at_end: bool,
     /// Times its session was lost (daemon killed, link down beyond zenoh's lease).

@@ -25,7 +25,7 @@ pub mod shims;
 pub mod standby;
 
 use mrm_protocol::events::{AgentSignal, Comeback, RunEvent, TakeoverCause};
-use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, RestartBudget, RestartDecision};
+use mrm_protocol::faults::{FaultKind, FaultPlan, FaultSpec, FaultTarget, RestartBudget, RestartDecision};
 use mrm_protocol::{COMMAND_READY, JointCommand, ModuleSlot, RunMode};
 
 use super::engine::Slot;
@@ -125,6 +125,8 @@ pub struct Coordinator {
     baseline: MissLedger,
     /// Per joint, its hot standby ([`standby`]), if it has one.
     standby: Vec<Option<standby::Standby>>,
+    /// The tick of the last [`Coordinator::begin_tick`].
+    tick: u64,
 }
 
 /// Realtime deadline misses over a set of ticks (a fault's window, or the ticks outside every
@@ -179,6 +181,7 @@ impl Coordinator {
             windows: vec![MissLedger { ticks: 0, misses: vec![0; n] }; plan.faults.len()],
             baseline: MissLedger { ticks: 0, misses: vec![0; n] },
             standby: vec![None; n],
+            tick: 0,
         }
     }
 
@@ -285,6 +288,7 @@ impl Coordinator {
     /// presence of the joint. A kill consults the joint's restart budget in simulated time.
     pub fn begin_tick(&mut self, k: u64, now_ns: u64) {
         let lockstep = self.mode == RunMode::Lockstep;
+        self.tick = k;
         while let Some(&(tick, i, edge)) = self.edges.get(self.next_edge) {
             if tick > k {
                 break;
@@ -484,7 +488,7 @@ impl Coordinator {
         }
         let s = &mut self.joints[j];
         s.answered = true;
-        self.slots[j] = match shims::transit(&self.faults, self.seed, j, k) {
+        self.slots[j] = match shims::transit(&self.faults, self.seed, j, FaultTarget::Active, k) {
             Transit::Dropped => Slot::Missing,
             transit => match slot {
                 Slot::Command(cmd) => match transit {
@@ -561,7 +565,7 @@ impl Coordinator {
         self.active_answered(j, &cmd);
         let s = &mut self.joints[j];
         s.received_tick = Some(s.received_tick.map_or(cmd.tick, |t| t.max(cmd.tick)));
-        let due_ns = match shims::transit(&self.faults, self.seed, j, cmd.tick) {
+        let due_ns = match shims::transit(&self.faults, self.seed, j, FaultTarget::Active, cmd.tick) {
             Transit::Dropped => return,
             Transit::Delayed(d) => now_ns + (d * 1e9) as u64,
             Transit::Pass => now_ns,
@@ -575,6 +579,7 @@ impl Coordinator {
     /// [`Coordinator::set_realtime_slot`].
     pub fn pick_realtime(&mut self, j: usize, prev: u64, now_ns: u64) -> Option<JointCommand> {
         // A hot standby's twin fills a tick its active module missed.
+        self.release_twin_link(j, prev, now_ns);
         let twin = self.twin_answer_to(j, prev);
         let s = &mut self.joints[j];
         let last = s.last_applied_tick;

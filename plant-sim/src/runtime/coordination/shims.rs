@@ -1,9 +1,11 @@
 //! The drop and delay shims: what the transport of a joint's commands does while a `drop` or
 //! `delay` fault is active (docs/faults.md). Deterministic in (seed, fault, tick), so a
-//! lockstep run with the same plan and seed drops and delays the same commands.
+//! lockstep run with the same plan and seed drops and delays the same commands. A fault with
+//! `target = "standby"` acts on the link of the joint's hot standby twin instead (its answers,
+//! which the plant keeps and compares, reach it late or not at all).
 
 use mrm_protocol::JointCommand;
-use mrm_protocol::faults::{FaultKind, FaultSpec, unit_random};
+use mrm_protocol::faults::{FaultKind, FaultSpec, FaultTarget, unit_random};
 
 /// The most commands a joint's delay line holds (more are lost: at 1 kHz that is a delay of a
 /// quarter second, far beyond any fallback hold).
@@ -40,11 +42,12 @@ pub fn delay_s(fault: &FaultSpec, seed: u64, tick: u64) -> f64 {
     (fault.delay_s + jitter).max(0.0)
 }
 
-/// What the active drop and delay faults of `joint` among `faults` do to its command of `tick`.
+/// What the active drop and delay faults of `joint` on `target` among `faults` do to its
+/// command of `tick` (`Active`: the commands the plant applies; `Standby`: the twin's answers).
 /// A drop that fires wins over any delay; of several delays the last one listed applies.
-pub fn transit(faults: &[FaultSpec], seed: u64, joint: usize, tick: u64) -> Transit {
+pub fn transit(faults: &[FaultSpec], seed: u64, joint: usize, target: FaultTarget, tick: u64) -> Transit {
     let mut out = Transit::Pass;
-    for f in faults.iter().filter(|f| f.joint == joint && f.active_at(tick)) {
+    for f in faults.iter().filter(|f| f.joint == joint && f.target == target && f.active_at(tick)) {
         match f.kind {
             FaultKind::Drop if unit_random(seed, f.id, tick) < f.probability => return Transit::Dropped,
             FaultKind::Delay => out = Transit::Delayed(delay_s(f, seed, tick)),
@@ -125,11 +128,11 @@ mod tests {
     #[test]
     fn a_drop_fault_loses_the_seeded_share_of_commands_inside_its_window_only() {
         let plan = [fault(0, FaultKind::Drop, 1, (100, 10_100))];
-        let dropped = (100..10_100).filter(|k| transit(&plan, 7, 1, *k) == Transit::Dropped).count();
+        let dropped = (100..10_100).filter(|k| transit(&plan, 7, 1, FaultTarget::Active, *k) == Transit::Dropped).count();
         assert!((4_800..5_200).contains(&dropped), "{dropped} of 10000 at p = 0.5");
-        assert!((0..100).chain(10_100..10_200).all(|k| transit(&plan, 7, 1, k) == Transit::Pass));
-        assert!((100..10_100).all(|k| transit(&plan, 7, 0, k) == Transit::Pass), "other joints untouched");
-        let again = (100..10_100).filter(|k| transit(&plan, 7, 1, *k) == Transit::Dropped).count();
+        assert!((0..100).chain(10_100..10_200).all(|k| transit(&plan, 7, 1, FaultTarget::Active, k) == Transit::Pass));
+        assert!((100..10_100).all(|k| transit(&plan, 7, 0, FaultTarget::Active, k) == Transit::Pass), "other joints untouched");
+        let again = (100..10_100).filter(|k| transit(&plan, 7, 1, FaultTarget::Active, *k) == Transit::Dropped).count();
         assert_eq!(dropped, again, "the same seed drops the same commands");
     }
 
@@ -137,7 +140,7 @@ mod tests {
     fn a_delay_fault_holds_each_command_for_its_delay_plus_bounded_seeded_jitter() {
         let plan = [fault(3, FaultKind::Delay, 0, (0, 1000))];
         let delays: Vec<f64> = (0..1000)
-            .map(|k| match transit(&plan, 11, 0, k) {
+            .map(|k| match transit(&plan, 11, 0, FaultTarget::Active, k) {
                 Transit::Delayed(d) => d,
                 other => panic!("{other:?}"),
             })
@@ -157,7 +160,7 @@ mod tests {
         let mut drop = fault(1, FaultKind::Drop, 0, (0, 100));
         drop.probability = 1.0;
         let plan = [fault(0, FaultKind::Delay, 0, (0, 100)), drop];
-        assert!((0..100).all(|k| transit(&plan, 1, 0, k) == Transit::Dropped));
+        assert!((0..100).all(|k| transit(&plan, 1, 0, FaultTarget::Active, k) == Transit::Dropped));
     }
 
     #[test]

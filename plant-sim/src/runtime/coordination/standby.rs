@@ -41,7 +41,8 @@ use mrm_protocol::events::{AgentSignal, RunEvent, TakeoverCause};
 use mrm_protocol::faults::{FaultSpec, FaultTarget, RestartBudget, RestartDecision};
 use mrm_protocol::{COMMAND_READY, JointCommand, ModuleSlot, RunMode};
 
-use super::{Coordinator, Presence, RestoreDue};
+use super::shims::{self, DelayLine, Delayed, Transit};
+use super::{Coordinator, Presence, RestoreDue, Slot};
 
 /// Realtime: resyncs of a twin in a row, with no equal answer between them, before it is
 /// reported diverged and no longer resynced (its module's checkpoint misses state).
@@ -97,6 +98,10 @@ pub(super) struct Standby {
     /// The first tick whose twin answer is compared (the tick of its last restore or resync:
     /// older answers may predate it).
     compare_from: u64,
+    /// The twin's link under a delay fault on the standby: its answers held back.
+    link: DelayLine,
+    /// The tick of the newest twin answer a drop or delay fault on the standby held back.
+    swallowed: Option<u64>,
 }
 
 /// What a death the supervisor reports means for a joint with a hot standby.
@@ -130,7 +135,15 @@ impl Standby {
             resync_due: false,
             resyncs_in_a_row: 0,
             compare_from: 0,
+            link: DelayLine::default(),
+            swallowed: None,
         }
+    }
+
+    /// Forgets what the twin's link held (the twin is replaced, or the roles swapped).
+    fn clear_link(&mut self) {
+        self.link.clear();
+        self.swallowed = None;
     }
 
     fn twin_slot(&self) -> ModuleSlot {
@@ -227,12 +240,15 @@ impl Coordinator {
         }
     }
 
-    /// Something arrived on joint `j`'s twin slot while the plant assembles (lockstep) or
-    /// collects (realtime) tick `tick`. A READY marks the slot's process ready (and, from a
-    /// twin that was up, means it restarted behind the plant's back: it is down); an answer of
-    /// a twin that is up is kept and compared with the active module's.
-    pub fn twin_arrival(&mut self, j: usize, cmd: &JointCommand, tick: u64) {
+    /// Something arrived on joint `j`'s twin slot at `now_ns` while the plant assembles
+    /// (lockstep) or collects (realtime) tick `tick`. A READY marks the slot's process ready
+    /// (and, from a twin that was up, means it restarted behind the plant's back: it is down);
+    /// an answer of a twin that is up passes the twin's link (drop and delay faults on the
+    /// standby), then is kept and compared with the active module's.
+    pub fn twin_arrival(&mut self, j: usize, cmd: &JointCommand, tick: u64, now_ns: u64) {
         let lockstep = self.mode == RunMode::Lockstep;
+        let transit = shims::transit(&self.faults, self.seed, j, FaultTarget::Standby, cmd.tick);
+        let period_s = self.period_s;
         let Some(s) = self.standby[j].as_mut() else { return };
         if cmd.flags & COMMAND_READY != 0 {
             s.ready = true;
@@ -252,6 +268,36 @@ impl Coordinator {
             }
             s.answered = true;
         }
+        match transit {
+            Transit::Pass => {
+                // After a delay window the newest answer (this one) supersedes what was held.
+                s.link.clear();
+                self.twin_answer(j, cmd);
+            }
+            Transit::Dropped => s.swallowed = Some(cmd.tick),
+            Transit::Delayed(d) => {
+                let due_tick = cmd.tick + (d / period_s).round() as u64;
+                s.link.push(Delayed { due_tick, due_ns: now_ns + (d * 1e9) as u64, cmd: *cmd });
+                s.swallowed = Some(cmd.tick);
+                self.release_twin_link(j, tick, now_ns);
+            }
+        }
+    }
+
+    /// Joint `j`'s twin's answers held back by a delay fault on the standby that are due at
+    /// tick `tick` (lockstep) or `now_ns` (realtime): the newest of them reaches the plant.
+    pub(super) fn release_twin_link(&mut self, j: usize, tick: u64, now_ns: u64) {
+        let lockstep = self.mode == RunMode::Lockstep;
+        let Some(s) = self.standby[j].as_mut().filter(|s| !s.link.is_empty()) else { return };
+        let due = s.link.take_newest(|e| if lockstep { e.due_tick <= tick } else { e.due_ns <= now_ns });
+        if let Some(cmd) = due {
+            self.twin_answer(j, &cmd);
+        }
+    }
+
+    /// An answer of joint `j`'s twin reached the plant: kept, and compared.
+    fn twin_answer(&mut self, j: usize, cmd: &JointCommand) {
+        let Some(s) = self.standby[j].as_mut() else { return };
         if s.newest.is_none_or(|n| cmd.tick >= n.tick) {
             s.newest = Some(*cmd);
         }
@@ -331,9 +377,17 @@ impl Coordinator {
         s.active_digest = None;
         s.twin_digest = None;
         s.answered = true;
+        // Lockstep: the twin's answer to this tick was lost on its link (a drop or delay fault
+        // on the standby), so the joint has none for it: one tick of fallback.
+        let lost = self.mode == RunMode::Lockstep && s.swallowed == Some(self.tick);
+        s.clear_link();
         let slot = s.active;
         let js = &mut self.joints[j];
         js.presence = Presence::Up;
+        if lost {
+            js.answered = true;
+            self.slots[j] = Slot::Missing;
+        }
         self.emit(RunEvent::StandbyTakeover { joint: j, slot, cause });
         true
     }
@@ -348,6 +402,7 @@ impl Coordinator {
         s.answered = true;
         s.newest = None;
         s.twin_digest = None;
+        s.clear_link();
         if was_up {
             let slot = s.twin_slot();
             self.emit(RunEvent::StandbyDown { joint: j, slot, cause });
@@ -535,6 +590,7 @@ impl Coordinator {
         s.compare_from = k;
         s.newest = None;
         s.twin_digest = None;
+        s.clear_link();
         let slot = s.twin_slot();
         self.emit(RunEvent::StandbyUp { joint: j, slot });
     }

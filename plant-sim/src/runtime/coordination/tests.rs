@@ -421,7 +421,11 @@ fn faults_of_the_same_tick_are_scheduled_in_plan_order() {
 
 /// Two joints, joint 0 with a hot standby, started (the twin's READY is awaited too), no faults.
 fn started_with_a_twin_on_joint_0(mode: RunMode) -> Coordinator {
-    let p = plan(vec![], RestartPolicy::Never);
+    started_with_a_twin_on_joint_0_under(mode, plan(vec![], RestartPolicy::Never))
+}
+
+/// The same under plan `p`.
+fn started_with_a_twin_on_joint_0_under(mode: RunMode, p: FaultPlan) -> Coordinator {
     let mut c = Coordinator::new(2, mode, PERIOD, 42, &p).with_standby(&[true, false]);
     c.ready_at_startup(0);
     c.ready_at_startup(1);
@@ -443,33 +447,33 @@ fn a_realtime_twin_that_parts_is_resynced_and_reported_diverged_only_after_three
     let parted = |k| JointCommand { torque_nm: -1.0, ..cmd(0, k) };
     let resynced = RunEvent::StandbyResynced { joint: 0, slot: mrm_protocol::ModuleSlot::B };
     c.active_answered(0, &cmd(0, 1));
-    c.twin_arrival(0, &cmd(0, 1), 1);
+    c.twin_arrival(0, &cmd(0, 1), 1, 0);
     assert!(!c.twin_resync_due(0), "equal answers");
     c.active_answered(0, &cmd(0, 2));
-    c.twin_arrival(0, &parted(2), 2);
+    c.twin_arrival(0, &parted(2), 2, 0);
     assert!(c.twin_resync_due(0));
     assert!(!c.twin_resync_due(1), "no standby there");
     c.twin_resynced(0, 3);
     assert_eq!(events(&mut c), vec![resynced.clone()]);
-    c.twin_arrival(0, &parted(2), 3);
+    c.twin_arrival(0, &parted(2), 3, 0);
     assert!(!c.twin_resync_due(0), "an answer from before the resync is not compared");
     c.active_answered(0, &cmd(0, 3));
-    c.twin_arrival(0, &cmd(0, 3), 3);
+    c.twin_arrival(0, &cmd(0, 3), 3, 0);
     assert!(!c.twin_resync_due(0), "in step again");
     // Three rounds of parting and resyncing with no equal answer between them, then a fourth.
     for k in 4..7 {
         c.active_answered(0, &cmd(0, k));
-        c.twin_arrival(0, &parted(k), k);
+        c.twin_arrival(0, &parted(k), k, 0);
         assert!(c.twin_resync_due(0), "attempt at tick {k}");
         c.twin_resynced(0, k + 1);
         assert_eq!(events(&mut c), vec![resynced.clone()]);
     }
     c.active_answered(0, &cmd(0, 7));
-    c.twin_arrival(0, &parted(7), 7);
+    c.twin_arrival(0, &parted(7), 7, 0);
     assert!(!c.twin_resync_due(0), "no fourth attempt");
     assert_eq!(events(&mut c), vec![RunEvent::StandbyDiverged { joint: 0, slot: mrm_protocol::ModuleSlot::B }]);
     c.active_answered(0, &cmd(0, 8));
-    c.twin_arrival(0, &parted(8), 8);
+    c.twin_arrival(0, &parted(8), 8, 0);
     assert!(!c.twin_resync_due(0) && events(&mut c).is_empty(), "reported once, left so");
 }
 
@@ -480,7 +484,67 @@ fn a_lockstep_twin_that_parts_is_reported_diverged_and_not_resynced() {
     let mut c = started_with_a_twin_on_joint_0(RunMode::Lockstep);
     c.begin_twin_tick();
     c.active_answered(0, &cmd(0, 0));
-    c.twin_arrival(0, &JointCommand { torque_nm: -1.0, ..cmd(0, 0) }, 0);
+    c.twin_arrival(0, &JointCommand { torque_nm: -1.0, ..cmd(0, 0) }, 0, 0);
     assert!(!c.twin_resync_due(0));
     assert_eq!(events(&mut c), vec![RunEvent::StandbyDiverged { joint: 0, slot: mrm_protocol::ModuleSlot::B }]);
+}
+
+/// A fault on joint 0's twin, with `target = "standby"`.
+fn on_the_twin(kind: FaultKind, start_tick: u64, end_tick: u64) -> FaultSpec {
+    FaultSpec { target: mrm_protocol::faults::FaultTarget::Standby, ..fault(0, kind, 0, start_tick, end_tick) }
+}
+
+/// Lockstep, a drop on the twin's link: its answers are lost (the plant does not wait for
+/// them, nothing is compared), the active module's are applied as they are, and a takeover at
+/// a tick whose twin answer was lost gives the joint one missing answer instead of a down joint.
+#[test]
+fn a_drop_on_the_twins_link_loses_its_answers_and_a_silent_takeover_then_misses_one_tick() {
+    let p = plan(vec![on_the_twin(FaultKind::Drop, 2, 6)], RestartPolicy::Never);
+    let mut c = started_with_a_twin_on_joint_0_under(RunMode::Lockstep, p);
+    let parted = |k| JointCommand { torque_nm: -1.0, ..cmd(0, k) };
+    for k in 0..4 {
+        c.begin_tick(k, 0);
+        c.begin_lockstep_tick();
+        // Inside the window a twin answer that differs is never seen, so never reported.
+        c.twin_arrival(0, &if k < 2 { cmd(0, k) } else { parted(k) }, k, 0);
+        c.answer_lockstep(0, k, Slot::Command(cmd(0, k)));
+        c.answer_lockstep(1, k, Slot::Command(cmd(1, k)));
+        assert!(c.all_answered(), "tick {k}: a lost twin answer is not waited for");
+        assert_eq!(c.slots()[0], Slot::Command(cmd(0, k)), "the active module's command is untouched");
+    }
+    c.begin_tick(4, 0);
+    c.begin_lockstep_tick();
+    c.twin_arrival(0, &cmd(0, 4), 4, 0);
+    c.answer_lockstep(1, 4, Slot::Command(cmd(1, 4)));
+    assert!(!c.all_answered(), "the active module of joint 0 is silent");
+    c.watchdog_lockstep(100.0);
+    assert!(c.all_answered());
+    assert_eq!(c.slots()[0], Slot::Missing, "the twin's answer to tick 4 was lost on its link");
+    assert_eq!(c.presence(0), Presence::Up, "the twin took over: the joint is not down");
+    let e = events(&mut c);
+    assert!(e.contains(&RunEvent::StandbyTakeover { joint: 0, slot: mrm_protocol::ModuleSlot::B, cause: TakeoverCause::Silent }));
+    assert!(!e.iter().any(|e| matches!(e, RunEvent::StandbyDiverged { .. } | RunEvent::JointDown { .. })), "{e:?}");
+}
+
+/// Realtime, a delay on the twin's link: a tick the active module misses is covered by the
+/// twin only if the twin's answer to it has come through (3 ms later here), as without the
+/// fault it is at once.
+#[test]
+fn a_delay_on_the_twins_link_holds_its_answers_back_so_they_cover_no_tick_until_due() {
+    let ms = 1_000_000;
+    for (faults, covered_at_once) in [(vec![], true), (vec![on_the_twin(FaultKind::Delay, 0, 100)], false)] {
+        let mut c = started_with_a_twin_on_joint_0_under(RunMode::Realtime, plan(faults, RestartPolicy::Never));
+        c.begin_tick(5, 5 * ms);
+        c.twin_arrival(0, &cmd(0, 5), 5, 5 * ms);
+        assert_eq!(c.pick_realtime(0, 5, 5 * ms + ms / 2).is_some(), covered_at_once);
+        // Tick 6, the active module still silent: the delayed answer to tick 5 is due at 8 ms
+        // and answers nothing now.
+        c.twin_arrival(0, &cmd(0, 6), 6, 6 * ms);
+        let late = c.pick_realtime(0, 6, 6 * ms + ms / 2);
+        assert_eq!(late.map(|c| c.tick), covered_at_once.then_some(6));
+        if !covered_at_once {
+            // At 9 ms the newest due answer (tick 6, due at 9 ms) comes through.
+            assert_eq!(c.pick_realtime(0, 6, 9 * ms).map(|c| c.tick), Some(6));
+        }
+    }
 }

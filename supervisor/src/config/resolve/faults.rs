@@ -108,8 +108,8 @@ impl FaultAt<'_> {
         Ok(spec)
     }
 
-    /// `target = "standby"` needs the joint's hot standby, and acts by signals or the module's
-    /// own corruption: delay and drop act on the joint's link to the plant, not on one module.
+    /// `target = "standby"` needs the joint's hot standby (kill and stall signal the twin's
+    /// process, corrupt is the twin's own, delay and drop act on the twin's link).
     fn check_target(&self, spec: &FaultSpec, model: &RobotModel, standby: &[bool]) -> Result<(), ConfigError> {
         if spec.target != FaultTarget::Standby {
             return Ok(());
@@ -120,15 +120,6 @@ impl FaultAt<'_> {
                 "target",
                 format!(
                     "joint '{name}' has no hot standby (set `standby = \"hot\"` on it or in [runtime]) for a fault to target"
-                ),
-            ));
-        }
-        if matches!(spec.kind, FaultKind::Delay | FaultKind::Drop) {
-            return Err(self.err(
-                "target",
-                format!(
-                    "a {} fault acts on the commands the plant applies, not on one module: target the active module (the default)",
-                    spec.kind
                 ),
             ));
         }

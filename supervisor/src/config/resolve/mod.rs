@@ -167,18 +167,20 @@ impl Ctx<'_> {
     fn check_hosts(&self) -> Result<(), ConfigError> {
         let c = self.config;
         for (i, j) in c.joints.iter().enumerate() {
-            let Some(host) = &j.host else { continue };
-            if !cfg!(feature = "zenoh") {
-                return Err(self.at(
-                    &format!("joint[{i}].host"),
-                    "this mrm was built without the `zenoh` feature: remote joints are not available",
-                ));
-            }
-            if !valid_host_name(host) {
-                return Err(self.at(
-                    &format!("joint[{i}].host"),
-                    format!("`{host}`: a host name is 1 to 64 of A-Z a-z 0-9 - _ . (not starting with `.`)"),
-                ));
+            for (key, host) in [("host", &j.host), ("standby_host", &j.standby_host)] {
+                let Some(host) = host else { continue };
+                if !cfg!(feature = "zenoh") {
+                    return Err(self.at(
+                        &format!("joint[{i}].{key}"),
+                        "this mrm was built without the `zenoh` feature: remote joints are not available",
+                    ));
+                }
+                if !valid_host_name(host) {
+                    return Err(self.at(
+                        &format!("joint[{i}].{key}"),
+                        format!("`{host}`: a host name is 1 to 64 of A-Z a-z 0-9 - _ . (not starting with `.`)"),
+                    ));
+                }
             }
         }
         if let Some(listen) = &c.runtime.listen
@@ -272,24 +274,26 @@ impl Ctx<'_> {
     }
 
     /// Joint `i`'s hot standby (`[[joint]] standby`, else `[runtime] standby`): a twin needs
-    /// a module whose checkpoint holds its whole state, and runs on this machine.
+    /// a module whose checkpoint holds its whole state; it runs on `standby_host`, else on this
+    /// machine.
     fn standby(&self, i: usize, joint_name: &str, program: Option<&crate::config::ModuleProgram>) -> Result<bool, ConfigError> {
         let j = &self.config.joints[i];
         let (value, key) = match (j.standby, self.config.runtime.standby) {
             (Some(v), _) => (v, format!("joint[{i}].standby")),
             (None, Some(v)) => (v, "runtime.standby".to_string()),
-            (None, None) => return Ok(false),
+            (None, None) => (crate::config::Standby::None, String::new()),
         };
         if value == crate::config::Standby::None {
+            if let Some(host) = &j.standby_host {
+                return Err(self.at(
+                    &format!("joint[{i}].standby_host"),
+                    format!(
+                        "joint '{joint_name}' has no hot standby, so no twin runs on host '{host}': set `standby = \"hot\"` \
+                         beside it (or `[runtime] standby = \"hot\"`), or remove `standby_host`"
+                    ),
+                ));
+            }
             return Ok(false);
-        }
-        if let Some(host) = &j.host {
-            return Err(self.at(
-                &key,
-                format!(
-                    "joint '{joint_name}' runs on host '{host}': a hot standby twin runs on this machine beside a local                      module only (remote twins are not supported); remove `host` or set `standby = \"none\"` for it"
-                ),
-            ));
         }
         if let Some(p) = program
             && !p.declaration.checkpoint
