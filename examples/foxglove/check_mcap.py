@@ -10,8 +10,13 @@
 - /tf has one message per sampled tick (every round(1 / (rate * period)) ticks), stamped with
   the tick's simulated time, and each link's pose composed from it equals the forward
   kinematics of `mrm dynamics --config RUN_DIR/config.toml` at the logged q (ticks.bin) to 1e-12;
-- /log has one line per line of events.jsonl;
-- /scene (a run with obstacles) draws every obstacle once and says at how many samples a probe
+- every JSON channel's schema is one that Foxglove's and Lichtblick's JSON Schema reader accepts
+  (one type name per field, typed array items: a type list such as ["number", "null"] makes
+  them refuse the channel);
+- /log has one line per line of events.jsonl, an event with a tick at that tick's time, every
+  other within the run, `run_finished` at the log's last tick;
+- /scene (a run with obstacles) draws every obstacle in every message (a viewer that seeks
+  shows the topic's last message only) and says at how many samples a probe
   point was in contact: the samples where any joint's logged contact torque is non-zero.
 
 Prints `ok: ...` with the largest pose difference, or the first mismatch (exit 1).
@@ -32,6 +37,21 @@ from foxglove_messages import dynamics_link_poses, message_class, world_poses  #
 from read_ticks import read_ticks  # noqa: E402
 
 TOLERANCE = 1e-12
+READABLE_TYPES = {"number", "integer", "string", "boolean", "object", "array"}
+
+
+def unreadable(schema, path):
+    """The first field of a JSON Schema that Foxglove's reader refuses, or None."""
+    kind = schema.get("type")
+    if not isinstance(kind, str) or kind not in READABLE_TYPES:
+        return f"{path}: type {kind!r}"
+    if kind == "array":
+        return unreadable(schema.get("items", {}), path + "[]")
+    for key, sub in schema.get("properties", {}).items():
+        bad = unreadable(sub, f"{path}.{key}")
+        if bad:
+            return bad
+    return None
 
 
 def main():
@@ -54,13 +74,17 @@ def main():
     stride = max(1, round(1.0 / (args.tf_rate * period)))
     by_tick = {int(t): k for k, t in enumerate(ticks["tick"])}
 
-    tf, logs, description, schemas, classes = [], 0, None, {}, {}
+    tf, logs, description, schemas, classes = [], [], None, {}, {}
     obstacles, contact_samples = set(), 0
     with open(path, "rb") as f:
         reader = make_reader(f)
         attachments = {a.name: a.data for a in reader.iter_attachments()}
     with open(path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
+            if channel.topic not in schemas and schema.encoding == "jsonschema":
+                bad = unreadable(json.loads(schema.data), channel.topic)
+                if bad:
+                    raise SystemExit(f"schema {schema.name} of {bad}: Foxglove's JSON Schema reader refuses it")
             schemas[channel.topic] = schema.name
             if channel.topic == "/tf":
                 if schema.name not in classes:
@@ -69,13 +93,18 @@ def main():
             elif channel.topic == "/scene":
                 if schema.name not in classes:
                     classes[schema.name] = message_class(schema.name, schema.data)
+                drawn = set()
                 for entity in classes[schema.name].FromString(message.data).entities:
                     if entity.id.startswith("obstacle/"):
-                        obstacles.add(entity.id)
+                        drawn.add(entity.id)
                     elif entity.id == "contacts" and len(entity.spheres) > 0:
                         contact_samples += 1
+                if len(drawn) != len(plant["plant"].get("obstacles", [])):
+                    # A viewer that seeks shows the topic's last message only.
+                    raise SystemExit(f"/scene at {message.log_time} ns draws {len(drawn)} obstacles, not every one")
+                obstacles |= drawn
             elif channel.topic == "/log":
-                logs += 1
+                logs.append(message.log_time)
             elif channel.topic == "/robot_description":
                 description = json.loads(message.data)["data"]
     expect = {"/tf": "foxglove.FrameTransforms", "/log": "foxglove.Log", "/robot_description": "std_msgs/msg/String"}
@@ -93,9 +122,19 @@ def main():
                        and any(float(t[f"joint{j}"]["contact_torque"]) != 0.0 for j in range(len(names))))
         if touching != contact_samples:
             raise SystemExit(f"/scene shows a contact at {contact_samples} samples, the log a contact torque at {touching}")
-    events = sum(1 for line in open(os.path.join(run, "events.jsonl")) if line.strip())
-    if logs != events:
-        raise SystemExit(f"/log has {logs} messages, events.jsonl {events} lines")
+    events = [json.loads(line) for line in open(os.path.join(run, "events.jsonl")) if line.strip()]
+    if len(logs) != len(events):
+        raise SystemExit(f"/log has {len(logs)} messages, events.jsonl {len(events)} lines")
+    end = round(float(ticks["t"][-1]) * 1e9)
+    logged = sorted(logs)
+    if logged[0] < 0 or logged[-1] > end:
+        raise SystemExit(f"/log spans {logged[0]}..{logged[-1]} ns, the run 0..{end}")
+    # The reader yields messages in log-time order; match each event's expected time.
+    expected = [round(e["tick"] * period * 1e9) for e in events if "tick" in e]
+    expected += [end for e in events if e["kind"] == "run_finished"]
+    missing = [t for t in expected if t not in set(logs)]
+    if missing:
+        raise SystemExit(f"/log has no line at {missing[0]} ns (an event's tick, or the end of the log)")
 
     sampled = [int(t) for t in ticks["tick"] if int(t) % stride == 0]
     if len(tf) != len(sampled):
@@ -116,7 +155,7 @@ def main():
             worst = max(worst, float(np.abs(r - rr).max()), float(np.abs(p - pr).max()))
             if worst > TOLERANCE:
                 raise SystemExit(f"/tf at tick {tick}: {link} differs from mrm dynamics by {worst:.3e}")
-    print(f"/tf: {len(tf)} messages (every {stride} ticks); /log: {logs}; channels: {', '.join(sorted(schemas))}")
+    print(f"/tf: {len(tf)} messages (every {stride} ticks); /log: {len(logs)}; channels: {', '.join(sorted(schemas))}")
     if obstacles:
         print(f"/scene: {len(obstacles)} obstacles, a contact at {contact_samples} of {len(tf)} samples")
     print(f"ok: {len(tf) * len(links)} link poses match mrm dynamics (largest difference {worst:.1e}, tolerance {TOLERANCE:.0e})")

@@ -229,7 +229,7 @@ fn write_csv(reader: &mut LogReader, tmp: &Path, joints: &[usize], window: Windo
 
 /// The MCAP export: the viewer's channels (crate::viewer) on a context whose one sink is the
 /// file; the joint channels and `/plant` at every tick, `/tf` and `/scene` every `tf_stride`
-/// ticks, the events at the simulated time of their tick.
+/// ticks, the events on the simulated time axis (crate::viewer::timeline).
 fn write_mcap(
     reader: &mut LogReader,
     tmp: &Path,
@@ -269,18 +269,22 @@ fn write_mcap(
         }
         Ok(())
     })?;
-    // The events, at the simulated time of their tick.
+    // The events, at the simulated time of their tick (crate::viewer::timeline).
     let period = spec.plant.control_period_s;
     if let Ok(file) = std::fs::File::open(mrm_protocol::layout::events(run_dir)) {
-        let mut last_time = 0u64;
+        let mut events = Vec::new();
         for line in std::io::BufReader::new(file).lines() {
             let line = line.map_err(write_err)?;
-            let Ok(event) = serde_json::from_str::<mrm_protocol::events::EventRecord>(&line) else { continue };
-            if let Some(tick) = event.tick {
-                last_time = (tick as f64 * period * 1e9).round() as u64;
+            if let Ok(event) = serde_json::from_str::<mrm_protocol::events::EventRecord>(&line) {
+                events.push((event, line));
             }
-            if window.holds(last_time as f64 / 1e9) {
-                channels.publish_event(&event, &line, last_time);
+        }
+        let (records, lines): (Vec<_>, Vec<_>) = events.into_iter().unzip();
+        let end_ns = (counts.2 * 1e9).round().max(0.0) as u64;
+        let times = crate::viewer::timeline::event_times(&records, period, end_ns);
+        for ((event, line), time) in records.iter().zip(&lines).zip(times) {
+            if window.holds(time as f64 / 1e9) {
+                channels.publish_event(event, line, time);
             }
         }
     }

@@ -59,28 +59,32 @@ struct PlantMessage<'a> {
     status: Vec<u32>,
 }
 
-/// JSON Schema of a message whose JSON is `example`: numbers may be null (non-finite values).
-/// The SDK's schemas cover its own message types; these channels carry the run's records,
-/// whose fields depend on each joint's controller.
+/// JSON Schema of a message whose JSON is `example`. The SDK's schemas cover its own message
+/// types; these channels carry the run's records, whose fields depend on each joint's
+/// controller.
+///
+/// Only what Foxglove's and Lichtblick's JSON Schema reader accepts: one type name per field
+/// (`number`, `integer`, `string`, `boolean`, `object`, `array` with typed items). A type list
+/// such as `["number", "null"]` makes them refuse the whole channel (the plots stay empty), so a
+/// float field is `number` although a non-finite value is written as `null` (which they read
+/// as a gap); a field whose example is `null` or an empty array is left out.
 fn schema_of(title: &str, example: &serde_json::Value) -> Schema {
-    fn of(v: &serde_json::Value) -> serde_json::Value {
-        match v {
-            serde_json::Value::Number(n) if n.is_f64() => serde_json::json!({ "type": ["number", "null"] }),
+    fn of(v: &serde_json::Value) -> Option<serde_json::Value> {
+        Some(match v {
+            serde_json::Value::Number(n) if n.is_f64() => serde_json::json!({ "type": "number" }),
             serde_json::Value::Number(_) => serde_json::json!({ "type": "integer" }),
             serde_json::Value::String(_) => serde_json::json!({ "type": "string" }),
             serde_json::Value::Bool(_) => serde_json::json!({ "type": "boolean" }),
-            serde_json::Value::Array(a) => {
-                let items = a.first().map(of).unwrap_or(serde_json::json!({}));
-                serde_json::json!({ "type": "array", "items": items })
-            }
+            serde_json::Value::Array(a) => serde_json::json!({ "type": "array", "items": of(a.first()?)? }),
             serde_json::Value::Object(m) => {
-                let props: serde_json::Map<String, serde_json::Value> = m.iter().map(|(k, v)| (k.clone(), of(v))).collect();
+                let props: serde_json::Map<String, serde_json::Value> =
+                    m.iter().filter_map(|(k, v)| Some((k.clone(), of(v)?))).collect();
                 serde_json::json!({ "type": "object", "properties": props })
             }
-            serde_json::Value::Null => serde_json::json!({}),
-        }
+            serde_json::Value::Null => return None,
+        })
     }
-    let mut s = of(example);
+    let mut s = of(example).unwrap_or_else(|| serde_json::json!({ "type": "object" }));
     s["title"] = serde_json::Value::String(title.into());
     s["$schema"] = serde_json::Value::String("https://json-schema.org/draft/2020-12/schema".into());
     Schema::new(title, "jsonschema", s.to_string().into_bytes())
@@ -225,7 +229,8 @@ impl ViewerChannels {
         }
     }
 
-    /// A tick's arm: `/tf`, and `/scene`'s contacts when the run has obstacles.
+    /// A tick's arm: `/tf`, and `/scene` (the obstacles and the probes in contact) when the run
+    /// has obstacles.
     pub fn publish_arm(&mut self, rec: &TickRecord, time_ns: u64) {
         if rec.joints.len() != self.q.len() {
             return;
@@ -235,7 +240,12 @@ impl ViewerChannels {
         }
         self.tf.log_with_meta(&self.arm.transforms(&self.q, time_ns), PartialMetadata::with_log_time(time_ns));
         if self.arm.has_obstacles() {
-            self.scene.log_with_meta(&self.arm.contacts(&self.q, time_ns), PartialMetadata::with_log_time(time_ns));
+            // The obstacles ride with every sample: a viewer that seeks, or joins a live run
+            // late, shows the scene's last message only (the obstacles were sent once, at the
+            // start, and a seek past it drew the arm without them).
+            let mut update = self.arm.obstacles(time_ns);
+            update.entities.extend(self.arm.contacts(&self.q, time_ns).entities);
+            self.scene.log_with_meta(&update, PartialMetadata::with_log_time(time_ns));
         }
     }
 
@@ -250,4 +260,60 @@ impl ViewerChannels {
 /// `period_s` (at least 1: every tick at a rate at or above the control rate).
 pub fn decimation(rate_hz: f64, period_s: f64) -> u64 {
     ((1.0 / (rate_hz * period_s)).round() as u64).max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every `type` in `schema` is one name that Foxglove's JSON Schema reader knows, and every
+    /// array says what its items are.
+    fn assert_readable(schema: &serde_json::Value, path: &str) {
+        let ty = schema["type"].as_str().unwrap_or_else(|| panic!("{path}: type {} is not one name", schema["type"]));
+        assert!(["number", "integer", "string", "boolean", "object", "array"].contains(&ty), "{path}: type {ty}");
+        if ty == "array" {
+            assert_readable(&schema["items"], &format!("{path}[]"));
+        }
+        if let Some(props) = schema["properties"].as_object() {
+            for (k, v) in props {
+                assert_readable(v, &format!("{path}.{k}"));
+            }
+        }
+    }
+
+    /// The regression: `"type": ["number", "null"]` on every float made Foxglove and Lichtblick
+    /// refuse every joint channel and `/plant` ("Unsupported type"), so no plot showed a curve.
+    #[test]
+    fn the_json_channels_schemas_use_only_types_foxglove_reads() {
+        let terms: Vec<String> = ["wc1", "wa1"].iter().map(|s| s.to_string()).collect();
+        let record = JointRecord { status: 1, terms: mrm_protocol::record::TermValues::zeros(2), ..Default::default() };
+        let joint = serde_json::to_value(JointMessage { tick: 0, t: 0.5, terms: &terms, record: &record }).unwrap();
+        let names = vec!["joint1".to_string()];
+        let plant = serde_json::to_value(PlantMessage {
+            tick: 0,
+            t: 0.5,
+            joints: &names,
+            q: vec![0.5],
+            qd: vec![0.5],
+            tau_applied: vec![0.5],
+            tau_s: vec![0.5],
+            contact_torque: vec![0.5],
+            status: vec![1],
+        })
+        .unwrap();
+        let odd = serde_json::json!({ "x": 0.5, "gone": null, "empty": [], "nested": { "y": [1.5] } });
+        for (title, example) in [("mrm.JointRecord", joint), ("mrm.PlantState", plant), ("odd", odd)] {
+            let schema = schema_of(title, &example);
+            let value: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+            assert_readable(&value, title);
+            if title == "mrm.JointRecord" {
+                for field in ["q", "q_des", "tau_applied", "tau_s", "contact_torque", "wc1", "tick", "status"] {
+                    assert!(value["properties"].get(field).is_some(), "{title} lacks {field}");
+                }
+            }
+            if title == "odd" {
+                assert!(value["properties"].get("gone").is_none() && value["properties"].get("empty").is_none());
+            }
+        }
+    }
 }

@@ -9,7 +9,7 @@
 //! | `/events` | `mrm.Event` (JSON) | the lines of `events.jsonl` | as they come |
 //! | `/robot_description` | `std_msgs/msg/String` (JSON `{"data": URDF}`) | the URDF written from the plant's model ([`robot_description`]) | once, at the start |
 //! | `/tf` | `foxglove.FrameTransforms` (protobuf) | every link's transform from its parent ([`scene`]) | `--tf-rate` (export, default 100 Hz), the view rate (live) |
-//! | `/scene` | `foxglove.SceneUpdate` (protobuf) | the obstacles (`obstacle/K`, once) and the probe points in contact (`contacts`) | as `/tf`, runs with obstacles only |
+//! | `/scene` | `foxglove.SceneUpdate` (protobuf) | the obstacles (`obstacle/K`) and the probe points in contact (`contacts`), both in every message | as `/tf`, runs with obstacles only |
 //! | `/log` | `foxglove.Log` (protobuf) | each event as a log line, warning or error by kind | as `/events` |
 //!
 //! Message log times are simulated time: ns from the start of the run, so the time axis starts
@@ -21,6 +21,7 @@ mod compat;
 pub mod live;
 pub mod robot_description;
 pub mod scene;
+pub mod timeline;
 
 use plant_sim::model::{Mat3, Vec3, axis_angle};
 

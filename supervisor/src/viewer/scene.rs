@@ -188,9 +188,39 @@ impl ArmScene {
     }
 }
 
+/// `events.jsonl`'s `line` as a log panel shows it: its kind, then each of its own fields as
+/// `key=value` (strings unquoted, nested values as JSON), the tick first when it has one; the
+/// wall and monotonic times and the source (the log line's time and name) left out. A line that
+/// is not a JSON object stays as it is.
+pub fn log_message(line: &str) -> String {
+    use std::fmt::Write;
+    let Ok(serde_json::Value::Object(map)) = serde_json::from_str::<serde_json::Value>(line) else {
+        return line.to_string();
+    };
+    let mut out = String::with_capacity(line.len());
+    if let Some(tick) = map.get("tick") {
+        let _ = write!(out, "tick {tick}: ");
+    }
+    out.push_str(map.get("kind").and_then(|k| k.as_str()).unwrap_or("event"));
+    for (key, value) in &map {
+        if matches!(key.as_str(), "wall_time" | "monotonic_ns" | "source" | "kind" | "tick") {
+            continue;
+        }
+        match value {
+            serde_json::Value::String(s) => {
+                let _ = write!(out, " {key}={s}");
+            }
+            other => {
+                let _ = write!(out, " {key}={other}");
+            }
+        }
+    }
+    out
+}
+
 /// An event of `events.jsonl` as a log line: warnings for faults, fallback, rejected commands
 /// and takeovers, errors for deaths, losses and exhausted budgets, info for the rest. The
-/// message is the event's JSON line.
+/// message is the line made readable ([`log_message`]); `/events` keeps the JSON.
 pub fn log_of(event: &EventRecord, line: &str, time_ns: u64) -> Log {
     use foxglove::messages::log::Level;
     let level = match &event.event {
@@ -215,12 +245,28 @@ pub fn log_of(event: &EventRecord, line: &str, time_ns: u64) -> Log {
     Log {
         timestamp: Some(timestamp(time_ns)),
         level: level as i32,
-        message: line.to_string(),
+        message: log_message(line),
         name: match event.source {
             EventSource::Supervisor => "supervisor".into(),
             EventSource::Plant => "plant".into(),
         },
         file: String::new(),
         line: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::log_message;
+
+    /// The log panel shows what happened, not the record's bookkeeping: the raw JSON line
+    /// (wall time, monotonic ns, source first) filled the panel's width before the event's kind.
+    #[test]
+    fn a_log_line_reads_as_its_tick_kind_and_fields() {
+        let line = r#"{"wall_time":"2026-12-25T12:56:18.797684Z","monotonic_ns":2415745900572,"source":"plant","tick":5000,"kind":"fault_started","fault":0,"joint":2,"fault_kind":"kill"}"#;
+        assert_eq!(log_message(line), "tick 5000: fault_started fault=0 fault_kind=kill joint=2");
+        let nested = r#"{"wall_time":"x","monotonic_ns":1,"source":"supervisor","kind":"rt_state","process":"plant","state":{"policy":"SCHED_OTHER"}}"#;
+        assert_eq!(log_message(nested), r#"rt_state process=plant state={"policy":"SCHED_OTHER"}"#);
+        assert_eq!(log_message("not json"), "not json");
     }
 }
