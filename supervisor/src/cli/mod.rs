@@ -155,7 +155,8 @@ pub enum Command {
         /// 3D, the joints, the events (docs/outputs.md, "Viewers"); default 127.0.0.1:8765.
         #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::viewer::live::DEFAULT_VIEW_ADDR)]
         view: Option<std::net::SocketAddr>,
-        /// Rate of the live view's samples, Hz of simulated time.
+        /// Rate of the live view's samples, Hz of simulated time (and at most twice that per
+        /// second of wall time, for a lockstep run faster than real time).
         #[arg(long = "view-rate", value_name = "HZ", default_value_t = crate::viewer::DEFAULT_VIEW_RATE_HZ, value_parser = rate_hz, requires = "view")]
         view_rate_hz: f64,
         /// Serve `--view` on an address that is not loopback (the protocol has no

@@ -11,8 +11,10 @@
 //! process is spawned; it listens on loopback unless an address is given, and a non-loopback
 //! address needs `--view-public` (the protocol has no authentication).
 //!
-//! Live samples are decimated, so a viewer sees every `stride`-th record; the file export
-//! (`mrm export --format mcap`) has every tick.
+//! Live samples are decimated, so a viewer sees every `stride`-th record, and at most twice the
+//! view rate per second of wall time (a lockstep run faster than real time is shown at about
+//! the view rate of the wall clock; a realtime one keeps every `stride`-th record); the file
+//! export (`mrm export --format mcap`) has every tick.
 
 use std::io::BufRead;
 use std::net::SocketAddr;
@@ -130,11 +132,12 @@ impl LiveView {
         let (ctx, done, spec, log) = (self.ctx.clone(), self.done.clone(), spec.clone(), log.to_path_buf());
         let events = mrm_protocol::layout::events(dir);
         let stride = decimation(self.rate_hz, spec.plant.control_period_s);
+        let budget = WallBudget::new(2.0 * self.rate_hz);
         self.feeder = std::thread::Builder::new()
             .name("mrm-view-feed".into())
             .spawn(move || {
                 crate::run::idle_priority();
-                if let Err(e) = feed(&ctx, &spec, &log, &events, stride, done) {
+                if let Err(e) = feed(&ctx, &spec, &log, &events, (stride, budget), done) {
                     tracing::warn!("live view: {e}");
                 }
             })
@@ -200,12 +203,41 @@ impl EventTail {
     }
 }
 
+/// A token bucket over wall time: `rate` samples per second, up to a second's worth at once. The
+/// log arrives in bursts (the plant writes it in blocks, the feeder polls it), so a gap between
+/// two samples says nothing; what is counted is samples against the wall time they took.
+struct WallBudget {
+    rate: f64,
+    tokens: f64,
+    last: Option<std::time::Instant>,
+}
+
+impl WallBudget {
+    fn new(rate: f64) -> WallBudget {
+        WallBudget { rate, tokens: rate.max(1.0), last: None }
+    }
+
+    /// Whether a sample may go at `now` (and takes its token).
+    fn take(&mut self, now: std::time::Instant) -> bool {
+        if let Some(last) = self.last {
+            self.tokens = (self.tokens + now.duration_since(last).as_secs_f64() * self.rate).min(self.rate.max(1.0));
+        }
+        self.last = Some(now);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
 fn feed(
     ctx: &Arc<Context>,
     spec: &PlantRunSpec,
     log: &Path,
     events: &Path,
-    stride: u64,
+    (stride, mut budget): (u64, WallBudget),
     done: Arc<AtomicBool>,
 ) -> Result<(), String> {
     let Some(reader) = LogReader::follow(log, done) else { return Ok(()) };
@@ -221,6 +253,12 @@ fn feed(
         if !rec.tick.is_multiple_of(stride) {
             continue;
         }
+        // At most twice the view rate per second of wall time: a lockstep run going 17x faster
+        // than real time sent 17x the samples a screen can show, and its viewer's work slowed
+        // six_dof's loop by a fifth on two cores (docs/benchmarks.md, "A live view").
+        if !budget.take(std::time::Instant::now()) {
+            continue;
+        }
         let time = (rec.t * 1e9).round().max(0.0) as u64;
         // Again every 100 samples: a client that joins later gets the robot too (the protocol
         // has no latched messages).
@@ -234,4 +272,30 @@ fn feed(
     }
     tail.poll(&mut channels, period);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::WallBudget;
+    use std::time::{Duration, Instant};
+
+    /// Samples that come in bursts at the pace of the wall clock (a realtime run read in blocks)
+    /// all go; five times as many in the same wall time (a lockstep run faster than real time)
+    /// are cut to the budget.
+    #[test]
+    fn the_wall_budget_passes_a_realtime_pace_and_cuts_a_faster_one() {
+        let t0 = Instant::now();
+        let mut realtime = WallBudget::new(200.0);
+        let mut fast = WallBudget::new(200.0);
+        let (mut sent_realtime, mut sent_fast) = (0, 0);
+        // 10 s; every 100 ms a burst: 10 samples of a 100 Hz view, or 50 from a run 5x faster.
+        for k in 1..=100u64 {
+            let now = t0 + Duration::from_millis(100 * k);
+            sent_realtime += (0..10).filter(|_| realtime.take(now)).count();
+            sent_fast += (0..50).filter(|_| fast.take(now)).count();
+        }
+        assert_eq!(sent_realtime, 1000, "every sample of a run at the wall clock's pace");
+        // 200 at the start (a second's worth) and 200 per second after: about 2200 of 5000.
+        assert!((2100..=2300).contains(&sent_fast), "{sent_fast}");
+    }
 }
