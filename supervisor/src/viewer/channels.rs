@@ -59,6 +59,24 @@ struct PlantMessage<'a> {
     status: Vec<u32>,
 }
 
+impl<'a> PlantMessage<'a> {
+    /// A message of every field's type (floats as non-integers, one joint), to derive the
+    /// channel's schema from.
+    fn example(joints: &'a [String]) -> PlantMessage<'a> {
+        PlantMessage {
+            tick: 0,
+            t: 0.5,
+            joints,
+            q: vec![0.5],
+            qd: vec![0.5],
+            tau_applied: vec![0.5],
+            tau_s: vec![0.5],
+            contact_torque: vec![0.5],
+            status: vec![1],
+        }
+    }
+}
+
 /// JSON Schema of a message whose JSON is `example`. The SDK's schemas cover its own message
 /// types; these channels carry the run's records, whose fields depend on each joint's
 /// controller.
@@ -136,18 +154,7 @@ impl ViewerChannels {
             let value = serde_json::to_value(JointMessage { tick: 0, t: 0.5, terms, record: &example }).unwrap_or_default();
             joint_channels.push((j, raw(ctx, &format!("/joint/{}", names[j]), schema_of("mrm.JointRecord", &value))?));
         }
-        let plant_example = PlantMessage {
-            tick: 0,
-            t: 0.5,
-            joints: names,
-            q: vec![0.5],
-            qd: vec![0.5],
-            tau_applied: vec![0.5],
-            tau_s: vec![0.5],
-            contact_torque: vec![0.5],
-            status: vec![1],
-        };
-        let plant_schema = schema_of("mrm.PlantState", &serde_json::to_value(&plant_example).unwrap_or_default());
+        let plant_schema = schema_of("mrm.PlantState", &serde_json::to_value(PlantMessage::example(names)).unwrap_or_default());
         let event_schema = serde_json::json!({
             "title": "mrm.Event",
             "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -289,18 +296,7 @@ mod tests {
         let record = JointRecord { status: 1, terms: mrm_protocol::record::TermValues::zeros(2), ..Default::default() };
         let joint = serde_json::to_value(JointMessage { tick: 0, t: 0.5, terms: &terms, record: &record }).unwrap();
         let names = vec!["joint1".to_string()];
-        let plant = serde_json::to_value(PlantMessage {
-            tick: 0,
-            t: 0.5,
-            joints: &names,
-            q: vec![0.5],
-            qd: vec![0.5],
-            tau_applied: vec![0.5],
-            tau_s: vec![0.5],
-            contact_torque: vec![0.5],
-            status: vec![1],
-        })
-        .unwrap();
+        let plant = serde_json::to_value(PlantMessage::example(&names)).unwrap();
         let odd = serde_json::json!({ "x": 0.5, "gone": null, "empty": [], "nested": { "y": [1.5] } });
         for (title, example) in [("mrm.JointRecord", joint), ("mrm.PlantState", plant), ("odd", odd)] {
             let schema = schema_of(title, &example);
